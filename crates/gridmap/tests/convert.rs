@@ -133,7 +133,12 @@ fn malformed_grid_map_msgs_are_refused() {
         &|m| {
             m.pose = Pose {
                 position: [0.0; 3],
-                orientation: [0.0, 0.0, 0.7071, 0.7071],
+                orientation: [
+                    0.0,
+                    0.0,
+                    std::f64::consts::FRAC_1_SQRT_2,
+                    std::f64::consts::FRAC_1_SQRT_2,
+                ],
             }
         },
         "rotated",

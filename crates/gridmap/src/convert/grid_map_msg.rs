@@ -144,9 +144,11 @@ impl GridMap {
             let column_major = match array.dims.as_slice() {
                 [d0, d1] if d0.label == COLUMN_INDEX && d1.label == ROW_INDEX => true,
                 [d0, d1] if d0.label == ROW_INDEX && d1.label == COLUMN_INDEX => false,
-                _ => return Err(bad(format!(
+                _ => {
+                    return Err(bad(format!(
                     "layer `{name}`: layout must have two dims labelled {COLUMN_INDEX}/{ROW_INDEX}"
-                ))),
+                )))
+                }
             };
             let (cols, rows) = if column_major {
                 (array.dims[0].size as usize, array.dims[1].size as usize)
