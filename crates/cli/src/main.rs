@@ -1,1 +1,150 @@
-fn main() {}
+//! `trav`: learn where an outdoor robot can drive from where it has driven.
+
+mod bench;
+mod config;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+use config::TravConfig;
+
+#[derive(Parser)]
+#[command(name = "trav", version, about = "Experience-based traversability for outdoor robots", long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Simulate the built-in worlds, run every method, evaluate, and write a report.
+    Demo {
+        /// One scenario name, or `all`.
+        #[arg(long, default_value = "all")]
+        scenario: String,
+        /// Folder for report.md, report.json and figures.
+        #[arg(long, default_value = "trav-demo")]
+        out: PathBuf,
+    },
+    /// Record a rosbag2 (MCAP) of a simulated world with ground truth.
+    Sim {
+        /// World description (TOML).
+        #[arg(long, conflicts_with = "scenario")]
+        world: Option<PathBuf>,
+        /// A built-in scenario.
+        #[arg(long)]
+        scenario: Option<String>,
+        /// Output bag.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Process a rosbag2 recording into maps and a learned experience model.
+    Run {
+        /// Bag directory, .mcap or .db3 file.
+        bag: PathBuf,
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Score the maps of `trav run` against a bag's ground truth.
+    Eval {
+        bag: PathBuf,
+        #[arg(long)]
+        maps: PathBuf,
+    },
+    /// Train the patch VAE on a folder of texture images.
+    TrainEncoder {
+        /// Folder of images, or a DTD root (images/<category>/*.jpg).
+        data: PathBuf,
+    },
+    /// Measure the performance figures quoted in the READMEs on this machine.
+    Bench {
+        /// Print machine-readable JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Map side in cells for the grid map workloads.
+        #[arg(long, default_value_t = 1000)]
+        cells: usize,
+        /// Timed repetitions per workload (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+    },
+    /// Show or check the configuration.
+    Config {
+        /// Print the default configuration as commented TOML.
+        #[arg(long)]
+        print_defaults: bool,
+        /// Check a configuration file and print it with defaults filled in.
+        #[arg(long, value_name = "FILE")]
+        check: Option<PathBuf>,
+    },
+}
+
+/// Commands whose issue has not landed yet: a clear one-line refusal, not a stub.
+fn not_yet(command: &str, issue: u32) -> Result<ExitCode> {
+    eprintln!("trav {command}: not implemented yet (tracked in issue #{issue})");
+    Ok(ExitCode::from(2))
+}
+
+fn run(cli: Cli) -> Result<ExitCode> {
+    match cli.command {
+        Command::Demo { .. } => not_yet("demo", 9),
+        Command::Sim { .. } => not_yet("sim", 6),
+        Command::Run { .. } => not_yet("run", 8),
+        Command::Eval { .. } => not_yet("eval", 9),
+        Command::TrainEncoder { .. } => not_yet("train-encoder", 4),
+        Command::Bench {
+            json,
+            cells,
+            repeats,
+        } => {
+            anyhow::ensure!(
+                cells >= 16,
+                "--cells must be at least 16 (one 16×16 window), got {cells}"
+            );
+            anyhow::ensure!(repeats >= 1, "--repeats must be at least 1");
+            let results = bench::gridmap(cells, repeats)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&results)?);
+            } else {
+                for r in &results {
+                    println!(
+                        "{:<60} {:>12.3e} {}/s  (median {:.4} s of {})",
+                        r.name, r.per_s, r.unit, r.median_s, r.repeats
+                    );
+                }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Config {
+            print_defaults,
+            check,
+        } => {
+            if let Some(path) = check {
+                let config = TravConfig::load(&path)?;
+                print!("{}", toml::to_string(&config)?);
+                eprintln!("{}: ok", path.display());
+            } else if print_defaults {
+                print!("{}", TravConfig::defaults_toml()?);
+            } else {
+                anyhow::bail!("trav config: give --print-defaults or --check FILE");
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,93 @@
+use std::process::Command;
+
+fn trav(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_trav"))
+        .args(args)
+        .output()
+        .expect("run trav")
+}
+
+#[test]
+fn help_lists_every_subcommand() {
+    let out = trav(&["--help"]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    for cmd in [
+        "demo",
+        "sim",
+        "run",
+        "eval",
+        "train-encoder",
+        "bench",
+        "config",
+    ] {
+        assert!(text.contains(cmd), "--help misses {cmd}:\n{text}");
+        let sub = trav(&[cmd, "--help"]);
+        assert!(sub.status.success(), "{cmd} --help failed");
+    }
+}
+
+#[test]
+fn printed_defaults_pass_the_checker() {
+    let out = trav(&["config", "--print-defaults"]);
+    assert!(out.status.success());
+    let dir = std::env::temp_dir().join(format!("trav-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("defaults.toml");
+    std::fs::write(&path, &out.stdout).unwrap();
+    let check = trav(&["config", "--check", path.to_str().unwrap()]);
+    assert!(
+        check.status.success(),
+        "{}",
+        String::from_utf8_lossy(&check.stderr)
+    );
+
+    std::fs::write(&path, "[map]\nresolution = 0.0\n").unwrap();
+    let bad = trav(&["config", "--check", path.to_str().unwrap()]);
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        err.contains("defaults.toml") && err.contains("resolution"),
+        "{err}"
+    );
+
+    let missing = trav(&["config", "--check", dir.join("nope.toml").to_str().unwrap()]);
+    assert!(!missing.status.success());
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("nope.toml"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn unfinished_commands_refuse_in_one_line() {
+    for args in [
+        vec!["demo"],
+        vec!["sim", "--out", "x.mcap"],
+        vec!["run", "bag"],
+        vec!["eval", "b", "--maps", "m"],
+        vec!["train-encoder", "d"],
+    ] {
+        let out = trav(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains("not implemented yet"), "{err}");
+    }
+}
+
+#[test]
+fn bench_prints_json_figures() {
+    let out = trav(&["bench", "--json", "--cells", "64", "--repeats", "1"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let items = v.as_array().unwrap();
+    assert_eq!(items.len(), 3);
+    for item in items {
+        assert!(item["per_s"].as_f64().unwrap() > 0.0);
+        assert!(item["name"].as_str().unwrap().starts_with("gridmap."));
+    }
+    assert!(!trav(&["bench", "--cells", "4"]).status.success());
+}

@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Sliding-window patch reads: trav against NumPy, side by side in one run.
+# Usage: scripts/bench-gridmap.sh [CELLS]   (default 1000)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+cells=${1:-1000}
+python3 -c 'import numpy' 2>/dev/null || python3 -m pip install --quiet numpy
+cargo build --release --quiet -p trav-cli
+for round in 1 2 3; do
+  ours=$(./target/release/trav bench --json --cells "$cells" | python3 -c 'import json,sys; print([r for r in json.load(sys.stdin) if "sliding" in r["name"]][0]["per_s"])')
+  peer=$(python3 scripts/peers/gridmap_windows.py --cells "$cells" | python3 -c 'import json,sys; print(json.load(sys.stdin)["per_s"])')
+  python3 -c "print(f'round $round: trav {float($ours):.3e} window cells/s, numpy {float($peer):.3e}, ratio {float($ours)/float($peer):.1f}x')"
+done
