@@ -1,0 +1,297 @@
+//! The public model: parameters, insertion, the memory bound, merging, queries.
+
+use std::sync::OnceLock;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::cf::ClusteringFeature;
+use crate::error::BirchError;
+use crate::nearest::{NearestIndex, Scratch};
+use crate::tree::CfTree;
+
+/// BIRCH parameters, with scikit-learn's meaning and defaults.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BirchParams {
+    /// A sample joins its closest subcluster if the merged subcluster's radius stays
+    /// within this (scikit-learn default 0.5).
+    pub threshold: f64,
+    /// Most entries per node; a node with more is split around its farthest pair
+    /// (scikit-learn default 50).
+    pub branching_factor: usize,
+    /// Bound on the number of subclusters (`None`: unbounded). See [`Birch::insert`].
+    pub max_subclusters: Option<usize>,
+    /// Factor by which the threshold grows on each rebuild forced by `max_subclusters`.
+    pub threshold_growth: f64,
+}
+
+impl Default for BirchParams {
+    fn default() -> Self {
+        Self {
+            threshold: 0.5,
+            branching_factor: 50,
+            max_subclusters: None,
+            threshold_growth: 1.25,
+        }
+    }
+}
+
+impl BirchParams {
+    pub fn validate(&self) -> Result<(), BirchError> {
+        let bad = |s: String| Err(BirchError::InvalidParameter(s));
+        if !(self.threshold.is_finite() && self.threshold > 0.0) {
+            return bad(format!("threshold must be positive and finite, got {}", self.threshold));
+        }
+        if self.branching_factor < 2 {
+            return bad(format!("branching_factor must be at least 2, got {}", self.branching_factor));
+        }
+        if self.max_subclusters == Some(0) {
+            return bad("max_subclusters must be at least 1".into());
+        }
+        if !(self.threshold_growth.is_finite() && self.threshold_growth > 1.0) {
+            return bad(format!("threshold_growth must be > 1, got {}", self.threshold_growth));
+        }
+        Ok(())
+    }
+}
+
+/// A BIRCH model over `dim`-dimensional vectors.
+///
+/// Subclusters are numbered in scikit-learn's `subcluster_centers_` order (leaves in
+/// chain order); [`nearest`](Self::nearest) returns that number, as `predict` does with
+/// `n_clusters=None`. Numbers change when the tree changes.
+#[derive(Debug, Clone)]
+pub struct Birch {
+    pub(crate) tree: CfTree,
+    pub(crate) params: BirchParams,
+    pub(crate) samples_seen: u64,
+    pub(crate) rebuilds: u32,
+    index: OnceLock<NearestIndex>,
+}
+
+impl PartialEq for Birch {
+    fn eq(&self, other: &Self) -> bool {
+        self.tree == other.tree
+            && self.params == other.params
+            && self.samples_seen == other.samples_seen
+            && self.rebuilds == other.rebuilds
+    }
+}
+
+fn check_vector(v: &[f32], dim: usize) -> Result<(), BirchError> {
+    if v.len() != dim {
+        return Err(BirchError::WrongDimension {
+            expected: dim,
+            got: v.len(),
+        });
+    }
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(index) => Err(BirchError::NonFinite { index, value: v[index] }),
+        None => Ok(()),
+    }
+}
+
+impl Birch {
+    pub fn new(dim: usize, params: BirchParams) -> Result<Self, BirchError> {
+        params.validate()?;
+        if dim == 0 {
+            return Err(BirchError::InvalidParameter("dimension must be at least 1".into()));
+        }
+        Ok(Self::from_parts(CfTree::new(dim, params.threshold, params.branching_factor), params, 0, 0))
+    }
+
+    pub(crate) fn from_parts(tree: CfTree, params: BirchParams, samples_seen: u64, rebuilds: u32) -> Self {
+        Self {
+            tree,
+            params,
+            samples_seen,
+            rebuilds,
+            index: OnceLock::new(),
+        }
+    }
+
+    pub fn dim(&self) -> usize {
+        self.tree.dim
+    }
+
+    pub fn params(&self) -> &BirchParams {
+        &self.params
+    }
+
+    /// The threshold in force: the configured one, grown by each forced rebuild.
+    pub fn threshold(&self) -> f64 {
+        self.tree.threshold
+    }
+
+    /// Rebuilds forced by `max_subclusters` so far.
+    pub fn rebuilds(&self) -> u32 {
+        self.rebuilds
+    }
+
+    /// Number of subclusters.
+    pub fn len(&self) -> usize {
+        self.tree.subclusters
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.tree.subclusters == 0
+    }
+
+    /// Samples inserted (directly or through merges).
+    pub fn samples_seen(&self) -> u64 {
+        self.samples_seen
+    }
+
+    /// The subclusters' clustering features, in subcluster order.
+    pub fn subclusters(&self) -> impl Iterator<Item = &ClusteringFeature> + '_ {
+        self.tree.subclusters()
+    }
+
+    /// Centres, row-major (`len() × dim()`), as scikit-learn's `subcluster_centers_`.
+    pub fn centers(&self) -> Vec<f64> {
+        self.subclusters().flat_map(|cf| cf.centroid.iter().copied()).collect()
+    }
+
+    /// Samples per subcluster.
+    pub fn sizes(&self) -> Vec<u64> {
+        self.subclusters().map(|cf| cf.n).collect()
+    }
+
+    fn changed(&mut self) {
+        self.index = OnceLock::new();
+    }
+
+    /// Inserts one sample.
+    ///
+    /// When `max_subclusters` is set and exceeded, the tree is rebuilt from its own
+    /// subclusters (inserted as clustering features, so no sample is lost) with the
+    /// threshold multiplied by `threshold_growth`, until the bound holds — the remedy
+    /// of the BIRCH paper (Zhang et al., 1996, §5.1) for running out of memory.
+    pub fn insert(&mut self, sample: &[f32]) -> Result<(), BirchError> {
+        check_vector(sample, self.dim())?;
+        let x: Vec<f64> = sample.iter().map(|&v| f64::from(v)).collect();
+        self.insert_cf(&ClusteringFeature::from_sample(&x));
+        Ok(())
+    }
+
+    /// Inserts samples stored row-major (`n × dim`). All rows are checked before any is
+    /// inserted, so a bad row leaves the model untouched.
+    pub fn insert_batch(&mut self, samples: &[f32]) -> Result<(), BirchError> {
+        let dim = self.dim();
+        if samples.len() % dim != 0 {
+            return Err(BirchError::WrongDimension {
+                expected: dim,
+                got: samples.len() % dim,
+            });
+        }
+        for row in samples.chunks_exact(dim) {
+            check_vector(row, dim)?;
+        }
+        let mut x = vec![0.0f64; dim];
+        for row in samples.chunks_exact(dim) {
+            for (a, &b) in x.iter_mut().zip(row) {
+                *a = f64::from(b);
+            }
+            self.insert_cf(&ClusteringFeature::from_sample(&x));
+        }
+        Ok(())
+    }
+
+    fn insert_cf(&mut self, cf: &ClusteringFeature) {
+        self.tree.insert(cf);
+        self.samples_seen += cf.n;
+        self.changed();
+        self.enforce_bound();
+    }
+
+    fn enforce_bound(&mut self) {
+        let Some(max) = self.params.max_subclusters else { return };
+        while self.tree.subclusters > max {
+            let old: Vec<ClusteringFeature> = self.tree.subclusters().cloned().collect();
+            let threshold = self.tree.threshold * self.params.threshold_growth;
+            self.tree = CfTree::new(self.dim(), threshold, self.params.branching_factor);
+            for cf in &old {
+                self.tree.insert(cf);
+            }
+            self.rebuilds += 1;
+        }
+    }
+
+    /// Absorbs another model's subclusters as clustering features (CF additivity): the
+    /// result holds every sample of both. Each of `other`'s subclusters joins its
+    /// closest subcluster here if the merged radius stays within this model's threshold,
+    /// and becomes a new subcluster otherwise.
+    pub fn merge(&mut self, other: &Birch) -> Result<(), BirchError> {
+        if other.dim() != self.dim() {
+            return Err(BirchError::WrongDimension {
+                expected: self.dim(),
+                got: other.dim(),
+            });
+        }
+        let incoming: Vec<ClusteringFeature> = other.subclusters().cloned().collect();
+        for cf in &incoming {
+            self.tree.insert(cf);
+            self.samples_seen += cf.n;
+        }
+        self.changed();
+        self.enforce_bound();
+        Ok(())
+    }
+
+    /// The search index over the current centres (built on first use after a change).
+    pub fn index(&self) -> &NearestIndex {
+        self.index.get_or_init(|| {
+            let tree = &self.tree;
+            NearestIndex::build(
+                tree.dim,
+                tree.leaves().map(|l| tree.nodes[l].entries.iter().map(|e| &e.cf).collect()),
+            )
+        })
+    }
+
+    /// The nearest subcluster to `query`: its number and Euclidean distance (exact, as
+    /// an f64 search gives it, rounded to f32). `Ok(None)` when the model is empty.
+    pub fn nearest(&self, query: &[f32]) -> Result<Option<(usize, f32)>, BirchError> {
+        check_vector(query, self.dim())?;
+        let mut scratch = Scratch::default();
+        Ok(self.index().nearest(query, &mut scratch).map(|(i, d)| (i, d as f32)))
+    }
+
+    /// [`nearest`](Self::nearest) for many queries stored row-major, on all cores.
+    /// Returns one `(subcluster, distance)` per query; empty model → `Ok(vec![])`
+    /// only if there are no queries, otherwise an error.
+    pub fn nearest_batch(&self, queries: &[f32]) -> Result<Vec<(u32, f32)>, BirchError> {
+        let dim = self.dim();
+        if queries.len() % dim != 0 {
+            return Err(BirchError::WrongDimension {
+                expected: dim,
+                got: queries.len() % dim,
+            });
+        }
+        let n = queries.len() / dim;
+        if n == 0 {
+            return Ok(Vec::new());
+        }
+        if self.is_empty() {
+            return Err(BirchError::InvalidParameter(
+                "nearest search on a model with no subclusters".into(),
+            ));
+        }
+        for q in queries.chunks_exact(dim) {
+            check_vector(q, dim)?;
+        }
+        let index = self.index();
+        let mut out = vec![(0u32, 0.0f32); n];
+        const CHUNK: usize = 256;
+        out.par_chunks_mut(CHUNK)
+            .zip(queries.par_chunks(CHUNK * dim))
+            .for_each_init(Scratch::default, |scratch, (out, qs)| {
+                for (o, q) in out.iter_mut().zip(qs.chunks_exact(dim)) {
+                    if let Some((i, d)) = index.nearest(q, scratch) {
+                        *o = (i as u32, d as f32);
+                    }
+                }
+            });
+        Ok(out)
+    }
+}

@@ -1,0 +1,245 @@
+//! The CF-tree: nodes of up to `branching_factor` entries, leaves chained in a list.
+//!
+//! Insertion and splitting follow scikit-learn's `_CFNode.insert_cf_subcluster` and
+//! `_split_node` decision for decision, so the same samples in the same order give the
+//! same subclusters in the same order. Nodes live in an arena (`Vec<Node>`); a split
+//! reuses the split node's slot for its first half, so the leaf chain only needs the
+//! second half linked in after it.
+
+use serde::{Deserialize, Serialize};
+
+use crate::cf::{dot, ClusteringFeature};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct Entry {
+    pub cf: ClusteringFeature,
+    pub child: Option<usize>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct Node {
+    pub is_leaf: bool,
+    pub entries: Vec<Entry>,
+    pub prev_leaf: Option<usize>,
+    pub next_leaf: Option<usize>,
+}
+
+impl Node {
+    fn new(is_leaf: bool, capacity: usize) -> Self {
+        Self {
+            is_leaf,
+            entries: Vec::with_capacity(capacity),
+            prev_leaf: None,
+            next_leaf: None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct CfTree {
+    pub dim: usize,
+    pub threshold: f64,
+    pub branching_factor: usize,
+    pub nodes: Vec<Node>,
+    pub root: usize,
+    pub first_leaf: usize,
+    /// Number of leaf entries (the subclusters).
+    pub subclusters: usize,
+}
+
+impl CfTree {
+    pub fn new(dim: usize, threshold: f64, branching_factor: usize) -> Self {
+        Self {
+            dim,
+            threshold,
+            branching_factor,
+            nodes: vec![Node::new(true, branching_factor + 1)],
+            root: 0,
+            first_leaf: 0,
+            subclusters: 0,
+        }
+    }
+
+    /// Inserts a clustering feature (one sample, or a whole subcluster of another tree).
+    pub fn insert(&mut self, cf: &ClusteringFeature) {
+        if self.insert_into(self.root, cf) {
+            let (s1, s2) = self.split(self.root);
+            let mut root = Node::new(false, self.branching_factor + 1);
+            root.entries.push(s1);
+            root.entries.push(s2);
+            self.nodes.push(root);
+            self.root = self.nodes.len() - 1;
+        }
+    }
+
+    /// Index of the entry whose centroid is closest to `centroid`, ranking by
+    /// `−2·c·x + ‖c‖²` as scikit-learn does (first minimum wins).
+    fn closest(&self, node: usize, centroid: &[f64]) -> usize {
+        let mut best = (f64::INFINITY, 0);
+        for (i, e) in self.nodes[node].entries.iter().enumerate() {
+            let d = dot(&e.cf.centroid, centroid) * -2.0 + e.cf.sq_norm;
+            if d < best.0 {
+                best = (d, i);
+            }
+        }
+        best.1
+    }
+
+    /// Returns true when `node` now holds more than `branching_factor` entries.
+    fn insert_into(&mut self, node: usize, cf: &ClusteringFeature) -> bool {
+        if self.nodes[node].entries.is_empty() {
+            self.append(node, cf.clone(), None);
+            return false;
+        }
+        let closest = self.closest(node, &cf.centroid);
+        if let Some(child) = self.nodes[node].entries[closest].child {
+            if !self.insert_into(child, cf) {
+                self.nodes[node].entries[closest].cf.update(cf);
+                return false;
+            }
+            let (s1, s2) = self.split(child);
+            self.nodes[node].entries[closest] = s1;
+            self.nodes[node].entries.push(s2);
+            return self.nodes[node].entries.len() > self.branching_factor;
+        }
+        let threshold = self.threshold;
+        if self.nodes[node].entries[closest].cf.try_merge(cf, threshold) {
+            return false;
+        }
+        self.append(node, cf.clone(), None);
+        self.nodes[node].entries.len() > self.branching_factor
+    }
+
+    fn append(&mut self, node: usize, cf: ClusteringFeature, child: Option<usize>) {
+        if self.nodes[node].is_leaf {
+            self.subclusters += 1;
+        }
+        self.nodes[node].entries.push(Entry { cf, child });
+    }
+
+    /// Splits `node` around its farthest pair of entries. The first half keeps the
+    /// node's slot (and place in the leaf chain); the second half is a new node right
+    /// after it. Returns the two parent entries.
+    fn split(&mut self, node: usize) -> (Entry, Entry) {
+        let entries = std::mem::take(&mut self.nodes[node].entries);
+        let n = entries.len();
+        // Squared distances as sklearn's euclidean_distances(X, squared=True) computes
+        // them, (−2·xᵢ·xⱼ + ‖xᵢ‖²) + ‖xⱼ‖² clamped at 0, but made exactly symmetric:
+        // sklearn's matrix is symmetric up to BLAS rounding, so its first row-major
+        // maximum is the pair with i < j, and mirroring the upper triangle makes that
+        // choice independent of rounding.
+        let norms: Vec<f64> = entries.iter().map(|e| dot(&e.cf.centroid, &e.cf.centroid)).collect();
+        let mut matrix = vec![0.0; n * n];
+        for i in 0..n {
+            for j in i + 1..n {
+                let d = -2.0 * dot(&entries[i].cf.centroid, &entries[j].cf.centroid) + norms[i] + norms[j];
+                matrix[i * n + j] = d.max(0.0);
+                matrix[j * n + i] = d.max(0.0);
+            }
+        }
+        let mut far = (f64::NEG_INFINITY, 0, 0);
+        for (k, &d) in matrix.iter().enumerate() {
+            if d > far.0 {
+                far = (d, k / n, k % n);
+            }
+        }
+        let (_, a, b) = far;
+        let is_leaf = self.nodes[node].is_leaf;
+        let second = self.nodes.len();
+        let mut node2 = Node::new(is_leaf, self.branching_factor + 1);
+        if is_leaf {
+            let next = self.nodes[node].next_leaf;
+            node2.prev_leaf = Some(node);
+            node2.next_leaf = next;
+            if let Some(next) = next {
+                self.nodes[next].prev_leaf = Some(second);
+            }
+            self.nodes[node].next_leaf = Some(second);
+        }
+        self.nodes.push(node2);
+        let mut cf1 = ClusteringFeature::empty(self.dim);
+        let mut cf2 = ClusteringFeature::empty(self.dim);
+        for (idx, e) in entries.into_iter().enumerate() {
+            let to_first = idx == a || matrix[a * n + idx] < matrix[b * n + idx];
+            let (target, cf) = if to_first { (node, &mut cf1) } else { (second, &mut cf2) };
+            cf.update(&e.cf);
+            self.nodes[target].entries.push(e);
+        }
+        (
+            Entry {
+                cf: cf1,
+                child: Some(node),
+            },
+            Entry {
+                cf: cf2,
+                child: Some(second),
+            },
+        )
+    }
+
+    /// Leaves in chain order (scikit-learn's `_get_leaves`).
+    pub fn leaves(&self) -> impl Iterator<Item = usize> + '_ {
+        let mut next = Some(self.first_leaf);
+        std::iter::from_fn(move || {
+            let here = next?;
+            next = self.nodes[here].next_leaf;
+            Some(here)
+        })
+    }
+
+    /// Leaf entries (the subclusters) in chain order.
+    pub fn subclusters(&self) -> impl Iterator<Item = &ClusteringFeature> + '_ {
+        self.leaves()
+            .flat_map(move |l| self.nodes[l].entries.iter().map(|e| &e.cf))
+    }
+
+    /// Checks the invariants a loaded file must satisfy, so that a corrupted but
+    /// checksum-valid file cannot make later operations index out of bounds.
+    pub fn validate(&self) -> Result<(), String> {
+        let n = self.nodes.len();
+        if self.root >= n || self.first_leaf >= n {
+            return Err("root or first leaf outside the node table".into());
+        }
+        if !(self.threshold.is_finite() && self.threshold > 0.0) || self.branching_factor < 2 {
+            return Err("threshold or branching factor out of range".into());
+        }
+        let mut seen = vec![false; n];
+        let mut stack = vec![self.root];
+        let mut leaf_entries = 0;
+        while let Some(id) = stack.pop() {
+            if std::mem::replace(&mut seen[id], true) {
+                return Err(format!("node {id} is reachable twice"));
+            }
+            let node = &self.nodes[id];
+            if node.entries.len() > self.branching_factor {
+                return Err(format!("node {id} has more than branching_factor entries"));
+            }
+            for e in &node.entries {
+                let cf = &e.cf;
+                if cf.linear_sum.len() != self.dim || cf.centroid.len() != self.dim || cf.n == 0 {
+                    return Err(format!("node {id} holds an entry of the wrong dimension or no samples"));
+                }
+                match (node.is_leaf, e.child) {
+                    (true, None) => leaf_entries += 1,
+                    (false, Some(c)) if c < n => stack.push(c),
+                    _ => return Err(format!("node {id} has an inconsistent child link")),
+                }
+            }
+        }
+        let mut chained = 0;
+        let mut next = Some(self.first_leaf);
+        let mut steps = 0;
+        while let Some(leaf) = next {
+            steps += 1;
+            if leaf >= n || steps > n || !seen[leaf] || !self.nodes[leaf].is_leaf {
+                return Err("leaf chain is broken".into());
+            }
+            chained += self.nodes[leaf].entries.len();
+            next = self.nodes[leaf].next_leaf;
+        }
+        if chained != leaf_entries || leaf_entries != self.subclusters {
+            return Err("leaf chain does not hold every subcluster".into());
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,206 @@
+use proptest::prelude::*;
+use trav_birch::{Birch, BirchError, BirchParams};
+
+fn params(threshold: f64, branching_factor: usize) -> BirchParams {
+    BirchParams {
+        threshold,
+        branching_factor,
+        ..BirchParams::default()
+    }
+}
+
+/// Samples of `dim` dimensions around a few centres, plus uniform noise.
+fn dataset(dim: usize, max_n: usize) -> impl Strategy<Value = Vec<f32>> {
+    (1..max_n, prop::collection::vec(-3.0f32..3.0, dim * 4), any::<u64>()).prop_map(move |(n, centers, seed)| {
+        let mut state = seed | 1;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f32 / (1u64 << 53) as f32
+        };
+        let mut out = Vec::with_capacity(n * dim);
+        for _ in 0..n {
+            let c = (next() * 4.0) as usize % 4;
+            let noise = if next() < 0.2 { 3.0 } else { 0.3 };
+            for k in 0..dim {
+                out.push(centers[c * dim + k] + (next() - 0.5) * 2.0 * noise);
+            }
+        }
+        out
+    })
+}
+
+fn brute_nearest(model: &Birch, q: &[f32]) -> (usize, f64) {
+    let dim = model.dim();
+    model
+        .centers()
+        .chunks(dim)
+        .enumerate()
+        .map(|(i, c)| (i, c.iter().zip(q).map(|(a, &b)| (a - f64::from(b)).powi(2)).sum::<f64>()))
+        .fold((usize::MAX, f64::INFINITY), |best, (i, d)| if d < best.1 { (i, d) } else { best })
+}
+
+fn sums(model: &Birch) -> (u64, Vec<f64>) {
+    let mut ls = vec![0.0; model.dim()];
+    let mut n = 0;
+    for cf in model.subclusters() {
+        n += cf.n;
+        for (a, b) in ls.iter_mut().zip(&cf.linear_sum) {
+            *a += b;
+        }
+    }
+    (n, ls)
+}
+
+fn temp_path(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("trav-birch-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn bad_samples_are_refused_and_change_nothing() {
+    let mut m = Birch::new(3, BirchParams::default()).unwrap();
+    m.insert(&[1.0, 2.0, 3.0]).unwrap();
+    let before = m.clone();
+    assert!(matches!(m.insert(&[1.0, 2.0]), Err(BirchError::WrongDimension { expected: 3, got: 2 })));
+    assert!(matches!(m.insert(&[1.0, f32::NAN, 0.0]), Err(BirchError::NonFinite { index: 1, .. })));
+    assert!(m.insert_batch(&[0.0, 0.0, 0.0, 1.0, f32::INFINITY, 0.0]).is_err());
+    assert!(m.insert_batch(&[0.0; 4]).is_err());
+    assert_eq!(m, before, "a refused batch inserts nothing");
+    assert!(m.nearest(&[0.0, f32::NAN, 0.0]).is_err());
+    assert!(m.nearest_batch(&[0.0; 5]).is_err());
+    assert!(Birch::new(0, BirchParams::default()).is_err());
+    assert!(Birch::new(2, params(0.0, 50)).is_err());
+    assert!(Birch::new(2, params(0.5, 1)).is_err());
+    assert!(Birch::new(2, BirchParams { max_subclusters: Some(0), ..BirchParams::default() }).is_err());
+    let empty = Birch::new(2, BirchParams::default()).unwrap();
+    assert_eq!(empty.nearest(&[0.0, 0.0]).unwrap(), None);
+    assert!(empty.nearest_batch(&[0.0, 0.0]).is_err());
+    assert_eq!(empty.nearest_batch(&[]).unwrap(), vec![]);
+}
+
+#[test]
+fn damaged_files_are_clear_errors() {
+    let mut m = Birch::new(4, BirchParams::default()).unwrap();
+    m.insert_batch(&(0..400).map(|i| (i % 37) as f32 * 0.1).collect::<Vec<_>>()).unwrap();
+    let path = temp_path("model.birch");
+    m.save(&path).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let check = |data: &[u8], needle: &str| {
+        let p = temp_path("damaged.birch");
+        std::fs::write(&p, data).unwrap();
+        let err = Birch::load(&p).unwrap_err().to_string();
+        assert!(err.contains(needle) && err.contains("damaged.birch"), "`{err}` should mention `{needle}`");
+    };
+    check(&bytes[..10], "truncated");
+    check(&bytes[..bytes.len() - 3], "truncated");
+    let mut flipped = bytes.clone();
+    let mid = bytes.len() / 2;
+    flipped[mid] ^= 0x40;
+    check(&flipped, "checksum");
+    let mut version = bytes.clone();
+    version[8] = 9;
+    check(&version, "format version 9");
+    check(b"not a model at all, just some text", "magic");
+    let err = Birch::load_with_dim(&path, 32).unwrap_err().to_string();
+    assert!(err.contains("dimension 4, expected 32"), "{err}");
+    let err = Birch::load(temp_path("missing.birch")).unwrap_err().to_string();
+    assert!(err.contains("missing.birch"), "{err}");
+    let err = m.save(temp_path("no/such/dir/m.birch")).unwrap_err().to_string();
+    assert!(err.contains("no/such/dir"), "{err}");
+    assert_eq!(Birch::load(&path).unwrap(), m, "the good file still loads");
+}
+
+#[test]
+fn memory_bound_rebuilds_with_a_larger_threshold() {
+    let bound = BirchParams { threshold: 0.05, max_subclusters: Some(40), ..BirchParams::default() };
+    let mut m = Birch::new(2, bound).unwrap();
+    let data: Vec<f32> = (0..2000).flat_map(|i| [(i % 50) as f32 * 0.37, (i / 50) as f32 * 0.29]).collect();
+    for row in data.chunks(2) {
+        m.insert(row).unwrap();
+        assert!(m.len() <= 40);
+    }
+    assert!(m.rebuilds() > 0 && m.threshold() > 0.05);
+    let (n, ls) = sums(&m);
+    assert_eq!(n, 1000 * 2);
+    let x: f64 = data.chunks(2).map(|r| f64::from(r[0])).sum();
+    assert!((ls[0] - x).abs() < 1e-6 * x.abs().max(1.0), "no sample lost in rebuilds");
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    #[test]
+    fn a_new_sample_is_within_threshold_of_a_centre(a in prop::collection::vec(-5.0f32..5.0, 6), b in prop::collection::vec(-5.0f32..5.0, 6), t in 0.01f64..4.0) {
+        let mut m = Birch::new(6, params(t, 50)).unwrap();
+        m.insert(&a).unwrap();
+        prop_assert_eq!(m.len(), 1);
+        m.insert(&b).unwrap();
+        let (_, d) = m.nearest(&b).unwrap().unwrap();
+        prop_assert!(f64::from(d) <= t * (1.0 + 1e-6), "distance {} > threshold {}", d, t);
+    }
+
+    #[test]
+    fn subclusters_keep_every_sample_within_radius(data in dataset(5, 400), t in 0.05f64..2.0, bf in 2usize..12) {
+        let mut m = Birch::new(5, params(t, bf)).unwrap();
+        m.insert_batch(&data).unwrap();
+        let (n, ls) = sums(&m);
+        prop_assert_eq!(n as usize, data.len() / 5);
+        prop_assert_eq!(m.samples_seen(), n);
+        for k in 0..5 {
+            let want: f64 = data.chunks(5).map(|r| f64::from(r[k])).sum();
+            prop_assert!((ls[k] - want).abs() < 1e-9 * (1.0 + want.abs()) * n as f64);
+        }
+        for cf in m.subclusters() {
+            prop_assert!(cf.radius() <= t * (1.0 + 1e-9) + 1e-12, "radius {} > {}", cf.radius(), t);
+        }
+    }
+
+    #[test]
+    fn nearest_equals_exhaustive_f64_search(data in dataset(32, 600), queries in dataset(32, 60), t in 0.2f64..3.0) {
+        let mut m = Birch::new(32, params(t, 8)).unwrap();
+        m.insert_batch(&data).unwrap();
+        let batch = m.nearest_batch(&queries).unwrap();
+        for (q, &(i, d)) in queries.chunks(32).zip(&batch) {
+            let (bi, bd) = brute_nearest(&m, q);
+            prop_assert_eq!(i as usize, bi);
+            prop_assert!((f64::from(d) - bd.sqrt()).abs() <= 1e-5 * (1.0 + bd.sqrt()));
+        }
+    }
+
+    #[test]
+    fn merge_adds_counts_and_linear_sums(a in dataset(4, 300), b in dataset(4, 300), t in 0.1f64..2.0) {
+        let mut ma = Birch::new(4, params(t, 10)).unwrap();
+        ma.insert_batch(&a).unwrap();
+        let mut mb = Birch::new(4, params(t, 10)).unwrap();
+        mb.insert_batch(&b).unwrap();
+        let (na, la) = sums(&ma);
+        let (nb, lb) = sums(&mb);
+        ma.merge(&mb).unwrap();
+        let (n, l) = sums(&ma);
+        prop_assert_eq!(n, na + nb);
+        prop_assert_eq!(ma.samples_seen(), na + nb);
+        for k in 0..4 {
+            prop_assert!((l[k] - la[k] - lb[k]).abs() < 1e-9 * (1.0 + l[k].abs()));
+        }
+        let other_dim = Birch::new(3, params(t, 10)).unwrap();
+        prop_assert!(ma.merge(&other_dim).is_err());
+    }
+
+    #[test]
+    fn save_load_round_trip_is_identical(data in dataset(8, 300), more in dataset(8, 100), t in 0.1f64..2.0) {
+        let mut m = Birch::new(8, params(t, 6)).unwrap();
+        m.insert_batch(&data).unwrap();
+        let path = temp_path(&format!("rt-{}.birch", data.len()));
+        m.save(&path).unwrap();
+        let mut loaded = Birch::load_with_dim(&path, 8).unwrap();
+        prop_assert_eq!(&loaded, &m);
+        // Continuing after a reload ends where never saving would.
+        m.insert_batch(&more).unwrap();
+        loaded.insert_batch(&more).unwrap();
+        prop_assert_eq!(loaded.centers(), m.centers());
+        prop_assert_eq!(loaded.to_bytes(), m.to_bytes());
+    }
+}
