@@ -40,16 +40,25 @@ impl BirchParams {
     pub fn validate(&self) -> Result<(), BirchError> {
         let bad = |s: String| Err(BirchError::InvalidParameter(s));
         if !(self.threshold.is_finite() && self.threshold > 0.0) {
-            return bad(format!("threshold must be positive and finite, got {}", self.threshold));
+            return bad(format!(
+                "threshold must be positive and finite, got {}",
+                self.threshold
+            ));
         }
         if self.branching_factor < 2 {
-            return bad(format!("branching_factor must be at least 2, got {}", self.branching_factor));
+            return bad(format!(
+                "branching_factor must be at least 2, got {}",
+                self.branching_factor
+            ));
         }
         if self.max_subclusters == Some(0) {
             return bad("max_subclusters must be at least 1".into());
         }
         if !(self.threshold_growth.is_finite() && self.threshold_growth > 1.0) {
-            return bad(format!("threshold_growth must be > 1, got {}", self.threshold_growth));
+            return bad(format!(
+                "threshold_growth must be > 1, got {}",
+                self.threshold_growth
+            ));
         }
         Ok(())
     }
@@ -86,7 +95,10 @@ fn check_vector(v: &[f32], dim: usize) -> Result<(), BirchError> {
         });
     }
     match v.iter().position(|x| !x.is_finite()) {
-        Some(index) => Err(BirchError::NonFinite { index, value: v[index] }),
+        Some(index) => Err(BirchError::NonFinite {
+            index,
+            value: v[index],
+        }),
         None => Ok(()),
     }
 }
@@ -95,12 +107,24 @@ impl Birch {
     pub fn new(dim: usize, params: BirchParams) -> Result<Self, BirchError> {
         params.validate()?;
         if dim == 0 {
-            return Err(BirchError::InvalidParameter("dimension must be at least 1".into()));
+            return Err(BirchError::InvalidParameter(
+                "dimension must be at least 1".into(),
+            ));
         }
-        Ok(Self::from_parts(CfTree::new(dim, params.threshold, params.branching_factor), params, 0, 0))
+        Ok(Self::from_parts(
+            CfTree::new(dim, params.threshold, params.branching_factor),
+            params,
+            0,
+            0,
+        ))
     }
 
-    pub(crate) fn from_parts(tree: CfTree, params: BirchParams, samples_seen: u64, rebuilds: u32) -> Self {
+    pub(crate) fn from_parts(
+        tree: CfTree,
+        params: BirchParams,
+        samples_seen: u64,
+        rebuilds: u32,
+    ) -> Self {
         Self {
             tree,
             params,
@@ -149,7 +173,9 @@ impl Birch {
 
     /// Centres, row-major (`len() × dim()`), as scikit-learn's `subcluster_centers_`.
     pub fn centers(&self) -> Vec<f64> {
-        self.subclusters().flat_map(|cf| cf.centroid.iter().copied()).collect()
+        self.subclusters()
+            .flat_map(|cf| cf.centroid.iter().copied())
+            .collect()
     }
 
     /// Samples per subcluster.
@@ -178,7 +204,7 @@ impl Birch {
     /// inserted, so a bad row leaves the model untouched.
     pub fn insert_batch(&mut self, samples: &[f32]) -> Result<(), BirchError> {
         let dim = self.dim();
-        if samples.len() % dim != 0 {
+        if !samples.len().is_multiple_of(dim) {
             return Err(BirchError::WrongDimension {
                 expected: dim,
                 got: samples.len() % dim,
@@ -205,7 +231,9 @@ impl Birch {
     }
 
     fn enforce_bound(&mut self) {
-        let Some(max) = self.params.max_subclusters else { return };
+        let Some(max) = self.params.max_subclusters else {
+            return;
+        };
         while self.tree.subclusters > max {
             let old: Vec<ClusteringFeature> = self.tree.subclusters().cloned().collect();
             let threshold = self.tree.threshold * self.params.threshold_growth;
@@ -244,7 +272,8 @@ impl Birch {
             let tree = &self.tree;
             NearestIndex::build(
                 tree.dim,
-                tree.leaves().map(|l| tree.nodes[l].entries.iter().map(|e| &e.cf).collect()),
+                tree.leaves()
+                    .map(|l| tree.nodes[l].entries.iter().map(|e| &e.cf).collect()),
             )
         })
     }
@@ -254,7 +283,10 @@ impl Birch {
     pub fn nearest(&self, query: &[f32]) -> Result<Option<(usize, f32)>, BirchError> {
         check_vector(query, self.dim())?;
         let mut scratch = Scratch::default();
-        Ok(self.index().nearest(query, &mut scratch).map(|(i, d)| (i, d as f32)))
+        Ok(self
+            .index()
+            .nearest(query, &mut scratch)
+            .map(|(i, d)| (i, d as f32)))
     }
 
     /// [`nearest`](Self::nearest) for many queries stored row-major, on all cores.
@@ -262,7 +294,7 @@ impl Birch {
     /// only if there are no queries, otherwise an error.
     pub fn nearest_batch(&self, queries: &[f32]) -> Result<Vec<(u32, f32)>, BirchError> {
         let dim = self.dim();
-        if queries.len() % dim != 0 {
+        if !queries.len().is_multiple_of(dim) {
             return Err(BirchError::WrongDimension {
                 expected: dim,
                 got: queries.len() % dim,

@@ -103,6 +103,8 @@ impl ClusteringFeature {
 
     /// Root-mean-square distance of the samples to the centroid.
     pub fn radius(&self) -> f64 {
-        (self.squared_sum / self.n as f64 - self.sq_norm).max(0.0).sqrt()
+        (self.squared_sum / self.n as f64 - self.sq_norm)
+            .max(0.0)
+            .sqrt()
     }
 }

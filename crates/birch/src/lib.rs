@@ -17,6 +17,7 @@ mod cf;
 mod error;
 pub mod nearest;
 pub mod persist;
+pub mod synthetic;
 mod tree;
 
 pub use birch::{Birch, BirchParams};

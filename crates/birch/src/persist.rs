@@ -66,32 +66,59 @@ impl Birch {
     /// Parses file bytes; `path` only names the source in errors.
     pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Self, BirchError> {
         if bytes.len() < HEADER {
-            return Err(bad(path, format!("truncated: {} bytes, the header alone is {HEADER}", bytes.len())));
+            return Err(bad(
+                path,
+                format!(
+                    "truncated: {} bytes, the header alone is {HEADER}",
+                    bytes.len()
+                ),
+            ));
         }
         if &bytes[..8] != MAGIC {
             return Err(bad(path, "not a trav BIRCH model (wrong magic bytes)"));
         }
-        let word = |r: std::ops::Range<usize>| -> [u8; 4] { bytes[r].try_into().unwrap_or_default() };
+        let word =
+            |r: std::ops::Range<usize>| -> [u8; 4] { bytes[r].try_into().unwrap_or_default() };
         let version = u32::from_le_bytes(word(8..12));
         if version != FORMAT_VERSION {
-            return Err(bad(path, format!("format version {version}, this build reads version {FORMAT_VERSION}")));
+            return Err(bad(
+                path,
+                format!("format version {version}, this build reads version {FORMAT_VERSION}"),
+            ));
         }
         let len = u64::from_le_bytes(bytes[12..20].try_into().unwrap_or_default());
         let payload = &bytes[HEADER..];
         if payload.len() as u64 != len {
-            return Err(bad(path, format!("truncated or padded: payload is {} bytes, header says {len}", payload.len())));
+            return Err(bad(
+                path,
+                format!(
+                    "truncated or padded: payload is {} bytes, header says {len}",
+                    payload.len()
+                ),
+            ));
         }
         let crc = u32::from_le_bytes(word(20..24));
         if crc32fast::hash(payload) != crc {
             return Err(bad(path, "checksum mismatch: the file is corrupted"));
         }
-        let file: ModelFile = postcard::from_bytes(payload).map_err(|e| bad(path, format!("cannot decode payload: {e}")))?;
-        file.params.validate().map_err(|e| bad(path, e.to_string()))?;
+        let file: ModelFile = postcard::from_bytes(payload)
+            .map_err(|e| bad(path, format!("cannot decode payload: {e}")))?;
+        file.params
+            .validate()
+            .map_err(|e| bad(path, e.to_string()))?;
         file.tree.validate().map_err(|e| bad(path, e))?;
         if file.tree.branching_factor != file.params.branching_factor {
-            return Err(bad(path, "tree and parameters disagree on the branching factor"));
+            return Err(bad(
+                path,
+                "tree and parameters disagree on the branching factor",
+            ));
         }
-        Ok(Birch::from_parts(file.tree, file.params, file.samples_seen, file.rebuilds))
+        Ok(Birch::from_parts(
+            file.tree,
+            file.params,
+            file.samples_seen,
+            file.rebuilds,
+        ))
     }
 
     /// Writes the model atomically (temporary file, fsync, rename).
@@ -99,14 +126,24 @@ impl Birch {
         let path = path.as_ref();
         let io = |action: &'static str, p: &Path| {
             let p = p.to_path_buf();
-            move |source| BirchError::Io { action, path: p, source }
+            move |source| BirchError::Io {
+                action,
+                path: p,
+                source,
+            }
         };
         let dir = match path.parent() {
             Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
             _ => PathBuf::from("."),
         };
-        let name = path.file_name().ok_or_else(|| bad(path, "the path names no file"))?;
-        let tmp = dir.join(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
+        let name = path
+            .file_name()
+            .ok_or_else(|| bad(path, "the path names no file"))?;
+        let tmp = dir.join(format!(
+            ".{}.tmp-{}",
+            name.to_string_lossy(),
+            std::process::id()
+        ));
         let result = (|| {
             let mut f = std::fs::File::create(&tmp).map_err(io("create", &tmp))?;
             f.write_all(&self.to_bytes()).map_err(io("write", &tmp))?;
@@ -137,7 +174,10 @@ impl Birch {
     pub fn load_with_dim(path: impl AsRef<Path>, dim: usize) -> Result<Self, BirchError> {
         let model = Self::load(&path)?;
         if model.dim() != dim {
-            return Err(bad(path.as_ref(), format!("model has dimension {}, expected {dim}", model.dim())));
+            return Err(bad(
+                path.as_ref(),
+                format!("model has dimension {}, expected {dim}", model.dim()),
+            ));
         }
         Ok(model)
     }

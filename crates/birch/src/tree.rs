@@ -103,7 +103,10 @@ impl CfTree {
             return self.nodes[node].entries.len() > self.branching_factor;
         }
         let threshold = self.threshold;
-        if self.nodes[node].entries[closest].cf.try_merge(cf, threshold) {
+        if self.nodes[node].entries[closest]
+            .cf
+            .try_merge(cf, threshold)
+        {
             return false;
         }
         self.append(node, cf.clone(), None);
@@ -128,11 +131,16 @@ impl CfTree {
         // sklearn's matrix is symmetric up to BLAS rounding, so its first row-major
         // maximum is the pair with i < j, and mirroring the upper triangle makes that
         // choice independent of rounding.
-        let norms: Vec<f64> = entries.iter().map(|e| dot(&e.cf.centroid, &e.cf.centroid)).collect();
+        let norms: Vec<f64> = entries
+            .iter()
+            .map(|e| dot(&e.cf.centroid, &e.cf.centroid))
+            .collect();
         let mut matrix = vec![0.0; n * n];
         for i in 0..n {
             for j in i + 1..n {
-                let d = -2.0 * dot(&entries[i].cf.centroid, &entries[j].cf.centroid) + norms[i] + norms[j];
+                let d = -2.0 * dot(&entries[i].cf.centroid, &entries[j].cf.centroid)
+                    + norms[i]
+                    + norms[j];
                 matrix[i * n + j] = d.max(0.0);
                 matrix[j * n + i] = d.max(0.0);
             }
@@ -161,7 +169,11 @@ impl CfTree {
         let mut cf2 = ClusteringFeature::empty(self.dim);
         for (idx, e) in entries.into_iter().enumerate() {
             let to_first = idx == a || matrix[a * n + idx] < matrix[b * n + idx];
-            let (target, cf) = if to_first { (node, &mut cf1) } else { (second, &mut cf2) };
+            let (target, cf) = if to_first {
+                (node, &mut cf1)
+            } else {
+                (second, &mut cf2)
+            };
             cf.update(&e.cf);
             self.nodes[target].entries.push(e);
         }
@@ -217,7 +229,9 @@ impl CfTree {
             for e in &node.entries {
                 let cf = &e.cf;
                 if cf.linear_sum.len() != self.dim || cf.centroid.len() != self.dim || cf.n == 0 {
-                    return Err(format!("node {id} holds an entry of the wrong dimension or no samples"));
+                    return Err(format!(
+                        "node {id} holds an entry of the wrong dimension or no samples"
+                    ));
                 }
                 match (node.is_leaf, e.child) {
                     (true, None) => leaf_entries += 1,

@@ -11,24 +11,29 @@ fn params(threshold: f64, branching_factor: usize) -> BirchParams {
 
 /// Samples of `dim` dimensions around a few centres, plus uniform noise.
 fn dataset(dim: usize, max_n: usize) -> impl Strategy<Value = Vec<f32>> {
-    (1..max_n, prop::collection::vec(-3.0f32..3.0, dim * 4), any::<u64>()).prop_map(move |(n, centers, seed)| {
-        let mut state = seed | 1;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f32 / (1u64 << 53) as f32
-        };
-        let mut out = Vec::with_capacity(n * dim);
-        for _ in 0..n {
-            let c = (next() * 4.0) as usize % 4;
-            let noise = if next() < 0.2 { 3.0 } else { 0.3 };
-            for k in 0..dim {
-                out.push(centers[c * dim + k] + (next() - 0.5) * 2.0 * noise);
+    (
+        1..max_n,
+        prop::collection::vec(-3.0f32..3.0, dim * 4),
+        any::<u64>(),
+    )
+        .prop_map(move |(n, centers, seed)| {
+            let mut state = seed | 1;
+            let mut next = move || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 11) as f32 / (1u64 << 53) as f32
+            };
+            let mut out = Vec::with_capacity(n * dim);
+            for _ in 0..n {
+                let c = (next() * 4.0) as usize % 4;
+                let noise = if next() < 0.2 { 3.0 } else { 0.3 };
+                for k in 0..dim {
+                    out.push(centers[c * dim + k] + (next() - 0.5) * 2.0 * noise);
+                }
             }
-        }
-        out
-    })
+            out
+        })
 }
 
 fn brute_nearest(model: &Birch, q: &[f32]) -> (usize, f64) {
@@ -37,8 +42,22 @@ fn brute_nearest(model: &Birch, q: &[f32]) -> (usize, f64) {
         .centers()
         .chunks(dim)
         .enumerate()
-        .map(|(i, c)| (i, c.iter().zip(q).map(|(a, &b)| (a - f64::from(b)).powi(2)).sum::<f64>()))
-        .fold((usize::MAX, f64::INFINITY), |best, (i, d)| if d < best.1 { (i, d) } else { best })
+        .map(|(i, c)| {
+            (
+                i,
+                c.iter()
+                    .zip(q)
+                    .map(|(a, &b)| (a - f64::from(b)).powi(2))
+                    .sum::<f64>(),
+            )
+        })
+        .fold((usize::MAX, f64::INFINITY), |best, (i, d)| {
+            if d < best.1 {
+                (i, d)
+            } else {
+                best
+            }
+        })
 }
 
 fn sums(model: &Birch) -> (u64, Vec<f64>) {
@@ -64,9 +83,20 @@ fn bad_samples_are_refused_and_change_nothing() {
     let mut m = Birch::new(3, BirchParams::default()).unwrap();
     m.insert(&[1.0, 2.0, 3.0]).unwrap();
     let before = m.clone();
-    assert!(matches!(m.insert(&[1.0, 2.0]), Err(BirchError::WrongDimension { expected: 3, got: 2 })));
-    assert!(matches!(m.insert(&[1.0, f32::NAN, 0.0]), Err(BirchError::NonFinite { index: 1, .. })));
-    assert!(m.insert_batch(&[0.0, 0.0, 0.0, 1.0, f32::INFINITY, 0.0]).is_err());
+    assert!(matches!(
+        m.insert(&[1.0, 2.0]),
+        Err(BirchError::WrongDimension {
+            expected: 3,
+            got: 2
+        })
+    ));
+    assert!(matches!(
+        m.insert(&[1.0, f32::NAN, 0.0]),
+        Err(BirchError::NonFinite { index: 1, .. })
+    ));
+    assert!(m
+        .insert_batch(&[0.0, 0.0, 0.0, 1.0, f32::INFINITY, 0.0])
+        .is_err());
     assert!(m.insert_batch(&[0.0; 4]).is_err());
     assert_eq!(m, before, "a refused batch inserts nothing");
     assert!(m.nearest(&[0.0, f32::NAN, 0.0]).is_err());
@@ -74,7 +104,14 @@ fn bad_samples_are_refused_and_change_nothing() {
     assert!(Birch::new(0, BirchParams::default()).is_err());
     assert!(Birch::new(2, params(0.0, 50)).is_err());
     assert!(Birch::new(2, params(0.5, 1)).is_err());
-    assert!(Birch::new(2, BirchParams { max_subclusters: Some(0), ..BirchParams::default() }).is_err());
+    assert!(Birch::new(
+        2,
+        BirchParams {
+            max_subclusters: Some(0),
+            ..BirchParams::default()
+        }
+    )
+    .is_err());
     let empty = Birch::new(2, BirchParams::default()).unwrap();
     assert_eq!(empty.nearest(&[0.0, 0.0]).unwrap(), None);
     assert!(empty.nearest_batch(&[0.0, 0.0]).is_err());
@@ -84,7 +121,8 @@ fn bad_samples_are_refused_and_change_nothing() {
 #[test]
 fn damaged_files_are_clear_errors() {
     let mut m = Birch::new(4, BirchParams::default()).unwrap();
-    m.insert_batch(&(0..400).map(|i| (i % 37) as f32 * 0.1).collect::<Vec<_>>()).unwrap();
+    m.insert_batch(&(0..400).map(|i| (i % 37) as f32 * 0.1).collect::<Vec<_>>())
+        .unwrap();
     let path = temp_path("model.birch");
     m.save(&path).unwrap();
     let bytes = std::fs::read(&path).unwrap();
@@ -92,7 +130,10 @@ fn damaged_files_are_clear_errors() {
         let p = temp_path("damaged.birch");
         std::fs::write(&p, data).unwrap();
         let err = Birch::load(&p).unwrap_err().to_string();
-        assert!(err.contains(needle) && err.contains("damaged.birch"), "`{err}` should mention `{needle}`");
+        assert!(
+            err.contains(needle) && err.contains("damaged.birch"),
+            "`{err}` should mention `{needle}`"
+        );
     };
     check(&bytes[..10], "truncated");
     check(&bytes[..bytes.len() - 3], "truncated");
@@ -106,18 +147,29 @@ fn damaged_files_are_clear_errors() {
     check(b"not a model at all, just some text", "magic");
     let err = Birch::load_with_dim(&path, 32).unwrap_err().to_string();
     assert!(err.contains("dimension 4, expected 32"), "{err}");
-    let err = Birch::load(temp_path("missing.birch")).unwrap_err().to_string();
+    let err = Birch::load(temp_path("missing.birch"))
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("missing.birch"), "{err}");
-    let err = m.save(temp_path("no/such/dir/m.birch")).unwrap_err().to_string();
+    let err = m
+        .save(temp_path("no/such/dir/m.birch"))
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("no/such/dir"), "{err}");
     assert_eq!(Birch::load(&path).unwrap(), m, "the good file still loads");
 }
 
 #[test]
 fn memory_bound_rebuilds_with_a_larger_threshold() {
-    let bound = BirchParams { threshold: 0.05, max_subclusters: Some(40), ..BirchParams::default() };
+    let bound = BirchParams {
+        threshold: 0.05,
+        max_subclusters: Some(40),
+        ..BirchParams::default()
+    };
     let mut m = Birch::new(2, bound).unwrap();
-    let data: Vec<f32> = (0..2000).flat_map(|i| [(i % 50) as f32 * 0.37, (i / 50) as f32 * 0.29]).collect();
+    let data: Vec<f32> = (0..2000)
+        .flat_map(|i| [(i % 50) as f32 * 0.37, (i / 50) as f32 * 0.29])
+        .collect();
     for row in data.chunks(2) {
         m.insert(row).unwrap();
         assert!(m.len() <= 40);
@@ -126,7 +178,10 @@ fn memory_bound_rebuilds_with_a_larger_threshold() {
     let (n, ls) = sums(&m);
     assert_eq!(n, 1000 * 2);
     let x: f64 = data.chunks(2).map(|r| f64::from(r[0])).sum();
-    assert!((ls[0] - x).abs() < 1e-6 * x.abs().max(1.0), "no sample lost in rebuilds");
+    assert!(
+        (ls[0] - x).abs() < 1e-6 * x.abs().max(1.0),
+        "no sample lost in rebuilds"
+    );
 }
 
 proptest! {
@@ -202,5 +257,32 @@ proptest! {
         loaded.insert_batch(&more).unwrap();
         prop_assert_eq!(loaded.centers(), m.centers());
         prop_assert_eq!(loaded.to_bytes(), m.to_bytes());
+    }
+}
+
+/// Many small leaves in 2-D: queries near leaf borders need the branch-and-bound to
+/// open the right neighbours.
+#[test]
+fn nearest_is_exact_across_leaf_borders() {
+    let mut m = Birch::new(2, params(0.02, 3)).unwrap();
+    let data: Vec<f32> = (0..3000u32)
+        .flat_map(|i| {
+            let h = i.wrapping_mul(2_654_435_761);
+            [(h % 1000) as f32 * 0.01, ((h / 1000) % 1000) as f32 * 0.01]
+        })
+        .collect();
+    m.insert_batch(&data).unwrap();
+    assert!(m.index().leaves() > 100);
+    let queries: Vec<f32> = (0..4000u32)
+        .map(|i| (i.wrapping_mul(40_503) % 10_007) as f32 * 0.001)
+        .collect();
+    for (q, (i, _)) in queries.chunks(2).zip(m.nearest_batch(&queries).unwrap()) {
+        let (bi, bd) = brute_nearest(&m, q);
+        let c = &m.centers()[i as usize * 2..i as usize * 2 + 2];
+        let d = (c[0] - f64::from(q[0])).powi(2) + (c[1] - f64::from(q[1])).powi(2);
+        assert!(
+            i as usize == bi || d == bd,
+            "query {q:?}: got {i} at {d}, nearest is {bi} at {bd}"
+        );
     }
 }

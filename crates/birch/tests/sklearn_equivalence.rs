@@ -19,7 +19,13 @@ fn rows(v: &Value) -> Vec<Vec<f64>> {
     v.as_array()
         .unwrap()
         .iter()
-        .map(|r| r.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect())
+        .map(|r| {
+            r.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        })
         .collect()
 }
 
@@ -35,7 +41,11 @@ fn flat_f32(rows: &[Vec<f64>]) -> Vec<f32> {
 }
 
 fn ints(v: &Value) -> Vec<u32> {
-    v.as_array().unwrap().iter().map(|x| x.as_u64().unwrap() as u32).collect()
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_u64().unwrap() as u32)
+        .collect()
 }
 
 #[test]
@@ -49,7 +59,12 @@ fn matches_scikit_learn_on_every_fixture() {
         .filter(|p| p.extension().is_some_and(|x| x == "json"))
         .collect();
     files.sort();
-    assert!(files.len() >= 10, "expected the fixture set in {}, found {}", dir.display(), files.len());
+    assert!(
+        files.len() >= 10,
+        "expected the fixture set in {}, found {}",
+        dir.display(),
+        files.len()
+    );
     let (mut cases, mut in_order) = (0, 0);
     for path in files {
         let doc: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
@@ -72,20 +87,34 @@ fn matches_scikit_learn_on_every_fixture() {
         let mut taken = vec![false; expected.len()];
         for (i, got) in centers.chunks(dim).enumerate() {
             let close = |w: &Vec<f64>| w.iter().zip(got).all(|(a, b)| (a - b).abs() <= 1e-6);
-            let matches: Vec<usize> = (0..expected.len()).filter(|&j| close(&expected[j])).collect();
-            let j = *matches
-                .iter()
-                .find(|&&j| !taken[j])
-                .unwrap_or_else(|| panic!("{name}: our centre {i} matches no unused scikit-learn centre"));
+            let matches: Vec<usize> = (0..expected.len())
+                .filter(|&j| close(&expected[j]))
+                .collect();
+            let j = *matches.iter().find(|&&j| !taken[j]).unwrap_or_else(|| {
+                panic!("{name}: our centre {i} matches no unused scikit-learn centre")
+            });
             taken[j] = true;
             ours_to_theirs[i] = j;
         }
         in_order += usize::from(ours_to_theirs.iter().enumerate().all(|(i, &j)| i == j));
-        assert_eq!(model.sizes().iter().sum::<u64>() as usize, samples.len() / dim, "{name}: sizes");
+        assert_eq!(
+            model.sizes().iter().sum::<u64>() as usize,
+            samples.len() / dim,
+            "{name}: sizes"
+        );
 
-        let theirs = |pairs: Vec<(u32, f32)>| -> Vec<u32> { pairs.iter().map(|p| ours_to_theirs[p.0 as usize] as u32).collect() };
+        let theirs = |pairs: Vec<(u32, f32)>| -> Vec<u32> {
+            pairs
+                .iter()
+                .map(|p| ours_to_theirs[p.0 as usize] as u32)
+                .collect()
+        };
         let labels = theirs(model.nearest_batch(&samples).unwrap());
-        assert_eq!(labels, ints(&doc["labels"]), "{name}: labels_ of the training samples");
+        assert_eq!(
+            labels,
+            ints(&doc["labels"]),
+            "{name}: labels_ of the training samples"
+        );
         let queries = flat_f32(&rows(&doc["queries"]));
         let predicted = theirs(model.nearest_batch(&queries).unwrap());
         assert_eq!(predicted, ints(&doc["predict"]), "{name}: predict");
