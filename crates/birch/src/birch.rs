@@ -76,6 +76,8 @@ pub struct Birch {
     pub(crate) samples_seen: u64,
     pub(crate) rebuilds: u32,
     index: OnceLock<NearestIndex>,
+    /// Reused for each inserted sample, so that a sample that merges allocates nothing.
+    sample: ClusteringFeature,
 }
 
 impl PartialEq for Birch {
@@ -131,6 +133,7 @@ impl Birch {
             samples_seen,
             rebuilds,
             index: OnceLock::new(),
+            sample: ClusteringFeature::empty(0),
         }
     }
 
@@ -195,8 +198,7 @@ impl Birch {
     /// of the BIRCH paper (Zhang et al., 1996, §5.1) for running out of memory.
     pub fn insert(&mut self, sample: &[f32]) -> Result<(), BirchError> {
         check_vector(sample, self.dim())?;
-        let x: Vec<f64> = sample.iter().map(|&v| f64::from(v)).collect();
-        self.insert_cf(&ClusteringFeature::from_sample(&x));
+        self.insert_sample(sample);
         Ok(())
     }
 
@@ -213,19 +215,16 @@ impl Birch {
         for row in samples.chunks_exact(dim) {
             check_vector(row, dim)?;
         }
-        let mut x = vec![0.0f64; dim];
         for row in samples.chunks_exact(dim) {
-            for (a, &b) in x.iter_mut().zip(row) {
-                *a = f64::from(b);
-            }
-            self.insert_cf(&ClusteringFeature::from_sample(&x));
+            self.insert_sample(row);
         }
         Ok(())
     }
 
-    fn insert_cf(&mut self, cf: &ClusteringFeature) {
-        self.tree.insert(cf);
-        self.samples_seen += cf.n;
+    fn insert_sample(&mut self, sample: &[f32]) {
+        self.sample.set_sample(sample);
+        self.tree.insert(&self.sample);
+        self.samples_seen += 1;
         self.changed();
         self.enforce_bound();
     }

@@ -6,21 +6,28 @@
 
 use serde::{Deserialize, Serialize};
 
-#[inline]
-pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
-    // Four lanes: fast, and deterministic for a given length.
+/// `Σ term(k)` for `k < len`, summed in four interleaved lanes: fast, and the same
+/// rounding for a given length however the terms are produced.
+#[inline(always)]
+fn sum4(len: usize, term: impl Fn(usize) -> f64) -> f64 {
     let mut acc = [0.0f64; 4];
-    let chunks = a.len() / 4 * 4;
-    for (x, y) in a[..chunks].chunks_exact(4).zip(b[..chunks].chunks_exact(4)) {
-        for k in 0..4 {
-            acc[k] += x[k] * y[k];
+    let chunks = len / 4 * 4;
+    for base in (0..chunks).step_by(4) {
+        for (lane, a) in acc.iter_mut().enumerate() {
+            *a += term(base + lane);
         }
     }
     let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for (x, y) in a[chunks..].iter().zip(&b[chunks..]) {
-        s += x * y;
+    for k in chunks..len {
+        s += term(k);
     }
     s
+}
+
+#[inline]
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let len = a.len().min(b.len());
+    sum4(len, |k| a[k] * b[k])
 }
 
 /// A clustering feature: what BIRCH keeps of the samples of a subcluster.
@@ -76,29 +83,42 @@ impl ClusteringFeature {
     }
 
     /// Absorbs `other` if the merged subcluster's radius stays within `threshold`.
+    ///
+    /// The candidate centroid `(1/n)·(ls₁ + ls₂)` and its squared norm are computed
+    /// on the fly, with the same rounding as materialising them would give, so a
+    /// refused merge allocates nothing.
     pub(crate) fn try_merge(&mut self, other: &ClusteringFeature, threshold: f64) -> bool {
         let new_ss = self.squared_sum + other.squared_sum;
         let new_n = self.n + other.n;
         let inv = 1.0 / new_n as f64;
-        let new_ls: Vec<f64> = self
-            .linear_sum
-            .iter()
-            .zip(&other.linear_sum)
-            .map(|(a, b)| a + b)
-            .collect();
-        let new_centroid: Vec<f64> = new_ls.iter().map(|l| inv * l).collect();
-        let new_sq_norm = dot(&new_centroid, &new_centroid);
+        let (a, b) = (&self.linear_sum, &other.linear_sum);
+        let centroid = |k: usize| inv * (a[k] + b[k]);
+        let new_sq_norm = sum4(a.len(), |k| {
+            let c = centroid(k);
+            c * c
+        });
         let sq_radius = new_ss / new_n as f64 - new_sq_norm;
-        if sq_radius <= threshold * threshold {
-            self.n = new_n;
-            self.linear_sum = new_ls;
-            self.squared_sum = new_ss;
-            self.centroid = new_centroid;
-            self.sq_norm = new_sq_norm;
-            true
-        } else {
-            false
+        if sq_radius > threshold * threshold {
+            return false;
         }
+        for k in 0..self.linear_sum.len() {
+            self.linear_sum[k] += other.linear_sum[k];
+            self.centroid[k] = inv * self.linear_sum[k];
+        }
+        self.n = new_n;
+        self.squared_sum = new_ss;
+        self.sq_norm = new_sq_norm;
+        true
+    }
+
+    /// Makes this feature the one of a single sample, reusing its buffers.
+    pub(crate) fn set_sample(&mut self, sample: &[f32]) {
+        self.linear_sum.clear();
+        self.linear_sum.extend(sample.iter().map(|&v| f64::from(v)));
+        self.centroid.clone_from(&self.linear_sum);
+        self.n = 1;
+        self.squared_sum = dot(&self.linear_sum, &self.linear_sum);
+        self.sq_norm = self.squared_sum;
     }
 
     /// Root-mean-square distance of the samples to the centroid.

@@ -14,6 +14,7 @@
 
 mod birch;
 mod cf;
+mod closest;
 mod error;
 pub mod nearest;
 pub mod persist;

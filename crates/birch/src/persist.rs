@@ -113,8 +113,10 @@ impl Birch {
                 "tree and parameters disagree on the branching factor",
             ));
         }
+        let mut tree = file.tree;
+        tree.rebuild_mirrors();
         Ok(Birch::from_parts(
-            file.tree,
+            tree,
             file.params,
             file.samples_seen,
             file.rebuilds,

@@ -8,7 +8,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::cf::{dot, ClusteringFeature};
+use crate::cf::ClusteringFeature;
+use crate::closest::Mirror;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub(crate) struct Entry {
@@ -16,21 +17,53 @@ pub(crate) struct Entry {
     pub child: Option<usize>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub(crate) struct Node {
     pub is_leaf: bool,
     pub entries: Vec<Entry>,
     pub prev_leaf: Option<usize>,
     pub next_leaf: Option<usize>,
+    /// The entries' centroids laid out for the closest-entry search (derived data:
+    /// not saved, rebuilt on load).
+    #[serde(skip)]
+    mirror: Mirror,
+}
+
+impl PartialEq for Node {
+    fn eq(&self, other: &Self) -> bool {
+        self.is_leaf == other.is_leaf
+            && self.entries == other.entries
+            && self.prev_leaf == other.prev_leaf
+            && self.next_leaf == other.next_leaf
+    }
 }
 
 impl Node {
-    fn new(is_leaf: bool, capacity: usize) -> Self {
+    fn new(is_leaf: bool, dim: usize, capacity: usize) -> Self {
         Self {
             is_leaf,
             entries: Vec::with_capacity(capacity),
             prev_leaf: None,
             next_leaf: None,
+            mirror: Mirror::new(dim),
+        }
+    }
+
+    fn push(&mut self, entry: Entry) {
+        self.mirror
+            .set(self.entries.len(), &entry.cf.centroid, entry.cf.sq_norm);
+        self.entries.push(entry);
+    }
+
+    fn refresh(&mut self, i: usize) {
+        let cf = &self.entries[i].cf;
+        self.mirror.set(i, &cf.centroid, cf.sq_norm);
+    }
+
+    fn rebuild_mirror(&mut self, dim: usize) {
+        self.mirror = Mirror::new(dim);
+        for i in 0..self.entries.len() {
+            self.refresh(i);
         }
     }
 }
@@ -53,7 +86,7 @@ impl CfTree {
             dim,
             threshold,
             branching_factor,
-            nodes: vec![Node::new(true, branching_factor + 1)],
+            nodes: vec![Node::new(true, dim, branching_factor + 1)],
             root: 0,
             first_leaf: 0,
             subclusters: 0,
@@ -64,9 +97,9 @@ impl CfTree {
     pub fn insert(&mut self, cf: &ClusteringFeature) {
         if self.insert_into(self.root, cf) {
             let (s1, s2) = self.split(self.root);
-            let mut root = Node::new(false, self.branching_factor + 1);
-            root.entries.push(s1);
-            root.entries.push(s2);
+            let mut root = Node::new(false, self.dim, self.branching_factor + 1);
+            root.push(s1);
+            root.push(s2);
             self.nodes.push(root);
             self.root = self.nodes.len() - 1;
         }
@@ -75,14 +108,8 @@ impl CfTree {
     /// Index of the entry whose centroid is closest to `centroid`, ranking by
     /// `−2·c·x + ‖c‖²` as scikit-learn does (first minimum wins).
     fn closest(&self, node: usize, centroid: &[f64]) -> usize {
-        let mut best = (f64::INFINITY, 0);
-        for (i, e) in self.nodes[node].entries.iter().enumerate() {
-            let d = dot(&e.cf.centroid, centroid) * -2.0 + e.cf.sq_norm;
-            if d < best.0 {
-                best = (d, i);
-            }
-        }
-        best.1
+        let node = &self.nodes[node];
+        node.mirror.closest(node.entries.len(), centroid)
     }
 
     /// Returns true when `node` now holds more than `branching_factor` entries.
@@ -95,18 +122,22 @@ impl CfTree {
         if let Some(child) = self.nodes[node].entries[closest].child {
             if !self.insert_into(child, cf) {
                 self.nodes[node].entries[closest].cf.update(cf);
+                self.nodes[node].refresh(closest);
                 return false;
             }
             let (s1, s2) = self.split(child);
-            self.nodes[node].entries[closest] = s1;
-            self.nodes[node].entries.push(s2);
-            return self.nodes[node].entries.len() > self.branching_factor;
+            let parent = &mut self.nodes[node];
+            parent.entries[closest] = s1;
+            parent.refresh(closest);
+            parent.push(s2);
+            return parent.entries.len() > self.branching_factor;
         }
         let threshold = self.threshold;
         if self.nodes[node].entries[closest]
             .cf
             .try_merge(cf, threshold)
         {
+            self.nodes[node].refresh(closest);
             return false;
         }
         self.append(node, cf.clone(), None);
@@ -117,34 +148,35 @@ impl CfTree {
         if self.nodes[node].is_leaf {
             self.subclusters += 1;
         }
-        self.nodes[node].entries.push(Entry { cf, child });
+        self.nodes[node].push(Entry { cf, child });
     }
 
     /// Splits `node` around its farthest pair of entries. The first half keeps the
     /// node's slot (and place in the leaf chain); the second half is a new node right
     /// after it. Returns the two parent entries.
     fn split(&mut self, node: usize) -> (Entry, Entry) {
-        let entries = std::mem::take(&mut self.nodes[node].entries);
-        let n = entries.len();
         // Squared distances as sklearn's euclidean_distances(X, squared=True) computes
         // them, (−2·xᵢ·xⱼ + ‖xᵢ‖²) + ‖xⱼ‖² clamped at 0, but made exactly symmetric:
         // sklearn's matrix is symmetric up to BLAS rounding, so its first row-major
         // maximum is the pair with i < j, and mirroring the upper triangle makes that
-        // choice independent of rounding.
-        let norms: Vec<f64> = entries
-            .iter()
-            .map(|e| dot(&e.cf.centroid, &e.cf.centroid))
-            .collect();
+        // choice independent of rounding. (The entries' `sq_norm`s are the row norms.)
+        let n = self.nodes[node].entries.len();
         let mut matrix = vec![0.0; n * n];
-        for i in 0..n {
-            for j in i + 1..n {
-                let d = -2.0 * dot(&entries[i].cf.centroid, &entries[j].cf.centroid)
-                    + norms[i]
-                    + norms[j];
-                matrix[i * n + j] = d.max(0.0);
-                matrix[j * n + i] = d.max(0.0);
+        let mut dots = vec![0.0; n];
+        {
+            let this = &self.nodes[node];
+            for i in 0..n {
+                this.mirror.dots(n, &this.entries[i].cf.centroid, &mut dots);
+                let ni = this.mirror.norm(i);
+                for j in i + 1..n {
+                    let d = (-2.0 * dots[j] + ni + this.mirror.norm(j)).max(0.0);
+                    matrix[i * n + j] = d;
+                    matrix[j * n + i] = d;
+                }
             }
         }
+        let entries = std::mem::take(&mut self.nodes[node].entries);
+        self.nodes[node].mirror.clear();
         let mut far = (f64::NEG_INFINITY, 0, 0);
         for (k, &d) in matrix.iter().enumerate() {
             if d > far.0 {
@@ -154,7 +186,7 @@ impl CfTree {
         let (_, a, b) = far;
         let is_leaf = self.nodes[node].is_leaf;
         let second = self.nodes.len();
-        let mut node2 = Node::new(is_leaf, self.branching_factor + 1);
+        let mut node2 = Node::new(is_leaf, self.dim, self.branching_factor + 1);
         if is_leaf {
             let next = self.nodes[node].next_leaf;
             node2.prev_leaf = Some(node);
@@ -175,7 +207,7 @@ impl CfTree {
                 (second, &mut cf2)
             };
             cf.update(&e.cf);
-            self.nodes[target].entries.push(e);
+            self.nodes[target].push(e);
         }
         (
             Entry {
@@ -187,6 +219,14 @@ impl CfTree {
                 child: Some(second),
             },
         )
+    }
+
+    /// Rebuilds the derived search mirrors (after loading a file).
+    pub fn rebuild_mirrors(&mut self) {
+        let dim = self.dim;
+        for node in &mut self.nodes {
+            node.rebuild_mirror(dim);
+        }
     }
 
     /// Leaves in chain order (scikit-learn's `_get_leaves`).

@@ -1,0 +1,214 @@
+//! The closest-entry search of insertion, the hot loop of [`crate::Birch::insert`].
+//!
+//! Every node keeps a mirror of its entries' centroids (as scikit-learn keeps
+//! `init_centroids_`), here in f64 blocks of 8 entries, dimension-major, so one
+//! broadcast-multiply-add per dimension advances 8 dot products. Entries are ranked by
+//! `−2·c·x + ‖c‖²` like scikit-learn; the first minimum wins.
+
+const LANES: usize = 8;
+
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Mirror {
+    dim: usize,
+    /// Per block: `dim × 8` values.
+    data: Vec<f64>,
+    /// `‖c‖²` per entry (padding: +∞).
+    norms: Vec<f64>,
+}
+
+impl Mirror {
+    pub fn new(dim: usize) -> Self {
+        Self {
+            dim,
+            data: Vec::new(),
+            norms: Vec::new(),
+        }
+    }
+
+    pub fn clear(&mut self) {
+        self.data.clear();
+        self.norms.clear();
+    }
+
+    /// Records entry `i`'s centroid and squared norm.
+    pub fn set(&mut self, i: usize, centroid: &[f64], sq_norm: f64) {
+        let block = i / LANES;
+        if self.norms.len() <= block * LANES {
+            self.data.resize((block + 1) * self.dim * LANES, 0.0);
+            self.norms.resize((block + 1) * LANES, f64::INFINITY);
+        }
+        let base = block * self.dim * LANES + i % LANES;
+        for (k, &c) in centroid.iter().enumerate() {
+            self.data[base + k * LANES] = c;
+        }
+        self.norms[i] = sq_norm;
+    }
+
+    /// Squared norm recorded for entry `i`.
+    pub fn norm(&self, i: usize) -> f64 {
+        self.norms[i]
+    }
+
+    /// Dot products of `x` with the first `n` entries, into `out[..n]`.
+    pub fn dots(&self, n: usize, x: &[f64], out: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU supports AVX-512F, checked just above.
+                return unsafe { dots_avx512(self, n, x, out) };
+            }
+        }
+        for b in 0..n.div_ceil(LANES) {
+            let d = block_dots_portable(self, b, x);
+            let live = (n - b * LANES).min(LANES);
+            out[b * LANES..b * LANES + live].copy_from_slice(&d[..live]);
+        }
+    }
+
+    /// The closest of the first `n` entries to `x`.
+    pub fn closest(&self, n: usize, x: &[f64]) -> usize {
+        debug_assert!(n <= self.norms.len());
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU supports AVX-512F, checked just above.
+                return unsafe { closest_avx512(self, n, x) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+                return unsafe { closest_avx2(self, n, x) };
+            }
+        }
+        closest_portable(self, n, x)
+    }
+}
+
+/// Picks the first minimum of `dot · −2 + norm` over a block's live lanes.
+#[inline(always)]
+fn rank(dots: &[f64; LANES], norms: &[f64], first: usize, n: usize, best: &mut (f64, usize)) {
+    for (lane, (&dot, &norm)) in dots.iter().zip(norms).enumerate().take(n - first) {
+        let d = dot * -2.0 + norm;
+        if d < best.0 {
+            *best = (d, first + lane);
+        }
+    }
+}
+
+#[inline(always)]
+fn block_dots_portable(m: &Mirror, b: usize, x: &[f64]) -> [f64; LANES] {
+    let dim = m.dim;
+    let block = &m.data[b * dim * LANES..(b + 1) * dim * LANES];
+    let mut chains = [[0.0f64; LANES]; 2];
+    for (k, &xk) in x.iter().enumerate() {
+        let row = &block[k * LANES..(k + 1) * LANES];
+        let chain = &mut chains[k & 1];
+        for lane in 0..LANES {
+            chain[lane] += xk * row[lane];
+        }
+    }
+    let mut dots = [0.0f64; LANES];
+    for lane in 0..LANES {
+        dots[lane] = chains[0][lane] + chains[1][lane];
+    }
+    dots
+}
+
+#[inline(always)]
+fn closest_portable(m: &Mirror, n: usize, x: &[f64]) -> usize {
+    let mut best = (f64::INFINITY, 0);
+    for b in 0..n.div_ceil(LANES) {
+        let dots = block_dots_portable(m, b, x);
+        rank(
+            &dots,
+            &m.norms[b * LANES..(b + 1) * LANES],
+            b * LANES,
+            n,
+            &mut best,
+        );
+    }
+    best.1
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn closest_avx2(m: &Mirror, n: usize, x: &[f64]) -> usize {
+    closest_portable(m, n, x)
+}
+
+/// Dot products of `x` with the 8 entries of block `b`, in four chains so that
+/// consecutive multiply-adds do not wait on each other.
+///
+/// # Safety
+/// AVX-512F; block `b` lies inside `m.data` and `x` has `m.dim` values.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn block_dots_avx512(m: &Mirror, b: usize, x: &[f64], out: &mut [f64; LANES]) {
+    use std::arch::x86_64::*;
+    let dim = m.dim;
+    // SAFETY: guaranteed by the caller.
+    unsafe {
+        let p = m.data.as_ptr().add(b * dim * LANES);
+        let mut chains = [_mm512_setzero_pd(); 4];
+        let mut k = 0;
+        while k + 4 <= dim {
+            for (c, chain) in chains.iter_mut().enumerate() {
+                *chain = _mm512_fmadd_pd(
+                    _mm512_set1_pd(*x.get_unchecked(k + c)),
+                    _mm512_loadu_pd(p.add((k + c) * LANES)),
+                    *chain,
+                );
+            }
+            k += 4;
+        }
+        while k < dim {
+            chains[0] = _mm512_fmadd_pd(
+                _mm512_set1_pd(*x.get_unchecked(k)),
+                _mm512_loadu_pd(p.add(k * LANES)),
+                chains[0],
+            );
+            k += 1;
+        }
+        let sum = _mm512_add_pd(
+            _mm512_add_pd(chains[0], chains[1]),
+            _mm512_add_pd(chains[2], chains[3]),
+        );
+        _mm512_storeu_pd(out.as_mut_ptr(), sum);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn closest_avx512(m: &Mirror, n: usize, x: &[f64]) -> usize {
+    let blocks = n.div_ceil(LANES);
+    assert!(m.data.len() >= blocks * m.dim * LANES && x.len() >= m.dim);
+    let mut best = (f64::INFINITY, 0);
+    let mut dots = [0.0f64; LANES];
+    for b in 0..blocks {
+        // SAFETY: the block lies inside `data` (checked above); AVX-512F is enabled.
+        unsafe { block_dots_avx512(m, b, x, &mut dots) };
+        rank(
+            &dots,
+            &m.norms[b * LANES..(b + 1) * LANES],
+            b * LANES,
+            n,
+            &mut best,
+        );
+    }
+    best.1
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn dots_avx512(m: &Mirror, n: usize, x: &[f64], out: &mut [f64]) {
+    let blocks = n.div_ceil(LANES);
+    assert!(m.data.len() >= blocks * m.dim * LANES && x.len() >= m.dim && out.len() >= n);
+    let mut dots = [0.0f64; LANES];
+    for b in 0..blocks {
+        // SAFETY: the block lies inside `data` (checked above); AVX-512F is enabled.
+        unsafe { block_dots_avx512(m, b, x, &mut dots) };
+        let live = (n - b * LANES).min(LANES);
+        out[b * LANES..b * LANES + live].copy_from_slice(&dots[..live]);
+    }
+}
