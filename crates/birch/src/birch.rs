@@ -281,11 +281,13 @@ impl Birch {
     /// an f64 search gives it, rounded to f32). `Ok(None)` when the model is empty.
     pub fn nearest(&self, query: &[f32]) -> Result<Option<(usize, f32)>, BirchError> {
         check_vector(query, self.dim())?;
-        let mut scratch = Scratch::default();
-        Ok(self
-            .index()
-            .nearest(query, &mut scratch)
-            .map(|(i, d)| (i, d as f32)))
+        if self.is_empty() {
+            return Ok(None);
+        }
+        let mut out = [(0, 0.0)];
+        self.index()
+            .nearest_tile(query, &mut out, &mut Scratch::default());
+        Ok(Some((out[0].0, out[0].1 as f32)))
     }
 
     /// [`nearest`](Self::nearest) for many queries stored row-major, on all cores.
@@ -312,17 +314,20 @@ impl Birch {
             check_vector(q, dim)?;
         }
         let index = self.index();
+        let tile = index.tile_size();
         let mut out = vec![(0u32, 0.0f32); n];
-        const CHUNK: usize = 256;
-        out.par_chunks_mut(CHUNK)
-            .zip(queries.par_chunks(CHUNK * dim))
-            .for_each_init(Scratch::default, |scratch, (out, qs)| {
-                for (o, q) in out.iter_mut().zip(qs.chunks_exact(dim)) {
-                    if let Some((i, d)) = index.nearest(q, scratch) {
+        out.par_chunks_mut(tile)
+            .zip(queries.par_chunks(tile * dim))
+            .for_each_init(
+                || (Scratch::default(), Vec::new()),
+                |(scratch, found), (out, qs)| {
+                    found.resize(out.len(), (0, 0.0));
+                    index.nearest_tile(qs, found, scratch);
+                    for (o, &(i, d)) in out.iter_mut().zip(found.iter()) {
                         *o = (i as u32, d as f32);
                     }
-                }
-            });
+                },
+            );
         Ok(out)
     }
 }

@@ -1,16 +1,20 @@
 //! Exact nearest-subcluster search: the hot loop of the traversability layer.
 //!
-//! Two ideas make it fast:
+//! Three ideas make it fast:
 //! 1. **The CF-tree's leaves are a spatial index.** Each leaf holds up to
 //!    `branching_factor` subclusters that BIRCH placed together; a ball (centre,
 //!    radius) around each leaf bounds the distance from a query to every subcluster in
-//!    it. A query scans the leaf with the nearest ball first, then only the leaves
-//!    whose ball could still hold something nearer (branch and bound). On clustered
-//!    data, as latent vectors of terrain are, most leaves are never opened.
+//!    it from below and above. A query opens only the leaves whose lower bound is
+//!    within the smallest upper bound and, as the search goes, within the best found
+//!    (branch and bound). On clustered data, as latent vectors of terrain are, most
+//!    leaves are never opened.
 //! 2. **A block kernel without horizontal sums.** Centres are stored in blocks of 16,
 //!    dimension-major (`block[k][lane]`), so one broadcast-multiply-add per dimension
-//!    scores 16 centres at once as `‖c‖² − 2·q·c` in f32. It is compiled for AVX-512,
-//!    AVX2+FMA and plain x86-64/other targets and picked at run time.
+//!    scores 16 centres at once as `‖c‖² − 2·q·c` in f32.
+//! 3. **Queries in tiles.** A tile of queries is scored leaf by leaf, up to 8 queries
+//!    per pass over a block, so each load of centre data feeds 8 multiply-adds (the
+//!    register blocking of a matrix product). The kernels are compiled for AVX-512,
+//!    AVX2+FMA and any other target, and picked at run time.
 //!
 //! f32 scores only select candidates: every centre whose score is within a rigorous
 //! rounding margin of the best is re-scored exactly in f64, and ties go to the lowest
@@ -32,8 +36,6 @@ struct Block {
 struct Leaf {
     /// Range of blocks of this leaf.
     blocks: std::ops::Range<usize>,
-    /// Ball around the leaf's centres (f32 copy for the bound).
-    radius: f32,
 }
 
 /// The search structure over a model's subcluster centres, built once per model state.
@@ -144,11 +146,12 @@ impl NearestIndex {
                 .fold(0.0f64, f64::max);
             index.leaves.push(Leaf {
                 blocks: first_block..index.blocks.len(),
-                radius: (radius * (1.0 + 1e-6)) as f32 + f32::MIN_POSITIVE,
             });
+            index
+                .ball_radii
+                .push((radius * (1.0 + 1e-6)) as f32 + f32::MIN_POSITIVE);
             ball_centers.push(center);
         }
-        index.ball_radii = index.leaves.iter().map(|l| l.radius).collect();
         index
             .ball_radii
             .resize(index.leaves.len().div_ceil(LANES) * LANES, f32::INFINITY);
@@ -176,186 +179,205 @@ impl NearestIndex {
         self.leaves.len()
     }
 
-    /// Nearest centre to `query` (length = dim, finite): index and Euclidean distance.
-    pub(crate) fn nearest(&self, query: &[f32], scratch: &mut Scratch) -> Option<(usize, f64)> {
-        if self.len == 0 {
-            return None;
-        }
-        kernels::dispatch(self, query, scratch)
+    /// Queries per tile: enough to share each block load, few enough that the bounds
+    /// (queries × leaves) stay in cache.
+    pub(crate) fn tile_size(&self) -> usize {
+        (65_536 / self.leaves.len().max(1)).clamp(8, 256)
     }
 
-    /// Scores every centre of one leaf, keeping those within `margin` of the best.
-    /// A function, not a closure: closures are compiled without the caller's target
-    /// features, which turned every `mul_add` into a libm call.
-    #[inline(always)]
-    fn scan_leaf<K: kernels::Kernel>(
+    /// Nearest centres to a tile of queries (row-major, each finite, `dim` long):
+    /// `out[t]` = (index, Euclidean distance). The index must not be empty.
+    pub(crate) fn nearest_tile(
         &self,
-        leaf: usize,
-        q2: &[f32],
-        margin: f32,
-        best: &mut f32,
-        candidates: &mut Vec<(f32, usize)>,
+        queries: &[f32],
+        out: &mut [(usize, f64)],
+        scratch: &mut Scratch,
+    ) {
+        kernels::dispatch(self, queries, out, scratch)
+    }
+
+    /// The search, inlined into one function per instruction set.
+    #[inline(always)]
+    fn search_tile<K: kernels::Kernel>(
+        &self,
+        queries: &[f32],
+        out: &mut [(usize, f64)],
+        s: &mut Scratch,
     ) {
         let dim = self.dim;
-        let blocks = self.leaves[leaf].blocks.clone();
-        let mut scores = [0.0f32; 4 * LANES];
-        // A leaf spans ⌈branching_factor / 16⌉ blocks; score them four at a time.
-        for group in (blocks.start..blocks.end).step_by(4) {
-            let end = (group + 4).min(blocks.end);
-            let data = &self.block_data[group * dim * LANES..end * dim * LANES];
-            let norms = &self.block_norms[group * LANES..end * LANES];
-            // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
-            unsafe { K::score_blocks(q2, data, norms, &mut scores[..(end - group) * LANES]) };
-            for (b, block) in (group..end).enumerate() {
-                let info = &self.blocks[block];
-                for (lane, &s) in scores[b * LANES..(b + 1) * LANES]
-                    .iter()
-                    .enumerate()
-                    .take(info.len)
-                {
-                    if s <= *best + margin {
-                        candidates.push((s, info.first + lane));
-                        if s < *best {
-                            *best = s;
+        let n_queries = queries.len() / dim;
+        let n_leaves = self.leaves.len();
+        s.q2.clear();
+        s.q2.extend(queries.iter().map(|x| -2.0 * x));
+        s.qn.clear();
+        s.margin.clear();
+        for q in queries.chunks_exact(dim) {
+            let qn: f32 = q.iter().map(|x| x * x).sum();
+            s.qn.push(qn);
+            // Rounding of ‖c‖² − 2q·c in f32 stays below (dim + 2)·u·(‖q‖² + ‖c‖²)
+            // with the unit roundoff u = 2⁻²⁴; take 4× that.
+            s.margin.push(
+                4.0 * (dim as f32 + 4.0) * f32::EPSILON * (qn + self.max_sq_norm)
+                    + f32::MIN_POSITIVE,
+            );
+        }
+
+        // 1. Bounds of every (query, leaf) pair from the leaf balls, stored leaf-major,
+        //    and for each query the smallest upper bound of its nearest distance.
+        s.bound.clear();
+        s.bound.resize(n_queries * n_leaves, 0.0);
+        s.upper.clear();
+        s.upper.resize(n_queries, f32::INFINITY);
+        let mut scores = [[0.0f32; LANES]; GROUP];
+        for b in 0..n_leaves.div_ceil(LANES) {
+            let data = &self.ball_data[b * dim * LANES..(b + 1) * dim * LANES];
+            let norms = &self.ball_norms[b * LANES..(b + 1) * LANES];
+            let radii = &self.ball_radii[b * LANES..(b + 1) * LANES];
+            let live = (n_leaves - b * LANES).min(LANES);
+            for t0 in (0..n_queries).step_by(GROUP) {
+                let group = (n_queries - t0).min(GROUP);
+                let rows = group_rows(&s.q2, dim, (t0..t0 + group).map(|t| t as u32));
+                // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
+                unsafe { K::score(&rows[..group], data, norms, &mut scores[..group]) };
+                for (j, sc) in scores[..group].iter().enumerate() {
+                    let t = t0 + j;
+                    let (qn, m) = (s.qn[t], s.margin[t]);
+                    // Whole-lane arithmetic (padding lanes have radius +∞) so that it
+                    // vectorises; only live lanes are stored.
+                    let mut lower = [0.0f32; LANES];
+                    let mut reach = [0.0f32; LANES];
+                    for lane in 0..LANES {
+                        let d2 = sc[lane] + qn;
+                        let gap = ((d2 - m).max(0.0).sqrt() - radii[lane]).max(0.0);
+                        lower[lane] = gap * gap * (1.0 - 1e-6);
+                        let r = (d2 + m).max(0.0).sqrt() + radii[lane];
+                        reach[lane] = r * r * (1.0 + 1e-6);
+                    }
+                    for (lane, &lb) in lower.iter().enumerate().take(live) {
+                        s.bound[(b * LANES + lane) * n_queries + t] = lb;
+                    }
+                    s.upper[t] = reach
+                        .iter()
+                        .fold(s.upper[t], |u, &r| if r < u { r } else { u });
+                }
+            }
+        }
+
+        // 2. Leaf by leaf, score the queries whose nearest centre it may still hold,
+        //    8 at a time.
+        s.best.clear();
+        s.best.resize(n_queries, f32::INFINITY);
+        s.candidates.clear();
+        let mut members = [0u32; GROUP];
+        for leaf in 0..n_leaves {
+            let bounds = &s.bound[leaf * n_queries..(leaf + 1) * n_queries];
+            let mut t = 0;
+            loop {
+                let mut group = 0;
+                while t < n_queries && group < GROUP {
+                    if bounds[t] <= s.upper[t] && bounds[t] <= s.best[t] + s.qn[t] + s.margin[t] {
+                        members[group] = t as u32;
+                        group += 1;
+                    }
+                    t += 1;
+                }
+                if group == 0 {
+                    break;
+                }
+                let rows = group_rows(&s.q2, dim, members[..group].iter().copied());
+                for block in self.leaves[leaf].blocks.clone() {
+                    let data = &self.block_data[block * dim * LANES..(block + 1) * dim * LANES];
+                    let norms = &self.block_norms[block * LANES..(block + 1) * LANES];
+                    // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
+                    unsafe { K::score(&rows[..group], data, norms, &mut scores[..group]) };
+                    let info = &self.blocks[block];
+                    for (j, sc) in scores[..group].iter().enumerate() {
+                        let t = members[j] as usize;
+                        let m = s.margin[t];
+                        // Padding lanes score +∞, so the block minimum needs no mask.
+                        let block_min = sc
+                            .iter()
+                            .fold(f32::INFINITY, |a, &b| if b < a { b } else { a });
+                        if block_min > s.best[t] + m {
+                            continue;
+                        }
+                        let best = s.best[t].min(block_min);
+                        s.best[t] = best;
+                        for (lane, &score) in sc.iter().enumerate().take(info.len) {
+                            if score <= best + m {
+                                s.candidates
+                                    .push((members[j], (info.first + lane) as u32, score));
+                            }
                         }
                     }
                 }
             }
         }
-    }
 
-    /// The generic search, inlined into one function per instruction set.
-    #[inline(always)]
-    fn search<K: kernels::Kernel>(
-        &self,
-        query: &[f32],
-        scratch: &mut Scratch,
-    ) -> Option<(usize, f64)> {
-        let dim = self.dim;
-        scratch.q2.clear();
-        scratch.q2.extend(query.iter().map(|x| -2.0 * x));
-        let qn: f32 = query.iter().map(|x| x * x).sum();
-        // Rounding of ‖c‖² − 2q·c in f32 is below (dim + 2)·u·(‖q‖² + ‖c‖²) with the
-        // unit roundoff u = 2⁻²⁴; take 4× that and one extra ulp of the norms.
-        let margin =
-            4.0 * (dim as f32 + 4.0) * f32::EPSILON * (qn + self.max_sq_norm) + f32::MIN_POSITIVE;
-
-        // Lower bound of the squared distance to each leaf: (‖q − m‖ − r)², computed
-        // from a rounding-safe underestimate of ‖q − m‖², 16 leaves at a time.
-        let n_leaves = self.leaves.len();
-        scratch.leaf_bound.clear();
-        let mut scores = [0.0f32; LANES];
-        for b in 0..n_leaves.div_ceil(LANES) {
-            let data = &self.ball_data[b * dim * LANES..(b + 1) * dim * LANES];
-            // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
-            unsafe {
-                K::score(
-                    &scratch.q2,
-                    data,
-                    &self.ball_norms[b * LANES..(b + 1) * LANES],
-                    &mut scores,
-                )
-            };
-            let radii = &self.ball_radii[b * LANES..(b + 1) * LANES];
-            let mut bound = [0.0f32; LANES];
-            for lane in 0..LANES {
-                let ball_sq = (scores[lane] + qn - margin).max(0.0);
-                let gap = (ball_sq.sqrt() - radii[lane]).max(0.0);
-                bound[lane] = gap * gap * (1.0 - 1e-6);
-            }
-            let live = (n_leaves - b * LANES).min(LANES);
-            scratch.leaf_bound.extend_from_slice(&bound[..live]);
+        // 3. Exact re-scoring of the candidates that may still be the nearest.
+        for o in out.iter_mut() {
+            *o = (usize::MAX, f64::INFINITY);
         }
-        let first = scratch
-            .leaf_bound
-            .iter()
-            .enumerate()
-            .min_by(|a, b| a.1.total_cmp(b.1))
-            .map(|(i, _)| i)?;
-
-        let mut best = f32::INFINITY; // best score ‖c‖² − 2q·c
-        scratch.candidates.clear();
-        self.scan_leaf::<K>(
-            first,
-            &scratch.q2,
-            margin,
-            &mut best,
-            &mut scratch.candidates,
-        );
-        for leaf in 0..n_leaves {
-            if leaf != first && scratch.leaf_bound[leaf] <= best + qn + margin {
-                self.scan_leaf::<K>(
-                    leaf,
-                    &scratch.q2,
-                    margin,
-                    &mut best,
-                    &mut scratch.candidates,
-                );
-            }
-        }
-
-        // Exact re-scoring of the candidates that may still be the nearest.
-        let mut answer: Option<(usize, f64)> = None;
-        for &(s, idx) in &scratch.candidates {
-            if s > best + margin {
+        for &(t, idx, score) in &s.candidates {
+            let (t, idx) = (t as usize, idx as usize);
+            if score > s.best[t] + s.margin[t] {
                 continue;
             }
+            let q = &queries[t * dim..(t + 1) * dim];
             let c = &self.centers64[idx * dim..(idx + 1) * dim];
             let d: f64 = c
                 .iter()
-                .zip(query)
-                .map(|(a, &b)| {
-                    let t = a - f64::from(b);
-                    t * t
-                })
+                .zip(q)
+                .map(|(a, &b)| (a - f64::from(b)) * (a - f64::from(b)))
                 .sum();
-            answer = match answer {
-                Some((bi, bd)) if bd < d || (bd == d && bi < idx) => Some((bi, bd)),
-                _ => Some((idx, d)),
-            };
+            let (bi, bd) = out[t];
+            if d < bd || (d == bd && idx < bi) {
+                out[t] = (idx, d);
+            }
         }
-        answer.map(|(i, d)| (i, d.sqrt()))
+        for o in out.iter_mut() {
+            o.1 = o.1.sqrt();
+        }
     }
 }
 
-/// Per-thread buffers, so a query allocates nothing.
+/// Queries scored together against one block.
+const GROUP: usize = 8;
+
+/// The `-2·q` rows of the given queries of a tile.
+#[inline(always)]
+fn group_rows(q2: &[f32], dim: usize, members: impl Iterator<Item = u32>) -> [&[f32]; GROUP] {
+    let mut rows: [&[f32]; GROUP] = [&[]; GROUP];
+    for (row, t) in rows.iter_mut().zip(members) {
+        let t = t as usize;
+        *row = &q2[t * dim..(t + 1) * dim];
+    }
+    rows
+}
+
+/// Per-thread buffers, so a tile allocates nothing once warm.
 #[derive(Debug, Default)]
 pub(crate) struct Scratch {
     q2: Vec<f32>,
-    leaf_bound: Vec<f32>,
-    candidates: Vec<(f32, usize)>,
+    qn: Vec<f32>,
+    margin: Vec<f32>,
+    bound: Vec<f32>,
+    upper: Vec<f32>,
+    best: Vec<f32>,
+    candidates: Vec<(u32, u32, f32)>,
 }
 
 mod kernels {
-    use super::{NearestIndex, Scratch, LANES};
+    use super::{NearestIndex, Scratch, GROUP, LANES};
 
-    /// One block score: `out[lane] = norms[lane] + Σ_k q2[k] · data[k·16 + lane]`.
+    /// Scores one block for a group of queries:
+    /// `out[j][lane] = norms[lane] + Σ_k rows[j][k] · data[k·16 + lane]`.
     pub(super) trait Kernel {
         /// # Safety
-        /// The CPU must support the kernel's instruction set; `data` must hold at
-        /// least `q2.len() · 16` values and `norms` at least 16.
-        unsafe fn score(q2: &[f32], data: &[f32], norms: &[f32], out: &mut [f32; LANES]);
-
-        /// Scores consecutive blocks (`norms.len() / 16` of them) into `out`.
-        ///
-        /// # Safety
-        /// As [`score`](Self::score), for every block.
-        #[inline(always)]
-        unsafe fn score_blocks(q2: &[f32], data: &[f32], norms: &[f32], out: &mut [f32]) {
-            let block = q2.len() * LANES;
-            for (b, o) in out.chunks_exact_mut(LANES).enumerate() {
-                let o: &mut [f32; LANES] = o.try_into().unwrap_or_else(|_| unreachable!());
-                // SAFETY: forwarded from the caller.
-                unsafe {
-                    Self::score(
-                        q2,
-                        &data[b * block..(b + 1) * block],
-                        &norms[b * LANES..(b + 1) * LANES],
-                        o,
-                    )
-                };
-            }
-        }
+        /// The CPU must support the kernel's instruction set; every row has the same
+        /// length `d`, `data` holds at least `d · 16` values, `norms` at least 16, and
+        /// `out` as many entries as `rows` (at most 8).
+        unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]);
     }
 
     /// Portable code for any target.
@@ -363,11 +385,13 @@ mod kernels {
 
     impl Kernel for Portable {
         #[inline(always)]
-        unsafe fn score(q2: &[f32], data: &[f32], norms: &[f32], out: &mut [f32; LANES]) {
-            out.copy_from_slice(&norms[..LANES]);
-            for (k, &q) in q2.iter().enumerate() {
-                for (o, &x) in out.iter_mut().zip(&data[k * LANES..(k + 1) * LANES]) {
-                    *o += q * x;
+        unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]) {
+            for (row, o) in rows.iter().zip(out.iter_mut()) {
+                o.copy_from_slice(&norms[..LANES]);
+                for (k, &q) in row.iter().enumerate() {
+                    for (acc, &x) in o.iter_mut().zip(&data[k * LANES..(k + 1) * LANES]) {
+                        *acc += q * x;
+                    }
                 }
             }
         }
@@ -379,201 +403,100 @@ mod kernels {
     #[cfg(target_arch = "x86_64")]
     impl Kernel for Avx512 {
         #[inline(always)]
-        unsafe fn score(q2: &[f32], data: &[f32], norms: &[f32], out: &mut [f32; LANES]) {
-            use std::arch::x86_64::*;
-            assert!(data.len() >= q2.len() * LANES && norms.len() >= LANES);
-            // SAFETY: lengths checked above; AVX-512F guaranteed by the caller. Four
-            // accumulators hide the multiply-add latency.
-            unsafe {
-                let p = data.as_ptr();
-                let mut acc = [
-                    _mm512_loadu_ps(norms.as_ptr()),
-                    _mm512_setzero_ps(),
-                    _mm512_setzero_ps(),
-                    _mm512_setzero_ps(),
-                ];
-                let mut k = 0;
-                while k + 4 <= q2.len() {
-                    for (a, acc) in acc.iter_mut().enumerate() {
-                        *acc = _mm512_fmadd_ps(
-                            _mm512_set1_ps(q2[k + a]),
-                            _mm512_loadu_ps(p.add((k + a) * LANES)),
-                            *acc,
-                        );
-                    }
-                    k += 4;
-                }
-                while k < q2.len() {
-                    acc[0] = _mm512_fmadd_ps(
-                        _mm512_set1_ps(q2[k]),
-                        _mm512_loadu_ps(p.add(k * LANES)),
-                        acc[0],
-                    );
-                    k += 1;
-                }
-                let sum =
-                    _mm512_add_ps(_mm512_add_ps(acc[0], acc[1]), _mm512_add_ps(acc[2], acc[3]));
-                _mm512_storeu_ps(out.as_mut_ptr(), sum);
-            }
-        }
-
-        #[inline(always)]
-        unsafe fn score_blocks(q2: &[f32], data: &[f32], norms: &[f32], out: &mut [f32]) {
-            let blocks = norms.len() / LANES;
-            let block = q2.len() * LANES;
-            assert!(data.len() >= blocks * block && out.len() >= blocks * LANES);
-            let mut b = 0;
+        unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]) {
+            let d = rows.first().map_or(0, |r| r.len());
+            assert!(
+                rows.len() <= GROUP
+                    && out.len() >= rows.len()
+                    && data.len() >= d * LANES
+                    && norms.len() >= LANES
+            );
+            assert!(rows.iter().all(|r| r.len() == d));
             // SAFETY: lengths checked above; AVX-512F guaranteed by the caller.
             unsafe {
-                while b + 4 <= blocks {
-                    blocks_avx512::<4>(
-                        q2,
-                        data.as_ptr().add(b * block),
-                        norms.as_ptr().add(b * LANES),
-                        out.as_mut_ptr().add(b * LANES),
-                    );
-                    b += 4;
-                }
-                match blocks - b {
-                    3 => blocks_avx512::<3>(
-                        q2,
-                        data.as_ptr().add(b * block),
-                        norms.as_ptr().add(b * LANES),
-                        out.as_mut_ptr().add(b * LANES),
-                    ),
-                    2 => blocks_avx512::<2>(
-                        q2,
-                        data.as_ptr().add(b * block),
-                        norms.as_ptr().add(b * LANES),
-                        out.as_mut_ptr().add(b * LANES),
-                    ),
-                    1 => blocks_avx512::<1>(
-                        q2,
-                        data.as_ptr().add(b * block),
-                        norms.as_ptr().add(b * LANES),
-                        out.as_mut_ptr().add(b * LANES),
-                    ),
+                match rows.len() {
+                    8 => group_avx512::<8>(rows, data, norms, out),
+                    7 => group_avx512::<7>(rows, data, norms, out),
+                    6 => group_avx512::<6>(rows, data, norms, out),
+                    5 => group_avx512::<5>(rows, data, norms, out),
+                    4 => group_avx512::<4>(rows, data, norms, out),
+                    3 => group_avx512::<3>(rows, data, norms, out),
+                    2 => group_avx512::<2>(rows, data, norms, out),
+                    1 => group_avx512::<1>(rows, data, norms, out),
                     _ => {}
                 }
             }
         }
     }
 
-    /// `G` blocks at once: each broadcast of a query component feeds `G` multiply-adds,
-    /// and two chains per block (even and odd dimensions) hide their latency.
+    /// `Q` queries against one block: each load of a block row feeds `Q` independent
+    /// multiply-adds (with the query component broadcast from memory).
     ///
     /// # Safety
-    /// AVX-512F; `data` holds `G` blocks of `q2.len() × 16` values, `norms` and `out`
-    /// `G × 16` values.
+    /// AVX-512F and the lengths of [`Kernel::score`], with `rows.len() == Q`.
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
-    unsafe fn blocks_avx512<const G: usize>(
-        q2: &[f32],
-        data: *const f32,
-        norms: *const f32,
-        out: *mut f32,
+    unsafe fn group_avx512<const Q: usize>(
+        rows: &[&[f32]],
+        data: &[f32],
+        norms: &[f32],
+        out: &mut [[f32; LANES]],
     ) {
         use std::arch::x86_64::*;
-        let dim = q2.len();
-        let block = dim * LANES;
+        let d = rows[0].len();
         // SAFETY: guaranteed by the caller.
         unsafe {
-            let mut even = [_mm512_setzero_ps(); G];
-            let mut odd = [_mm512_setzero_ps(); G];
-            for (g, e) in even.iter_mut().enumerate() {
-                *e = _mm512_loadu_ps(norms.add(g * LANES));
+            let init = _mm512_loadu_ps(norms.as_ptr());
+            let mut acc = [init; Q];
+            let mut q = [std::ptr::null::<f32>(); Q];
+            for (p, r) in q.iter_mut().zip(rows) {
+                *p = r.as_ptr();
             }
-            let q = q2.as_ptr();
-            let mut k = 0;
-            while k + 2 <= dim {
-                let q0 = _mm512_set1_ps(*q.add(k));
-                let q1 = _mm512_set1_ps(*q.add(k + 1));
-                for g in 0..G {
-                    let row = data.add(g * block + k * LANES);
-                    even[g] = _mm512_fmadd_ps(q0, _mm512_loadu_ps(row), even[g]);
-                    odd[g] = _mm512_fmadd_ps(q1, _mm512_loadu_ps(row.add(LANES)), odd[g]);
-                }
-                k += 2;
-            }
-            if k < dim {
-                let q0 = _mm512_set1_ps(*q.add(k));
-                for (g, e) in even.iter_mut().enumerate() {
-                    *e = _mm512_fmadd_ps(q0, _mm512_loadu_ps(data.add(g * block + k * LANES)), *e);
+            let p = data.as_ptr();
+            for k in 0..d {
+                let row = _mm512_loadu_ps(p.add(k * LANES));
+                for j in 0..Q {
+                    acc[j] = _mm512_fmadd_ps(_mm512_set1_ps(*q[j].add(k)), row, acc[j]);
                 }
             }
-            for (g, (e, o)) in even.iter().zip(&odd).enumerate() {
-                _mm512_storeu_ps(out.add(g * LANES), _mm512_add_ps(*e, *o));
-            }
-        }
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    pub(super) struct Avx2;
-
-    #[cfg(target_arch = "x86_64")]
-    impl Kernel for Avx2 {
-        #[inline(always)]
-        unsafe fn score(q2: &[f32], data: &[f32], norms: &[f32], out: &mut [f32; LANES]) {
-            use std::arch::x86_64::*;
-            assert!(data.len() >= q2.len() * LANES && norms.len() >= LANES);
-            // SAFETY: lengths checked above; AVX2 and FMA guaranteed by the caller.
-            unsafe {
-                let p = data.as_ptr();
-                let z = _mm256_setzero_ps();
-                let mut lo = [_mm256_loadu_ps(norms.as_ptr()), z];
-                let mut hi = [_mm256_loadu_ps(norms.as_ptr().add(8)), z];
-                let mut k = 0;
-                while k + 2 <= q2.len() {
-                    for a in 0..2 {
-                        let q = _mm256_set1_ps(q2[k + a]);
-                        let row = p.add((k + a) * LANES);
-                        lo[a] = _mm256_fmadd_ps(q, _mm256_loadu_ps(row), lo[a]);
-                        hi[a] = _mm256_fmadd_ps(q, _mm256_loadu_ps(row.add(8)), hi[a]);
-                    }
-                    k += 2;
-                }
-                if k < q2.len() {
-                    let q = _mm256_set1_ps(q2[k]);
-                    let row = p.add(k * LANES);
-                    lo[0] = _mm256_fmadd_ps(q, _mm256_loadu_ps(row), lo[0]);
-                    hi[0] = _mm256_fmadd_ps(q, _mm256_loadu_ps(row.add(8)), hi[0]);
-                }
-                _mm256_storeu_ps(out.as_mut_ptr(), _mm256_add_ps(lo[0], lo[1]));
-                _mm256_storeu_ps(out.as_mut_ptr().add(8), _mm256_add_ps(hi[0], hi[1]));
+            for (o, a) in out.iter_mut().zip(&acc) {
+                _mm512_storeu_ps(o.as_mut_ptr(), *a);
             }
         }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
-    fn search_avx512(index: &NearestIndex, q: &[f32], s: &mut Scratch) -> Option<(usize, f64)> {
-        index.search::<Avx512>(q, s)
+    fn search_avx512(index: &NearestIndex, q: &[f32], out: &mut [(usize, f64)], s: &mut Scratch) {
+        index.search_tile::<Avx512>(q, out, s)
     }
 
+    /// The portable kernel compiled for AVX2+FMA (the compiler vectorises its loops).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    fn search_avx2(index: &NearestIndex, q: &[f32], s: &mut Scratch) -> Option<(usize, f64)> {
-        index.search::<Avx2>(q, s)
+    fn search_avx2(index: &NearestIndex, q: &[f32], out: &mut [(usize, f64)], s: &mut Scratch) {
+        index.search_tile::<Portable>(q, out, s)
     }
 
     pub(super) fn dispatch(
         index: &NearestIndex,
         q: &[f32],
+        out: &mut [(usize, f64)],
         s: &mut Scratch,
-    ) -> Option<(usize, f64)> {
+    ) {
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx512f") {
                 // SAFETY: the CPU supports AVX-512F, checked just above.
-                return unsafe { search_avx512(index, q, s) };
+                return unsafe { search_avx512(index, q, out, s) };
             }
             if std::arch::is_x86_feature_detected!("avx2")
                 && std::arch::is_x86_feature_detected!("fma")
             {
                 // SAFETY: the CPU supports AVX2 and FMA, checked just above.
-                return unsafe { search_avx2(index, q, s) };
+                return unsafe { search_avx2(index, q, out, s) };
             }
         }
-        index.search::<Portable>(q, s)
+        index.search_tile::<Portable>(q, out, s)
     }
 }
