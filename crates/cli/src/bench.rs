@@ -7,8 +7,12 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use anyhow::Result;
+use std::path::Path;
+
+use anyhow::{ensure, Context, Result};
 use serde::Serialize;
+use trav_birch::synthetic::{blob_centers, blob_samples, Rng};
+use trav_birch::{Birch, BirchParams};
 use trav_gridmap::{EdgePolicy, GridGeometry, GridMap, Index, Region, Size, WindowSpec};
 
 #[derive(Debug, Serialize)]
@@ -20,6 +24,9 @@ pub struct BenchResult {
     pub median_s: f64,
     pub min_s: f64,
     pub per_s: f64,
+    /// Size of the BIRCH model, for the BIRCH workloads.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub subclusters: Option<usize>,
 }
 
 fn measure(
@@ -46,6 +53,7 @@ fn measure(
         median_s: median,
         min_s: times[0],
         per_s: units / median,
+        subclusters: None,
     }
 }
 
@@ -114,5 +122,108 @@ pub fn gridmap(cells: usize, repeats: usize) -> Result<Vec<BenchResult>> {
             }
         },
     ));
+    Ok(out)
+}
+
+/// Thresholds of the BIRCH runs (the same as `scripts/peers/birch_bench.py`): the
+/// reference stack's 0.5, and two that give about 10 000 and 1 000 subclusters on the
+/// benchmark data.
+const INSERT_THRESHOLDS: [f64; 3] = [0.5, 1.35, 1.67];
+const NEAREST_THRESHOLDS: [f64; 2] = [1.67, 1.35];
+const BIRCH_DIM: usize = 32;
+
+fn read_f32(path: &Path, rows: usize) -> Result<Vec<f32>> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    ensure!(
+        bytes.len() == rows * BIRCH_DIM * 4,
+        "{} holds {} bytes, expected {rows} × {BIRCH_DIM} little-endian f32 ({} bytes)",
+        path.display(),
+        bytes.len(),
+        rows * BIRCH_DIM * 4
+    );
+    Ok(bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect())
+}
+
+/// The benchmark vectors: from the peer script's files when given (so both sides time
+/// the same data), else generated here with the same distribution.
+fn birch_data(data: Option<&Path>) -> Result<(Vec<f32>, Vec<f32>)> {
+    match data {
+        Some(dir) => {
+            let meta: serde_json::Value = serde_json::from_str(
+                &std::fs::read_to_string(dir.join("meta.json"))
+                    .with_context(|| format!("cannot read {}/meta.json", dir.display()))?,
+            )
+            .with_context(|| format!("{}/meta.json is not JSON", dir.display()))?;
+            let count = |key: &str| -> Result<usize> {
+                meta[key]
+                    .as_u64()
+                    .map(|v| v as usize)
+                    .with_context(|| format!("meta.json has no `{key}`"))
+            };
+            Ok((
+                read_f32(&dir.join("samples.f32"), count("samples")?)?,
+                read_f32(&dir.join("queries.f32"), count("queries")?)?,
+            ))
+        }
+        None => {
+            let mut rng = Rng::new(0);
+            let centers = blob_centers(&mut rng, 20, BIRCH_DIM, 3.0);
+            Ok((
+                blob_samples(&mut rng, &centers, BIRCH_DIM, 20_000, 0.3),
+                blob_samples(&mut rng, &centers, BIRCH_DIM, 60_000, 0.3),
+            ))
+        }
+    }
+}
+
+fn fit(samples: &[f32], threshold: f64) -> Result<Birch> {
+    let mut model = Birch::new(
+        BIRCH_DIM,
+        BirchParams {
+            threshold,
+            ..BirchParams::default()
+        },
+    )?;
+    model.insert_batch(samples)?;
+    Ok(model)
+}
+
+/// BIRCH workloads: inserting the samples (one model per threshold) and the exact
+/// nearest-subcluster search of every query.
+pub fn birch(data: Option<&Path>, repeats: usize) -> Result<Vec<BenchResult>> {
+    let (samples, queries) = birch_data(data)?;
+    let (n, nq) = (samples.len() / BIRCH_DIM, queries.len() / BIRCH_DIM);
+    let mut out = Vec::new();
+    for threshold in INSERT_THRESHOLDS {
+        let mut result = measure(
+            &format!("birch.insert_{n}x{BIRCH_DIM}_t{threshold}"),
+            "inserts",
+            n as f64,
+            repeats,
+            || {
+                black_box(fit(&samples, threshold).ok());
+            },
+        );
+        result.subclusters = Some(fit(&samples, threshold)?.len());
+        out.push(result);
+    }
+    for threshold in NEAREST_THRESHOLDS {
+        let model = fit(&samples, threshold)?;
+        model.index();
+        let mut result = measure(
+            &format!("birch.nearest_{nq}x{BIRCH_DIM}_t{threshold}"),
+            "queries",
+            nq as f64,
+            repeats,
+            || {
+                black_box(model.nearest_batch(&queries).ok());
+            },
+        );
+        result.subclusters = Some(model.len());
+        out.push(result);
+    }
     Ok(out)
 }

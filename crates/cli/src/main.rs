@@ -72,6 +72,12 @@ enum Command {
         /// Timed repetitions per workload (the median is reported).
         #[arg(long, default_value_t = 5)]
         repeats: usize,
+        /// Run one group of workloads only.
+        #[arg(long, value_enum)]
+        only: Option<BenchGroup>,
+        /// Folder written by scripts/peers/birch_bench.py: time BIRCH on its data.
+        #[arg(long, value_name = "DIR")]
+        birch_data: Option<PathBuf>,
     },
     /// Show or check the configuration.
     Config {
@@ -82,6 +88,12 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         check: Option<PathBuf>,
     },
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum BenchGroup {
+    Gridmap,
+    Birch,
 }
 
 /// Commands whose issue has not landed yet: a clear one-line refusal, not a stub.
@@ -101,19 +113,31 @@ fn run(cli: Cli) -> Result<ExitCode> {
             json,
             cells,
             repeats,
+            only,
+            birch_data,
         } => {
             anyhow::ensure!(
                 cells >= 16,
                 "--cells must be at least 16 (one 16×16 window), got {cells}"
             );
             anyhow::ensure!(repeats >= 1, "--repeats must be at least 1");
-            let results = bench::gridmap(cells, repeats)?;
+            let mut results = Vec::new();
+            if only != Some(BenchGroup::Birch) {
+                results.extend(bench::gridmap(cells, repeats)?);
+            }
+            if only != Some(BenchGroup::Gridmap) {
+                results.extend(bench::birch(birch_data.as_deref(), repeats)?);
+            }
             if json {
                 println!("{}", serde_json::to_string_pretty(&results)?);
             } else {
                 for r in &results {
+                    let size = r
+                        .subclusters
+                        .map(|k| format!(", {k} subclusters"))
+                        .unwrap_or_default();
                     println!(
-                        "{:<60} {:>12.3e} {}/s  (median {:.4} s of {})",
+                        "{:<60} {:>12.3e} {}/s  (median {:.4} s of {}{size})",
                         r.name, r.per_s, r.unit, r.median_s, r.repeats
                     );
                 }

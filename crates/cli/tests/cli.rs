@@ -76,7 +76,16 @@ fn unfinished_commands_refuse_in_one_line() {
 
 #[test]
 fn bench_prints_json_figures() {
-    let out = trav(&["bench", "--json", "--cells", "64", "--repeats", "1"]);
+    let out = trav(&[
+        "bench",
+        "--json",
+        "--only",
+        "gridmap",
+        "--cells",
+        "64",
+        "--repeats",
+        "1",
+    ]);
     assert!(
         out.status.success(),
         "{}",
