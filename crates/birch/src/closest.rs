@@ -5,6 +5,8 @@
 //! broadcast-multiply-add per dimension advances 8 dot products. Entries are ranked by
 //! `−2·c·x + ‖c‖²` like scikit-learn; the first minimum wins.
 
+use crate::simd::Kernel;
+
 const LANES: usize = 8;
 
 #[derive(Debug, Clone, Default)]
@@ -52,11 +54,9 @@ impl Mirror {
     /// Dot products of `x` with the first `n` entries, into `out[..n]`.
     pub fn dots(&self, n: usize, x: &[f64], out: &mut [f64]) {
         #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the CPU supports AVX-512F, checked just above.
-                return unsafe { dots_avx512(self, n, x, out) };
-            }
+        if crate::simd::selected() == Kernel::Avx512 {
+            // SAFETY: `selected` returns Avx512 only when the CPU supports AVX-512F.
+            return unsafe { dots_avx512(self, n, x, out) };
         }
         for b in 0..n.div_ceil(LANES) {
             let d = block_dots_portable(self, b, x);
@@ -68,20 +68,15 @@ impl Mirror {
     /// The closest of the first `n` entries to `x`.
     pub fn closest(&self, n: usize, x: &[f64]) -> usize {
         debug_assert!(n <= self.norms.len());
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the CPU supports AVX-512F, checked just above.
-                return unsafe { closest_avx512(self, n, x) };
-            }
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                // SAFETY: the CPU supports AVX2 and FMA, checked just above.
-                return unsafe { closest_avx2(self, n, x) };
-            }
+        match crate::simd::selected() {
+            // SAFETY: `selected` returns a kernel only when the CPU supports it.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => unsafe { closest_avx512(self, n, x) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => unsafe { closest_avx2(self, n, x) },
+            _ => closest_portable(self, n, x),
         }
-        closest_portable(self, n, x)
     }
 }
 

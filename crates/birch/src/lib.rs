@@ -18,6 +18,7 @@ mod closest;
 mod error;
 pub mod nearest;
 pub mod persist;
+pub mod simd;
 pub mod synthetic;
 mod tree;
 

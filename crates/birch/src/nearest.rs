@@ -182,7 +182,7 @@ impl NearestIndex {
     /// Queries per tile: enough to share each block load, few enough that the bounds
     /// (queries × leaves) stay in cache.
     pub(crate) fn tile_size(&self) -> usize {
-        (65_536 / self.leaves.len().max(1)).clamp(8, 256)
+        (65_536 / self.leaves.len().max(1)).clamp(8, 1024)
     }
 
     /// Nearest centres to a tile of queries (row-major, each finite, `dim` long):
@@ -242,23 +242,13 @@ impl NearestIndex {
                 for (j, sc) in scores[..group].iter().enumerate() {
                     let t = t0 + j;
                     let (qn, m) = (s.qn[t], s.margin[t]);
-                    // Whole-lane arithmetic (padding lanes have radius +∞) so that it
-                    // vectorises; only live lanes are stored.
                     let mut lower = [0.0f32; LANES];
-                    let mut reach = [0.0f32; LANES];
-                    for lane in 0..LANES {
-                        let d2 = sc[lane] + qn;
-                        let gap = ((d2 - m).max(0.0).sqrt() - radii[lane]).max(0.0);
-                        lower[lane] = gap * gap * (1.0 - 1e-6);
-                        let r = (d2 + m).max(0.0).sqrt() + radii[lane];
-                        reach[lane] = r * r * (1.0 + 1e-6);
-                    }
+                    // SAFETY: `dispatch` picked K for this CPU.
+                    let reach = unsafe { K::ball_bounds(sc, qn, m, radii, &mut lower) };
                     for (lane, &lb) in lower.iter().enumerate().take(live) {
                         s.bound[(b * LANES + lane) * n_queries + t] = lb;
                     }
-                    s.upper[t] = reach
-                        .iter()
-                        .fold(s.upper[t], |u, &r| if r < u { r } else { u });
+                    s.upper[t] = s.upper[t].min(reach);
                 }
             }
         }
@@ -269,21 +259,27 @@ impl NearestIndex {
         s.best.resize(n_queries, f32::INFINITY);
         s.candidates.clear();
         let mut members = [0u32; GROUP];
+        s.limit.clear();
+        s.limit.extend_from_slice(&s.upper);
         for leaf in 0..n_leaves {
+            // The queries that still need this leaf: bound ≤ min(upper, best found + margin),
+            // tested 16 at a time without branches. Each query appears once per leaf, so
+            // its limit can only change while it is being scored below.
             let bounds = &s.bound[leaf * n_queries..(leaf + 1) * n_queries];
-            let mut t = 0;
-            loop {
-                let mut group = 0;
-                while t < n_queries && group < GROUP {
-                    if bounds[t] <= s.upper[t] && bounds[t] <= s.best[t] + s.qn[t] + s.margin[t] {
-                        members[group] = t as u32;
-                        group += 1;
-                    }
-                    t += 1;
+            s.members.clear();
+            for (c, (b16, l16)) in bounds.chunks(LANES).zip(s.limit.chunks(LANES)).enumerate() {
+                let mut mask = 0u32;
+                for (i, (b, l)) in b16.iter().zip(l16).enumerate() {
+                    mask |= u32::from(b <= l) << i;
                 }
-                if group == 0 {
-                    break;
+                while mask != 0 {
+                    s.members.push((c * LANES) as u32 + mask.trailing_zeros());
+                    mask &= mask - 1;
                 }
+            }
+            for chunk in s.members.chunks(GROUP) {
+                let group = chunk.len();
+                members[..group].copy_from_slice(chunk);
                 let rows = group_rows(&s.q2, dim, members[..group].iter().copied());
                 for block in self.leaves[leaf].blocks.clone() {
                     let data = &self.block_data[block * dim * LANES..(block + 1) * dim * LANES];
@@ -303,6 +299,7 @@ impl NearestIndex {
                         }
                         let best = s.best[t].min(block_min);
                         s.best[t] = best;
+                        s.limit[t] = s.limit[t].min(best + s.qn[t] + m);
                         for (lane, &score) in sc.iter().enumerate().take(info.len) {
                             if score <= best + m {
                                 s.candidates
@@ -364,6 +361,9 @@ pub(crate) struct Scratch {
     bound: Vec<f32>,
     upper: Vec<f32>,
     best: Vec<f32>,
+    /// Per query: the largest leaf bound that can still matter.
+    limit: Vec<f32>,
+    members: Vec<u32>,
     candidates: Vec<(u32, u32, f32)>,
 }
 
@@ -378,6 +378,32 @@ mod kernels {
         /// length `d`, `data` holds at least `d · 16` values, `norms` at least 16, and
         /// `out` as many entries as `rows` (at most 8).
         unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]);
+
+        /// From the scores of 16 ball centres (`‖m‖² − 2q·m`), the lower bound
+        /// `(‖q−m‖ − r)²` of the distance to the centres in each ball, and the smallest
+        /// upper bound `(‖q−m‖ + r)²` over the 16 balls of the distance to the nearest
+        /// centre; rounding-safe (`margin`: the score's rounding bound).
+        ///
+        /// # Safety
+        /// The CPU must support the kernel's instruction set; `radii` has 16 values.
+        #[inline(always)]
+        unsafe fn ball_bounds(
+            scores: &[f32; LANES],
+            qn: f32,
+            margin: f32,
+            radii: &[f32],
+            lower: &mut [f32; LANES],
+        ) -> f32 {
+            let mut upper = f32::INFINITY;
+            for lane in 0..LANES {
+                let d2 = scores[lane] + qn;
+                let gap = ((d2 - margin).max(0.0).sqrt() - radii[lane]).max(0.0);
+                lower[lane] = gap * gap * (1.0 - 1e-6);
+                let r = (d2 + margin).max(0.0).sqrt() + radii[lane];
+                upper = upper.min(r * r * (1.0 + 1e-6));
+            }
+            upper
+        }
     }
 
     /// Portable code for any target.
@@ -425,6 +451,53 @@ mod kernels {
                     1 => group_avx512::<1>(rows, data, norms, out),
                     _ => {}
                 }
+            }
+        }
+
+        #[inline(always)]
+        unsafe fn ball_bounds(
+            scores: &[f32; LANES],
+            qn: f32,
+            margin: f32,
+            radii: &[f32],
+            lower: &mut [f32; LANES],
+        ) -> f32 {
+            // SAFETY: forwarded from the caller.
+            unsafe { Self::ball_bounds_avx512(scores, qn, margin, radii, lower) }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    impl Avx512 {
+        /// [`Kernel::ball_bounds`] in AVX-512 (the portable loop stays scalar because of
+        /// `f32::max`'s NaN rule).
+        ///
+        /// # Safety
+        /// AVX-512F; `radii` has 16 values.
+        #[inline(always)]
+        unsafe fn ball_bounds_avx512(
+            scores: &[f32; LANES],
+            qn: f32,
+            margin: f32,
+            radii: &[f32],
+            lower: &mut [f32; LANES],
+        ) -> f32 {
+            use std::arch::x86_64::*;
+            assert!(radii.len() >= LANES);
+            // SAFETY: lengths checked above; AVX-512F guaranteed by the caller.
+            unsafe {
+                let zero = _mm512_setzero_ps();
+                let d2 = _mm512_add_ps(_mm512_loadu_ps(scores.as_ptr()), _mm512_set1_ps(qn));
+                let m = _mm512_set1_ps(margin);
+                let r = _mm512_loadu_ps(radii.as_ptr());
+                let near = _mm512_sqrt_ps(_mm512_max_ps(_mm512_sub_ps(d2, m), zero));
+                let gap = _mm512_max_ps(_mm512_sub_ps(near, r), zero);
+                let lo = _mm512_mul_ps(_mm512_mul_ps(gap, gap), _mm512_set1_ps(1.0 - 1e-6));
+                let far =
+                    _mm512_add_ps(_mm512_sqrt_ps(_mm512_max_ps(_mm512_add_ps(d2, m), zero)), r);
+                let hi = _mm512_mul_ps(_mm512_mul_ps(far, far), _mm512_set1_ps(1.0 + 1e-6));
+                _mm512_storeu_ps(lower.as_mut_ptr(), lo);
+                _mm512_reduce_min_ps(hi)
             }
         }
     }
@@ -484,19 +557,14 @@ mod kernels {
         out: &mut [(usize, f64)],
         s: &mut Scratch,
     ) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the CPU supports AVX-512F, checked just above.
-                return unsafe { search_avx512(index, q, out, s) };
-            }
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                // SAFETY: the CPU supports AVX2 and FMA, checked just above.
-                return unsafe { search_avx2(index, q, out, s) };
-            }
+        match crate::simd::selected() {
+            // SAFETY: `selected` returns a kernel only when the CPU supports it.
+            #[cfg(target_arch = "x86_64")]
+            crate::simd::Kernel::Avx512 => unsafe { search_avx512(index, q, out, s) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            crate::simd::Kernel::Avx2 => unsafe { search_avx2(index, q, out, s) },
+            _ => index.search_tile::<Portable>(q, out, s),
         }
-        index.search_tile::<Portable>(q, out, s)
     }
 }

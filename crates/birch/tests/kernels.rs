@@ -1,0 +1,66 @@
+//! Every instruction-set path gives the same trees and exact nearest subclusters.
+//! (One test in its own binary: forcing a kernel is process-wide.)
+
+use trav_birch::simd::{self, Kernel};
+use trav_birch::synthetic::{blob_centers, blob_samples, Rng};
+use trav_birch::{Birch, BirchParams};
+
+#[test]
+fn all_kernels_agree_with_brute_force() {
+    let mut rng = Rng::new(7);
+    let dim = 19; // not a multiple of any lane count: exercises the remainders
+    let centers = blob_centers(&mut rng, 6, dim, 3.0);
+    let samples = blob_samples(&mut rng, &centers, dim, 3000, 0.4);
+    let queries = blob_samples(&mut rng, &centers, dim, 700, 0.6);
+    let build = || {
+        let mut m = Birch::new(
+            dim,
+            BirchParams {
+                threshold: 0.9,
+                branching_factor: 20,
+                ..BirchParams::default()
+            },
+        )
+        .unwrap();
+        m.insert_batch(&samples).unwrap();
+        m
+    };
+    simd::force(Kernel::Auto);
+    let reference = build();
+    assert!(reference.len() > 100 && reference.index().leaves() > 5);
+    for kernel in [Kernel::Portable, Kernel::Avx2, Kernel::Avx512] {
+        simd::force(kernel);
+        let model = build();
+        assert_eq!(
+            model.centers(),
+            reference.centers(),
+            "{kernel:?} (selected {:?}) builds another tree",
+            simd::selected()
+        );
+        let centers = model.centers();
+        for (q, (i, d)) in queries
+            .chunks(dim)
+            .zip(model.nearest_batch(&queries).unwrap())
+        {
+            let (bi, bd) = centers
+                .chunks(dim)
+                .enumerate()
+                .map(|(i, c)| {
+                    (
+                        i,
+                        c.iter()
+                            .zip(q)
+                            .map(|(a, &b)| (a - f64::from(b)).powi(2))
+                            .sum::<f64>(),
+                    )
+                })
+                .fold((0, f64::INFINITY), |b, x| if x.1 < b.1 { x } else { b });
+            assert_eq!(i as usize, bi, "{kernel:?}: wrong nearest");
+            assert!(
+                (f64::from(d) - bd.sqrt()).abs() < 1e-4,
+                "{kernel:?}: wrong distance"
+            );
+        }
+    }
+    simd::force(Kernel::Auto);
+}
