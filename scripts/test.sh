@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
 # The whole test suite, from a fresh Debian/Ubuntu machine with only Rust installed.
-# Installs what the tests need (the Python peers: scikit-learn, NumPy), runs every
-# test of the workspace, then checks BIRCH against fixtures regenerated live by the
-# installed scikit-learn.
+# Installs what the tests need (the independent Python peers: scikit-learn, NumPy,
+# rosbags, mcap, mcap-ros2-support), runs every test of the workspace, then repeats the
+# peer-equivalence tests on fixtures regenerated live by the installed peers.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 python3 -m pip install --quiet --disable-pip-version-check -r scripts/test-requirements.txt
 cargo test --workspace --locked "$@"
 live=$(mktemp -d)
 trap 'rm -rf "$live"' EXIT
-python3 scripts/peers/birch_fixtures.py "$live" > /dev/null
-TRAV_BIRCH_FIXTURES="$live" cargo test --locked -p trav-birch --test sklearn_equivalence
+python3 scripts/peers/birch_fixtures.py "$live/birch" > /dev/null
+python3 scripts/peers/ros_cdr_fixtures.py "$live/cdr" > /dev/null
+TRAV_BIRCH_FIXTURES="$live/birch" cargo test --locked -p trav-birch --test sklearn_equivalence
+TRAV_CDR_FIXTURES="$live/cdr" cargo test --locked -p trav-rosbag --test cdr_interop --test bag_interop

@@ -22,7 +22,11 @@ macro_rules! read_prim {
         pub fn $name(&mut self) -> Result<$t, CdrError> {
             self.align($n)?;
             let bytes: [u8; $n] = self.take($n)?.try_into().map_err(|_| self.eof($n))?;
-            Ok(if self.big_endian { <$t>::from_be_bytes(bytes) } else { <$t>::from_le_bytes(bytes) })
+            Ok(if self.big_endian {
+                <$t>::from_be_bytes(bytes)
+            } else {
+                <$t>::from_le_bytes(bytes)
+            })
         }
     };
 }
@@ -31,14 +35,22 @@ impl<'a> CdrReader<'a> {
     /// Starts reading a serialized message (header included).
     pub fn new(data: &'a [u8]) -> Result<Self, CdrError> {
         if data.len() < 4 {
-            return Err(CdrError::Truncated { offset: 0, needed: 4, available: data.len() });
+            return Err(CdrError::Truncated {
+                offset: 0,
+                needed: 4,
+                available: data.len(),
+            });
         }
         let big_endian = match (data[0], data[1]) {
             (0, 0) => true,
             (0, 1) => false,
             (a, b) => return Err(CdrError::Encapsulation([a, b])),
         };
-        Ok(Self { buf: &data[4..], pos: 0, big_endian })
+        Ok(Self {
+            buf: &data[4..],
+            pos: 0,
+            big_endian,
+        })
     }
 
     pub fn is_big_endian(&self) -> bool {
@@ -51,7 +63,11 @@ impl<'a> CdrReader<'a> {
     }
 
     fn eof(&self, needed: usize) -> CdrError {
-        CdrError::Truncated { offset: self.pos + 4, needed, available: self.remaining() }
+        CdrError::Truncated {
+            offset: self.pos + 4,
+            needed,
+            available: self.remaining(),
+        }
     }
 
     fn align(&mut self, n: usize) -> Result<(), CdrError> {
@@ -84,7 +100,10 @@ impl<'a> CdrReader<'a> {
         match self.u8()? {
             0 => Ok(false),
             1 => Ok(true),
-            v => Err(CdrError::Invalid(format!("bool byte {v} at offset {}", self.pos + 3))),
+            v => Err(CdrError::Invalid(format!(
+                "bool byte {v} at offset {}",
+                self.pos + 3
+            ))),
         }
     }
 
@@ -119,9 +138,13 @@ impl<'a> CdrReader<'a> {
         let bytes = self.take(n)?;
         let (text, nul) = bytes.split_at(n - 1);
         if nul != [0] {
-            return Err(CdrError::Invalid(format!("string at offset {} lacks its NUL terminator", self.pos + 4 - n)));
+            return Err(CdrError::Invalid(format!(
+                "string at offset {} lacks its NUL terminator",
+                self.pos + 4 - n
+            )));
         }
-        String::from_utf8(text.to_vec()).map_err(|_| CdrError::Invalid("string is not UTF-8".into()))
+        String::from_utf8(text.to_vec())
+            .map_err(|_| CdrError::Invalid("string is not UTF-8".into()))
     }
 
     /// A `uint8[]` / `int8[]` payload, borrowed.
@@ -176,7 +199,9 @@ macro_rules! write_prim {
 
 impl CdrWriter {
     pub fn new() -> Self {
-        Self { buf: vec![0, 1, 0, 0] }
+        Self {
+            buf: vec![0, 1, 0, 0],
+        }
     }
 
     fn align(&mut self, n: usize) {

@@ -6,7 +6,11 @@ use std::path::PathBuf;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CdrError {
     #[error("truncated CDR: {needed} bytes needed at offset {offset}, {available} left")]
-    Truncated { offset: usize, needed: usize, available: usize },
+    Truncated {
+        offset: usize,
+        needed: usize,
+        available: usize,
+    },
     #[error("unknown CDR encapsulation {0:02x?} (expected 00 00 or 00 01)")]
     Encapsulation([u8; 2]),
     #[error("malformed CDR: {0}")]
@@ -32,5 +36,9 @@ pub enum BagError {
         source: CdrError,
     },
     #[error("topic {topic} has type {actual}, not {expected}")]
-    WrongType { topic: String, expected: String, actual: String },
+    WrongType {
+        topic: String,
+        expected: String,
+        actual: String,
+    },
 }

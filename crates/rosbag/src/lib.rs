@@ -6,6 +6,7 @@
 
 pub mod cdr;
 mod error;
+pub mod mcap_bag;
 pub mod msg;
 
 pub use error::{BagError, CdrError};

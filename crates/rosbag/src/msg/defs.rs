@@ -12,7 +12,8 @@ pub struct TypeDef {
     pub deps: &'static [&'static TypeDef],
 }
 
-const SEPARATOR: &str = "================================================================================";
+const SEPARATOR: &str =
+    "================================================================================";
 
 impl TypeDef {
     pub fn ros2_name(&self) -> String {

@@ -3,17 +3,61 @@ use super::{Header, RosMessage, TypeDef};
 use crate::cdr::{CdrReader, CdrWriter};
 use crate::error::CdrError;
 
-pub static VECTOR3: TypeDef = TypeDef { name: "geometry_msgs/Vector3", fields: "float64 x\nfloat64 y\nfloat64 z\n", deps: &[] };
-pub static POINT: TypeDef = TypeDef { name: "geometry_msgs/Point", fields: "float64 x\nfloat64 y\nfloat64 z\n", deps: &[] };
-pub static QUATERNION: TypeDef = TypeDef { name: "geometry_msgs/Quaternion", fields: "float64 x\nfloat64 y\nfloat64 z\nfloat64 w\n", deps: &[] };
-pub static POSE: TypeDef = TypeDef { name: "geometry_msgs/Pose", fields: "Point position\nQuaternion orientation\n", deps: &[&POINT, &QUATERNION] };
-pub static POSE_STAMPED: TypeDef = TypeDef { name: "geometry_msgs/PoseStamped", fields: "std_msgs/Header header\nPose pose\n", deps: &[&HEADER, &POSE] };
-pub static POSE_WITH_COVARIANCE: TypeDef = TypeDef { name: "geometry_msgs/PoseWithCovariance", fields: "Pose pose\nfloat64[36] covariance\n", deps: &[&POSE] };
-pub static POSE_WITH_COVARIANCE_STAMPED: TypeDef = TypeDef { name: "geometry_msgs/PoseWithCovarianceStamped", fields: "std_msgs/Header header\nPoseWithCovariance pose\n", deps: &[&HEADER, &POSE_WITH_COVARIANCE] };
-pub static TRANSFORM: TypeDef = TypeDef { name: "geometry_msgs/Transform", fields: "Vector3 translation\nQuaternion rotation\n", deps: &[&VECTOR3, &QUATERNION] };
-pub static TRANSFORM_STAMPED: TypeDef = TypeDef { name: "geometry_msgs/TransformStamped", fields: "std_msgs/Header header\nstring child_frame_id\nTransform transform\n", deps: &[&HEADER, &TRANSFORM] };
-pub static TWIST: TypeDef = TypeDef { name: "geometry_msgs/Twist", fields: "Vector3 linear\nVector3 angular\n", deps: &[&VECTOR3] };
-pub static TWIST_WITH_COVARIANCE: TypeDef = TypeDef { name: "geometry_msgs/TwistWithCovariance", fields: "Twist twist\nfloat64[36] covariance\n", deps: &[&TWIST] };
+pub static VECTOR3: TypeDef = TypeDef {
+    name: "geometry_msgs/Vector3",
+    fields: "float64 x\nfloat64 y\nfloat64 z\n",
+    deps: &[],
+};
+pub static POINT: TypeDef = TypeDef {
+    name: "geometry_msgs/Point",
+    fields: "float64 x\nfloat64 y\nfloat64 z\n",
+    deps: &[],
+};
+pub static QUATERNION: TypeDef = TypeDef {
+    name: "geometry_msgs/Quaternion",
+    fields: "float64 x\nfloat64 y\nfloat64 z\nfloat64 w\n",
+    deps: &[],
+};
+pub static POSE: TypeDef = TypeDef {
+    name: "geometry_msgs/Pose",
+    fields: "Point position\nQuaternion orientation\n",
+    deps: &[&POINT, &QUATERNION],
+};
+pub static POSE_STAMPED: TypeDef = TypeDef {
+    name: "geometry_msgs/PoseStamped",
+    fields: "std_msgs/Header header\nPose pose\n",
+    deps: &[&HEADER, &POSE],
+};
+pub static POSE_WITH_COVARIANCE: TypeDef = TypeDef {
+    name: "geometry_msgs/PoseWithCovariance",
+    fields: "Pose pose\nfloat64[36] covariance\n",
+    deps: &[&POSE],
+};
+pub static POSE_WITH_COVARIANCE_STAMPED: TypeDef = TypeDef {
+    name: "geometry_msgs/PoseWithCovarianceStamped",
+    fields: "std_msgs/Header header\nPoseWithCovariance pose\n",
+    deps: &[&HEADER, &POSE_WITH_COVARIANCE],
+};
+pub static TRANSFORM: TypeDef = TypeDef {
+    name: "geometry_msgs/Transform",
+    fields: "Vector3 translation\nQuaternion rotation\n",
+    deps: &[&VECTOR3, &QUATERNION],
+};
+pub static TRANSFORM_STAMPED: TypeDef = TypeDef {
+    name: "geometry_msgs/TransformStamped",
+    fields: "std_msgs/Header header\nstring child_frame_id\nTransform transform\n",
+    deps: &[&HEADER, &TRANSFORM],
+};
+pub static TWIST: TypeDef = TypeDef {
+    name: "geometry_msgs/Twist",
+    fields: "Vector3 linear\nVector3 angular\n",
+    deps: &[&VECTOR3],
+};
+pub static TWIST_WITH_COVARIANCE: TypeDef = TypeDef {
+    name: "geometry_msgs/TwistWithCovariance",
+    fields: "Twist twist\nfloat64[36] covariance\n",
+    deps: &[&TWIST],
+};
 
 /// `geometry_msgs/Vector3`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
@@ -28,7 +72,11 @@ pub type Point = Vector3;
 
 impl Vector3 {
     pub(crate) fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        Ok(Self { x: r.f64()?, y: r.f64()?, z: r.f64()? })
+        Ok(Self {
+            x: r.f64()?,
+            y: r.f64()?,
+            z: r.f64()?,
+        })
     }
 
     pub(crate) fn write(&self, w: &mut CdrWriter) {
@@ -49,13 +97,23 @@ pub struct Quaternion {
 
 impl Default for Quaternion {
     fn default() -> Self {
-        Self { x: 0.0, y: 0.0, z: 0.0, w: 1.0 }
+        Self {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        }
     }
 }
 
 impl Quaternion {
     pub(crate) fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        Ok(Self { x: r.f64()?, y: r.f64()?, z: r.f64()?, w: r.f64()? })
+        Ok(Self {
+            x: r.f64()?,
+            y: r.f64()?,
+            z: r.f64()?,
+            w: r.f64()?,
+        })
     }
 
     pub(crate) fn write(&self, w: &mut CdrWriter) {
@@ -75,7 +133,10 @@ pub struct Pose {
 
 impl Pose {
     pub(crate) fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        Ok(Self { position: Vector3::read(r)?, orientation: Quaternion::read(r)? })
+        Ok(Self {
+            position: Vector3::read(r)?,
+            orientation: Quaternion::read(r)?,
+        })
     }
 
     pub(crate) fn write(&self, w: &mut CdrWriter) {
@@ -106,7 +167,10 @@ impl RosMessage for TransformStamped {
         Ok(Self {
             header: Header::read(r)?,
             child_frame_id: r.string()?,
-            transform: Transform { translation: Vector3::read(r)?, rotation: Quaternion::read(r)? },
+            transform: Transform {
+                translation: Vector3::read(r)?,
+                rotation: Quaternion::read(r)?,
+            },
         })
     }
 
@@ -129,7 +193,10 @@ impl RosMessage for PoseStamped {
     const DEF: &'static TypeDef = &POSE_STAMPED;
 
     fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        Ok(Self { header: Header::read(r)?, pose: Pose::read(r)? })
+        Ok(Self {
+            header: Header::read(r)?,
+            pose: Pose::read(r)?,
+        })
     }
 
     fn write(&self, w: &mut CdrWriter) {
@@ -148,13 +215,19 @@ pub struct PoseWithCovariance {
 
 impl Default for PoseWithCovariance {
     fn default() -> Self {
-        Self { pose: Pose::default(), covariance: [0.0; 36] }
+        Self {
+            pose: Pose::default(),
+            covariance: [0.0; 36],
+        }
     }
 }
 
 impl PoseWithCovariance {
     pub(crate) fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        Ok(Self { pose: Pose::read(r)?, covariance: r.f64_array()? })
+        Ok(Self {
+            pose: Pose::read(r)?,
+            covariance: r.f64_array()?,
+        })
     }
 
     pub(crate) fn write(&self, w: &mut CdrWriter) {
@@ -174,7 +247,10 @@ impl RosMessage for PoseWithCovarianceStamped {
     const DEF: &'static TypeDef = &POSE_WITH_COVARIANCE_STAMPED;
 
     fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        Ok(Self { header: Header::read(r)?, pose: PoseWithCovariance::read(r)? })
+        Ok(Self {
+            header: Header::read(r)?,
+            pose: PoseWithCovariance::read(r)?,
+        })
     }
 
     fn write(&self, w: &mut CdrWriter) {
@@ -200,14 +276,20 @@ pub struct TwistWithCovariance {
 
 impl Default for TwistWithCovariance {
     fn default() -> Self {
-        Self { twist: Twist::default(), covariance: [0.0; 36] }
+        Self {
+            twist: Twist::default(),
+            covariance: [0.0; 36],
+        }
     }
 }
 
 impl TwistWithCovariance {
     pub(crate) fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
         Ok(Self {
-            twist: Twist { linear: Vector3::read(r)?, angular: Vector3::read(r)? },
+            twist: Twist {
+                linear: Vector3::read(r)?,
+                angular: Vector3::read(r)?,
+            },
             covariance: r.f64_array()?,
         })
     }

@@ -1,4 +1,6 @@
-use trav_gridmap::convert::{GridMapMsgData, MultiArrayData, MultiArrayDim, OccupancyGridData, Pose as MapPose};
+use trav_gridmap::convert::{
+    GridMapMsgData, MultiArrayData, MultiArrayDim, OccupancyGridData, Pose as MapPose,
+};
 
 use super::geometry::POSE;
 use super::nav::MapMetaData;
@@ -82,13 +84,24 @@ impl RosMessage for GridMapMsg {
     fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
         Ok(Self {
             header: Header::read(r)?,
-            info: GridMapInfo { resolution: r.f64()?, length_x: r.f64()?, length_y: r.f64()?, pose: Pose::read(r)? },
+            info: GridMapInfo {
+                resolution: r.f64()?,
+                length_x: r.f64()?,
+                length_y: r.f64()?,
+                pose: Pose::read(r)?,
+            },
             layers: r.seq(5, |r| r.string())?,
             basic_layers: r.seq(5, |r| r.string())?,
             data: r.seq(12, |r| {
                 Ok(Float32MultiArray {
                     layout: MultiArrayLayout {
-                        dim: r.seq(13, |r| Ok(MultiArrayDimension { label: r.string()?, size: r.u32()?, stride: r.u32()? }))?,
+                        dim: r.seq(13, |r| {
+                            Ok(MultiArrayDimension {
+                                label: r.string()?,
+                                size: r.u32()?,
+                                stride: r.u32()?,
+                            })
+                        })?,
                         data_offset: r.u32()?,
                     },
                     data: r.seq(4, |r| r.f32())?,
@@ -131,19 +144,35 @@ impl RosMessage for GridMapMsg {
 }
 
 fn header(frame_id: &str, stamp_ns: u64) -> Header {
-    Header { stamp: Time::from_nanos(stamp_ns), frame_id: frame_id.to_owned() }
+    Header {
+        stamp: Time::from_nanos(stamp_ns),
+        frame_id: frame_id.to_owned(),
+    }
 }
 
 fn pose_from(p: &MapPose) -> Pose {
     let [x, y, z] = p.position;
     let [qx, qy, qz, qw] = p.orientation;
-    Pose { position: Point { x, y, z }, orientation: Quaternion { x: qx, y: qy, z: qz, w: qw } }
+    Pose {
+        position: Point { x, y, z },
+        orientation: Quaternion {
+            x: qx,
+            y: qy,
+            z: qz,
+            w: qw,
+        },
+    }
 }
 
 fn pose_to(p: &Pose) -> MapPose {
     MapPose {
         position: [p.position.x, p.position.y, p.position.z],
-        orientation: [p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w],
+        orientation: [
+            p.orientation.x,
+            p.orientation.y,
+            p.orientation.z,
+            p.orientation.w,
+        ],
     }
 }
 
@@ -151,7 +180,12 @@ impl From<&GridMapMsgData> for GridMapMsg {
     fn from(d: &GridMapMsgData) -> Self {
         Self {
             header: header(&d.frame_id, d.stamp_ns),
-            info: GridMapInfo { resolution: d.resolution, length_x: d.length_x, length_y: d.length_y, pose: pose_from(&d.pose) },
+            info: GridMapInfo {
+                resolution: d.resolution,
+                length_x: d.length_x,
+                length_y: d.length_y,
+                pose: pose_from(&d.pose),
+            },
             layers: d.layers.clone(),
             basic_layers: d.basic_layers.clone(),
             data: d
@@ -159,7 +193,15 @@ impl From<&GridMapMsgData> for GridMapMsg {
                 .iter()
                 .map(|a| Float32MultiArray {
                     layout: MultiArrayLayout {
-                        dim: a.dims.iter().map(|x| MultiArrayDimension { label: x.label.clone(), size: x.size, stride: x.stride }).collect(),
+                        dim: a
+                            .dims
+                            .iter()
+                            .map(|x| MultiArrayDimension {
+                                label: x.label.clone(),
+                                size: x.size,
+                                stride: x.stride,
+                            })
+                            .collect(),
                         data_offset: a.data_offset,
                     },
                     data: a.data.clone(),
@@ -186,7 +228,16 @@ impl From<&GridMapMsg> for GridMapMsgData {
                 .data
                 .iter()
                 .map(|a| MultiArrayData {
-                    dims: a.layout.dim.iter().map(|x| MultiArrayDim { label: x.label.clone(), size: x.size, stride: x.stride }).collect(),
+                    dims: a
+                        .layout
+                        .dim
+                        .iter()
+                        .map(|x| MultiArrayDim {
+                            label: x.label.clone(),
+                            size: x.size,
+                            stride: x.stride,
+                        })
+                        .collect(),
                     data_offset: a.layout.data_offset,
                     data: a.data.clone(),
                 })

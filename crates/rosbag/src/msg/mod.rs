@@ -12,10 +12,17 @@ mod std_msgs;
 mod tf;
 
 pub use defs::TypeDef;
-pub use geometry::{Point, Pose, PoseStamped, PoseWithCovariance, PoseWithCovarianceStamped, Quaternion, Transform, TransformStamped, Twist, TwistWithCovariance, Vector3};
-pub use grid_map::{Float32MultiArray, GridMapInfo, GridMapMsg, MultiArrayDimension, MultiArrayLayout};
+pub use geometry::{
+    Point, Pose, PoseStamped, PoseWithCovariance, PoseWithCovarianceStamped, Quaternion, Transform,
+    TransformStamped, Twist, TwistWithCovariance, Vector3,
+};
+pub use grid_map::{
+    Float32MultiArray, GridMapInfo, GridMapMsg, MultiArrayDimension, MultiArrayLayout,
+};
 pub use nav::{MapMetaData, OccupancyGrid, Odometry, Path};
-pub use sensor::{CameraInfo, CompressedImage, Image, Joy, PointCloud2, PointField, RegionOfInterest};
+pub use sensor::{
+    CameraInfo, CompressedImage, Image, Joy, PointCloud2, PointField, RegionOfInterest,
+};
 pub use std_msgs::{Bool, Header, Time};
 pub use tf::TfMessage;
 

@@ -1,6 +1,8 @@
 use super::geometry::{POSE, POSE_STAMPED, POSE_WITH_COVARIANCE, TWIST_WITH_COVARIANCE};
 use super::std_msgs::{HEADER, TIME};
-use super::{Header, Pose, PoseStamped, PoseWithCovariance, RosMessage, Time, TwistWithCovariance, TypeDef};
+use super::{
+    Header, Pose, PoseStamped, PoseWithCovariance, RosMessage, Time, TwistWithCovariance, TypeDef,
+};
 use crate::cdr::{CdrReader, CdrWriter};
 use crate::error::CdrError;
 
@@ -65,7 +67,10 @@ impl RosMessage for Path {
     const DEF: &'static TypeDef = &PATH;
 
     fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        Ok(Self { header: Header::read(r)?, poses: r.seq(64, PoseStamped::read)? })
+        Ok(Self {
+            header: Header::read(r)?,
+            poses: r.seq(64, PoseStamped::read)?,
+        })
     }
 
     fn write(&self, w: &mut CdrWriter) {

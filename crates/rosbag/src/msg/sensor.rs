@@ -93,7 +93,12 @@ impl RosMessage for PointCloud2 {
             height: r.u32()?,
             width: r.u32()?,
             fields: r.seq(13, |r| {
-                Ok(PointField { name: r.string()?, offset: r.u32()?, datatype: r.u8()?, count: r.u32()? })
+                Ok(PointField {
+                    name: r.string()?,
+                    offset: r.u32()?,
+                    datatype: r.u8()?,
+                    count: r.u32()?,
+                })
             })?,
             is_bigendian: r.bool()?,
             point_step: r.u32()?,
@@ -172,7 +177,11 @@ impl RosMessage for CompressedImage {
     const DEF: &'static TypeDef = &COMPRESSED_IMAGE;
 
     fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        Ok(Self { header: Header::read(r)?, format: r.string()?, data: r.bytes()?.to_vec() })
+        Ok(Self {
+            header: Header::read(r)?,
+            format: r.string()?,
+            data: r.bytes()?.to_vec(),
+        })
     }
 
     fn write(&self, w: &mut CdrWriter) {
@@ -265,7 +274,11 @@ impl RosMessage for Joy {
     const DEF: &'static TypeDef = &JOY;
 
     fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        Ok(Self { header: Header::read(r)?, axes: r.seq(4, |r| r.f32())?, buttons: r.seq(4, |r| r.i32())? })
+        Ok(Self {
+            header: Header::read(r)?,
+            axes: r.seq(4, |r| r.f32())?,
+            buttons: r.seq(4, |r| r.i32())?,
+        })
     }
 
     fn write(&self, w: &mut CdrWriter) {

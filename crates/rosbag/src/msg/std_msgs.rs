@@ -2,9 +2,21 @@ use super::{RosMessage, TypeDef};
 use crate::cdr::{CdrReader, CdrWriter};
 use crate::error::CdrError;
 
-pub static TIME: TypeDef = TypeDef { name: "builtin_interfaces/Time", fields: "int32 sec\nuint32 nanosec\n", deps: &[] };
-pub static HEADER: TypeDef = TypeDef { name: "std_msgs/Header", fields: "builtin_interfaces/Time stamp\nstring frame_id\n", deps: &[&TIME] };
-pub static BOOL: TypeDef = TypeDef { name: "std_msgs/Bool", fields: "bool data\n", deps: &[] };
+pub static TIME: TypeDef = TypeDef {
+    name: "builtin_interfaces/Time",
+    fields: "int32 sec\nuint32 nanosec\n",
+    deps: &[],
+};
+pub static HEADER: TypeDef = TypeDef {
+    name: "std_msgs/Header",
+    fields: "builtin_interfaces/Time stamp\nstring frame_id\n",
+    deps: &[&TIME],
+};
+pub static BOOL: TypeDef = TypeDef {
+    name: "std_msgs/Bool",
+    fields: "bool data\n",
+    deps: &[],
+};
 
 /// `builtin_interfaces/Time`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
@@ -20,11 +32,17 @@ impl Time {
     }
 
     pub fn from_nanos(ns: u64) -> Self {
-        Self { sec: (ns / 1_000_000_000) as i32, nanosec: (ns % 1_000_000_000) as u32 }
+        Self {
+            sec: (ns / 1_000_000_000) as i32,
+            nanosec: (ns % 1_000_000_000) as u32,
+        }
     }
 
     pub(crate) fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        Ok(Self { sec: r.i32()?, nanosec: r.u32()? })
+        Ok(Self {
+            sec: r.i32()?,
+            nanosec: r.u32()?,
+        })
     }
 
     pub(crate) fn write(&self, w: &mut CdrWriter) {
@@ -44,7 +62,10 @@ impl RosMessage for Header {
     const DEF: &'static TypeDef = &HEADER;
 
     fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        Ok(Self { stamp: Time::read(r)?, frame_id: r.string()? })
+        Ok(Self {
+            stamp: Time::read(r)?,
+            frame_id: r.string()?,
+        })
     }
 
     fn write(&self, w: &mut CdrWriter) {

@@ -19,7 +19,9 @@ impl RosMessage for TfMessage {
     const DEF: &'static TypeDef = &TF_MESSAGE;
 
     fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        Ok(Self { transforms: r.seq(64, TransformStamped::read)? })
+        Ok(Self {
+            transforms: r.seq(64, TransformStamped::read)?,
+        })
     }
 
     fn write(&self, w: &mut CdrWriter) {

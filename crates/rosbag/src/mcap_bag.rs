@@ -1,0 +1,378 @@
+//! rosbag2 bags in MCAP storage: writing (chunked, zstd, `ros2msg` schemas, CDR, plus
+//! `metadata.yaml`) and reading (linear scan, so bags without a summary or cut short
+//! by a crash still yield every complete message).
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use crate::error::BagError;
+use crate::msg::RosMessage;
+
+fn io(action: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> BagError {
+    let path = path.to_path_buf();
+    move |source| BagError::Io {
+        action,
+        path,
+        source,
+    }
+}
+
+fn format_err(path: &Path, reason: impl std::fmt::Display) -> BagError {
+    BagError::Format {
+        path: path.to_path_buf(),
+        reason: reason.to_string(),
+    }
+}
+
+/// QoS of a recorded topic, as rosbag2 stores it for `ros2 bag play`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Durability {
+    Volatile,
+    /// Late subscribers get the last messages (`/tf_static`, maps).
+    TransientLocal,
+}
+
+/// The `offered_qos_profiles` YAML of rosbag2 (Humble layout) for one publisher.
+fn qos_yaml(durability: Durability) -> String {
+    let durability = match durability {
+        Durability::TransientLocal => 1,
+        Durability::Volatile => 2,
+    };
+    format!(
+        "- history: 3\n  depth: 0\n  reliability: 1\n  durability: {durability}\n  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n  avoid_ros_namespace_conventions: false"
+    )
+}
+
+struct WrittenTopic {
+    name: String,
+    type_name: String,
+    channel: u16,
+    durability: Durability,
+    count: u64,
+}
+
+/// Writes a rosbag2 bag: a folder with `<name>_0.mcap` and `metadata.yaml`.
+pub struct BagWriter {
+    dir: PathBuf,
+    file_name: String,
+    mcap: mcap::Writer<BufWriter<File>>,
+    topics: Vec<WrittenTopic>,
+    schemas: BTreeMap<String, u16>,
+    first_ns: Option<u64>,
+    last_ns: u64,
+    finished: bool,
+}
+
+impl BagWriter {
+    /// Creates the bag folder (it must not exist yet, as with `ros2 bag record -o`).
+    pub fn create(dir: impl AsRef<Path>) -> Result<Self, BagError> {
+        let dir = dir.as_ref().to_path_buf();
+        if dir.exists() {
+            return Err(format_err(
+                &dir,
+                "already exists; rosbag2 writes a new folder per bag",
+            ));
+        }
+        std::fs::create_dir_all(&dir).map_err(io("create", &dir))?;
+        let stem = dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "bag".into());
+        let file_name = format!("{stem}_0.mcap");
+        let path = dir.join(&file_name);
+        let file = File::create(&path).map_err(io("create", &path))?;
+        let options = mcap::WriteOptions::new()
+            .profile("ros2")
+            .library(concat!("trav-rosbag ", env!("CARGO_PKG_VERSION")))
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(4 << 20));
+        let mcap = options
+            .create(BufWriter::new(file))
+            .map_err(|e| format_err(&path, e))?;
+        Ok(Self {
+            dir,
+            file_name,
+            mcap,
+            topics: Vec::new(),
+            schemas: BTreeMap::new(),
+            first_ns: None,
+            last_ns: 0,
+            finished: false,
+        })
+    }
+
+    /// Declares a topic of type `M` (done automatically by [`write`](Self::write)).
+    pub fn add_topic<M: RosMessage>(
+        &mut self,
+        topic: &str,
+        durability: Durability,
+    ) -> Result<usize, BagError> {
+        if let Some(i) = self.topics.iter().position(|t| t.name == topic) {
+            if self.topics[i].type_name != M::type_name() {
+                return Err(BagError::WrongType {
+                    topic: topic.into(),
+                    expected: self.topics[i].type_name.clone(),
+                    actual: M::type_name(),
+                });
+            }
+            return Ok(i);
+        }
+        let path = self.dir.join(&self.file_name);
+        let type_name = M::type_name();
+        let schema = match self.schemas.get(&type_name) {
+            Some(&id) => id,
+            None => {
+                let id = self
+                    .mcap
+                    .add_schema(&type_name, "ros2msg", M::definition().as_bytes())
+                    .map_err(|e| format_err(&path, e))?;
+                self.schemas.insert(type_name.clone(), id);
+                id
+            }
+        };
+        let metadata = BTreeMap::from([("offered_qos_profiles".to_owned(), qos_yaml(durability))]);
+        let channel = self
+            .mcap
+            .add_channel(schema, topic, "cdr", &metadata)
+            .map_err(|e| format_err(&path, e))?;
+        self.topics.push(WrittenTopic {
+            name: topic.into(),
+            type_name,
+            channel,
+            durability,
+            count: 0,
+        });
+        Ok(self.topics.len() - 1)
+    }
+
+    /// Writes one message at `log_time_ns`. `/tf_static` is recorded transient-local.
+    pub fn write<M: RosMessage>(
+        &mut self,
+        topic: &str,
+        log_time_ns: u64,
+        msg: &M,
+    ) -> Result<(), BagError> {
+        let durability = if topic.ends_with("tf_static") {
+            Durability::TransientLocal
+        } else {
+            Durability::Volatile
+        };
+        let i = self.add_topic::<M>(topic, durability)?;
+        self.write_raw(i, log_time_ns, &msg.encode())
+    }
+
+    fn write_raw(&mut self, topic: usize, log_time_ns: u64, data: &[u8]) -> Result<(), BagError> {
+        let t = &mut self.topics[topic];
+        let header = mcap::records::MessageHeader {
+            channel_id: t.channel,
+            sequence: t.count as u32,
+            log_time: log_time_ns,
+            publish_time: log_time_ns,
+        };
+        t.count += 1;
+        self.first_ns = Some(self.first_ns.map_or(log_time_ns, |f| f.min(log_time_ns)));
+        self.last_ns = self.last_ns.max(log_time_ns);
+        let path = self.dir.join(&self.file_name);
+        self.mcap
+            .write_to_known_channel(&header, data)
+            .map_err(|e| format_err(&path, e))
+    }
+
+    /// Finishes the MCAP file (summary, index) and writes `metadata.yaml`.
+    pub fn finish(mut self) -> Result<PathBuf, BagError> {
+        self.finish_inner()?;
+        Ok(self.dir.clone())
+    }
+
+    fn finish_inner(&mut self) -> Result<(), BagError> {
+        if self.finished {
+            return Ok(());
+        }
+        self.finished = true;
+        let path = self.dir.join(&self.file_name);
+        self.mcap.finish().map_err(|e| format_err(&path, e))?;
+        let start = self.first_ns.unwrap_or(0);
+        let duration = self.last_ns.saturating_sub(start);
+        let total: u64 = self.topics.iter().map(|t| t.count).sum();
+        let mut yaml = format!(
+            "rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: mcap\n  duration:\n    nanoseconds: {duration}\n  starting_time:\n    nanoseconds_since_epoch: {start}\n  message_count: {total}\n  topics_with_message_count:\n"
+        );
+        for t in &self.topics {
+            let qos = qos_yaml(t.durability)
+                .replace('"', "\\\"")
+                .replace('\n', "\\n");
+            yaml.push_str(&format!(
+                "    - topic_metadata:\n        name: {}\n        type: {}\n        serialization_format: cdr\n        offered_qos_profiles: \"{qos}\"\n      message_count: {}\n",
+                t.name, t.type_name, t.count
+            ));
+        }
+        yaml.push_str(&format!(
+            "  compression_format: \"\"\n  compression_mode: \"\"\n  relative_file_paths:\n    - {f}\n  files:\n    - path: {f}\n      starting_time:\n        nanoseconds_since_epoch: {start}\n      duration:\n        nanoseconds: {duration}\n      message_count: {total}\n",
+            f = self.file_name
+        ));
+        let meta = self.dir.join("metadata.yaml");
+        std::fs::write(&meta, yaml).map_err(io("write", &meta))
+    }
+}
+
+impl Drop for BagWriter {
+    /// A writer dropped without `finish` still leaves a readable bag behind.
+    fn drop(&mut self) {
+        let _ = self.finish_inner();
+    }
+}
+
+/// One topic of a bag.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TopicInfo {
+    pub name: String,
+    pub type_name: String,
+    pub message_count: u64,
+}
+
+/// One message of a bag, still serialized.
+#[derive(Debug, Clone)]
+pub struct BagMessage {
+    pub topic: String,
+    pub type_name: String,
+    pub log_time_ns: u64,
+    pub data: Vec<u8>,
+}
+
+impl BagMessage {
+    /// Decodes the message as `M`, checking the recorded type first.
+    pub fn decode<M: RosMessage>(&self) -> Result<M, BagError> {
+        if self.type_name != M::type_name() {
+            return Err(BagError::WrongType {
+                topic: self.topic.clone(),
+                expected: M::type_name(),
+                actual: self.type_name.clone(),
+            });
+        }
+        M::decode(&self.data).map_err(|source| BagError::Decode {
+            topic: self.topic.clone(),
+            stamp_ns: self.log_time_ns,
+            source,
+        })
+    }
+}
+
+/// Reads a bag: a rosbag2 folder or a single `.mcap` file.
+#[derive(Debug, Clone)]
+pub struct BagReader {
+    files: Vec<PathBuf>,
+}
+
+/// What a read found beyond the messages: a file cut short, for instance.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ReadReport {
+    pub warnings: Vec<String>,
+}
+
+impl BagReader {
+    /// Opens a bag. For a folder, its `.mcap` files are read in name order (rosbag2
+    /// names split files `<name>_0.mcap`, `<name>_1.mcap`, …); `metadata.yaml` is not
+    /// required, so a bag whose recorder died before writing it still opens.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, BagError> {
+        let path = path.as_ref();
+        let meta = std::fs::metadata(path).map_err(io("open", path))?;
+        let files = if meta.is_dir() {
+            let mut files: Vec<PathBuf> = std::fs::read_dir(path)
+                .map_err(io("list", path))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+                .collect();
+            files.sort();
+            if files.is_empty() {
+                return Err(format_err(path, "holds no .mcap file"));
+            }
+            files
+        } else {
+            vec![path.to_path_buf()]
+        };
+        Ok(Self { files })
+    }
+
+    pub fn files(&self) -> &[PathBuf] {
+        &self.files
+    }
+
+    /// Visits every message (optionally only some topics and a log-time range), in
+    /// file order. A file that ends early (no footer, a chunk cut off) yields its
+    /// complete messages and a warning; other damage is an error naming the file.
+    pub fn for_each(
+        &self,
+        topics: Option<&[&str]>,
+        time_range_ns: Option<(u64, u64)>,
+        mut visit: impl FnMut(BagMessage) -> Result<(), BagError>,
+    ) -> Result<ReadReport, BagError> {
+        let mut report = ReadReport::default();
+        for path in &self.files {
+            let bytes = std::fs::read(path).map_err(io("read", path))?;
+            if !bytes.starts_with(mcap::MAGIC) {
+                return Err(format_err(
+                    path,
+                    "not an MCAP file (its first bytes are not the MCAP magic)",
+                ));
+            }
+            let options = enumset::enum_set!(mcap::read::Options::IgnoreEndMagic);
+            let stream = mcap::MessageStream::new_with_options(&bytes, options)
+                .map_err(|e| format_err(path, e))?;
+            for (count, item) in stream.enumerate() {
+                let message = match item {
+                    Ok(m) => m,
+                    Err(e) => {
+                        report.warnings.push(format!(
+                            "{}: stopped after {count} messages: {e}",
+                            path.display()
+                        ));
+                        break;
+                    }
+                };
+                let channel = &message.channel;
+                if topics.is_some_and(|t| !t.contains(&channel.topic.as_str())) {
+                    continue;
+                }
+                if time_range_ns.is_some_and(|(a, b)| message.log_time < a || message.log_time > b)
+                {
+                    continue;
+                }
+                if channel.message_encoding != "cdr" {
+                    continue;
+                }
+                let type_name = channel
+                    .schema
+                    .as_ref()
+                    .map(|s| s.name.clone())
+                    .unwrap_or_default();
+                visit(BagMessage {
+                    topic: channel.topic.clone(),
+                    type_name,
+                    log_time_ns: message.log_time,
+                    data: message.data.into_owned(),
+                })?;
+            }
+        }
+        Ok(report)
+    }
+
+    /// Topics, types and message counts, like `ros2 bag info`.
+    pub fn topics(&self) -> Result<(Vec<TopicInfo>, ReadReport), BagError> {
+        let mut topics: Vec<TopicInfo> = Vec::new();
+        let report = self.for_each(None, None, |m| {
+            match topics.iter_mut().find(|t| t.name == m.topic) {
+                Some(t) => t.message_count += 1,
+                None => topics.push(TopicInfo {
+                    name: m.topic,
+                    type_name: m.type_name,
+                    message_count: 1,
+                }),
+            }
+            Ok(())
+        })?;
+        topics.sort_by(|a, b| a.name.cmp(&b.name));
+        Ok((topics, report))
+    }
+}

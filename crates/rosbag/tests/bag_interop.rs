@@ -1,0 +1,218 @@
+//! rosbag2 MCAP bags against independent readers and writers: `rosbags` writes a bag
+//! that we read, and the bag we write is read back by `rosbags` and by Foxglove's
+//! `mcap` + `mcap-ros2-support` (scripts/peers/ros_bag_peer.py).
+
+mod common;
+
+use std::process::Command;
+
+use common::{decode_json, fixtures, hex, peers_dir, same};
+use serde_json::Value;
+use trav_rosbag::mcap_bag::{BagReader, BagWriter};
+use trav_rosbag::msg::*;
+use trav_rosbag::RosMessage;
+
+fn temp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("trav-rosbag-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn peer(args: &[&str]) -> String {
+    let out = Command::new("python3")
+        .arg(peers_dir().join("ros_bag_peer.py"))
+        .args(args)
+        .output()
+        .expect("python3 runs (scripts/test.sh installs the peers)");
+    assert!(
+        out.status.success(),
+        "peer {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn topic_of(type_name: &str) -> String {
+    format!("/{}", type_name.replace("/msg/", "/"))
+}
+
+#[test]
+fn we_read_what_rosbags_writes() {
+    let bag = temp("from-rosbags");
+    peer(&[
+        "write",
+        bag.to_str().unwrap(),
+        common::fixtures_dir().to_str().unwrap(),
+    ]);
+    let reader = BagReader::open(&bag).unwrap();
+    let docs = fixtures();
+    let mut seen = 0;
+    let report = reader
+        .for_each(None, None, |m| {
+            let doc = docs
+                .iter()
+                .find(|d| topic_of(d["type"].as_str().unwrap()) == m.topic)
+                .expect("known topic");
+            assert_eq!(m.type_name, doc["type"].as_str().unwrap());
+            let value = decode_json(&m.type_name, &m.data).unwrap();
+            same(&doc["value"], &value, &m.topic).unwrap();
+            seen += 1;
+            Ok(())
+        })
+        .unwrap();
+    assert!(report.warnings.is_empty(), "{:?}", report.warnings);
+    assert_eq!(seen, docs.len());
+    let (topics, _) = reader.topics().unwrap();
+    assert_eq!(topics.len(), docs.len());
+    assert!(topics.iter().all(|t| t.message_count == 1));
+    // Filters by topic and time.
+    let mut only = 0;
+    reader
+        .for_each(Some(&["/std_msgs/Bool"]), None, |_| {
+            only += 1;
+            Ok(())
+        })
+        .unwrap();
+    assert_eq!(only, 1);
+    let mut early = 0;
+    reader
+        .for_each(None, Some((0, 3_000_000_000)), |_| {
+            early += 1;
+            Ok(())
+        })
+        .unwrap();
+    assert_eq!(early, 3);
+    std::fs::remove_dir_all(&bag).ok();
+}
+
+/// Re-encodes a fixture with our codec (after decoding it) so the bag holds our bytes.
+fn reencode<M: RosMessage>(w: &mut BagWriter, topic: &str, t: u64, bytes: &[u8]) {
+    let m = M::decode(bytes).unwrap();
+    w.write(topic, t, &m).unwrap();
+}
+
+#[test]
+fn rosbags_and_mcap_ros2_read_what_we_write() {
+    let bag = temp("ours");
+    let docs = fixtures();
+    let mut w = BagWriter::create(&bag).unwrap();
+    for (i, doc) in docs.iter().enumerate() {
+        let ty = doc["type"].as_str().unwrap();
+        let topic = topic_of(ty);
+        let t = (i as u64 + 1) * 1_000_000_000;
+        let b = hex(doc["le"].as_str().unwrap());
+        match ty {
+            "std_msgs/msg/Bool" => reencode::<Bool>(&mut w, &topic, t, &b),
+            "std_msgs/msg/Header" => reencode::<Header>(&mut w, &topic, t, &b),
+            "sensor_msgs/msg/PointCloud2" => reencode::<PointCloud2>(&mut w, &topic, t, &b),
+            "sensor_msgs/msg/Image" => reencode::<Image>(&mut w, &topic, t, &b),
+            "sensor_msgs/msg/CompressedImage" => reencode::<CompressedImage>(&mut w, &topic, t, &b),
+            "sensor_msgs/msg/CameraInfo" => reencode::<CameraInfo>(&mut w, &topic, t, &b),
+            "sensor_msgs/msg/Joy" => reencode::<Joy>(&mut w, &topic, t, &b),
+            "tf2_msgs/msg/TFMessage" => reencode::<TfMessage>(&mut w, &topic, t, &b),
+            "nav_msgs/msg/Odometry" => reencode::<Odometry>(&mut w, &topic, t, &b),
+            "nav_msgs/msg/Path" => reencode::<Path>(&mut w, &topic, t, &b),
+            "geometry_msgs/msg/PoseStamped" => reencode::<PoseStamped>(&mut w, &topic, t, &b),
+            "geometry_msgs/msg/PoseWithCovarianceStamped" => {
+                reencode::<PoseWithCovarianceStamped>(&mut w, &topic, t, &b)
+            }
+            "nav_msgs/msg/OccupancyGrid" => reencode::<OccupancyGrid>(&mut w, &topic, t, &b),
+            "grid_map_msgs/msg/GridMap" => reencode::<GridMapMsg>(&mut w, &topic, t, &b),
+            other => panic!("unknown {other}"),
+        }
+    }
+    w.finish().unwrap();
+    let read: Value = serde_json::from_str(&peer(&["read", bag.to_str().unwrap()])).unwrap();
+    for reader in ["rosbags", "mcap_ros2"] {
+        let msgs = read[reader].as_array().unwrap();
+        assert_eq!(
+            msgs.len(),
+            docs.len(),
+            "{reader} read another number of messages"
+        );
+        for (i, doc) in docs.iter().enumerate() {
+            let ty = doc["type"].as_str().unwrap();
+            let m = msgs
+                .iter()
+                .find(|m| m["topic"] == topic_of(ty))
+                .unwrap_or_else(|| panic!("{reader}: no {ty}"));
+            assert_eq!(m["type"], ty, "{reader}");
+            assert_eq!(
+                m["log_time"].as_u64(),
+                Some((i as u64 + 1) * 1_000_000_000),
+                "{reader}: {ty}"
+            );
+            same(&doc["value"], &m["value"], &format!("{reader} {ty}")).unwrap();
+        }
+    }
+    std::fs::remove_dir_all(&bag).ok();
+}
+
+#[test]
+fn damaged_bags_give_what_they_hold_or_a_clear_error() {
+    let bag = temp("damaged");
+    let mut w = BagWriter::create(&bag).unwrap();
+    for i in 0..2000u64 {
+        let msg = PointCloud2 {
+            data: vec![(i % 251) as u8; 3000],
+            width: 1000,
+            height: 1,
+            point_step: 3,
+            row_step: 3000,
+            ..Default::default()
+        };
+        w.write("/points", i * 1_000_000, &msg).unwrap();
+    }
+    let dir = w.finish().unwrap();
+    let file = dir.join(format!(
+        "{}_0.mcap",
+        dir.file_name().unwrap().to_string_lossy()
+    ));
+    let bytes = std::fs::read(&file).unwrap();
+    let full = BagReader::open(&file).unwrap();
+    let (topics, report) = full.topics().unwrap();
+    assert_eq!(topics[0].message_count, 2000);
+    assert!(report.warnings.is_empty());
+
+    // Cut in the middle of the data: the complete chunks are read, with a warning.
+    let cut = dir.join("cut.mcap.part");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let (topics, report) = BagReader::open(&cut).unwrap().topics().unwrap();
+    assert!(topics.first().map_or(0, |t| t.message_count) < 2000);
+    assert_eq!(report.warnings.len(), 1, "{:?}", report.warnings);
+    assert!(report.warnings[0].contains("cut.mcap.part"));
+
+    // Not an MCAP file at all.
+    let junk = dir.join("junk.mcap.part");
+    std::fs::write(&junk, b"definitely not an mcap file").unwrap();
+    let err = BagReader::open(&junk)
+        .unwrap()
+        .topics()
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("junk.mcap.part"), "{err}");
+    // A missing path and a folder without bags.
+    assert!(BagReader::open(dir.join("missing")).is_err());
+    let empty = temp("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    assert!(BagReader::open(&empty)
+        .unwrap_err()
+        .to_string()
+        .contains("no .mcap"));
+    // A message of the wrong type is refused by name.
+    let reader = BagReader::open(&dir).unwrap();
+    reader
+        .for_each(None, Some((0, 0)), |m| {
+            let err = m.decode::<Image>().unwrap_err().to_string();
+            assert!(
+                err.contains("/points") && err.contains("PointCloud2"),
+                "{err}"
+            );
+            Ok(())
+        })
+        .unwrap();
+    // Writing into an existing folder is refused.
+    assert!(BagWriter::create(&dir).is_err());
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::remove_dir_all(&empty).ok();
+}
