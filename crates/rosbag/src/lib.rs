@@ -3,11 +3,16 @@
 //! * [`cdr`]: the CDR wire format of ROS 2 messages (both endiannesses in, little-endian
 //!   out), every length checked before anything is allocated.
 //! * [`msg`]: the message types trav uses, with codecs and `ros2msg` definitions.
+//! * [`mcap_bag`]: rosbag2 bags in MCAP storage, written and read.
+//! * [`pointcloud`]: PointCloud2 fields by name, zero-copy.
+//! * [`tf`]: a TF buffer with interpolated lookups.
 
 pub mod cdr;
 mod error;
 pub mod mcap_bag;
 pub mod msg;
+pub mod pointcloud;
+pub mod tf;
 
 pub use error::{BagError, CdrError};
 pub use msg::RosMessage;
