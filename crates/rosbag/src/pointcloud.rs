@@ -204,7 +204,7 @@ pub fn build_cloud(
         });
         offset += size as u32;
     }
-    if fields.is_empty() || values.len() % fields.len() != 0 {
+    if fields.is_empty() || !values.len().is_multiple_of(fields.len()) {
         return Err(CloudError::Layout(format!(
             "{} values do not make whole points of {} fields",
             values.len(),
