@@ -10,7 +10,7 @@ pub enum BirchError {
     WrongDimension { expected: usize, got: usize },
     #[error("vector component {index} is {value}: only finite values can be clustered")]
     NonFinite { index: usize, value: f32 },
-    #[error("cannot {action} {path}: {source}")]
+    #[error("cannot {action} {path}")]
     Io {
         action: &'static str,
         path: PathBuf,

@@ -1,5 +1,6 @@
 //! `trav`: learn where an outdoor robot can drive from where it has driven.
 
+mod bag_info;
 mod bench;
 mod config;
 
@@ -79,6 +80,11 @@ enum Command {
         #[arg(long, value_name = "DIR")]
         birch_data: Option<PathBuf>,
     },
+    /// Inspect rosbag2 recordings.
+    Bag {
+        #[command(subcommand)]
+        command: BagCommand,
+    },
     /// Show or check the configuration.
     Config {
         /// Print the default configuration as commented TOML.
@@ -87,6 +93,18 @@ enum Command {
         /// Check a configuration file and print it with defaults filled in.
         #[arg(long, value_name = "FILE")]
         check: Option<PathBuf>,
+    },
+}
+
+#[derive(Subcommand)]
+enum BagCommand {
+    /// Topics, types, message counts and time span, like `ros2 bag info`.
+    Info {
+        /// Bag folder or .mcap file.
+        bag: PathBuf,
+        /// Print machine-readable JSON.
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -142,6 +160,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     );
                 }
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bag {
+            command: BagCommand::Info { bag, json },
+        } => {
+            bag_info::run(&bag, json)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Config {

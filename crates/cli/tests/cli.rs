@@ -100,3 +100,37 @@ fn bench_prints_json_figures() {
     }
     assert!(!trav(&["bench", "--cells", "4"]).status.success());
 }
+
+#[test]
+fn bag_info_counts_topics() {
+    use trav_rosbag::mcap_bag::BagWriter;
+    use trav_rosbag::msg::Bool;
+    let dir = std::env::temp_dir().join(format!("trav-cli-bag-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut w = BagWriter::create(&dir).unwrap();
+    for i in 0..3u64 {
+        w.write("/teleop", 1_000 + i, &Bool { data: i % 2 == 0 })
+            .unwrap();
+    }
+    w.write("/other", 5_000, &Bool { data: true }).unwrap();
+    w.finish().unwrap();
+    let out = trav(&["bag", "info", "--json", dir.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["messages"], 4);
+    assert_eq!(v["start_ns"], 1000);
+    assert_eq!(v["end_ns"], 5000);
+    let topics = v["topics"].as_array().unwrap();
+    assert_eq!(topics.len(), 2);
+    assert_eq!(topics[1]["name"], "/teleop");
+    assert_eq!(topics[1]["count"], 3);
+    assert_eq!(topics[1]["type"], "std_msgs/msg/Bool");
+    let missing = trav(&["bag", "info", dir.join("nope").to_str().unwrap()]);
+    assert!(!missing.status.success());
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("nope"));
+    std::fs::remove_dir_all(&dir).ok();
+}

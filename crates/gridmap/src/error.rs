@@ -22,7 +22,7 @@ pub enum GridMapError {
     InvalidMessage { kind: &'static str, reason: String },
     #[error("invalid argument: {0}")]
     InvalidArgument(String),
-    #[error("cannot write image {path}: {source}")]
+    #[error("cannot write image {path}")]
     Image {
         path: String,
         #[source]

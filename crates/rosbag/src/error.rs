@@ -19,7 +19,7 @@ pub enum CdrError {
 
 #[derive(Debug, thiserror::Error)]
 pub enum BagError {
-    #[error("cannot {action} {path}: {source}")]
+    #[error("cannot {action} {path}")]
     Io {
         action: &'static str,
         path: PathBuf,
