@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
 """rosbag2 peer for crates/rosbag's tests, built on independent readers and writers.
 
-  ros_bag_peer.py write BAG_DIR CDR_FIXTURE_DIR
-      Writes a rosbag2 MCAP bag with `rosbags`: one message per fixture (the bytes
-      rosbags serialised), on topic /<pkg>/<Type>, at 1, 2, 3, ... seconds.
+  ros_bag_peer.py write BAG_DIR CDR_FIXTURE_DIR [mcap|sqlite3]
+      Writes a rosbag2 bag (MCAP by default) with `rosbags`: one message per fixture
+      (the bytes rosbags serialised), on topic /<pkg>/<Type>, at 1, 2, 3, ... seconds.
   ros_bag_peer.py read BAG_DIR
       Reads a bag twice, with `rosbags` and with Foxglove's `mcap` + `mcap-ros2-support`,
       and prints JSON: {"rosbags": [...], "mcap_ros2": [...]}, each message as
@@ -30,10 +30,11 @@ def typestore():
     return ts
 
 
-def write(bag, fixtures):
+def write(bag, fixtures, storage="mcap"):
     ts = typestore()
     docs = [json.load(open(p)) for p in sorted(glob.glob(os.path.join(fixtures, "*.json")))]
-    with Writer(bag, version=8, storage_plugin=StoragePlugin.MCAP) as w:
+    plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[storage]
+    with Writer(bag, version=8, storage_plugin=plugin) as w:
         for i, doc in enumerate(docs):
             conn = w.add_connection("/" + doc["type"].replace("/msg/", "/"), doc["type"], typestore=ts)
             w.write(conn, (i + 1) * 1_000_000_000, bytes.fromhex(doc["le"]))
@@ -74,4 +75,4 @@ def read(bag):
 
 
 if __name__ == "__main__":
-    {"write": lambda: write(sys.argv[2], sys.argv[3]), "read": lambda: read(sys.argv[2])}[sys.argv[1]]()
+    {"write": lambda: write(sys.argv[2], sys.argv[3], *sys.argv[4:5]), "read": lambda: read(sys.argv[2])}[sys.argv[1]]()

@@ -12,6 +12,7 @@ mod error;
 pub mod mcap_bag;
 pub mod msg;
 pub mod pointcloud;
+mod sqlite_bag;
 pub mod tf;
 
 pub use error::{BagError, CdrError};

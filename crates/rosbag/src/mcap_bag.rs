@@ -272,9 +272,10 @@ pub struct ReadReport {
 }
 
 impl BagReader {
-    /// Opens a bag. For a folder, its `.mcap` files are read in name order (rosbag2
-    /// names split files `<name>_0.mcap`, `<name>_1.mcap`, …); `metadata.yaml` is not
-    /// required, so a bag whose recorder died before writing it still opens.
+    /// Opens a bag: a folder, or one `.mcap` or `.db3` file. A folder's storage files
+    /// are read in name order (rosbag2 names split files `<name>_0.mcap`,
+    /// `<name>_1.mcap`, …); `metadata.yaml` is not required, so a bag whose recorder
+    /// died before writing it still opens.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, BagError> {
         let path = path.as_ref();
         let meta = std::fs::metadata(path).map_err(io("open", path))?;
@@ -282,11 +283,11 @@ impl BagReader {
             let mut files: Vec<PathBuf> = std::fs::read_dir(path)
                 .map_err(io("list", path))?
                 .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+                .filter(|p| p.extension().is_some_and(|x| x == "mcap" || x == "db3"))
                 .collect();
             files.sort();
             if files.is_empty() {
-                return Err(format_err(path, "holds no .mcap file"));
+                return Err(format_err(path, "holds no .mcap or .db3 file"));
             }
             files
         } else {
@@ -310,49 +311,10 @@ impl BagReader {
     ) -> Result<ReadReport, BagError> {
         let mut report = ReadReport::default();
         for path in &self.files {
-            let bytes = std::fs::read(path).map_err(io("read", path))?;
-            if !bytes.starts_with(mcap::MAGIC) {
-                return Err(format_err(
-                    path,
-                    "not an MCAP file (its first bytes are not the MCAP magic)",
-                ));
-            }
-            let options = enumset::enum_set!(mcap::read::Options::IgnoreEndMagic);
-            let stream = mcap::MessageStream::new_with_options(&bytes, options)
-                .map_err(|e| format_err(path, e))?;
-            for (count, item) in stream.enumerate() {
-                let message = match item {
-                    Ok(m) => m,
-                    Err(e) => {
-                        report.warnings.push(format!(
-                            "{}: stopped after {count} messages: {e}",
-                            path.display()
-                        ));
-                        break;
-                    }
-                };
-                let channel = &message.channel;
-                if topics.is_some_and(|t| !t.contains(&channel.topic.as_str())) {
-                    continue;
-                }
-                if time_range_ns.is_some_and(|(a, b)| message.log_time < a || message.log_time > b)
-                {
-                    continue;
-                }
-                if channel.message_encoding != "cdr" {
-                    continue;
-                }
-                let type_name = channel
-                    .schema
-                    .as_ref()
-                    .map(|s| s.name.clone())
-                    .unwrap_or_default();
-                visit(BagMessage {
-                    topic: channel.topic.clone(),
-                    type_name,
-                    log_time_ns: message.log_time,
-                    data: message.data.into_owned(),
-                })?;
+            if path.extension().is_some_and(|x| x == "db3") {
+                crate::sqlite_bag::for_each(path, topics, time_range_ns, &mut visit)?;
+            } else {
+                mcap_for_each(path, topics, time_range_ns, &mut report, &mut visit)?;
             }
         }
         Ok(report)
@@ -375,4 +337,58 @@ impl BagReader {
         topics.sort_by(|a, b| a.name.cmp(&b.name));
         Ok((topics, report))
     }
+}
+
+/// The messages of one MCAP file, in file order.
+fn mcap_for_each(
+    path: &Path,
+    topics: Option<&[&str]>,
+    time_range_ns: Option<(u64, u64)>,
+    report: &mut ReadReport,
+    visit: &mut impl FnMut(BagMessage) -> Result<(), BagError>,
+) -> Result<(), BagError> {
+    let bytes = std::fs::read(path).map_err(io("read", path))?;
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(format_err(
+            path,
+            "not an MCAP file (its first bytes are not the MCAP magic)",
+        ));
+    }
+    let options = enumset::enum_set!(mcap::read::Options::IgnoreEndMagic);
+    let stream =
+        mcap::MessageStream::new_with_options(&bytes, options).map_err(|e| format_err(path, e))?;
+    for (count, item) in stream.enumerate() {
+        let message = match item {
+            Ok(m) => m,
+            Err(e) => {
+                report.warnings.push(format!(
+                    "{}: stopped after {count} messages: {e}",
+                    path.display()
+                ));
+                break;
+            }
+        };
+        let channel = &message.channel;
+        if topics.is_some_and(|t| !t.contains(&channel.topic.as_str())) {
+            continue;
+        }
+        if time_range_ns.is_some_and(|(a, b)| message.log_time < a || message.log_time > b) {
+            continue;
+        }
+        if channel.message_encoding != "cdr" {
+            continue;
+        }
+        let type_name = channel
+            .schema
+            .as_ref()
+            .map(|s| s.name.clone())
+            .unwrap_or_default();
+        visit(BagMessage {
+            topic: channel.topic.clone(),
+            type_name,
+            log_time_ns: message.log_time,
+            data: message.data.into_owned(),
+        })?;
+    }
+    Ok(())
 }

@@ -37,12 +37,23 @@ fn topic_of(type_name: &str) -> String {
 }
 
 #[test]
-fn we_read_what_rosbags_writes() {
-    let bag = temp("from-rosbags");
+fn we_read_what_rosbags_writes_in_mcap() {
+    read_rosbags_bag("mcap");
+}
+
+#[test]
+fn we_read_what_rosbags_writes_in_sqlite3() {
+    read_rosbags_bag("sqlite3");
+}
+
+fn read_rosbags_bag(storage: &str) {
+    let bag = temp(&format!("from-rosbags-{storage}"));
+    let fixtures_dir = common::fixtures_dir();
     peer(&[
         "write",
         bag.to_str().unwrap(),
-        common::fixtures_dir().to_str().unwrap(),
+        fixtures_dir.to_str().unwrap(),
+        storage,
     ]);
     let reader = BagReader::open(&bag).unwrap();
     let docs = fixtures();
@@ -191,6 +202,16 @@ fn damaged_bags_give_what_they_hold_or_a_clear_error() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("junk.mcap.part"), "{err}");
+    // Not a sqlite3 database either.
+    let junk_db = dir.join("junk.db3");
+    std::fs::write(&junk_db, b"definitely not sqlite").unwrap();
+    let err = BagReader::open(&junk_db)
+        .unwrap()
+        .topics()
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("junk.db3") && err.contains("sqlite3"), "{err}");
+    std::fs::remove_file(&junk_db).unwrap();
     // A missing path and a folder without bags.
     assert!(BagReader::open(dir.join("missing")).is_err());
     let empty = temp("empty");
