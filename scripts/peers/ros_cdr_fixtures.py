@@ -121,6 +121,21 @@ def main():
                         data=np.array([0.0, 0.25, 0.5, 0.75, 1.0, np.nan], dtype=np.float32))],
             outer_start_index=1, inner_start_index=0),
     }
+    Marker = T["visualization_msgs/msg/Marker"]
+    RGBA = T["std_msgs/msg/ColorRGBA"]
+    Duration = T["builtin_interfaces/msg/Duration"]
+    msgs["visualization_msgs/msg/MarkerArray"] = T["visualization_msgs/msg/MarkerArray"](markers=[
+        Marker(header=hdr("map", 1700000013), ns="traversability", id=k, type=[1, 6][k], action=0, pose=pose(k),
+               scale=V3(x=0.1, y=0.1, z=0.05), color=RGBA(r=0.25, g=1.0, b=0.5, a=0.75),
+               lifetime=Duration(sec=2, nanosec=500), frame_locked=bool(k),
+               points=[P(x=float(i), y=0.5 * i, z=0.0) for i in range(k * 2)],
+               colors=[RGBA(r=0.0, g=0.5, b=1.0, a=1.0) for _ in range(k * 2)],
+               texture_resource="", texture=T["sensor_msgs/msg/CompressedImage"](header=hdr("", 0), format="", data=np.zeros(0, dtype=np.uint8)),
+               uv_coordinates=[T["visualization_msgs/msg/UVCoordinate"](u=0.5, v=0.25)] * k,
+               text=f"marker {k}", mesh_resource="",
+               mesh_file=T["visualization_msgs/msg/MeshFile"](filename="", data=np.zeros(0, dtype=np.uint8)),
+               mesh_use_embedded_materials=False)
+        for k in range(2)])
     for name, msg in msgs.items():
         doc = {
             "type": name,

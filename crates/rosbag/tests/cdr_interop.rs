@@ -63,9 +63,10 @@ fn every_type_matches_rosbags() {
             }
             "nav_msgs/msg/OccupancyGrid" => check::<OccupancyGrid>(&doc),
             "grid_map_msgs/msg/GridMap" => check::<GridMapMsg>(&doc),
+            "visualization_msgs/msg/MarkerArray" => check::<MarkerArray>(&doc),
             other => panic!("fixture for unknown type {other}"),
         }
         seen += 1;
     }
-    assert_eq!(seen, 14, "expected one fixture per message type");
+    assert_eq!(seen, 15, "expected one fixture per message type");
 }

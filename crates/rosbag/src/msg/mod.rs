@@ -10,6 +10,7 @@ mod nav;
 mod sensor;
 mod std_msgs;
 mod tf;
+mod visualization;
 
 pub use defs::TypeDef;
 pub use geometry::{
@@ -25,6 +26,7 @@ pub use sensor::{
 };
 pub use std_msgs::{Bool, Header, Time};
 pub use tf::TfMessage;
+pub use visualization::{ColorRgba, Marker, MarkerArray, MeshFile, UvCoordinate};
 
 use crate::cdr::{CdrReader, CdrWriter};
 use crate::error::CdrError;

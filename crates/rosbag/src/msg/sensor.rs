@@ -293,3 +293,12 @@ impl RosMessage for Joy {
         }
     }
 }
+
+impl CompressedImage {
+    /// Decodes the JPEG or PNG payload to RGB (the codec is recognised from the bytes,
+    /// so `format` strings such as "bgr8; jpeg compressed bgr8" need no parsing:
+    /// OpenCV-encoded BGR frames decode to correct RGB).
+    pub fn decode_rgb(&self) -> Result<image::RgbImage, image::ImageError> {
+        Ok(image::load_from_memory(&self.data)?.to_rgb8())
+    }
+}

@@ -86,6 +86,7 @@ pub fn decode_json(type_name: &str, data: &[u8]) -> Result<Value, String> {
         "geometry_msgs/msg/PoseWithCovarianceStamped" => json_of::<PoseWithCovarianceStamped>(data),
         "nav_msgs/msg/OccupancyGrid" => json_of::<OccupancyGrid>(data),
         "grid_map_msgs/msg/GridMap" => json_of::<GridMapMsg>(data),
+        "visualization_msgs/msg/MarkerArray" => json_of::<MarkerArray>(data),
         other => Err(format!("unknown type {other}")),
     }
 }

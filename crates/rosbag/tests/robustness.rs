@@ -1,0 +1,78 @@
+//! Bad input never panics: every decoder on damaged copies of real messages, absurd
+//! length fields, and random bytes as bag files.
+
+mod common;
+
+use common::{decode_json, fixtures, hex};
+use proptest::prelude::*;
+use trav_rosbag::cdr::CdrReader;
+use trav_rosbag::mcap_bag::BagReader;
+use trav_rosbag::msg::{PointCloud2, TfMessage};
+use trav_rosbag::RosMessage;
+
+fn samples() -> Vec<(String, Vec<u8>)> {
+    fixtures()
+        .into_iter()
+        .flat_map(|d| {
+            let ty = d["type"].as_str().unwrap().to_owned();
+            [
+                (ty.clone(), hex(d["le"].as_str().unwrap())),
+                (ty, hex(d["be"].as_str().unwrap())),
+            ]
+        })
+        .collect()
+}
+
+#[test]
+fn absurd_lengths_are_refused_without_allocating() {
+    // A TFMessage claiming 2³² − 1 transforms in 8 bytes.
+    let bytes = [0, 1, 0, 0, 0xFF, 0xFF, 0xFF, 0xFF];
+    let err = TfMessage::decode(&bytes).unwrap_err().to_string();
+    assert!(err.contains("does not fit"), "{err}");
+    // A PointCloud2 whose data length field is huge.
+    let mut cloud = PointCloud2 {
+        data: vec![1, 2, 3, 4],
+        ..Default::default()
+    }
+    .encode();
+    let at = cloud.len() - 1 - 4 - 4; // is_dense (1) + data (4) before it: the length field
+    cloud[at..at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
+    assert!(PointCloud2::decode(&cloud).is_err());
+    assert!(CdrReader::new(&[1, 2]).is_err(), "bad encapsulation");
+    assert!(
+        CdrReader::new(&[0, 9, 0, 0]).is_err(),
+        "unknown encapsulation"
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
+
+    #[test]
+    fn damaged_messages_decode_or_fail_cleanly(pick in any::<prop::sample::Index>(), flips in prop::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..6), cut in any::<prop::sample::Index>(), extra in prop::collection::vec(any::<u8>(), 0..8)) {
+        let all = samples();
+        let (ty, bytes) = pick.get(&all);
+        let mut damaged = bytes.clone();
+        for (at, v) in &flips {
+            let i = at.index(damaged.len());
+            damaged[i] ^= v;
+        }
+        damaged.truncate(cut.index(damaged.len() + 1));
+        damaged.extend_from_slice(&extra);
+        let _ = decode_json(ty, &damaged);
+    }
+
+    #[test]
+    fn random_files_are_errors_or_warnings(junk in prop::collection::vec(any::<u8>(), 0..400), with_magic in any::<bool>()) {
+        let dir = std::env::temp_dir().join(format!("trav-rosbag-junk-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("junk.mcap");
+        let mut bytes = if with_magic { mcap::MAGIC.to_vec() } else { Vec::new() };
+        bytes.extend_from_slice(&junk);
+        std::fs::write(&path, &bytes).unwrap();
+        let _ = BagReader::open(&path).and_then(|r| r.topics());
+        let db = dir.join("junk.db3");
+        std::fs::write(&db, &bytes).unwrap();
+        let _ = BagReader::open(&db).and_then(|r| r.topics());
+    }
+}
