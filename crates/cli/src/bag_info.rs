@@ -3,10 +3,10 @@
 use std::path::Path;
 
 use anyhow::Result;
-use trav_rosbag::mcap_bag::BagReader;
+use trav_rosbag::mcap_bag::{BagReader, ReadOrder};
 
 pub fn run(bag: &Path, json: bool) -> Result<()> {
-    let reader = BagReader::open(bag)?;
+    let reader = BagReader::open(bag)?.order(ReadOrder::File);
     let (mut first, mut last, mut count) = (u64::MAX, 0u64, 0u64);
     let mut bytes = 0usize;
     let mut topics: Vec<(String, String, u64)> = Vec::new();

@@ -259,10 +259,23 @@ impl BagMessage {
     }
 }
 
-/// Reads a bag: a rosbag2 folder or a single `.mcap` file.
+/// In which order [`BagReader::for_each`] delivers messages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ReadOrder {
+    /// By log time across all files and topics (ties keep file order). Holds the
+    /// selected messages of the bag in memory to sort them, unless they already come
+    /// in order — as rosbag2 records them.
+    #[default]
+    LogTime,
+    /// As stored, streaming: constant memory, for very large bags.
+    File,
+}
+
+/// Reads a bag: a rosbag2 folder or a single `.mcap` / `.db3` file.
 #[derive(Debug, Clone)]
 pub struct BagReader {
     files: Vec<PathBuf>,
+    order: ReadOrder,
 }
 
 /// What a read found beyond the messages: a file cut short, for instance.
@@ -293,17 +306,48 @@ impl BagReader {
         } else {
             vec![path.to_path_buf()]
         };
-        Ok(Self { files })
+        Ok(Self {
+            files,
+            order: ReadOrder::default(),
+        })
+    }
+
+    /// Chooses the delivery order (default: log time).
+    pub fn order(mut self, order: ReadOrder) -> Self {
+        self.order = order;
+        self
     }
 
     pub fn files(&self) -> &[PathBuf] {
         &self.files
     }
 
-    /// Visits every message (optionally only some topics and a log-time range), in
-    /// file order. A file that ends early (no footer, a chunk cut off) yields its
-    /// complete messages and a warning; other damage is an error naming the file.
+    /// Visits every message (optionally only some topics and a log-time range) in
+    /// the [`ReadOrder`] chosen. A file that ends early (no footer, a chunk cut off)
+    /// yields its complete messages and a warning; other damage is an error naming the
+    /// file.
     pub fn for_each(
+        &self,
+        topics: Option<&[&str]>,
+        time_range_ns: Option<(u64, u64)>,
+        mut visit: impl FnMut(BagMessage) -> Result<(), BagError>,
+    ) -> Result<ReadReport, BagError> {
+        if self.order == ReadOrder::File {
+            return self.for_each_in_file_order(topics, time_range_ns, visit);
+        }
+        let mut all = Vec::new();
+        let report = self.for_each_in_file_order(topics, time_range_ns, |m| {
+            all.push(m);
+            Ok(())
+        })?;
+        if !all.is_sorted_by_key(|m| m.log_time_ns) {
+            all.sort_by_key(|m| m.log_time_ns); // stable: ties keep file order
+        }
+        all.into_iter().try_for_each(visit)?;
+        Ok(report)
+    }
+
+    fn for_each_in_file_order(
         &self,
         topics: Option<&[&str]>,
         time_range_ns: Option<(u64, u64)>,
@@ -323,7 +367,7 @@ impl BagReader {
     /// Topics, types and message counts, like `ros2 bag info`.
     pub fn topics(&self) -> Result<(Vec<TopicInfo>, ReadReport), BagError> {
         let mut topics: Vec<TopicInfo> = Vec::new();
-        let report = self.for_each(None, None, |m| {
+        let report = self.for_each_in_file_order(None, None, |m| {
             match topics.iter_mut().find(|t| t.name == m.topic) {
                 Some(t) => t.message_count += 1,
                 None => topics.push(TopicInfo {

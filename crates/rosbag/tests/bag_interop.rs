@@ -238,3 +238,56 @@ fn damaged_bags_give_what_they_hold_or_a_clear_error() {
     std::fs::remove_dir_all(&dir).ok();
     std::fs::remove_dir_all(&empty).ok();
 }
+
+#[test]
+fn messages_come_in_log_time_order_across_topics() {
+    let bag = temp("order");
+    let mut w = BagWriter::create(&bag).unwrap();
+    // Written out of order, on two topics.
+    for (topic, t) in [
+        ("/a", 30u64),
+        ("/b", 10),
+        ("/a", 20),
+        ("/b", 40),
+        ("/a", 20),
+    ] {
+        w.write(
+            topic,
+            t,
+            &Bool {
+                data: topic == "/a",
+            },
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+    let mut order = Vec::new();
+    BagReader::open(&bag)
+        .unwrap()
+        .for_each(None, None, |m| {
+            order.push((m.log_time_ns, m.topic));
+            Ok(())
+        })
+        .unwrap();
+    assert_eq!(
+        order,
+        vec![
+            (10, "/b".into()),
+            (20, "/a".into()),
+            (20, "/a".into()),
+            (30, "/a".into()),
+            (40, "/b".into())
+        ]
+    );
+    let mut stored = Vec::new();
+    BagReader::open(&bag)
+        .unwrap()
+        .order(trav_rosbag::mcap_bag::ReadOrder::File)
+        .for_each(None, None, |m| {
+            stored.push(m.log_time_ns);
+            Ok(())
+        })
+        .unwrap();
+    assert_eq!(stored, vec![30, 10, 20, 40, 20]);
+    std::fs::remove_dir_all(&bag).ok();
+}
