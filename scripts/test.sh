@@ -11,5 +11,5 @@ live=$(mktemp -d)
 trap 'rm -rf "$live"' EXIT
 python3 scripts/peers/birch_fixtures.py "$live/birch" > /dev/null
 python3 scripts/peers/ros_cdr_fixtures.py "$live/cdr" > /dev/null
-TRAV_BIRCH_FIXTURES="$live/birch" cargo test --locked -p trav-birch --test sklearn_equivalence
-TRAV_CDR_FIXTURES="$live/cdr" cargo test --locked -p trav-rosbag --test cdr_interop --test bag_interop
+TRAV_BIRCH_FIXTURES="$live/birch" cargo test --workspace --locked --test sklearn_equivalence
+TRAV_CDR_FIXTURES="$live/cdr" cargo test --workspace --locked --test cdr_interop --test bag_interop
