@@ -291,3 +291,63 @@ fn messages_come_in_log_time_order_across_topics() {
     assert_eq!(stored, vec![30, 10, 20, 40, 20]);
     std::fs::remove_dir_all(&bag).ok();
 }
+
+/// MCAP files as other writers make them: lz4 chunks, no chunks at all, no summary or
+/// index, no message indexes.
+#[test]
+fn reads_lz4_unchunked_and_summaryless_mcap() {
+    let dir = temp("variants");
+    std::fs::create_dir_all(&dir).unwrap();
+    let variants = [
+        (
+            "lz4",
+            mcap::WriteOptions::new().compression(Some(mcap::Compression::Lz4)),
+        ),
+        ("unchunked", mcap::WriteOptions::new().use_chunks(false)),
+        (
+            "no-summary",
+            mcap::WriteOptions::new()
+                .emit_summary_records(false)
+                .emit_summary_offsets(false)
+                .emit_message_indexes(false)
+                .emit_chunk_indexes(false),
+        ),
+    ];
+    for (name, options) in variants {
+        let path = dir.join(format!("{name}.mcap"));
+        let mut w = options
+            .create(std::io::BufWriter::new(
+                std::fs::File::create(&path).unwrap(),
+            ))
+            .unwrap();
+        let schema = w
+            .add_schema(&Bool::type_name(), "ros2msg", Bool::definition().as_bytes())
+            .unwrap();
+        let channel = w
+            .add_channel(schema, "/flag", "cdr", &Default::default())
+            .unwrap();
+        for i in 0..50u32 {
+            let header = mcap::records::MessageHeader {
+                channel_id: channel,
+                sequence: i,
+                log_time: u64::from(i),
+                publish_time: u64::from(i),
+            };
+            w.write_to_known_channel(&header, &Bool { data: i % 3 == 0 }.encode())
+                .unwrap();
+        }
+        w.finish().unwrap();
+        drop(w);
+        let mut trues = 0;
+        let report = BagReader::open(&path)
+            .unwrap()
+            .for_each(None, None, |m| {
+                trues += usize::from(m.decode::<Bool>()?.data);
+                Ok(())
+            })
+            .unwrap();
+        assert!(report.warnings.is_empty(), "{name}: {:?}", report.warnings);
+        assert_eq!(trues, 17, "{name}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
