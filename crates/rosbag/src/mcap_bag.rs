@@ -330,7 +330,7 @@ impl BagReader {
         &self,
         topics: Option<&[&str]>,
         time_range_ns: Option<(u64, u64)>,
-        mut visit: impl FnMut(BagMessage) -> Result<(), BagError>,
+        visit: impl FnMut(BagMessage) -> Result<(), BagError>,
     ) -> Result<ReadReport, BagError> {
         if self.order == ReadOrder::File {
             return self.for_each_in_file_order(topics, time_range_ns, visit);
