@@ -454,28 +454,9 @@ mod kernels {
             }
         }
 
+        // The portable loop stays scalar (f32::max's NaN rule): explicit AVX-512 here.
         #[inline(always)]
         unsafe fn ball_bounds(
-            scores: &[f32; LANES],
-            qn: f32,
-            margin: f32,
-            radii: &[f32],
-            lower: &mut [f32; LANES],
-        ) -> f32 {
-            // SAFETY: forwarded from the caller.
-            unsafe { Self::ball_bounds_avx512(scores, qn, margin, radii, lower) }
-        }
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    impl Avx512 {
-        /// [`Kernel::ball_bounds`] in AVX-512 (the portable loop stays scalar because of
-        /// `f32::max`'s NaN rule).
-        ///
-        /// # Safety
-        /// AVX-512F; `radii` has 16 values.
-        #[inline(always)]
-        unsafe fn ball_bounds_avx512(
             scores: &[f32; LANES],
             qn: f32,
             margin: f32,
