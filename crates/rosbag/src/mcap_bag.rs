@@ -398,15 +398,40 @@ fn mcap_for_each(
             "not an MCAP file (its first bytes are not the MCAP magic)",
         ));
     }
-    let options = enumset::enum_set!(mcap::read::Options::IgnoreEndMagic);
-    let stream =
-        mcap::MessageStream::new_with_options(&bytes, options).map_err(|e| format_err(path, e))?;
-    for (count, item) in stream.enumerate() {
-        let message = match item {
-            Ok(m) => m,
-            Err(e) => {
+    // Hand the decoder only whole top-level records: mcap 0.26 panics on a record
+    // length near u64::MAX (found by our fuzz target), and a cut-off file ends mid-record.
+    let whole = whole_records(&bytes);
+    if whole + mcap::MAGIC.len() < bytes.len() {
+        report.warnings.push(format!(
+            "{}: damaged or cut off at byte {whole} of {}; reading the records before it",
+            path.display(),
+            bytes.len()
+        ));
+    }
+    // Chunk CRCs checked, so damaged chunk contents are refused before mcap parses the
+    // records inside them.
+    let options = enumset::enum_set!(
+        mcap::read::Options::IgnoreEndMagic | mcap::read::Options::ValidateChunkCrcs
+    );
+    let mut stream = mcap::MessageStream::new_with_options(&bytes[..whole], options)
+        .map_err(|e| format_err(path, e))?;
+    for count in 0.. {
+        // A panic inside the decoder (on damaged chunk contents) becomes a warning: the
+        // messages before it are kept.
+        let next = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| stream.next()));
+        let message = match next {
+            Ok(None) => break,
+            Ok(Some(Ok(m))) => m,
+            Ok(Some(Err(e))) => {
                 report.warnings.push(format!(
                     "{}: stopped after {count} messages: {e}",
+                    path.display()
+                ));
+                break;
+            }
+            Err(_) => {
+                report.warnings.push(format!(
+                    "{}: stopped after {count} messages: the MCAP decoder failed on damaged data",
                     path.display()
                 ));
                 break;
@@ -435,4 +460,111 @@ fn mcap_for_each(
         })?;
     }
     Ok(())
+}
+
+/// Length of the longest prefix of an MCAP file that is the magic followed by whole,
+/// plausible records (opcode byte, u64 length, body): lengths inside the records that
+/// mcap parses at the top level (header, schema, channel, attachment, metadata) must fit
+/// in their record, since mcap 0.26 would otherwise allocate whatever a corrupt length
+/// field says (found by our fuzz target) or panic on a record length near 2⁶⁴.
+fn whole_records(bytes: &[u8]) -> usize {
+    let mut pos = mcap::MAGIC.len();
+    while let Some(header) = bytes.get(pos..pos + 9) {
+        let len = u64::from_le_bytes(header[1..9].try_into().unwrap_or([0xFF; 8]));
+        let left = (bytes.len() - pos - 9) as u64;
+        if len > left {
+            break;
+        }
+        let body = &bytes[pos + 9..pos + 9 + len as usize];
+        if !plausible_record(header[0], body) {
+            break;
+        }
+        pos += 9 + len as usize;
+    }
+    pos
+}
+
+/// A chunk's fields fit its body; an uncompressed chunk's records are whole and
+/// plausible too (compressed ones are checked by their CRC while decoding).
+fn plausible_chunk(body: &[u8]) -> bool {
+    // start, end, uncompressed size (u64 each), uncompressed crc (u32), compression.
+    let Some(b) = body.get(28..32) else {
+        return false;
+    };
+    let name_len = u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize;
+    let Some(compression) = body.get(32..32usize.saturating_add(name_len)) else {
+        return false;
+    };
+    let at = 32 + name_len;
+    let Some(len) = body
+        .get(at..at + 8)
+        .and_then(|b| b.try_into().ok())
+        .map(u64::from_le_bytes)
+    else {
+        return false;
+    };
+    let Some(records) = usize::try_from(len)
+        .ok()
+        .and_then(|n| body.get(at + 8..(at + 8).checked_add(n)?))
+    else {
+        return false;
+    };
+    if !compression.is_empty() {
+        return true;
+    }
+    let mut pos = 0;
+    while pos < records.len() {
+        let Some(header) = records.get(pos..pos + 9) else {
+            return false;
+        };
+        let len = u64::from_le_bytes(header[1..9].try_into().unwrap_or([0xFF; 8]));
+        let Some(inner) = usize::try_from(len)
+            .ok()
+            .and_then(|n| records.get(pos + 9..(pos + 9).checked_add(n)?))
+        else {
+            return false;
+        };
+        if header[0] == 0x06 || !plausible_record(header[0], inner) {
+            return false;
+        }
+        pos += 9 + inner.len();
+    }
+    true
+}
+
+/// Whether the length-prefixed fields of a top-level record fit inside its body.
+fn plausible_record(opcode: u8, body: &[u8]) -> bool {
+    // Field kinds: 2/8 = fixed bytes, S = u32-prefixed string or map, B = u32-prefixed
+    // bytes, L = u64-prefixed bytes.
+    let layout: &[u8] = match opcode {
+        0x01 => b"SS",    // Header: profile, library
+        0x03 => b"2SSB",  // Schema: id, name, encoding, data
+        0x04 => b"22SSS", // Channel: id, schema id, topic, encoding, metadata map
+        0x09 => b"88SSL", // Attachment: times, name, media type, data
+        0x0C => b"SS",    // Metadata: name, map
+        _ => return true,
+    };
+    let mut at = 0usize;
+    for &kind in layout {
+        let size = match kind {
+            b'2' => 2,
+            b'8' => 8,
+            b'S' | b'B' => match body.get(at..at + 4) {
+                Some(b) => 4 + u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize,
+                None => return false,
+            },
+            _ => match body.get(at..at + 8).and_then(|b| b.try_into().ok()) {
+                Some(b) => match usize::try_from(u64::from_le_bytes(b)) {
+                    Ok(n) => n.saturating_add(8),
+                    Err(_) => return false,
+                },
+                None => return false,
+            },
+        };
+        at = at.saturating_add(size);
+        if at > body.len() {
+            return false;
+        }
+    }
+    true
 }

@@ -76,3 +76,44 @@ proptest! {
         let _ = BagReader::open(&db).and_then(|r| r.topics());
     }
 }
+
+/// Found by `fuzz/bag_reader`: a record length of 2⁶⁴ − 1 made mcap 0.26 panic.
+#[test]
+fn fuzz_regression_huge_record_length() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/damaged/huge_record_length.mcap");
+    let (topics, report) = BagReader::open(&path).unwrap().topics().unwrap();
+    assert!(topics.is_empty());
+    assert_eq!(report.warnings.len(), 1, "{:?}", report.warnings);
+    assert!(
+        report.warnings[0].contains("damaged or cut off at byte 8"),
+        "{:?}",
+        report.warnings
+    );
+}
+
+/// Found by `fuzz/bag_reader`: a schema name claiming 4 GiB made mcap 0.26 allocate it.
+#[test]
+fn fuzz_regression_huge_string_length() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/damaged/huge_string_length.mcap");
+    let (topics, report) = BagReader::open(&path).unwrap().topics().unwrap();
+    assert!(topics.is_empty());
+    assert!(
+        report
+            .warnings
+            .iter()
+            .any(|w| w.contains("damaged or cut off at byte 8")),
+        "{:?}",
+        report.warnings
+    );
+}
+
+/// Found by `fuzz/bag_reader`: an uncompressed chunk whose records overrun it.
+#[test]
+fn fuzz_regression_bad_uncompressed_chunk() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/damaged/bad_uncompressed_chunk.mcap");
+    let (_, report) = BagReader::open(&path).unwrap().topics().unwrap();
+    assert!(!report.warnings.is_empty());
+}
