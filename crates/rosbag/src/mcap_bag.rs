@@ -542,6 +542,7 @@ fn plausible_record(opcode: u8, body: &[u8]) -> bool {
         0x04 => b"22SSS", // Channel: id, schema id, topic, encoding, metadata map
         0x09 => b"88SSL", // Attachment: times, name, media type, data
         0x0C => b"SS",    // Metadata: name, map
+        0x06 => return plausible_chunk(body),
         _ => return true,
     };
     let mut at = 0usize;
