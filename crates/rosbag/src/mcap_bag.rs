@@ -532,26 +532,59 @@ fn plausible_chunk(body: &[u8]) -> bool {
     true
 }
 
+/// A map of strings (u32-prefixed keys and values, in pairs) that its strings fit in.
+fn plausible_string_map(map: &[u8]) -> bool {
+    let mut at = 0usize;
+    let mut strings = 0usize;
+    while at < map.len() {
+        let Some(b) = map.get(at..at + 4) else {
+            return false;
+        };
+        at = at.saturating_add(4 + u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
+        strings += 1;
+        if at > map.len() {
+            return false;
+        }
+    }
+    strings.is_multiple_of(2)
+}
+
 /// Whether the length-prefixed fields of a top-level record fit inside its body.
 fn plausible_record(opcode: u8, body: &[u8]) -> bool {
-    // Field kinds: 2/8 = fixed bytes, S = u32-prefixed string or map, B = u32-prefixed
-    // bytes, L = u64-prefixed bytes.
+    // Field kinds: 2/4/8 = fixed bytes, S = u32-prefixed string, map or array,
+    // B = u32-prefixed bytes, L = u64-prefixed bytes, M = u32-prefixed map of strings.
     let layout: &[u8] = match opcode {
         0x01 => b"SS",    // Header: profile, library
         0x03 => b"2SSB",  // Schema: id, name, encoding, data
-        0x04 => b"22SSS", // Channel: id, schema id, topic, encoding, metadata map
-        0x09 => b"88SSL", // Attachment: times, name, media type, data
-        0x0C => b"SS",    // Metadata: name, map
+        0x04 => b"22SSM", // Channel: id, schema id, topic, encoding, metadata map
         0x06 => return plausible_chunk(body),
+        0x07 => b"2S",        // Message index: channel id, records
+        0x08 => b"8888S8S88", // Chunk index
+        0x09 => b"88SSL",     // Attachment: times, name, media type, data
+        0x0A => b"88888SS",   // Attachment index
+        0x0B => b"82444488S", // Statistics (…, channel message counts)
+        0x0C => b"SM",        // Metadata: name, map
+        0x0D => b"88S",       // Metadata index
         _ => return true,
     };
     let mut at = 0usize;
     for &kind in layout {
         let size = match kind {
             b'2' => 2,
+            b'4' => 4,
             b'8' => 8,
-            b'S' | b'B' => match body.get(at..at + 4) {
-                Some(b) => 4 + u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize,
+            b'S' | b'B' | b'M' => match body.get(at..at + 4) {
+                Some(b) => {
+                    let n = u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize;
+                    if kind == b'M'
+                        && !plausible_string_map(
+                            body.get(at + 4..(at + 4).saturating_add(n)).unwrap_or(&[]),
+                        )
+                    {
+                        return false;
+                    }
+                    4 + n
+                }
                 None => return false,
             },
             _ => match body.get(at..at + 8).and_then(|b| b.try_into().ok()) {
