@@ -560,7 +560,7 @@ fn plausible_record(opcode: u8, body: &[u8]) -> bool {
         0x06 => return plausible_chunk(body),
         0x07 => b"2S",        // Message index: channel id, records
         0x08 => b"8888S8S88", // Chunk index
-        0x09 => b"88SSL",     // Attachment: times, name, media type, data
+        0x09 => b"88SSL4",    // Attachment: times, name, media type, data, crc
         0x0A => b"88888SS",   // Attachment index
         0x0B => b"82444488S", // Statistics (…, channel message counts)
         0x0C => b"SM",        // Metadata: name, map
