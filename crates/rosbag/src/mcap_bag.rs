@@ -552,17 +552,18 @@ fn plausible_string_map(map: &[u8]) -> bool {
 /// Whether the length-prefixed fields of a top-level record fit inside its body.
 fn plausible_record(opcode: u8, body: &[u8]) -> bool {
     // Field kinds: 2/4/8 = fixed bytes, S = u32-prefixed string, map or array,
-    // B = u32-prefixed bytes, L = u64-prefixed bytes, M = u32-prefixed map of strings.
+    // B = u32-prefixed bytes, L = u64-prefixed bytes, M = u32-prefixed map of strings,
+    // I = u32-prefixed map of (u16, u64), R = u32-prefixed array of (u64, u64).
     let layout: &[u8] = match opcode {
         0x01 => b"SS",    // Header: profile, library
         0x03 => b"2SSB",  // Schema: id, name, encoding, data
         0x04 => b"22SSM", // Channel: id, schema id, topic, encoding, metadata map
         0x06 => return plausible_chunk(body),
-        0x07 => b"2S",        // Message index: channel id, records
-        0x08 => b"8888S8S88", // Chunk index
+        0x07 => b"2R",        // Message index: channel id, (time, offset) records
+        0x08 => b"8888I8S88", // Chunk index
         0x09 => b"88SSL4",    // Attachment: times, name, media type, data, crc
         0x0A => b"88888SS",   // Attachment index
-        0x0B => b"82444488S", // Statistics (…, channel message counts)
+        0x0B => b"82444488I", // Statistics (…, channel message counts)
         0x0C => b"SM",        // Metadata: name, map
         0x0D => b"88S",       // Metadata index
         _ => return true,
@@ -573,13 +574,18 @@ fn plausible_record(opcode: u8, body: &[u8]) -> bool {
             b'2' => 2,
             b'4' => 4,
             b'8' => 8,
-            b'S' | b'B' | b'M' => match body.get(at..at + 4) {
+            b'S' | b'B' | b'M' | b'I' | b'R' => match body.get(at..at + 4) {
                 Some(b) => {
                     let n = u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize;
                     if kind == b'M'
                         && !plausible_string_map(
                             body.get(at + 4..(at + 4).saturating_add(n)).unwrap_or(&[]),
                         )
+                    {
+                        return false;
+                    }
+                    if (kind == b'I' && !n.is_multiple_of(10))
+                        || (kind == b'R' && !n.is_multiple_of(16))
                     {
                         return false;
                     }
