@@ -415,6 +415,7 @@ fn mcap_for_each(
     );
     let mut stream = mcap::MessageStream::new_with_options(&bytes[..whole], options)
         .map_err(|e| format_err(path, e))?;
+    let mut skipped: Vec<String> = Vec::new();
     for count in 0.. {
         // A panic inside the decoder (on damaged chunk contents) becomes a warning: the
         // messages before it are kept.
@@ -445,6 +446,15 @@ fn mcap_for_each(
             continue;
         }
         if channel.message_encoding != "cdr" {
+            if !skipped.contains(&channel.topic) {
+                skipped.push(channel.topic.clone());
+                report.warnings.push(format!(
+                    "{}: topic {} has message encoding `{}`, not CDR: skipped",
+                    path.display(),
+                    channel.topic,
+                    channel.message_encoding
+                ));
+            }
             continue;
         }
         let type_name = channel

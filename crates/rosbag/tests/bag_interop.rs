@@ -351,3 +351,51 @@ fn reads_lz4_unchunked_and_summaryless_mcap() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn topics_that_are_not_cdr_are_skipped_with_one_warning() {
+    let dir = temp("json-topic");
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("mixed.mcap");
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(
+        std::fs::File::create(&path).unwrap(),
+    ))
+    .unwrap();
+    let json = w
+        .add_channel(0, "/diagnostics_json", "json", &Default::default())
+        .unwrap();
+    let schema = w
+        .add_schema(&Bool::type_name(), "ros2msg", Bool::definition().as_bytes())
+        .unwrap();
+    let cdr = w
+        .add_channel(schema, "/flag", "cdr", &Default::default())
+        .unwrap();
+    for i in 0..5u32 {
+        let h = |channel_id| mcap::records::MessageHeader {
+            channel_id,
+            sequence: i,
+            log_time: u64::from(i),
+            publish_time: u64::from(i),
+        };
+        w.write_to_known_channel(&h(json), br#"{"ok": true}"#)
+            .unwrap();
+        w.write_to_known_channel(&h(cdr), &Bool { data: true }.encode())
+            .unwrap();
+    }
+    w.finish().unwrap();
+    drop(w);
+    let mut n = 0;
+    let report = BagReader::open(&path)
+        .unwrap()
+        .for_each(None, None, |_| {
+            n += 1;
+            Ok(())
+        })
+        .unwrap();
+    assert_eq!(n, 5);
+    assert_eq!(report.warnings.len(), 1, "{:?}", report.warnings);
+    assert!(
+        report.warnings[0].contains("/diagnostics_json") && report.warnings[0].contains("json")
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
