@@ -1,6 +1,8 @@
 //! Every instruction-set path gives the same trees and exact nearest subclusters.
 //! (One test in its own binary: forcing a kernel is process-wide.)
 
+mod common;
+
 use trav_birch::simd::{self, Kernel};
 use trav_birch::synthetic::{blob_centers, blob_samples, Rng};
 use trav_birch::{Birch, BirchParams};
@@ -42,19 +44,7 @@ fn all_kernels_agree_with_brute_force() {
             .chunks(dim)
             .zip(model.nearest_batch(&queries).unwrap())
         {
-            let (bi, bd) = centers
-                .chunks(dim)
-                .enumerate()
-                .map(|(i, c)| {
-                    (
-                        i,
-                        c.iter()
-                            .zip(q)
-                            .map(|(a, &b)| (a - f64::from(b)).powi(2))
-                            .sum::<f64>(),
-                    )
-                })
-                .fold((0, f64::INFINITY), |b, x| if x.1 < b.1 { x } else { b });
+            let (bi, bd) = common::brute_nearest(&centers, dim, q);
             assert_eq!(i as usize, bi, "{kernel:?}: wrong nearest");
             assert!(
                 (f64::from(d) - bd.sqrt()).abs() < 1e-4,

@@ -1,3 +1,5 @@
+mod common;
+
 use proptest::prelude::*;
 use trav_birch::{Birch, BirchError, BirchParams};
 
@@ -37,27 +39,7 @@ fn dataset(dim: usize, max_n: usize) -> impl Strategy<Value = Vec<f32>> {
 }
 
 fn brute_nearest(model: &Birch, q: &[f32]) -> (usize, f64) {
-    let dim = model.dim();
-    model
-        .centers()
-        .chunks(dim)
-        .enumerate()
-        .map(|(i, c)| {
-            (
-                i,
-                c.iter()
-                    .zip(q)
-                    .map(|(a, &b)| (a - f64::from(b)).powi(2))
-                    .sum::<f64>(),
-            )
-        })
-        .fold((usize::MAX, f64::INFINITY), |best, (i, d)| {
-            if d < best.1 {
-                (i, d)
-            } else {
-                best
-            }
-        })
+    common::brute_nearest(&model.centers(), model.dim(), q)
 }
 
 fn sums(model: &Birch) -> (u64, Vec<f64>) {
