@@ -356,7 +356,7 @@ impl BagReader {
         let mut report = ReadReport::default();
         for path in &self.files {
             if path.extension().is_some_and(|x| x == "db3") {
-                crate::sqlite_bag::for_each(path, topics, time_range_ns, &mut visit)?;
+                crate::sqlite_bag::for_each(path, topics, time_range_ns, &mut report, &mut visit)?;
             } else {
                 mcap_for_each(path, topics, time_range_ns, &mut report, &mut visit)?;
             }

@@ -8,7 +8,7 @@ use std::path::Path;
 use rusqlite::{Connection, OpenFlags};
 
 use crate::error::BagError;
-use crate::mcap_bag::BagMessage;
+use crate::mcap_bag::{BagMessage, ReadReport};
 
 fn err(path: &Path, e: impl std::fmt::Display) -> BagError {
     BagError::Format {
@@ -21,6 +21,7 @@ pub(crate) fn for_each(
     path: &Path,
     topics: Option<&[&str]>,
     time_range_ns: Option<(u64, u64)>,
+    report: &mut ReadReport,
     visit: &mut impl FnMut(BagMessage) -> Result<(), BagError>,
 ) -> Result<(), BagError> {
     let db = Connection::open_with_flags(
@@ -45,8 +46,16 @@ pub(crate) fn for_each(
             .map_err(|e| err(path, e))?;
         for row in rows {
             let (id, name, ty, format) = row.map_err(|e| err(path, e))?;
-            if format == "cdr" && topics.is_none_or(|t| t.contains(&name.as_str())) {
+            if !topics.is_none_or(|t| t.contains(&name.as_str())) {
+                continue;
+            }
+            if format == "cdr" {
                 known.insert(id, (name, ty));
+            } else {
+                report.warnings.push(format!(
+                    "{}: topic {name} has serialization format `{format}`, not CDR: skipped",
+                    path.display()
+                ));
             }
         }
     }
