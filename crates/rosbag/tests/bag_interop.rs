@@ -19,7 +19,7 @@ fn temp(name: &str) -> std::path::PathBuf {
 }
 
 fn peer(args: &[&str]) -> String {
-    let out = Command::new("python3")
+    let out = Command::new(common::python())
         .arg(peers_dir().join("ros_bag_peer.py"))
         .args(args)
         .output()

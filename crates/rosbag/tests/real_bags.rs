@@ -14,7 +14,7 @@ fn evo_data() -> PathBuf {
     let dir = std::env::temp_dir().join(format!("trav-evo-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let status = Command::new("python3")
+    let status = Command::new(std::env::var("TRAV_PYTHON").unwrap_or_else(|_| "python3".into()))
         .args([
             "-m",
             "pip",

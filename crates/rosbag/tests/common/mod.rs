@@ -46,6 +46,11 @@ pub fn fixtures_dir() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/cdr"))
 }
 
+/// The Python interpreter with the peers installed (`scripts/test.sh` sets it).
+pub fn python() -> String {
+    std::env::var("TRAV_PYTHON").unwrap_or_else(|_| "python3".into())
+}
+
 pub fn peers_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scripts/peers")
 }
