@@ -4,13 +4,16 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 repeats=${1:-3}
-python3 -c 'import sklearn' 2>/dev/null || python3 -m pip install --quiet -r scripts/test-requirements.txt
+# The peers live in the virtual environment scripts/test.sh makes (or TRAV_PYTHON).
+py=${TRAV_PYTHON:-target/peers-venv/bin/python}
+if [ ! -x "$py" ]; then python3 -m venv target/peers-venv; py=target/peers-venv/bin/python; fi
+"$py" -m pip install --quiet --disable-pip-version-check -r scripts/test-requirements.txt
 cargo build --release --quiet -p trav-cli
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
-python3 scripts/peers/birch_bench.py --out "$dir" --repeats "$repeats" > /dev/null
+"$py" scripts/peers/birch_bench.py --out "$dir" --repeats "$repeats" > /dev/null
 ./target/release/trav bench --only birch --birch-data "$dir" --repeats "$repeats" --json > "$dir/trav.json"
-python3 - "$dir" <<'PY'
+"$py" - "$dir" <<'PY'
 import json, sys
 d = sys.argv[1]
 meta = json.load(open(f"{d}/meta.json"))

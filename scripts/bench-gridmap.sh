@@ -4,10 +4,13 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cells=${1:-1000}
-python3 -c 'import numpy' 2>/dev/null || python3 -m pip install --quiet numpy
+# The peers live in the virtual environment scripts/test.sh makes (or TRAV_PYTHON).
+py=${TRAV_PYTHON:-target/peers-venv/bin/python}
+if [ ! -x "$py" ]; then python3 -m venv target/peers-venv; py=target/peers-venv/bin/python; fi
+"$py" -m pip install --quiet --disable-pip-version-check -r scripts/test-requirements.txt
 cargo build --release --quiet -p trav-cli
 for round in 1 2 3; do
-  ours=$(./target/release/trav bench --json --cells "$cells" | python3 -c 'import json,sys; print([r for r in json.load(sys.stdin) if "sliding" in r["name"]][0]["per_s"])')
-  peer=$(python3 scripts/peers/gridmap_windows.py --cells "$cells" | python3 -c 'import json,sys; print(json.load(sys.stdin)["per_s"])')
-  python3 -c "print(f'round $round: trav {float($ours):.3e} window cells/s, numpy {float($peer):.3e}, ratio {float($ours)/float($peer):.1f}x')"
+  ours=$(./target/release/trav bench --json --only gridmap --cells "$cells" | "$py" -c 'import json,sys; print([r for r in json.load(sys.stdin) if "sliding" in r["name"]][0]["per_s"])')
+  peer=$("$py" scripts/peers/gridmap_windows.py --cells "$cells" | "$py" -c 'import json,sys; print(json.load(sys.stdin)["per_s"])')
+  "$py" -c "print(f'round $round: trav {float($ours):.3e} window cells/s, numpy {float($peer):.3e}, ratio {float($ours)/float($peer):.1f}x')"
 done
