@@ -4,10 +4,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 repeats=${1:-3}
-# The peers live in the virtual environment scripts/test.sh makes (or TRAV_PYTHON).
-py=${TRAV_PYTHON:-target/peers-venv/bin/python}
-if [ ! -x "$py" ]; then python3 -m venv target/peers-venv; py=target/peers-venv/bin/python; fi
-"$py" -m pip install --quiet --disable-pip-version-check -r scripts/test-requirements.txt
+# shellcheck source=scripts/peers-env.sh
+source scripts/peers-env.sh
+py=$TRAV_PYTHON
 cargo build --release --quiet -p trav-cli
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT

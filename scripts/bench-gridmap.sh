@@ -4,10 +4,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cells=${1:-1000}
-# The peers live in the virtual environment scripts/test.sh makes (or TRAV_PYTHON).
-py=${TRAV_PYTHON:-target/peers-venv/bin/python}
-if [ ! -x "$py" ]; then python3 -m venv target/peers-venv; py=target/peers-venv/bin/python; fi
-"$py" -m pip install --quiet --disable-pip-version-check -r scripts/test-requirements.txt
+# shellcheck source=scripts/peers-env.sh
+source scripts/peers-env.sh
+py=$TRAV_PYTHON
 cargo build --release --quiet -p trav-cli
 for round in 1 2 3; do
   ours=$(./target/release/trav bench --json --only gridmap --cells "$cells" | "$py" -c 'import json,sys; print([r for r in json.load(sys.stdin) if "sliding" in r["name"]][0]["per_s"])')

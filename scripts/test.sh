@@ -6,18 +6,8 @@
 # live by the installed peers. Set TRAV_PYTHON to use another interpreter instead.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-if [ -z "${TRAV_PYTHON:-}" ]; then
-  if ! command -v python3 > /dev/null && [ "$(id -u)" = 0 ]; then
-    apt-get update -qq && apt-get install -y -qq python3 python3-venv > /dev/null
-  fi
-  venv=target/peers-venv
-  if [ ! -x "$venv/bin/python" ]; then
-    python3 -m venv "$venv"
-  fi
-  TRAV_PYTHON="$PWD/$venv/bin/python"
-fi
-export TRAV_PYTHON
-"$TRAV_PYTHON" -m pip install --quiet --disable-pip-version-check -r scripts/test-requirements.txt
+# shellcheck source=scripts/peers-env.sh
+source scripts/peers-env.sh
 cargo test --workspace --locked "$@"
 live=$(mktemp -d)
 trap 'rm -rf "$live"' EXIT
