@@ -46,18 +46,6 @@ pub struct ClusteringFeature {
 }
 
 impl ClusteringFeature {
-    /// The feature of one sample.
-    pub fn from_sample(sample: &[f64]) -> Self {
-        let sq = dot(sample, sample);
-        Self {
-            n: 1,
-            linear_sum: sample.to_vec(),
-            squared_sum: sq,
-            centroid: sample.to_vec(),
-            sq_norm: sq,
-        }
-    }
-
     pub(crate) fn empty(dim: usize) -> Self {
         Self {
             n: 0,

@@ -478,11 +478,17 @@ fn mcap_for_each(
 /// in their record, since mcap 0.26 would otherwise allocate whatever a corrupt length
 /// field says (found by our fuzz target) or panic on a record length near 2⁶⁴.
 fn whole_records(bytes: &[u8]) -> usize {
-    let mut pos = mcap::MAGIC.len();
+    mcap::MAGIC.len() + plausible_records(&bytes[mcap::MAGIC.len().min(bytes.len())..], false)
+}
+
+/// Length of the longest prefix of `bytes` made of whole, plausible records. Inside a
+/// chunk (`in_chunk`) a chunk record is not plausible: MCAP does not nest them.
+fn plausible_records(bytes: &[u8], in_chunk: bool) -> usize {
+    let mut pos = 0;
     while let Some(header) = bytes.get(pos..pos + 9) {
         let len = u64::from_le_bytes(header[1..9].try_into().unwrap_or([0xFF; 8]));
         let left = (bytes.len() - pos - 9) as u64;
-        if len > left {
+        if len > left || (in_chunk && header[0] == 0x06) {
             break;
         }
         let body = &bytes[pos + 9..pos + 9 + len as usize];
@@ -522,24 +528,7 @@ fn plausible_chunk(body: &[u8]) -> bool {
     if !compression.is_empty() {
         return true;
     }
-    let mut pos = 0;
-    while pos < records.len() {
-        let Some(header) = records.get(pos..pos + 9) else {
-            return false;
-        };
-        let len = u64::from_le_bytes(header[1..9].try_into().unwrap_or([0xFF; 8]));
-        let Some(inner) = usize::try_from(len)
-            .ok()
-            .and_then(|n| records.get(pos + 9..(pos + 9).checked_add(n)?))
-        else {
-            return false;
-        };
-        if header[0] == 0x06 || !plausible_record(header[0], inner) {
-            return false;
-        }
-        pos += 9 + inner.len();
-    }
-    true
+    plausible_records(records, true) == records.len()
 }
 
 /// A map of strings (u32-prefixed keys and values, in pairs) that its strings fit in.
