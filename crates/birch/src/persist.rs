@@ -8,7 +8,7 @@
 //! | 8..12  | format version (`u32`, currently 1) |
 //! | 12..20 | payload length in bytes (`u64`) |
 //! | 20..24 | CRC-32 (IEEE) of the payload |
-//! | 24..   | payload: the [`ModelFile`] struct in postcard encoding |
+//! | 24..   | payload: the model (parameters, counters, whole CF-tree) in postcard encoding |
 //!
 //! The payload holds the whole CF-tree (not only the centres), so a model that is
 //! saved, loaded and fed more samples ends exactly where one never saved would.
