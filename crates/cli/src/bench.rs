@@ -227,3 +227,67 @@ pub fn birch(data: Option<&Path>, repeats: usize) -> Result<Vec<BenchResult>> {
     }
     Ok(out)
 }
+
+/// Patches the encoder workloads run on: `DIR/patches.f32` (raw little-endian f32,
+/// the encoder's patch layout) when given, else procedural training patches.
+fn encoder_patches(data: Option<&Path>, count: usize) -> Result<Vec<f32>> {
+    use trav_encoder::PATCH_LEN;
+    if let Some(dir) = data {
+        let path = dir.join("patches.f32");
+        let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+        ensure!(
+            bytes.len() % (4 * PATCH_LEN) == 0,
+            "{} is not a whole number of 4×16×16 f32 patches",
+            path.display()
+        );
+        return Ok(bytes
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect());
+    }
+    let set = trav_encoder::train::TextureSet::default();
+    let mut out = vec![0.0f32; count * PATCH_LEN];
+    for (i, p) in out.chunks_exact_mut(PATCH_LEN).enumerate() {
+        trav_encoder::train::draw_patch(&set, &Default::default(), i as u64, p);
+    }
+    Ok(out)
+}
+
+/// Encoder throughput: the shipped VAE and the hand-crafted features on 8192 patches.
+/// With `data`, the VAE's latents are written to `DIR/trav_latents.f32` so the bench
+/// script can check them against PyTorch's on the same weights.
+pub fn encoder(data: Option<&Path>, repeats: usize) -> Result<Vec<BenchResult>> {
+    use trav_encoder::{Encoder, HandcraftedEncoder, VaeEncoder, VaeWeights};
+    let patches = encoder_patches(data, 8192)?;
+    let n = patches.len() / trav_encoder::PATCH_LEN;
+    let vae = match data.map(|d| d.join("weights.safetensors")).filter(|p| p.exists()) {
+        Some(p) => VaeEncoder::from_weights(&VaeWeights::load(&p)?)?,
+        None => VaeEncoder::default_model()?,
+    };
+    let hand = HandcraftedEncoder::default();
+    let mut out_vae = vec![0.0f32; n * vae.dim()];
+    let mut out_hand = vec![0.0f32; n * hand.dim()];
+    let a = vae.arch();
+    let results = vec![
+        measure(
+            &format!("encoder.vae_{}_{}_{}_z{}_{n}", a.channels[0], a.channels[1], a.channels[2], a.latent),
+            "patches",
+            n as f64,
+            repeats,
+            || vae.encode_into(black_box(&patches), &mut out_vae).expect("sizes match"),
+        ),
+        measure(
+            &format!("encoder.handcrafted_{n}"),
+            "patches",
+            n as f64,
+            repeats,
+            || hand.encode_into(black_box(&patches), &mut out_hand).expect("sizes match"),
+        ),
+    ];
+    if let Some(dir) = data {
+        let bytes: Vec<u8> = out_vae.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let path = dir.join("trav_latents.f32");
+        std::fs::write(&path, bytes).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(results)
+}

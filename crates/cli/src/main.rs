@@ -3,6 +3,8 @@
 mod bag_info;
 mod bench;
 mod config;
+mod plot;
+mod train_encoder;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -61,6 +63,42 @@ enum Command {
     TrainEncoder {
         /// Folder of images, or a DTD root (images/<category>/*.jpg).
         data: PathBuf,
+        /// Weights file to write; checkpoints, loss CSV and loss PNG go beside it.
+        #[arg(long, default_value = "vae.safetensors")]
+        out: PathBuf,
+        /// Optimisation steps (default 3000; with --resume, raises the total).
+        #[arg(long)]
+        steps: Option<u64>,
+        /// Patches per step (default 256).
+        #[arg(long)]
+        batch: Option<usize>,
+        /// Seed of initial weights and of every batch (default 1).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Widths of the three convolutions (default 32,64,128).
+        #[arg(long, value_delimiter = ',')]
+        channels: Option<Vec<usize>>,
+        /// Latent size (default 32).
+        #[arg(long)]
+        latent: Option<usize>,
+        /// Peak learning rate (default 2e-3).
+        #[arg(long)]
+        lr: Option<f64>,
+        /// Weight of the KL term (default 1).
+        #[arg(long)]
+        beta: Option<f64>,
+        /// Fraction of procedural patches (default 0.3).
+        #[arg(long)]
+        procedural: Option<f32>,
+        /// Continue from a checkpoint (its configuration wins, except --steps).
+        #[arg(long)]
+        resume: Option<PathBuf>,
+        /// Validate and checkpoint every N steps.
+        #[arg(long, default_value_t = 250)]
+        checkpoint_every: u64,
+        /// Print a JSON summary.
+        #[arg(long)]
+        json: bool,
     },
     /// Measure the performance figures quoted in the READMEs on this machine.
     Bench {
@@ -79,6 +117,10 @@ enum Command {
         /// Folder written by scripts/peers/birch_bench.py: time BIRCH on its data.
         #[arg(long, value_name = "DIR")]
         birch_data: Option<PathBuf>,
+        /// Folder written by scripts/peers/encoder_bench.py: time the encoders on its
+        /// patches (and weights) and write the VAE's latents there.
+        #[arg(long, value_name = "DIR")]
+        encoder_data: Option<PathBuf>,
     },
     /// Inspect rosbag2 recordings.
     Bag {
@@ -112,6 +154,7 @@ enum BagCommand {
 enum BenchGroup {
     Gridmap,
     Birch,
+    Encoder,
 }
 
 /// Commands whose issue has not landed yet: a clear one-line refusal, not a stub.
@@ -126,13 +169,46 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Sim { .. } => not_yet("sim", 6),
         Command::Run { .. } => not_yet("run", 8),
         Command::Eval { .. } => not_yet("eval", 9),
-        Command::TrainEncoder { .. } => not_yet("train-encoder", 4),
+        Command::TrainEncoder {
+            data,
+            out,
+            steps,
+            batch,
+            seed,
+            channels,
+            latent,
+            lr,
+            beta,
+            procedural,
+            resume,
+            checkpoint_every,
+            json,
+        } => {
+            anyhow::ensure!(checkpoint_every >= 1, "--checkpoint-every must be at least 1");
+            train_encoder::run(train_encoder::Options {
+                data,
+                out,
+                steps,
+                batch,
+                seed,
+                channels,
+                latent,
+                lr,
+                beta,
+                procedural,
+                resume,
+                checkpoint_every,
+                json,
+            })?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Bench {
             json,
             cells,
             repeats,
             only,
             birch_data,
+            encoder_data,
         } => {
             anyhow::ensure!(
                 cells >= 16,
@@ -140,11 +216,15 @@ fn run(cli: Cli) -> Result<ExitCode> {
             );
             anyhow::ensure!(repeats >= 1, "--repeats must be at least 1");
             let mut results = Vec::new();
-            if only != Some(BenchGroup::Birch) {
+            let wanted = |g| only.is_none() || only == Some(g);
+            if wanted(BenchGroup::Gridmap) {
                 results.extend(bench::gridmap(cells, repeats)?);
             }
-            if only != Some(BenchGroup::Gridmap) {
+            if wanted(BenchGroup::Birch) {
                 results.extend(bench::birch(birch_data.as_deref(), repeats)?);
+            }
+            if wanted(BenchGroup::Encoder) {
+                results.extend(bench::encoder(encoder_data.as_deref(), repeats)?);
             }
             if json {
                 println!("{}", serde_json::to_string_pretty(&results)?);

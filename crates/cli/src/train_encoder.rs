@@ -1,0 +1,176 @@
+//! `trav train-encoder`: train the patch VAE, with progress, checkpoints and resume.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use plotters::style::RGBColor;
+use trav_encoder::train::{TextureSet, TrainConfig, Trainer};
+use trav_encoder::VaeArch;
+
+use crate::plot::{line_plot, Series};
+
+pub struct Options {
+    pub data: PathBuf,
+    pub out: PathBuf,
+    pub steps: Option<u64>,
+    pub batch: Option<usize>,
+    pub seed: Option<u64>,
+    pub channels: Option<Vec<usize>>,
+    pub latent: Option<usize>,
+    pub lr: Option<f64>,
+    pub beta: Option<f64>,
+    pub procedural: Option<f32>,
+    pub resume: Option<PathBuf>,
+    pub checkpoint_every: u64,
+    pub json: bool,
+}
+
+/// `model.safetensors` → `model.ckpt.safetensors`, `model.loss.png`, `model.loss.csv`.
+fn sibling(out: &Path, suffix: &str) -> PathBuf {
+    let stem = out
+        .file_name()
+        .and_then(|s| s.to_str())
+        .map(|s| s.trim_end_matches(".safetensors"))
+        .unwrap_or("vae");
+    out.with_file_name(format!("{stem}.{suffix}"))
+}
+
+pub fn run(o: Options) -> Result<()> {
+    let textures = TextureSet::load_dir(&o.data)?;
+    for (path, why) in &textures.skipped {
+        eprintln!("warning: skipped {}: {why}", path.display());
+    }
+    let checkpoint = sibling(&o.out, "ckpt.safetensors");
+    let mut trainer = if let Some(resume) = &o.resume {
+        let t = Trainer::resume(resume, textures, o.steps)
+            .with_context(|| format!("resuming from {}", resume.display()))?;
+        eprintln!("resumed at step {} of {}", t.step(), t.config().steps);
+        t
+    } else {
+        let mut c = TrainConfig::default();
+        if let Some(ch) = &o.channels {
+            anyhow::ensure!(ch.len() == 3, "--channels takes three widths, e.g. 32,64,128");
+            c.arch = VaeArch {
+                channels: [ch[0], ch[1], ch[2]],
+                latent: c.arch.latent,
+            };
+        }
+        c.arch.latent = o.latent.unwrap_or(c.arch.latent);
+        c.steps = o.steps.unwrap_or(c.steps);
+        c.batch = o.batch.unwrap_or(c.batch);
+        c.seed = o.seed.unwrap_or(c.seed);
+        c.lr = o.lr.unwrap_or(c.lr);
+        c.beta = o.beta.unwrap_or(c.beta);
+        c.augment.procedural_fraction = o.procedural.unwrap_or(c.augment.procedural_fraction);
+        Trainer::new(c, textures)?
+    };
+    let steps = trainer.config().steps;
+    eprintln!(
+        "training VAE {:?} on {} textures from {} (+{:.0}% procedural), batch {}, {} steps",
+        trainer.config().arch,
+        trainer.textures().textures.len(),
+        o.data.display(),
+        trainer.config().augment.procedural_fraction * 100.0,
+        trainer.config().batch,
+        steps
+    );
+    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) && !o.json {
+        ProgressBar::new(steps)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} [{elapsed_precise} < {eta_precise}] {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_position(trainer.step());
+    let started = std::time::Instant::now();
+    while trainer.step() < steps {
+        let p = trainer.train_step()?;
+        bar.set_position(p.step);
+        bar.set_message(format!("loss {:.2} (recon {:.2}, kl {:.2})", p.total, p.recon, p.kl));
+        if p.step % o.checkpoint_every == 0 || p.step == steps {
+            let v = trainer.validate()?;
+            trainer.save_checkpoint(&checkpoint)?;
+            bar.println(format!(
+                "step {}: train loss {:.3}, validation {:.3} (recon {:.3}, kl {:.3}); checkpoint {}",
+                p.step,
+                p.total,
+                v.total,
+                v.recon,
+                v.kl,
+                checkpoint.display()
+            ));
+        }
+    }
+    bar.finish_and_clear();
+    trainer.export_weights(&o.out)?;
+    let history = trainer.history();
+    write_loss_csv(&sibling(&o.out, "loss.csv"), trainer.history())?;
+    let smooth = |pts: Vec<(f64, f64)>| -> Vec<(f64, f64)> {
+        let w = (pts.len() / 100).max(1);
+        pts.chunks(w)
+            .map(|c| (c[c.len() / 2].0, c.iter().map(|p| p.1).sum::<f64>() / c.len() as f64))
+            .collect()
+    };
+    let series = [
+        Series {
+            name: "train total",
+            points: smooth(history.train.iter().map(|p| (p.step as f64, p.total)).collect()),
+            colour: RGBColor(31, 119, 180),
+        },
+        Series {
+            name: "train recon",
+            points: smooth(history.train.iter().map(|p| (p.step as f64, p.recon)).collect()),
+            colour: RGBColor(44, 160, 44),
+        },
+        Series {
+            name: "train KL",
+            points: smooth(history.train.iter().map(|p| (p.step as f64, p.kl)).collect()),
+            colour: RGBColor(148, 103, 189),
+        },
+        Series {
+            name: "validation total",
+            points: history.validation.iter().map(|p| (p.step as f64, p.total)).collect(),
+            colour: RGBColor(214, 39, 40),
+        },
+    ];
+    let png = sibling(&o.out, "loss.png");
+    if history.train.len() >= 2 {
+        line_plot(&png, "VAE training loss", "step", "loss per patch", &series, true)?;
+    }
+    let last = history.validation.last().copied();
+    if o.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "weights": o.out,
+                "checkpoint": checkpoint,
+                "steps": trainer.step(),
+                "seconds": started.elapsed().as_secs_f64(),
+                "validation": last,
+                "config": trainer.config(),
+            }))?
+        );
+    } else {
+        eprintln!(
+            "wrote {} ({} steps in {:.0} s); loss curve {}",
+            o.out.display(),
+            trainer.step(),
+            started.elapsed().as_secs_f64(),
+            png.display()
+        );
+    }
+    Ok(())
+}
+
+fn write_loss_csv(path: &Path, h: &trav_encoder::train::History) -> Result<()> {
+    let mut s = String::from("split,step,total,recon,kl\n");
+    for (split, pts) in [("train", &h.train), ("validation", &h.validation)] {
+        for p in pts.iter() {
+            s.push_str(&format!("{split},{},{},{},{}\n", p.step, p.total, p.recon, p.kl));
+        }
+    }
+    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
+}

@@ -1,0 +1,38 @@
+//! The patch layout shared by every encoder (see the crate docs).
+
+/// Cells along one side of a patch.
+pub const PATCH_SIZE: usize = 16;
+/// Channels of a patch: r, g, b, elevation.
+pub const PATCH_CHANNELS: usize = 4;
+/// Values in one patch.
+pub const PATCH_LEN: usize = PATCH_CHANNELS * PATCH_SIZE * PATCH_SIZE;
+
+pub(crate) const PLANE: usize = PATCH_SIZE * PATCH_SIZE;
+
+/// Whether every value of a patch is finite (encoders map other patches to NaN rows).
+pub fn patch_is_finite(patch: &[f32]) -> bool {
+    patch.iter().all(|v| v.is_finite())
+}
+
+/// The mean elevation of a patch: encoders see `elevation − relative_height(patch)`.
+pub fn relative_height(patch: &[f32]) -> f32 {
+    let h = &patch[3 * PLANE..4 * PLANE];
+    // f64 sum: heights are absolute (hundreds of metres) and 256 f32 additions would
+    // lose the centimetres that matter.
+    (h.iter().map(|&v| v as f64).sum::<f64>() / PLANE as f64) as f32
+}
+
+/// The network's input for one patch, channel-major (NCHW), as training feeds it:
+/// r, g, b → (v − RGB_MEAN) / RGB_SCALE; elevation → (h − mean h) / HEIGHT_SCALE_M.
+/// Inference writes the same values in NHWC order (`vae.rs`).
+pub fn normalise_patch(patch: &[f32], dst: &mut [f32]) {
+    use crate::arch::{HEIGHT_SCALE_M, RGB_MEAN, RGB_SCALE};
+    let h0 = relative_height(patch);
+    for (i, (d, &v)) in dst.iter_mut().zip(patch).enumerate() {
+        *d = if i < 3 * PLANE {
+            (v - RGB_MEAN) / RGB_SCALE
+        } else {
+            (v - h0) / HEIGHT_SCALE_M
+        };
+    }
+}

@@ -1,0 +1,282 @@
+//! Training data: random 16×16 patches cut from texture images (or drawn procedurally),
+//! augmented, with a synthesised height channel.
+//!
+//! Texture photos have no height, and the robot's maps do: every patch gets a relief
+//! drawn from the shapes a ground surface has at 0.1 m cells — flat, slopes, steps,
+//! bumps, roughness — on top of a random absolute offset (the encoder works on relative
+//! height, and the offset checks it).
+
+use std::path::{Path, PathBuf};
+
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+
+use super::procedural;
+use crate::patch::PLANE;
+use crate::{PATCH_LEN, PATCH_SIZE};
+
+/// A decoded texture: sRGB values in [0, 1], row-major RGB.
+#[derive(Clone, Debug)]
+pub struct Texture {
+    pub name: String,
+    pub width: usize,
+    pub height: usize,
+    pub rgb: Vec<f32>,
+}
+
+impl Texture {
+    pub fn from_image(name: String, img: &image::DynamicImage) -> Self {
+        let rgb = img.to_rgb8();
+        Texture {
+            name,
+            width: rgb.width() as usize,
+            height: rgb.height() as usize,
+            rgb: rgb.as_raw().iter().map(|&v| v as f32 / 255.0).collect(),
+        }
+    }
+
+    /// Bilinear sample at pixel coordinates (clamped to the image).
+    fn sample(&self, x: f32, y: f32, out: &mut [f32; 3]) {
+        let x = x.clamp(0.0, (self.width - 1) as f32);
+        let y = y.clamp(0.0, (self.height - 1) as f32);
+        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+        let (x1, y1) = ((x0 + 1).min(self.width - 1), (y0 + 1).min(self.height - 1));
+        let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+        for (c, o) in out.iter_mut().enumerate() {
+            let p = |xx: usize, yy: usize| self.rgb[(yy * self.width + xx) * 3 + c];
+            let top = p(x0, y0) * (1.0 - fx) + p(x1, y0) * fx;
+            let bottom = p(x0, y1) * (1.0 - fx) + p(x1, y1) * fx;
+            *o = top * (1.0 - fy) + bottom * fy;
+        }
+    }
+}
+
+/// Why a texture folder could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum DataError {
+    #[error("cannot read texture folder {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("no readable .jpg/.jpeg/.png images under {0} (a folder of images, or DTD's images/<category>/*.jpg)")]
+    Empty(PathBuf),
+}
+
+/// Every image under a folder, recursively (so DTD's `images/<category>/*.jpg` works
+/// as is). Unreadable images are skipped and reported in `skipped`.
+#[derive(Clone, Debug, Default)]
+pub struct TextureSet {
+    pub textures: Vec<Texture>,
+    pub skipped: Vec<(PathBuf, String)>,
+}
+
+/// Images smaller than this cannot give a patch at the smallest scale.
+const MIN_SIDE: usize = 16;
+
+impl TextureSet {
+    pub fn load_dir(root: &Path) -> Result<Self, DataError> {
+        let mut files = Vec::new();
+        collect_images(root, &mut files)?;
+        files.sort();
+        let mut set = TextureSet::default();
+        for path in files {
+            match image::open(&path) {
+                Ok(img) if img.width() as usize >= MIN_SIDE && img.height() as usize >= MIN_SIDE => {
+                    let name = path
+                        .strip_prefix(root)
+                        .unwrap_or(&path)
+                        .display()
+                        .to_string();
+                    set.textures.push(Texture::from_image(name, &img));
+                }
+                Ok(img) => set.skipped.push((
+                    path,
+                    format!("{}×{} is smaller than {MIN_SIDE}×{MIN_SIDE}", img.width(), img.height()),
+                )),
+                Err(e) => set.skipped.push((path, e.to_string())),
+            }
+        }
+        if set.textures.is_empty() {
+            return Err(DataError::Empty(root.to_owned()));
+        }
+        Ok(set)
+    }
+}
+
+fn collect_images(dir: &Path, out: &mut Vec<PathBuf>) -> Result<(), DataError> {
+    let io = |source| DataError::Io {
+        path: dir.to_owned(),
+        source,
+    };
+    for entry in std::fs::read_dir(dir).map_err(io)? {
+        let path = entry.map_err(io)?.path();
+        if path.is_dir() {
+            collect_images(&path, out)?;
+        } else if path
+            .extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "jpg" | "jpeg" | "png"))
+        {
+            out.push(path);
+        }
+    }
+    Ok(())
+}
+
+/// How patches are drawn.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Augment {
+    /// Fraction of patches drawn procedurally (stripes, dots, grids, blotches, noise).
+    pub procedural_fraction: f32,
+    /// Range of source pixels per map cell (log-uniform).
+    pub scale: (f32, f32),
+    /// Brightness, contrast and saturation jitter: factors in [1 − j, 1 + j].
+    pub colour_jitter: f32,
+}
+
+impl Default for Augment {
+    fn default() -> Self {
+        Augment {
+            procedural_fraction: 0.3,
+            scale: (0.5, 6.0),
+            colour_jitter: 0.25,
+        }
+    }
+}
+
+/// Draws one raw patch (the crate's patch contract: r, g, b in [0, 1], elevation in m).
+/// The generator is seeded per patch by the caller, so batches are reproducible
+/// whatever the thread count.
+pub fn draw_patch(set: &TextureSet, aug: &Augment, seed: u64, out: &mut [f32]) {
+    debug_assert_eq!(out.len(), PATCH_LEN);
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
+    if set.textures.is_empty() || rng.random::<f32>() < aug.procedural_fraction {
+        procedural::draw(&mut rng, &mut out[..3 * PLANE]);
+    } else {
+        let tex = &set.textures[rng.random_range(0..set.textures.len())];
+        cut_from_texture(tex, aug, &mut rng, &mut out[..3 * PLANE]);
+    }
+    jitter_colour(aug.colour_jitter, &mut rng, &mut out[..3 * PLANE]);
+    synthesise_height(&mut rng, &mut out[3 * PLANE..]);
+}
+
+fn cut_from_texture(tex: &Texture, aug: &Augment, rng: &mut Pcg64Mcg, out: &mut [f32]) {
+    let max_scale = (tex.width.min(tex.height) as f32 / PATCH_SIZE as f32).max(0.25);
+    let (lo, hi) = (aug.scale.0.min(max_scale), aug.scale.1.min(max_scale));
+    let scale = (rng.random_range(lo.ln()..=hi.ln().max(lo.ln()))).exp();
+    let span = scale * PATCH_SIZE as f32;
+    let x0 = rng.random_range(0.0..=(tex.width as f32 - span).max(0.0));
+    let y0 = rng.random_range(0.0..=(tex.height as f32 - span).max(0.0));
+    let rot = rng.random_range(0..4u8);
+    let flip = rng.random::<bool>();
+    // 2×2 samples per cell: a box filter that keeps down-scaled patches from aliasing.
+    let taps = [0.25f32, 0.75];
+    let mut px = [0.0f32; 3];
+    for y in 0..PATCH_SIZE {
+        for x in 0..PATCH_SIZE {
+            let (mut u, mut v) = (x, y);
+            if flip {
+                u = PATCH_SIZE - 1 - u;
+            }
+            for _ in 0..rot {
+                (u, v) = (PATCH_SIZE - 1 - v, u);
+            }
+            let mut acc = [0.0f32; 3];
+            for ty in taps {
+                for tx in taps {
+                    tex.sample(x0 + (u as f32 + tx) * scale, y0 + (v as f32 + ty) * scale, &mut px);
+                    for c in 0..3 {
+                        acc[c] += px[c] * 0.25;
+                    }
+                }
+            }
+            for c in 0..3 {
+                out[c * PLANE + y * PATCH_SIZE + x] = acc[c];
+            }
+        }
+    }
+}
+
+fn jitter_colour(j: f32, rng: &mut Pcg64Mcg, rgb: &mut [f32]) {
+    if j <= 0.0 {
+        return;
+    }
+    let mut f = || rng.random_range(1.0 - j..=1.0 + j);
+    let (brightness, contrast, saturation) = (f(), f(), f());
+    let gains = [f() * 0.3 + 0.7, f() * 0.3 + 0.7, f() * 0.3 + 0.7];
+    let norm = (gains[0] + gains[1] + gains[2]) / 3.0;
+    let mean = rgb.iter().sum::<f32>() / rgb.len() as f32;
+    for i in 0..PLANE {
+        let grey = 0.299 * rgb[i] + 0.587 * rgb[PLANE + i] + 0.114 * rgb[2 * PLANE + i];
+        for c in 0..3 {
+            let v = &mut rgb[c * PLANE + i];
+            let mut x = grey + (*v - grey) * saturation;
+            x = mean + (x - mean) * contrast;
+            x *= brightness * gains[c] / norm;
+            *v = x.clamp(0.0, 1.0);
+        }
+    }
+}
+
+/// Relief at 0.1 m cells: a random absolute offset plus flat / slope / step / bumps /
+/// rough ground, and optional fine roughness on top.
+fn synthesise_height(rng: &mut Pcg64Mcg, h: &mut [f32]) {
+    const CELL: f32 = 0.1;
+    let offset = rng.random_range(-50.0..50.0f32);
+    let c = (PATCH_SIZE as f32 - 1.0) / 2.0;
+    let kind = rng.random::<f32>();
+    let angle = rng.random_range(0.0..std::f32::consts::TAU);
+    let (dx, dy) = (angle.cos(), angle.sin());
+    h.fill(0.0);
+    if kind < 0.35 {
+        // flat
+    } else if kind < 0.55 {
+        let grade = rng.random_range(0.0..0.7f32.tan());
+        for y in 0..PATCH_SIZE {
+            for x in 0..PATCH_SIZE {
+                h[y * PATCH_SIZE + x] = grade * CELL * ((x as f32 - c) * dx + (y as f32 - c) * dy);
+            }
+        }
+    } else if kind < 0.7 {
+        let height = rng.random_range(0.05..0.5f32) * if rng.random() { 1.0 } else { -1.0 };
+        let at = rng.random_range(-5.0..5.0f32);
+        let soft = rng.random_range(0.05..1.5f32);
+        for y in 0..PATCH_SIZE {
+            for x in 0..PATCH_SIZE {
+                let s = (x as f32 - c) * dx + (y as f32 - c) * dy - at;
+                h[y * PATCH_SIZE + x] = height / (1.0 + (-s / soft).exp());
+            }
+        }
+    } else if kind < 0.85 {
+        for _ in 0..rng.random_range(1..=4) {
+            let (bx, by) = (rng.random_range(0.0..16.0f32), rng.random_range(0.0..16.0f32));
+            let sigma = rng.random_range(1.0..4.0f32);
+            let amp = rng.random_range(-0.3..0.3f32);
+            for y in 0..PATCH_SIZE {
+                for x in 0..PATCH_SIZE {
+                    let d2 = (x as f32 - bx).powi(2) + (y as f32 - by).powi(2);
+                    h[y * PATCH_SIZE + x] += amp * (-d2 / (2.0 * sigma * sigma)).exp();
+                }
+            }
+        }
+    } else {
+        let sigma = rng.random_range(0.02..0.15f32);
+        {
+            let cell = rng.random_range(1.0..4.0);
+            procedural::smooth_noise(rng, cell, h);
+        }
+        for v in h.iter_mut() {
+            *v *= sigma * 2.0;
+        }
+    }
+    if rng.random::<f32>() < 0.5 {
+        let sigma = rng.random_range(0.0..0.03f32);
+        for v in h.iter_mut() {
+            *v += sigma * (rng.random::<f32>() * 2.0 - 1.0);
+        }
+    }
+    for v in h.iter_mut() {
+        *v += offset;
+    }
+}

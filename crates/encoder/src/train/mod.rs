@@ -1,0 +1,411 @@
+//! VAE training (`trav train-encoder`): seeded, resumable, on any folder of textures.
+//!
+//! Every batch is a pure function of (seed, step): patch `i` of step `t` is drawn by a
+//! generator seeded from both, so a run resumed from a checkpoint continues exactly as
+//! an uninterrupted one would, and the thread count never changes the data.
+//!
+//! A checkpoint is a valid weights file (the inference engine ignores the extra
+//! tensors): the model, the optimiser's moments (`opt.m.*`, `opt.v.*`), and in the
+//! `training` metadata the configuration, the step and the loss history.
+
+mod data;
+mod model;
+mod optim;
+mod procedural;
+
+use std::path::Path;
+
+use candle_core::{DType, Device, Tensor, Var};
+use candle_nn::{VarBuilder, VarMap};
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+pub use data::{draw_patch, Augment, DataError, Texture, TextureSet};
+pub use model::{VaeModel, BN_EPS};
+pub use optim::AdamW;
+
+use crate::weights::{write_weights, NamedTensor};
+use crate::{normalise_patch, VaeArch, VaeWeights, WeightsError, PATCH_LEN};
+
+/// Everything that defines a training run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    pub arch: VaeArch,
+    pub steps: u64,
+    pub batch: usize,
+    /// Peak learning rate, reached after `warmup` steps, then cosine decay to
+    /// `lr · min_lr_fraction` at `steps`.
+    pub lr: f64,
+    pub min_lr_fraction: f64,
+    pub warmup: u64,
+    /// AdamW's decoupled weight decay, on weight matrices and kernels only.
+    pub weight_decay: f64,
+    /// Weight of the KL term.
+    pub beta: f64,
+    pub seed: u64,
+    pub augment: Augment,
+    /// Patches of the fixed validation set, drawn with the same augmentation.
+    pub validation_patches: usize,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            arch: VaeArch::default(),
+            steps: 3000,
+            batch: 256,
+            lr: 2e-3,
+            min_lr_fraction: 0.05,
+            warmup: 100,
+            weight_decay: 1e-4,
+            beta: 1.0,
+            seed: 1,
+            augment: Augment::default(),
+            validation_patches: 2048,
+        }
+    }
+}
+
+impl TrainConfig {
+    pub fn validate(&self) -> Result<(), TrainError> {
+        self.arch.validate().map_err(TrainError::Config)?;
+        let bad = |m: &str| Err(TrainError::Config(m.to_owned()));
+        if self.batch < 2 {
+            return bad("batch must be at least 2 (batch norm needs a variance)");
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return bad("lr must be a positive number");
+        }
+        if !(0.0..=1.0).contains(&self.min_lr_fraction) {
+            return bad("min_lr_fraction must be in [0, 1]");
+        }
+        if !(self.beta >= 0.0 && self.beta.is_finite()) {
+            return bad("beta must be a non-negative number");
+        }
+        let a = &self.augment;
+        if !(0.0..=1.0).contains(&a.procedural_fraction) {
+            return bad("procedural_fraction must be in [0, 1]");
+        }
+        if !(a.scale.0 > 0.0 && a.scale.0 <= a.scale.1 && a.scale.1.is_finite()) {
+            return bad("scale must be a range 0 < lo ≤ hi");
+        }
+        if !(0.0..1.0).contains(&a.colour_jitter) {
+            return bad("colour_jitter must be in [0, 1)");
+        }
+        Ok(())
+    }
+
+    /// Learning rate at `step` (1-based).
+    pub fn lr_at(&self, step: u64) -> f64 {
+        if step <= self.warmup {
+            return self.lr * step as f64 / self.warmup.max(1) as f64;
+        }
+        let span = self.steps.saturating_sub(self.warmup).max(1) as f64;
+        let t = ((step - self.warmup) as f64 / span).min(1.0);
+        let floor = self.lr * self.min_lr_fraction;
+        floor + (self.lr - floor) * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
+    }
+}
+
+/// Loss terms at one step (means over the batch).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LossPoint {
+    pub step: u64,
+    pub total: f64,
+    pub recon: f64,
+    pub kl: f64,
+}
+
+/// Losses over the run: every training step, and the validation set now and then.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct History {
+    pub train: Vec<LossPoint>,
+    pub validation: Vec<LossPoint>,
+}
+
+/// What a checkpoint's `training` metadata holds.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct TrainingMeta {
+    config: TrainConfig,
+    step: u64,
+    history: History,
+    textures: usize,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error("training configuration: {0}")]
+    Config(String),
+    #[error(transparent)]
+    Data(#[from] DataError),
+    #[error(transparent)]
+    Weights(#[from] WeightsError),
+    #[error("{what} cannot be resumed: {reason}")]
+    Checkpoint { what: String, reason: String },
+    #[error("tensor computation failed: {0}")]
+    Candle(#[from] candle_core::Error),
+    #[error("training diverged at step {step}: loss is {loss}")]
+    Diverged { step: u64, loss: f64 },
+}
+
+/// A training run in progress.
+pub struct Trainer {
+    config: TrainConfig,
+    textures: TextureSet,
+    varmap: VarMap,
+    model: VaeModel,
+    opt: AdamW,
+    history: History,
+    device: Device,
+}
+
+/// 64-bit mix of several words (SplitMix64 finaliser), for per-patch seeds.
+fn mix(words: &[u64]) -> u64 {
+    let mut h = 0x9E37_79B9_7F4A_7C15u64;
+    for &w in words {
+        h ^= w.wrapping_add(0x9E37_79B9_7F4A_7C15).wrapping_add(h << 6).wrapping_add(h >> 2);
+        h = (h ^ (h >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        h = (h ^ (h >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        h ^= h >> 31;
+    }
+    h
+}
+
+const VALIDATION_STEP: u64 = u64::MAX;
+
+impl Trainer {
+    /// A fresh run with seeded initial weights.
+    pub fn new(config: TrainConfig, textures: TextureSet) -> Result<Self, TrainError> {
+        config.validate()?;
+        let device = Device::Cpu;
+        let varmap = VarMap::new();
+        let model = VaeModel::new(
+            config.arch,
+            VarBuilder::from_varmap(&varmap, DType::F32, &device),
+        )?;
+        let mut rng = Pcg64Mcg::seed_from_u64(mix(&[config.seed, 0x1417]));
+        for (name, var) in sorted_vars(&varmap) {
+            let shape = var.shape().dims().to_vec();
+            let n: usize = shape.iter().product();
+            let values: Vec<f32> = if name.ends_with("running_var") || (name.contains(".bn") && name.ends_with("weight")) {
+                vec![1.0; n]
+            } else if name.ends_with("bias") || name.ends_with("running_mean") {
+                vec![0.0; n]
+            } else {
+                // PyTorch's default bound, 1/√fan_in (fan_in of a transposed kernel
+                // [in, out, k, k] is out·k·k).
+                let fan_in: usize = shape[1..].iter().product();
+                let bound = 1.0 / (fan_in as f32).sqrt();
+                (0..n).map(|_| rng.random_range(-bound..bound)).collect()
+            };
+            var.set(&Tensor::from_vec(values, shape, &device)?)?;
+        }
+        let opt = AdamW::new(trainable(&varmap), config.weight_decay)?;
+        Ok(Trainer {
+            config,
+            textures,
+            varmap,
+            model,
+            opt,
+            history: History::default(),
+            device,
+        })
+    }
+
+    /// Continues a run from a checkpoint written by [`Trainer::save_checkpoint`]. The
+    /// configuration comes from the checkpoint, except `steps`, which may be raised.
+    pub fn resume(path: &Path, textures: TextureSet, steps: Option<u64>) -> Result<Self, TrainError> {
+        let what = path.display().to_string();
+        let weights = VaeWeights::load(path)?;
+        let bad = |reason: String| TrainError::Checkpoint {
+            what: what.clone(),
+            reason,
+        };
+        let meta: TrainingMeta = serde_json::from_str(
+            weights
+                .metadata()
+                .get("training")
+                .ok_or_else(|| bad("it has no `training` metadata (a weights-only file?)".into()))?,
+        )
+        .map_err(|e| bad(format!("bad `training` metadata: {e}")))?;
+        let mut config = meta.config;
+        if let Some(s) = steps {
+            config.steps = s;
+        }
+        let mut trainer = Trainer::new(config, textures)?;
+        let load = |name: &str, var: &Var| -> Result<(), TrainError> {
+            let (shape, values) = weights
+                .tensor(name)
+                .ok_or_else(|| bad(format!("tensor `{name}` is missing")))?;
+            if shape != var.shape().dims() {
+                return Err(bad(format!("tensor `{name}` has shape {shape:?}, expected {:?}", var.shape().dims())));
+            }
+            var.set(&Tensor::from_vec(values.to_vec(), shape, &trainer.device)?)?;
+            Ok(())
+        };
+        for (name, var) in sorted_vars(&trainer.varmap) {
+            load(&name, &var)?;
+        }
+        for slot in &mut trainer.opt.slots {
+            for (prefix, moment) in [("opt.m.", &mut slot.m), ("opt.v.", &mut slot.v)] {
+                let name = format!("{prefix}{}", slot.name);
+                let (shape, values) = weights
+                    .tensor(&name)
+                    .ok_or_else(|| bad(format!("optimiser state `{name}` is missing")))?;
+                *moment = Tensor::from_vec(values.to_vec(), shape, &trainer.device)?;
+            }
+        }
+        trainer.opt.step = meta.step;
+        trainer.history = meta.history;
+        Ok(trainer)
+    }
+
+    pub fn config(&self) -> &TrainConfig {
+        &self.config
+    }
+
+    pub fn step(&self) -> u64 {
+        self.opt.step
+    }
+
+    pub fn history(&self) -> &History {
+        &self.history
+    }
+
+    pub fn textures(&self) -> &TextureSet {
+        &self.textures
+    }
+
+    /// The normalised batch of step `step` (or of the validation set).
+    fn batch(&self, step: u64, count: usize) -> Result<Tensor, TrainError> {
+        let mut data = vec![0.0f32; count * PATCH_LEN];
+        data.par_chunks_mut(PATCH_LEN).enumerate().for_each(|(i, out)| {
+            let mut raw = [0.0f32; PATCH_LEN];
+            draw_patch(
+                &self.textures,
+                &self.config.augment,
+                mix(&[self.config.seed, step, i as u64]),
+                &mut raw,
+            );
+            normalise_patch(&raw, out);
+        });
+        Ok(model::batch_tensor(data, &self.device)?)
+    }
+
+    fn noise(&self, step: u64, count: usize) -> Result<Tensor, TrainError> {
+        let latent = self.config.arch.latent;
+        let mut rng = Pcg64Mcg::seed_from_u64(mix(&[self.config.seed, step, 0x4E01_5E]));
+        let values: Vec<f32> = (0..count * latent)
+            .map(|_| {
+                // Box–Muller: one standard normal from two uniforms.
+                let u1: f32 = rng.random_range(f32::EPSILON..1.0);
+                let u2: f32 = rng.random();
+                (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
+            })
+            .collect();
+        Ok(Tensor::from_vec(values, (count, latent), &self.device)?)
+    }
+
+    /// Runs one optimisation step; returns its losses.
+    pub fn train_step(&mut self) -> Result<LossPoint, TrainError> {
+        let step = self.opt.step + 1;
+        let x = self.batch(step, self.config.batch)?;
+        let noise = self.noise(step, self.config.batch)?;
+        let loss = self.model.loss(&x, &noise, self.config.beta, true)?;
+        let total = loss.total.to_scalar::<f32>()? as f64;
+        if !total.is_finite() {
+            return Err(TrainError::Diverged { step, loss: total });
+        }
+        let grads = loss.total.backward()?;
+        self.opt.step(&grads, self.config.lr_at(step))?;
+        let point = LossPoint {
+            step,
+            total,
+            recon: loss.recon.to_scalar::<f32>()? as f64,
+            kl: loss.kl.to_scalar::<f32>()? as f64,
+        };
+        self.history.train.push(point);
+        Ok(point)
+    }
+
+    /// Losses on the fixed validation set (batch norm in inference mode, z = µ).
+    pub fn validate(&mut self) -> Result<LossPoint, TrainError> {
+        let n = self.config.validation_patches.max(1);
+        let x = self.batch(VALIDATION_STEP, n)?;
+        let noise = Tensor::zeros((n, self.config.arch.latent), DType::F32, &self.device)?;
+        let loss = self.model.loss(&x, &noise, self.config.beta, false)?;
+        let point = LossPoint {
+            step: self.opt.step,
+            total: loss.total.to_scalar::<f32>()? as f64,
+            recon: loss.recon.to_scalar::<f32>()? as f64,
+            kl: loss.kl.to_scalar::<f32>()? as f64,
+        };
+        self.history.validation.push(point);
+        Ok(point)
+    }
+
+    fn model_tensors(&self) -> Result<Vec<NamedTensor>, TrainError> {
+        sorted_vars(&self.varmap)
+            .into_iter()
+            .map(|(name, var)| tensor_entry(name, var.as_tensor()))
+            .collect()
+    }
+
+    fn metadata(&self) -> Result<Vec<(String, String)>, TrainError> {
+        let meta = TrainingMeta {
+            config: self.config.clone(),
+            step: self.opt.step,
+            history: self.history.clone(),
+            textures: self.textures.textures.len(),
+        };
+        let json = serde_json::to_string(&meta).map_err(|e| TrainError::Config(e.to_string()))?;
+        Ok(vec![("training".into(), json)])
+    }
+
+    /// Model + optimiser state + history, written atomically.
+    pub fn save_checkpoint(&self, path: &Path) -> Result<(), TrainError> {
+        let mut tensors = self.model_tensors()?;
+        for slot in &self.opt.slots {
+            tensors.push(tensor_entry(format!("opt.m.{}", slot.name), &slot.m)?);
+            tensors.push(tensor_entry(format!("opt.v.{}", slot.name), &slot.v)?);
+        }
+        write_weights(path, self.config.arch, BN_EPS as f32, &tensors, &self.metadata()?)?;
+        Ok(())
+    }
+
+    /// The model alone (encoder and decoder, no optimiser state): the file to ship.
+    pub fn export_weights(&self, path: &Path) -> Result<(), TrainError> {
+        write_weights(
+            path,
+            self.config.arch,
+            BN_EPS as f32,
+            &self.model_tensors()?,
+            &self.metadata()?,
+        )?;
+        Ok(())
+    }
+}
+
+fn tensor_entry(name: String, t: &Tensor) -> Result<NamedTensor, TrainError> {
+    let shape = t.dims().to_vec();
+    let values = t.flatten_all()?.to_vec1::<f32>()?;
+    Ok((name, shape, values))
+}
+
+fn sorted_vars(varmap: &VarMap) -> Vec<(String, Var)> {
+    let data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
+    let mut vars: Vec<(String, Var)> = data.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+    vars.sort_by(|a, b| a.0.cmp(&b.0));
+    vars
+}
+
+/// Variables the optimiser updates: all but batch norm's running statistics.
+fn trainable(varmap: &VarMap) -> Vec<(String, Var)> {
+    sorted_vars(varmap)
+        .into_iter()
+        .filter(|(n, _)| !n.ends_with("running_mean") && !n.ends_with("running_var"))
+        .collect()
+}

@@ -1,0 +1,96 @@
+//! Bad weight files are clear errors, never panics.
+
+use trav_encoder::train::{TextureSet, TrainConfig, Trainer};
+use trav_encoder::{VaeArch, VaeWeights, WeightsError};
+
+fn small_weights() -> Vec<u8> {
+    let config = TrainConfig {
+        arch: VaeArch {
+            channels: [4, 8, 8],
+            latent: 3,
+        },
+        batch: 4,
+        validation_patches: 4,
+        ..TrainConfig::default()
+    };
+    let t = Trainer::new(config, TextureSet::default()).unwrap();
+    let path = std::env::temp_dir().join(format!("trav-weights-{}.safetensors", std::process::id()));
+    t.export_weights(&path).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let _ = std::fs::remove_file(&path);
+    bytes
+}
+
+/// Rewrites the JSON header of a safetensors file (8-byte little-endian length + JSON).
+fn edit_header(bytes: &[u8], edit: impl FnOnce(&mut serde_json::Value)) -> Vec<u8> {
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    edit(&mut header);
+    let mut text = serde_json::to_vec(&header).unwrap();
+    while text.len() % 8 != 0 {
+        text.push(b' ');
+    }
+    let mut out = (text.len() as u64).to_le_bytes().to_vec();
+    out.extend(text);
+    out.extend(&bytes[8 + n..]);
+    out
+}
+
+#[test]
+fn a_good_file_loads() {
+    let w = VaeWeights::from_bytes(&small_weights(), "test").unwrap();
+    assert_eq!(w.arch().latent, 3);
+    assert!(w.tensor_names().contains(&"dec.fc.weight"));
+}
+
+#[test]
+fn wrong_format_version_and_architecture_are_named() {
+    let good = small_weights();
+    let e = VaeWeights::from_bytes(&edit_header(&good, |h| h["__metadata__"]["format"] = "other".into()), "f").unwrap_err();
+    assert!(matches!(e, WeightsError::WrongFormat { .. }), "{e}");
+    let e = VaeWeights::from_bytes(&edit_header(&good, |h| h["__metadata__"]["version"] = "9".into()), "f").unwrap_err();
+    assert!(matches!(&e, WeightsError::UnsupportedVersion { found, .. } if found == "9"), "{e}");
+    let e = VaeWeights::from_bytes(
+        &edit_header(&good, |h| h["__metadata__"]["arch"] = r#"{"channels":[4,8,9],"latent":3}"#.into()),
+        "f",
+    )
+    .unwrap_err();
+    assert!(matches!(&e, WeightsError::WrongShape { name, .. } if name == "enc.conv2.weight"), "{e}");
+    let e = VaeWeights::from_bytes(&edit_header(&good, |h| h["__metadata__"]["arch"] = "nonsense".into()), "f").unwrap_err();
+    assert!(matches!(e, WeightsError::BadArchitecture { .. }), "{e}");
+    let e = VaeWeights::from_bytes(
+        &edit_header(&good, |h| {
+            h.as_object_mut().unwrap().remove("enc.mu.bias");
+        }),
+        "f",
+    );
+    // Removing a header entry leaves unreferenced bytes: either error is acceptable,
+    // but it must be an error.
+    assert!(e.is_err());
+}
+
+#[test]
+fn truncated_and_garbage_files_are_errors() {
+    let good = small_weights();
+    for cut in [0, 4, 8, 100, good.len() / 2, good.len() - 1] {
+        assert!(VaeWeights::from_bytes(&good[..cut], "cut").is_err(), "cut at {cut}");
+    }
+    assert!(matches!(
+        VaeWeights::from_bytes(b"definitely not weights", "junk"),
+        Err(WeightsError::NotSafetensors { .. })
+    ));
+    let missing = std::path::Path::new("/nonexistent/trav.safetensors");
+    assert!(matches!(VaeWeights::load(missing), Err(WeightsError::Io { .. })));
+}
+
+#[test]
+fn non_finite_weights_are_rejected() {
+    let good = small_weights();
+    let n = u64::from_le_bytes(good[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&good[8..8 + n]).unwrap();
+    let start = header["enc.mu.weight"]["data_offsets"][0].as_u64().unwrap() as usize;
+    let mut bad = good.clone();
+    bad[8 + n + start..8 + n + start + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    let e = VaeWeights::from_bytes(&bad, "nan").unwrap_err();
+    assert!(matches!(&e, WeightsError::NonFinite { name, .. } if name == "enc.mu.weight"), "{e}");
+}
