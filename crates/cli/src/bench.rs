@@ -260,7 +260,10 @@ pub fn encoder(data: Option<&Path>, repeats: usize) -> Result<Vec<BenchResult>> 
     use trav_encoder::{Encoder, HandcraftedEncoder, VaeEncoder, VaeWeights};
     let patches = encoder_patches(data, 8192)?;
     let n = patches.len() / trav_encoder::PATCH_LEN;
-    let vae = match data.map(|d| d.join("weights.safetensors")).filter(|p| p.exists()) {
+    let vae = match data
+        .map(|d| d.join("weights.safetensors"))
+        .filter(|p| p.exists())
+    {
         Some(p) => VaeEncoder::from_weights(&VaeWeights::load(&p)?)?,
         None => VaeEncoder::default_model()?,
     };
@@ -270,18 +273,27 @@ pub fn encoder(data: Option<&Path>, repeats: usize) -> Result<Vec<BenchResult>> 
     let a = vae.arch();
     let results = vec![
         measure(
-            &format!("encoder.vae_{}_{}_{}_z{}_{n}", a.channels[0], a.channels[1], a.channels[2], a.latent),
+            &format!(
+                "encoder.vae_{}_{}_{}_z{}_{n}",
+                a.channels[0], a.channels[1], a.channels[2], a.latent
+            ),
             "patches",
             n as f64,
             repeats,
-            || vae.encode_into(black_box(&patches), &mut out_vae).expect("sizes match"),
+            || {
+                vae.encode_into(black_box(&patches), &mut out_vae)
+                    .expect("sizes match")
+            },
         ),
         measure(
             &format!("encoder.handcrafted_{n}"),
             "patches",
             n as f64,
             repeats,
-            || hand.encode_into(black_box(&patches), &mut out_hand).expect("sizes match"),
+            || {
+                hand.encode_into(black_box(&patches), &mut out_hand)
+                    .expect("sizes match")
+            },
         ),
     ];
     if let Some(dir) = data {

@@ -87,6 +87,9 @@ enum Command {
         /// Weight of the KL term (default 1).
         #[arg(long)]
         beta: Option<f64>,
+        /// Weight of the height channel in the reconstruction loss (default 1).
+        #[arg(long)]
+        height_weight: Option<f64>,
         /// Fraction of procedural patches (default 0.3).
         #[arg(long)]
         procedural: Option<f32>,
@@ -179,12 +182,16 @@ fn run(cli: Cli) -> Result<ExitCode> {
             latent,
             lr,
             beta,
+            height_weight,
             procedural,
             resume,
             checkpoint_every,
             json,
         } => {
-            anyhow::ensure!(checkpoint_every >= 1, "--checkpoint-every must be at least 1");
+            anyhow::ensure!(
+                checkpoint_every >= 1,
+                "--checkpoint-every must be at least 1"
+            );
             train_encoder::run(train_encoder::Options {
                 data,
                 out,
@@ -195,6 +202,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 latent,
                 lr,
                 beta,
+                height_weight,
                 procedural,
                 resume,
                 checkpoint_every,

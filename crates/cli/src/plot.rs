@@ -60,30 +60,55 @@ pub fn line_plot(
             .y_label_area_size(70);
         if log_y {
             let mut chart = builder.build_cartesian_2d(x0..x1, (y0 * 0.9..y1 * 1.1).log_scale())?;
-            chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw()?;
+            chart
+                .configure_mesh()
+                .x_desc(x_label)
+                .y_desc(y_label)
+                .draw()?;
             for s in series {
                 let c = s.colour;
                 chart
-                    .draw_series(LineSeries::new(s.points.iter().copied().filter(|p| p.1 > 0.0), c.stroke_width(2)))?
+                    .draw_series(LineSeries::new(
+                        s.points.iter().copied().filter(|p| p.1 > 0.0),
+                        c.stroke_width(2),
+                    ))?
                     .label(s.name)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                    });
             }
-            chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()?;
         } else {
             let pad = (y1 - y0) * 0.05;
             let mut chart = builder.build_cartesian_2d(x0..x1, y0 - pad..y1 + pad)?;
-            chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw()?;
+            chart
+                .configure_mesh()
+                .x_desc(x_label)
+                .y_desc(y_label)
+                .draw()?;
             for s in series {
                 let c = s.colour;
                 chart
                     .draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(2)))?
                     .label(s.name)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                    });
             }
-            chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()?;
         }
         root.present()?;
         Ok(())
     };
-    draw().map_err(|e| anyhow::anyhow!("{e}")).with_context(|| format!("drawing {}", path.display()))
+    draw()
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .with_context(|| format!("drawing {}", path.display()))
 }

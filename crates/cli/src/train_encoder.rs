@@ -20,6 +20,7 @@ pub struct Options {
     pub latent: Option<usize>,
     pub lr: Option<f64>,
     pub beta: Option<f64>,
+    pub height_weight: Option<f64>,
     pub procedural: Option<f32>,
     pub resume: Option<PathBuf>,
     pub checkpoint_every: u64,
@@ -50,7 +51,10 @@ pub fn run(o: Options) -> Result<()> {
     } else {
         let mut c = TrainConfig::default();
         if let Some(ch) = &o.channels {
-            anyhow::ensure!(ch.len() == 3, "--channels takes three widths, e.g. 32,64,128");
+            anyhow::ensure!(
+                ch.len() == 3,
+                "--channels takes three widths, e.g. 32,64,128"
+            );
             c.arch = VaeArch {
                 channels: [ch[0], ch[1], ch[2]],
                 latent: c.arch.latent,
@@ -62,6 +66,7 @@ pub fn run(o: Options) -> Result<()> {
         c.seed = o.seed.unwrap_or(c.seed);
         c.lr = o.lr.unwrap_or(c.lr);
         c.beta = o.beta.unwrap_or(c.beta);
+        c.height_weight = o.height_weight.unwrap_or(c.height_weight);
         c.augment.procedural_fraction = o.procedural.unwrap_or(c.augment.procedural_fraction);
         Trainer::new(c, textures)?
     };
@@ -81,19 +86,24 @@ pub fn run(o: Options) -> Result<()> {
         ProgressBar::hidden()
     };
     bar.set_style(
-        ProgressStyle::with_template("{bar:30} {pos}/{len} [{elapsed_precise} < {eta_precise}] {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template(
+            "{bar:30} {pos}/{len} [{elapsed_precise} < {eta_precise}] {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar.set_position(trainer.step());
     let started = std::time::Instant::now();
     while trainer.step() < steps {
         let p = trainer.train_step()?;
         bar.set_position(p.step);
-        bar.set_message(format!("loss {:.2} (recon {:.2}, kl {:.2})", p.total, p.recon, p.kl));
+        bar.set_message(format!(
+            "loss {:.2} (recon {:.2}, kl {:.2})",
+            p.total, p.recon, p.kl
+        ));
         if p.step % o.checkpoint_every == 0 || p.step == steps {
             let v = trainer.validate()?;
             trainer.save_checkpoint(&checkpoint)?;
-            bar.println(format!(
+            let line = format!(
                 "step {}: train loss {:.3}, validation {:.3} (recon {:.3}, kl {:.3}); checkpoint {}",
                 p.step,
                 p.total,
@@ -101,7 +111,12 @@ pub fn run(o: Options) -> Result<()> {
                 v.recon,
                 v.kl,
                 checkpoint.display()
-            ));
+            );
+            if bar.is_hidden() {
+                eprintln!("{line}");
+            } else {
+                bar.println(line);
+            }
         }
     }
     bar.finish_and_clear();
@@ -111,34 +126,68 @@ pub fn run(o: Options) -> Result<()> {
     let smooth = |pts: Vec<(f64, f64)>| -> Vec<(f64, f64)> {
         let w = (pts.len() / 100).max(1);
         pts.chunks(w)
-            .map(|c| (c[c.len() / 2].0, c.iter().map(|p| p.1).sum::<f64>() / c.len() as f64))
+            .map(|c| {
+                (
+                    c[c.len() / 2].0,
+                    c.iter().map(|p| p.1).sum::<f64>() / c.len() as f64,
+                )
+            })
             .collect()
     };
     let series = [
         Series {
             name: "train total",
-            points: smooth(history.train.iter().map(|p| (p.step as f64, p.total)).collect()),
+            points: smooth(
+                history
+                    .train
+                    .iter()
+                    .map(|p| (p.step as f64, p.total))
+                    .collect(),
+            ),
             colour: RGBColor(31, 119, 180),
         },
         Series {
             name: "train recon",
-            points: smooth(history.train.iter().map(|p| (p.step as f64, p.recon)).collect()),
+            points: smooth(
+                history
+                    .train
+                    .iter()
+                    .map(|p| (p.step as f64, p.recon))
+                    .collect(),
+            ),
             colour: RGBColor(44, 160, 44),
         },
         Series {
             name: "train KL",
-            points: smooth(history.train.iter().map(|p| (p.step as f64, p.kl)).collect()),
+            points: smooth(
+                history
+                    .train
+                    .iter()
+                    .map(|p| (p.step as f64, p.kl))
+                    .collect(),
+            ),
             colour: RGBColor(148, 103, 189),
         },
         Series {
             name: "validation total",
-            points: history.validation.iter().map(|p| (p.step as f64, p.total)).collect(),
+            points: history
+                .validation
+                .iter()
+                .map(|p| (p.step as f64, p.total))
+                .collect(),
             colour: RGBColor(214, 39, 40),
         },
     ];
     let png = sibling(&o.out, "loss.png");
     if history.train.len() >= 2 {
-        line_plot(&png, "VAE training loss", "step", "loss per patch", &series, true)?;
+        line_plot(
+            &png,
+            "VAE training loss",
+            "step",
+            "loss per patch",
+            &series,
+            true,
+        )?;
     }
     let last = history.validation.last().copied();
     if o.json {
@@ -169,7 +218,10 @@ fn write_loss_csv(path: &Path, h: &trav_encoder::train::History) -> Result<()> {
     let mut s = String::from("split,step,total,recon,kl\n");
     for (split, pts) in [("train", &h.train), ("validation", &h.validation)] {
         for p in pts.iter() {
-            s.push_str(&format!("{split},{},{},{},{}\n", p.step, p.total, p.recon, p.kl));
+            s.push_str(&format!(
+                "{split},{},{},{},{}\n",
+                p.step, p.total, p.recon, p.kl
+            ));
         }
     }
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))

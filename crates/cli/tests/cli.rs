@@ -64,7 +64,6 @@ fn unfinished_commands_refuse_in_one_line() {
         vec!["sim", "--out", "x.mcap"],
         vec!["run", "bag"],
         vec!["eval", "b", "--maps", "m"],
-        vec!["train-encoder", "d"],
     ] {
         let out = trav(&args);
         assert_eq!(out.status.code(), Some(2), "{args:?}");
@@ -72,6 +71,115 @@ fn unfinished_commands_refuse_in_one_line() {
         assert_eq!(err.trim().lines().count(), 1, "{err}");
         assert!(err.contains("not implemented yet"), "{err}");
     }
+}
+
+#[test]
+fn train_encoder_trains_checkpoints_resumes_and_plots() {
+    let dir = std::env::temp_dir().join(format!("trav-cli-train-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(dir.join("images/striped")).unwrap();
+    let img = image_bytes();
+    std::fs::write(dir.join("images/striped/a.png"), img).unwrap();
+    let out = dir.join("m.safetensors");
+    let out_s = out.to_str().unwrap();
+    let data = dir.to_str().unwrap();
+    let small = [
+        "--batch",
+        "8",
+        "--channels",
+        "4,8,8",
+        "--latent",
+        "4",
+        "--checkpoint-every",
+        "2",
+    ];
+    let mut args = vec![
+        "train-encoder",
+        data,
+        "--out",
+        out_s,
+        "--steps",
+        "3",
+        "--json",
+    ];
+    args.extend(small);
+    let run = trav(&args);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    assert_eq!(v["steps"], 3);
+    for f in [
+        "m.safetensors",
+        "m.ckpt.safetensors",
+        "m.loss.csv",
+        "m.loss.png",
+    ] {
+        assert!(dir.join(f).exists(), "{f} missing");
+    }
+    let ckpt = dir.join("m.ckpt.safetensors");
+    let resumed = trav(&[
+        "train-encoder",
+        data,
+        "--out",
+        out_s,
+        "--steps",
+        "5",
+        "--json",
+        "--resume",
+        ckpt.to_str().unwrap(),
+    ]);
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&resumed.stdout).unwrap();
+    assert_eq!(v["steps"], 5);
+    assert_eq!(
+        v["config"]["arch"]["latent"], 4,
+        "the checkpoint's architecture wins"
+    );
+
+    let missing = trav(&["train-encoder", "/nonexistent/textures"]);
+    assert_eq!(missing.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("/nonexistent/textures"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A small striped PNG.
+fn image_bytes() -> Vec<u8> {
+    let img = image::RgbImage::from_fn(32, 32, |x, y| {
+        let v = if (x / 4 + y / 4) % 2 == 0 { 200 } else { 40 };
+        image::Rgb([v, 255 - v, 90])
+    });
+    let mut out = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut out, image::ImageFormat::Png).unwrap();
+    out.into_inner()
+}
+
+#[test]
+fn bench_times_the_encoders() {
+    let out = trav(&["bench", "--json", "--only", "encoder", "--repeats", "1"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let names: Vec<&str> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| i["name"].as_str().unwrap())
+        .collect();
+    assert!(
+        names[0].starts_with("encoder.vae_32_64_128_z32"),
+        "{names:?}"
+    );
+    assert!(names[1].starts_with("encoder.handcrafted"), "{names:?}");
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! Discrimination figures of the encoders on held-out ground textures (README).
 //!
 //! `cargo run --release -p trav-encoder --example discrimination -- data/textures/sim \
-//!    [--weights A.safetensors ...] [--json]`
+//!    [--weights A.safetensors ...] [--subset all|select|report] [--json]`
 //!
 //! The textures (0 A.D., `index.json` gives each one's class) were never seen in
 //! training. Patches are cut on a grid at 4 px per cell from the top half of every
@@ -33,15 +33,33 @@ struct Image {
     rgb: Vec<f32>,
 }
 
-fn load(dir: &Path) -> Result<Vec<Image>, Box<dyn std::error::Error>> {
+/// `subset`: `all`, or `select` / `report` — the even / odd entries of each class, so
+/// that choices made while looking at one half (β, widths, steps) are reported on the
+/// other.
+fn load(dir: &Path, subset: &str) -> Result<Vec<Image>, Box<dyn std::error::Error>> {
     let index: Vec<serde_json::Value> =
         serde_json::from_str(&std::fs::read_to_string(dir.join("index.json"))?)?;
     let mut out = Vec::new();
+    let mut seen: BTreeMap<String, usize> = BTreeMap::new();
     for entry in index {
+        let class = entry["class"].as_str().unwrap_or_default().to_owned();
+        let k = seen.entry(class).or_insert(0);
+        *k += 1;
+        let keep = match subset {
+            "select" => *k % 2 == 1,
+            "report" => (*k).is_multiple_of(2),
+            _ => true,
+        };
+        if !keep {
+            continue;
+        }
         let file = entry["file"].as_str().ok_or("index entry without file")?;
         let img = image::open(dir.join(file))?.to_rgb8();
         out.push(Image {
-            class: entry["class"].as_str().ok_or("index entry without class")?.to_owned(),
+            class: entry["class"]
+                .as_str()
+                .ok_or("index entry without class")?
+                .to_owned(),
             width: img.width() as usize,
             height: img.height() as usize,
             rgb: img.as_raw().iter().map(|&v| v as f32 / 255.0).collect(),
@@ -73,7 +91,11 @@ fn cut(img: &Image, x0: usize, y0: usize, out: &mut [f32]) {
 /// Grid positions in the top (fit) or bottom (test) half of an image.
 fn positions(img: &Image, test: bool) -> Vec<(usize, usize)> {
     let half = img.height / 2;
-    let (ylo, yhi) = if test { (half, img.height - SPAN) } else { (0, half - SPAN) };
+    let (ylo, yhi) = if test {
+        (half, img.height - SPAN)
+    } else {
+        (0, half - SPAN)
+    };
     let mut v = Vec::new();
     let mut y = ylo;
     while y <= yhi {
@@ -171,7 +193,11 @@ fn geometry_dataset(images: &[Image]) -> Dataset {
 }
 
 fn dist(a: &[f32], b: &[f32]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| ((x - y) as f64).powi(2)).sum::<f64>().sqrt()
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| ((x - y) as f64).powi(2))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// (accuracy, between/within ratio, per-class accuracy).
@@ -210,12 +236,19 @@ fn score(enc: &dyn Encoder, d: &Dataset) -> (f64, f64, Vec<f64>) {
     let mut between = (0.0, 0usize);
     for a in 0..k {
         for b in a + 1..k {
-            between.0 += dist(&centroids[a * dim..(a + 1) * dim], &centroids[b * dim..(b + 1) * dim]);
+            between.0 += dist(
+                &centroids[a * dim..(a + 1) * dim],
+                &centroids[b * dim..(b + 1) * dim],
+            );
             between.1 += 1;
         }
     }
     let acc = right.iter().sum::<usize>() as f64 / d.test.1.len() as f64;
-    let per_class = right.iter().zip(&total).map(|(&r, &t)| r as f64 / t.max(1) as f64).collect();
+    let per_class = right
+        .iter()
+        .zip(&total)
+        .map(|(&r, &t)| r as f64 / t.max(1) as f64)
+        .collect();
     (acc, between.0 / between.1 as f64 / within, per_class)
 }
 
@@ -223,34 +256,45 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut dir = None;
     let mut weights: Vec<PathBuf> = Vec::new();
     let mut json = false;
+    let mut subset = String::from("all");
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
+            "--subset" => subset = args.next().ok_or("--subset needs all|select|report")?,
             "--weights" => weights.push(args.next().ok_or("--weights needs a file")?.into()),
             "--json" => json = true,
             _ => dir = Some(PathBuf::from(a)),
         }
     }
     let dir = dir.ok_or("usage: discrimination SIM_TEXTURE_DIR [--weights FILE]... [--json]")?;
-    let images = load(&dir)?;
+    let images = load(&dir, &subset)?;
     let texture = texture_dataset(&images);
     let geometry = geometry_dataset(&images);
 
     let mut encoders: Vec<(String, Box<dyn Encoder>)> = Vec::new();
     if weights.is_empty() {
-        encoders.push(("vae (shipped)".into(), Box::new(VaeEncoder::default_model()?)));
+        encoders.push((
+            "vae (shipped)".into(),
+            Box::new(VaeEncoder::default_model()?),
+        ));
     }
     for w in &weights {
         let enc = VaeEncoder::from_weights(&VaeWeights::load(w)?)?;
         let a = enc.arch();
-        encoders.push((format!("vae {:?}→{} ({})", a.channels, a.latent, w.display()), Box::new(enc)));
+        encoders.push((
+            format!("vae {:?}→{} ({})", a.channels, a.latent, w.display()),
+            Box::new(enc),
+        ));
     }
-    encoders.push(("handcrafted".into(), Box::new(HandcraftedEncoder::default())));
+    encoders.push((
+        "handcrafted".into(),
+        Box::new(HandcraftedEncoder::default()),
+    ));
 
     let mut report = BTreeMap::new();
     if !json {
         println!(
-            "held-out textures: {} images, {} classes; {} fit / {} test patches per experiment\n",
+            "held-out textures ({subset}): {} images, {} classes; {} fit / {} test patches per experiment\n",
             images.len(),
             texture.classes.len(),
             texture.fit.1.len(),
@@ -278,7 +322,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        println!("\nchance: texture {:.3}, geometry {:.3}", 1.0 / texture.classes.len() as f64, 0.25);
+        println!(
+            "\nchance: texture {:.3}, geometry {:.3}",
+            1.0 / texture.classes.len() as f64,
+            0.25
+        );
     }
     Ok(())
 }

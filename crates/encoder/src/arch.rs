@@ -53,7 +53,9 @@ impl VaeArch {
     /// Rejects architectures that cannot be built (zero widths, absurd sizes).
     pub fn validate(&self) -> Result<(), String> {
         if self.channels.contains(&0) || self.latent == 0 {
-            return Err(format!("channel widths and latent size must be positive: {self:?}"));
+            return Err(format!(
+                "channel widths and latent size must be positive: {self:?}"
+            ));
         }
         if self.channels.iter().any(|&c| c > 4096) || self.latent > 4096 {
             return Err(format!("widths above 4096 are not supported: {self:?}"));

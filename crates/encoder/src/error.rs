@@ -5,7 +5,10 @@ use std::path::PathBuf;
 /// A batch that cannot be encoded. Unknown cells are *not* an error (see the crate docs).
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum EncodeError {
-    #[error("a batch of patches must hold a multiple of {} values (4 channels × 16 × 16), got {len}", crate::PATCH_LEN)]
+    #[error(
+        "a batch of patches must hold a multiple of {} values (4 channels × 16 × 16), got {len}",
+        crate::PATCH_LEN
+    )]
     RaggedBatch { len: usize },
     #[error("output buffer for {patches} patches of dimension {dim} must hold {} values, got {len}", patches * dim)]
     OutputSize {
@@ -41,7 +44,9 @@ pub enum WeightsError {
     BadArchitecture { what: String, reason: String },
     #[error("{what} lacks tensor `{name}`")]
     MissingTensor { what: String, name: String },
-    #[error("{what}: tensor `{name}` has shape {found:?} and type {dtype}, expected f32 {expected:?}")]
+    #[error(
+        "{what}: tensor `{name}` has shape {found:?} and type {dtype}, expected f32 {expected:?}"
+    )]
     WrongShape {
         what: String,
         name: String,

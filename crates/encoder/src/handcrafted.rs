@@ -43,7 +43,11 @@ impl HandcraftedEncoder {
 
     fn features(&self, patch: &[f32], out: &mut [f32]) {
         let n = PLANE as f32;
-        let (r, g, b) = (&patch[..PLANE], &patch[PLANE..2 * PLANE], &patch[2 * PLANE..3 * PLANE]);
+        let (r, g, b) = (
+            &patch[..PLANE],
+            &patch[PLANE..2 * PLANE],
+            &patch[2 * PLANE..3 * PLANE],
+        );
         let h = &patch[3 * PLANE..4 * PLANE];
         for (c, ch) in [r, g, b].iter().enumerate() {
             let mean = ch.iter().sum::<f32>() / n;

@@ -35,7 +35,9 @@ mod weights;
 pub use arch::{VaeArch, HEIGHT_SCALE_M, RGB_MEAN, RGB_SCALE};
 pub use error::{EncodeError, WeightsError};
 pub use handcrafted::{HandcraftedEncoder, HANDCRAFTED_FEATURES};
-pub use patch::{normalise_patch, patch_is_finite, relative_height, PATCH_CHANNELS, PATCH_LEN, PATCH_SIZE};
+pub use patch::{
+    normalise_patch, patch_is_finite, relative_height, PATCH_CHANNELS, PATCH_LEN, PATCH_SIZE,
+};
 pub use vae::{VaeEncoder, CHUNK_PATCHES};
 pub use weights::{VaeWeights, WEIGHTS_FORMAT, WEIGHTS_VERSION};
 
@@ -68,10 +70,8 @@ pub trait Encoder: Send + Sync {
 /// Validates a batch's slice lengths; returns the number of patches. With `dim == 0`
 /// only the input is checked.
 pub(crate) fn check_batch(patches: &[f32], out: &[f32], dim: usize) -> Result<usize, EncodeError> {
-    if patches.len() % PATCH_LEN != 0 {
-        return Err(EncodeError::RaggedBatch {
-            len: patches.len(),
-        });
+    if !patches.len().is_multiple_of(PATCH_LEN) {
+        return Err(EncodeError::RaggedBatch { len: patches.len() });
     }
     let n = patches.len() / PATCH_LEN;
     if dim > 0 && out.len() != n * dim {

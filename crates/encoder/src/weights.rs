@@ -113,7 +113,10 @@ impl VaeWeights {
     fn check_encoder(&self) -> Result<(), WeightsError> {
         let a = self.arch;
         for i in 0..3 {
-            self.get(&format!("enc.conv{i}.weight"), &[a.channels[i], a.conv_in(i), 4, 4])?;
+            self.get(
+                &format!("enc.conv{i}.weight"),
+                &[a.channels[i], a.conv_in(i), 4, 4],
+            )?;
             for part in ["weight", "bias", "running_mean", "running_var"] {
                 self.get(&format!("enc.bn{i}.{part}"), &[a.channels[i]])?;
             }

@@ -25,7 +25,11 @@ fn a_flat_uniform_patch_has_its_colour_and_no_texture_or_relief() {
     let f = features(&uniform(0.2, 0.6, 0.4, |_, _| 123.0));
     assert_eq!(f.len(), HANDCRAFTED_FEATURES);
     assert!((f[0] - 0.2).abs() < 1e-6 && (f[1] - 0.6).abs() < 1e-6 && (f[2] - 0.4).abs() < 1e-6);
-    for (i, v) in f.iter().enumerate().filter(|(i, _)| [3, 4, 5, 10, 11, 12, 13, 14].contains(i)) {
+    for (i, v) in f
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| [3, 4, 5, 10, 11, 12, 13, 14].contains(i))
+    {
         assert!(v.abs() < 1e-5, "feature {i} = {v}");
     }
     // green-cyan: hue 150°, saturation 2/3, value 0.6
@@ -40,12 +44,21 @@ fn slope_roughness_and_step_are_measured_in_metres_and_radians() {
     // 20 % grade along x at 0.1 m cells: 0.02 m per cell.
     let f = features(&uniform(0.5, 0.5, 0.5, |x, _| 10.0 + 0.02 * x as f32));
     let expected = 0.2f32.atan() / std::f32::consts::FRAC_PI_4;
-    assert!((f[12] - expected).abs() < 1e-4, "slope {} vs {expected}", f[12]);
+    assert!(
+        (f[12] - expected).abs() < 1e-4,
+        "slope {} vs {expected}",
+        f[12]
+    );
     assert!(f[13].abs() < 1e-3, "a plane has no roughness: {}", f[13]);
     assert!((f[14] - 0.02 / 0.2).abs() < 1e-4, "max step {}", f[14]);
 
     // A 0.3 m step between columns 7 and 8.
-    let f = features(&uniform(0.5, 0.5, 0.5, |x, _| if x < 8 { 0.0 } else { 0.3 }));
+    let f = features(&uniform(
+        0.5,
+        0.5,
+        0.5,
+        |x, _| if x < 8 { 0.0 } else { 0.3 },
+    ));
     assert!((f[14] - 0.3 / 0.2).abs() < 1e-5, "max step {}", f[14]);
     assert!(f[13] > 0.5, "a step is rough for a plane fit: {}", f[13]);
 }
@@ -71,7 +84,11 @@ fn stripes_are_anisotropic_and_textured() {
     }
     let f = features(&p);
     assert!(f[10] > 0.5, "gradient energy {}", f[10]);
-    assert!(f[11] > 0.99, "vertical stripes are fully anisotropic: {}", f[11]);
+    assert!(
+        f[11] > 0.99,
+        "vertical stripes are fully anisotropic: {}",
+        f[11]
+    );
 }
 
 #[test]

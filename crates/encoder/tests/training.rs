@@ -20,7 +20,11 @@ fn dtd_folder(name: &str) -> PathBuf {
         std::fs::create_dir_all(&dir).unwrap();
         let img = image::RgbImage::from_fn(64, 48, |x, y| {
             let k = ((x / 4 + y / 6) % 2) as u8;
-            image::Rgb([colour[0] / (1 + k), colour[1] / (1 + k), colour[2] / (1 + k)])
+            image::Rgb([
+                colour[0] / (1 + k),
+                colour[1] / (1 + k),
+                colour[2] / (1 + k),
+            ])
         });
         img.save(dir.join(format!("{cat}_0001.jpg"))).unwrap();
         img.save(dir.join(format!("{cat}_0002.png"))).unwrap();
@@ -51,7 +55,10 @@ fn dtd_layout_loads_recursively_and_reports_unreadable_files() {
     assert_eq!(set.skipped.len(), 1, "{:?}", set.skipped);
     assert!(set.skipped[0].0.ends_with("broken.jpg"));
     let empty = temp_dir("empty");
-    assert!(matches!(TextureSet::load_dir(&empty), Err(DataError::Empty(_))));
+    assert!(matches!(
+        TextureSet::load_dir(&empty),
+        Err(DataError::Empty(_))
+    ));
     assert!(matches!(
         TextureSet::load_dir(&empty.join("missing")),
         Err(DataError::Io { .. })
@@ -83,20 +90,26 @@ fn same_seed_same_weights_and_resume_equals_an_unbroken_run() {
     for _ in 0..6 {
         straight.train_step().unwrap();
     }
-    straight.export_weights(&dir.join("straight.safetensors")).unwrap();
+    straight
+        .export_weights(&dir.join("straight.safetensors"))
+        .unwrap();
 
     let mut first = Trainer::new(small(6), set.clone()).unwrap();
     for _ in 0..3 {
         first.train_step().unwrap();
     }
-    first.save_checkpoint(&dir.join("ckpt.safetensors")).unwrap();
+    first
+        .save_checkpoint(&dir.join("ckpt.safetensors"))
+        .unwrap();
     drop(first);
     let mut resumed = Trainer::resume(&dir.join("ckpt.safetensors"), set, None).unwrap();
     assert_eq!(resumed.step(), 3);
     while resumed.step() < 6 {
         resumed.train_step().unwrap();
     }
-    resumed.export_weights(&dir.join("resumed.safetensors")).unwrap();
+    resumed
+        .export_weights(&dir.join("resumed.safetensors"))
+        .unwrap();
 
     let a = VaeWeights::load(&dir.join("straight.safetensors")).unwrap();
     let b = VaeWeights::load(&dir.join("resumed.safetensors")).unwrap();
@@ -114,11 +127,23 @@ fn same_seed_same_weights_and_resume_equals_an_unbroken_run() {
 #[test]
 fn impossible_configurations_are_refused() {
     for bad in [
-        TrainConfig { batch: 1, ..small(1) },
-        TrainConfig { lr: -1.0, ..small(1) },
-        TrainConfig { beta: f64::NAN, ..small(1) },
         TrainConfig {
-            arch: VaeArch { channels: [0, 8, 8], latent: 4 },
+            batch: 1,
+            ..small(1)
+        },
+        TrainConfig {
+            lr: -1.0,
+            ..small(1)
+        },
+        TrainConfig {
+            beta: f64::NAN,
+            ..small(1)
+        },
+        TrainConfig {
+            arch: VaeArch {
+                channels: [0, 8, 8],
+                latent: 4,
+            },
             ..small(1)
         },
     ] {

@@ -4,7 +4,9 @@
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use trav_encoder::train::{draw_patch, Augment, TextureSet, TrainConfig, Trainer, VaeModel};
-use trav_encoder::{normalise_patch, EncodeError, Encoder, VaeArch, VaeEncoder, VaeWeights, PATCH_LEN};
+use trav_encoder::{
+    normalise_patch, EncodeError, Encoder, VaeArch, VaeEncoder, VaeWeights, PATCH_LEN,
+};
 
 fn patches(n: usize, seed: u64) -> Vec<f32> {
     let set = TextureSet::default(); // empty set: procedural patches only
@@ -28,7 +30,11 @@ fn trained(arch: VaeArch) -> (Trainer, std::path::PathBuf) {
     for _ in 0..5 {
         t.train_step().unwrap();
     }
-    let dir = std::env::temp_dir().join(format!("trav-enc-{}-{:?}", std::process::id(), arch.channels));
+    let dir = std::env::temp_dir().join(format!(
+        "trav-enc-{}-{:?}",
+        std::process::id(),
+        arch.channels
+    ));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("w.safetensors");
     t.export_weights(&path).unwrap();
@@ -53,10 +59,17 @@ fn folded_gemm_inference_matches_candle_eval_forward() {
 
         // candle, in inference mode, on the same weights.
         let mut varmap = VarMap::new();
-        let model = VaeModel::new(arch, VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu)).unwrap();
+        let model = VaeModel::new(
+            arch,
+            VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu),
+        )
+        .unwrap();
         varmap.load(&path).unwrap();
         let mut x = vec![0.0f32; n * PATCH_LEN];
-        for (src, dst) in raw.chunks_exact(PATCH_LEN).zip(x.chunks_exact_mut(PATCH_LEN)) {
+        for (src, dst) in raw
+            .chunks_exact(PATCH_LEN)
+            .zip(x.chunks_exact_mut(PATCH_LEN))
+        {
             normalise_patch(src, dst);
         }
         let x = Tensor::from_vec(x, (n, 4, 16, 16), &Device::Cpu).unwrap();
@@ -68,7 +81,10 @@ fn folded_gemm_inference_matches_candle_eval_forward() {
             .zip(&reference)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0f32, f32::max);
-        assert!(worst <= 1e-4 * scale.max(1.0), "{arch:?}: max |diff| {worst} (scale {scale})");
+        assert!(
+            worst <= 1e-4 * scale.max(1.0),
+            "{arch:?}: max |diff| {worst} (scale {scale})"
+        );
     }
 }
 
@@ -80,10 +96,15 @@ fn a_patch_encodes_to_the_same_bits_in_any_batch_and_thread_count() {
     let full = enc.encode(&batch).unwrap();
     let d = enc.dim();
     for i in [0usize, 63, 64, 137, 199] {
-        let alone = enc.encode(&batch[i * PATCH_LEN..(i + 1) * PATCH_LEN]).unwrap();
+        let alone = enc
+            .encode(&batch[i * PATCH_LEN..(i + 1) * PATCH_LEN])
+            .unwrap();
         assert_eq!(alone, full[i * d..(i + 1) * d], "patch {i}");
     }
-    let one_thread = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let one_thread = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     let serial = one_thread.install(|| enc.encode(&batch).unwrap());
     assert_eq!(serial, full);
 }
@@ -101,7 +122,9 @@ fn unknown_cells_give_a_nan_row_and_leave_the_rest_alone() {
     assert_eq!(out[..d], clean[..d]);
     assert_eq!(out[2 * d..], clean[2 * d..]);
     batch[2 * PATCH_LEN] = f32::INFINITY;
-    assert!(enc.encode(&batch).unwrap()[2 * d..].iter().all(|v| v.is_nan()));
+    assert!(enc.encode(&batch).unwrap()[2 * d..]
+        .iter()
+        .all(|v| v.is_nan()));
 }
 
 #[test]
@@ -133,6 +156,10 @@ fn bad_batches_are_errors_and_empty_batches_are_fine() {
     let mut out = vec![0.0; 3];
     assert!(matches!(
         enc.encode_into(&patches(1, 1), &mut out),
-        Err(EncodeError::OutputSize { patches: 1, dim: 32, len: 3 })
+        Err(EncodeError::OutputSize {
+            patches: 1,
+            dim: 32,
+            len: 3
+        })
     ));
 }

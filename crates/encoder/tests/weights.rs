@@ -14,7 +14,8 @@ fn small_weights() -> Vec<u8> {
         ..TrainConfig::default()
     };
     let t = Trainer::new(config, TextureSet::default()).unwrap();
-    let path = std::env::temp_dir().join(format!("trav-weights-{}.safetensors", std::process::id()));
+    let path =
+        std::env::temp_dir().join(format!("trav-weights-{}.safetensors", std::process::id()));
     t.export_weights(&path).unwrap();
     let bytes = std::fs::read(&path).unwrap();
     let _ = std::fs::remove_file(&path);
@@ -27,7 +28,7 @@ fn edit_header(bytes: &[u8], edit: impl FnOnce(&mut serde_json::Value)) -> Vec<u
     let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
     edit(&mut header);
     let mut text = serde_json::to_vec(&header).unwrap();
-    while text.len() % 8 != 0 {
+    while !text.len().is_multiple_of(8) {
         text.push(b' ');
     }
     let mut out = (text.len() as u64).to_le_bytes().to_vec();
@@ -46,17 +47,37 @@ fn a_good_file_loads() {
 #[test]
 fn wrong_format_version_and_architecture_are_named() {
     let good = small_weights();
-    let e = VaeWeights::from_bytes(&edit_header(&good, |h| h["__metadata__"]["format"] = "other".into()), "f").unwrap_err();
-    assert!(matches!(e, WeightsError::WrongFormat { .. }), "{e}");
-    let e = VaeWeights::from_bytes(&edit_header(&good, |h| h["__metadata__"]["version"] = "9".into()), "f").unwrap_err();
-    assert!(matches!(&e, WeightsError::UnsupportedVersion { found, .. } if found == "9"), "{e}");
     let e = VaeWeights::from_bytes(
-        &edit_header(&good, |h| h["__metadata__"]["arch"] = r#"{"channels":[4,8,9],"latent":3}"#.into()),
+        &edit_header(&good, |h| h["__metadata__"]["format"] = "other".into()),
         "f",
     )
     .unwrap_err();
-    assert!(matches!(&e, WeightsError::WrongShape { name, .. } if name == "enc.conv2.weight"), "{e}");
-    let e = VaeWeights::from_bytes(&edit_header(&good, |h| h["__metadata__"]["arch"] = "nonsense".into()), "f").unwrap_err();
+    assert!(matches!(e, WeightsError::WrongFormat { .. }), "{e}");
+    let e = VaeWeights::from_bytes(
+        &edit_header(&good, |h| h["__metadata__"]["version"] = "9".into()),
+        "f",
+    )
+    .unwrap_err();
+    assert!(
+        matches!(&e, WeightsError::UnsupportedVersion { found, .. } if found == "9"),
+        "{e}"
+    );
+    let e = VaeWeights::from_bytes(
+        &edit_header(&good, |h| {
+            h["__metadata__"]["arch"] = r#"{"channels":[4,8,9],"latent":3}"#.into()
+        }),
+        "f",
+    )
+    .unwrap_err();
+    assert!(
+        matches!(&e, WeightsError::WrongShape { name, .. } if name == "enc.conv2.weight"),
+        "{e}"
+    );
+    let e = VaeWeights::from_bytes(
+        &edit_header(&good, |h| h["__metadata__"]["arch"] = "nonsense".into()),
+        "f",
+    )
+    .unwrap_err();
     assert!(matches!(e, WeightsError::BadArchitecture { .. }), "{e}");
     let e = VaeWeights::from_bytes(
         &edit_header(&good, |h| {
@@ -73,14 +94,20 @@ fn wrong_format_version_and_architecture_are_named() {
 fn truncated_and_garbage_files_are_errors() {
     let good = small_weights();
     for cut in [0, 4, 8, 100, good.len() / 2, good.len() - 1] {
-        assert!(VaeWeights::from_bytes(&good[..cut], "cut").is_err(), "cut at {cut}");
+        assert!(
+            VaeWeights::from_bytes(&good[..cut], "cut").is_err(),
+            "cut at {cut}"
+        );
     }
     assert!(matches!(
         VaeWeights::from_bytes(b"definitely not weights", "junk"),
         Err(WeightsError::NotSafetensors { .. })
     ));
     let missing = std::path::Path::new("/nonexistent/trav.safetensors");
-    assert!(matches!(VaeWeights::load(missing), Err(WeightsError::Io { .. })));
+    assert!(matches!(
+        VaeWeights::load(missing),
+        Err(WeightsError::Io { .. })
+    ));
 }
 
 #[test]
@@ -92,5 +119,8 @@ fn non_finite_weights_are_rejected() {
     let mut bad = good.clone();
     bad[8 + n + start..8 + n + start + 4].copy_from_slice(&f32::NAN.to_le_bytes());
     let e = VaeWeights::from_bytes(&bad, "nan").unwrap_err();
-    assert!(matches!(&e, WeightsError::NonFinite { name, .. } if name == "enc.mu.weight"), "{e}");
+    assert!(
+        matches!(&e, WeightsError::NonFinite { name, .. } if name == "enc.mu.weight"),
+        "{e}"
+    );
 }

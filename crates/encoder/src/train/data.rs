@@ -15,23 +15,38 @@ use super::procedural;
 use crate::patch::PLANE;
 use crate::{PATCH_LEN, PATCH_SIZE};
 
-/// A decoded texture: sRGB values in [0, 1], row-major RGB.
+/// A decoded texture: 8-bit sRGB, row-major RGB (bytes, not floats: DTD's 5 640 images
+/// would take 20 GB as f32).
 #[derive(Clone, Debug)]
 pub struct Texture {
     pub name: String,
     pub width: usize,
     pub height: usize,
-    pub rgb: Vec<f32>,
+    pub rgb: Vec<u8>,
 }
+
+/// Longest side a texture keeps after loading; larger images are downscaled (Lanczos)
+/// so a big dataset fits in memory. Patches sample at most 6 px per cell, so 512 px
+/// still gives five patches across at the coarsest scale.
+pub const MAX_TEXTURE_SIDE: u32 = 512;
 
 impl Texture {
     pub fn from_image(name: String, img: &image::DynamicImage) -> Self {
+        let img = if img.width().max(img.height()) > MAX_TEXTURE_SIDE {
+            img.resize(
+                MAX_TEXTURE_SIDE,
+                MAX_TEXTURE_SIDE,
+                image::imageops::FilterType::Lanczos3,
+            )
+        } else {
+            img.clone()
+        };
         let rgb = img.to_rgb8();
         Texture {
             name,
             width: rgb.width() as usize,
             height: rgb.height() as usize,
-            rgb: rgb.as_raw().iter().map(|&v| v as f32 / 255.0).collect(),
+            rgb: rgb.into_raw(),
         }
     }
 
@@ -43,7 +58,7 @@ impl Texture {
         let (x1, y1) = ((x0 + 1).min(self.width - 1), (y0 + 1).min(self.height - 1));
         let (fx, fy) = (x - x0 as f32, y - y0 as f32);
         for (c, o) in out.iter_mut().enumerate() {
-            let p = |xx: usize, yy: usize| self.rgb[(yy * self.width + xx) * 3 + c];
+            let p = |xx: usize, yy: usize| self.rgb[(yy * self.width + xx) * 3 + c] as f32 / 255.0;
             let top = p(x0, y0) * (1.0 - fx) + p(x1, y0) * fx;
             let bottom = p(x0, y1) * (1.0 - fx) + p(x1, y1) * fx;
             *o = top * (1.0 - fy) + bottom * fy;
@@ -82,7 +97,9 @@ impl TextureSet {
         let mut set = TextureSet::default();
         for path in files {
             match image::open(&path) {
-                Ok(img) if img.width() as usize >= MIN_SIDE && img.height() as usize >= MIN_SIDE => {
+                Ok(img)
+                    if img.width() as usize >= MIN_SIDE && img.height() as usize >= MIN_SIDE =>
+                {
                     let name = path
                         .strip_prefix(root)
                         .unwrap_or(&path)
@@ -92,7 +109,11 @@ impl TextureSet {
                 }
                 Ok(img) => set.skipped.push((
                     path,
-                    format!("{}×{} is smaller than {MIN_SIDE}×{MIN_SIDE}", img.width(), img.height()),
+                    format!(
+                        "{}×{} is smaller than {MIN_SIDE}×{MIN_SIDE}",
+                        img.width(),
+                        img.height()
+                    ),
                 )),
                 Err(e) => set.skipped.push((path, e.to_string())),
             }
@@ -185,7 +206,11 @@ fn cut_from_texture(tex: &Texture, aug: &Augment, rng: &mut Pcg64Mcg, out: &mut 
             let mut acc = [0.0f32; 3];
             for ty in taps {
                 for tx in taps {
-                    tex.sample(x0 + (u as f32 + tx) * scale, y0 + (v as f32 + ty) * scale, &mut px);
+                    tex.sample(
+                        x0 + (u as f32 + tx) * scale,
+                        y0 + (v as f32 + ty) * scale,
+                        &mut px,
+                    );
                     for c in 0..3 {
                         acc[c] += px[c] * 0.25;
                     }
@@ -250,7 +275,10 @@ fn synthesise_height(rng: &mut Pcg64Mcg, h: &mut [f32]) {
         }
     } else if kind < 0.85 {
         for _ in 0..rng.random_range(1..=4) {
-            let (bx, by) = (rng.random_range(0.0..16.0f32), rng.random_range(0.0..16.0f32));
+            let (bx, by) = (
+                rng.random_range(0.0..16.0f32),
+                rng.random_range(0.0..16.0f32),
+            );
             let sigma = rng.random_range(1.0..4.0f32);
             let amp = rng.random_range(-0.3..0.3f32);
             for y in 0..PATCH_SIZE {

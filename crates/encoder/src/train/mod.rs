@@ -22,7 +22,7 @@ use rand_pcg::Pcg64Mcg;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-pub use data::{draw_patch, Augment, DataError, Texture, TextureSet};
+pub use data::{draw_patch, Augment, DataError, Texture, TextureSet, MAX_TEXTURE_SIDE};
 pub use model::{VaeModel, BN_EPS};
 pub use optim::AdamW;
 
@@ -45,10 +45,17 @@ pub struct TrainConfig {
     pub weight_decay: f64,
     /// Weight of the KL term.
     pub beta: f64,
+    /// Weight of the height channel in the reconstruction loss (colour channels: 1).
+    #[serde(default = "unit_weight")]
+    pub height_weight: f64,
     pub seed: u64,
     pub augment: Augment,
     /// Patches of the fixed validation set, drawn with the same augmentation.
     pub validation_patches: usize,
+}
+
+fn unit_weight() -> f64 {
+    1.0
 }
 
 impl Default for TrainConfig {
@@ -62,6 +69,7 @@ impl Default for TrainConfig {
             warmup: 100,
             weight_decay: 1e-4,
             beta: 1.0,
+            height_weight: 1.0,
             seed: 1,
             augment: Augment::default(),
             validation_patches: 2048,
@@ -84,6 +92,9 @@ impl TrainConfig {
         }
         if !(self.beta >= 0.0 && self.beta.is_finite()) {
             return bad("beta must be a non-negative number");
+        }
+        if !(self.height_weight >= 0.0 && self.height_weight.is_finite()) {
+            return bad("height_weight must be a non-negative number");
         }
         let a = &self.augment;
         if !(0.0..=1.0).contains(&a.procedural_fraction) {
@@ -166,7 +177,10 @@ pub struct Trainer {
 fn mix(words: &[u64]) -> u64 {
     let mut h = 0x9E37_79B9_7F4A_7C15u64;
     for &w in words {
-        h ^= w.wrapping_add(0x9E37_79B9_7F4A_7C15).wrapping_add(h << 6).wrapping_add(h >> 2);
+        h ^= w
+            .wrapping_add(0x9E37_79B9_7F4A_7C15)
+            .wrapping_add(h << 6)
+            .wrapping_add(h >> 2);
         h = (h ^ (h >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         h = (h ^ (h >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
         h ^= h >> 31;
@@ -180,7 +194,8 @@ impl Trainer {
     /// A fresh run with seeded initial weights.
     pub fn new(config: TrainConfig, textures: TextureSet) -> Result<Self, TrainError> {
         config.validate()?;
-        let device = Device::Cpu;
+        // The first CUDA GPU when built with the `cuda` feature and one is present.
+        let device = Device::cuda_if_available(0)?;
         let varmap = VarMap::new();
         let model = VaeModel::new(
             config.arch,
@@ -190,7 +205,9 @@ impl Trainer {
         for (name, var) in sorted_vars(&varmap) {
             let shape = var.shape().dims().to_vec();
             let n: usize = shape.iter().product();
-            let values: Vec<f32> = if name.ends_with("running_var") || (name.contains(".bn") && name.ends_with("weight")) {
+            let values: Vec<f32> = if name.ends_with("running_var")
+                || (name.contains(".bn") && name.ends_with("weight"))
+            {
                 vec![1.0; n]
             } else if name.ends_with("bias") || name.ends_with("running_mean") {
                 vec![0.0; n]
@@ -217,20 +234,22 @@ impl Trainer {
 
     /// Continues a run from a checkpoint written by [`Trainer::save_checkpoint`]. The
     /// configuration comes from the checkpoint, except `steps`, which may be raised.
-    pub fn resume(path: &Path, textures: TextureSet, steps: Option<u64>) -> Result<Self, TrainError> {
+    pub fn resume(
+        path: &Path,
+        textures: TextureSet,
+        steps: Option<u64>,
+    ) -> Result<Self, TrainError> {
         let what = path.display().to_string();
         let weights = VaeWeights::load(path)?;
         let bad = |reason: String| TrainError::Checkpoint {
             what: what.clone(),
             reason,
         };
-        let meta: TrainingMeta = serde_json::from_str(
-            weights
-                .metadata()
-                .get("training")
-                .ok_or_else(|| bad("it has no `training` metadata (a weights-only file?)".into()))?,
-        )
-        .map_err(|e| bad(format!("bad `training` metadata: {e}")))?;
+        let meta: TrainingMeta =
+            serde_json::from_str(weights.metadata().get("training").ok_or_else(|| {
+                bad("it has no `training` metadata (a weights-only file?)".into())
+            })?)
+            .map_err(|e| bad(format!("bad `training` metadata: {e}")))?;
         let mut config = meta.config;
         if let Some(s) = steps {
             config.steps = s;
@@ -241,7 +260,10 @@ impl Trainer {
                 .tensor(name)
                 .ok_or_else(|| bad(format!("tensor `{name}` is missing")))?;
             if shape != var.shape().dims() {
-                return Err(bad(format!("tensor `{name}` has shape {shape:?}, expected {:?}", var.shape().dims())));
+                return Err(bad(format!(
+                    "tensor `{name}` has shape {shape:?}, expected {:?}",
+                    var.shape().dims()
+                )));
             }
             var.set(&Tensor::from_vec(values.to_vec(), shape, &trainer.device)?)?;
             Ok(())
@@ -282,22 +304,24 @@ impl Trainer {
     /// The normalised batch of step `step` (or of the validation set).
     fn batch(&self, step: u64, count: usize) -> Result<Tensor, TrainError> {
         let mut data = vec![0.0f32; count * PATCH_LEN];
-        data.par_chunks_mut(PATCH_LEN).enumerate().for_each(|(i, out)| {
-            let mut raw = [0.0f32; PATCH_LEN];
-            draw_patch(
-                &self.textures,
-                &self.config.augment,
-                mix(&[self.config.seed, step, i as u64]),
-                &mut raw,
-            );
-            normalise_patch(&raw, out);
-        });
+        data.par_chunks_mut(PATCH_LEN)
+            .enumerate()
+            .for_each(|(i, out)| {
+                let mut raw = [0.0f32; PATCH_LEN];
+                draw_patch(
+                    &self.textures,
+                    &self.config.augment,
+                    mix(&[self.config.seed, step, i as u64]),
+                    &mut raw,
+                );
+                normalise_patch(&raw, out);
+            });
         Ok(model::batch_tensor(data, &self.device)?)
     }
 
     fn noise(&self, step: u64, count: usize) -> Result<Tensor, TrainError> {
         let latent = self.config.arch.latent;
-        let mut rng = Pcg64Mcg::seed_from_u64(mix(&[self.config.seed, step, 0x4E01_5E]));
+        let mut rng = Pcg64Mcg::seed_from_u64(mix(&[self.config.seed, step, 0x004E_015E]));
         let values: Vec<f32> = (0..count * latent)
             .map(|_| {
                 // Box–Muller: one standard normal from two uniforms.
@@ -314,7 +338,13 @@ impl Trainer {
         let step = self.opt.step + 1;
         let x = self.batch(step, self.config.batch)?;
         let noise = self.noise(step, self.config.batch)?;
-        let loss = self.model.loss(&x, &noise, self.config.beta, true)?;
+        let loss = self.model.loss(
+            &x,
+            &noise,
+            self.config.beta,
+            self.config.height_weight,
+            true,
+        )?;
         let total = loss.total.to_scalar::<f32>()? as f64;
         if !total.is_finite() {
             return Err(TrainError::Diverged { step, loss: total });
@@ -336,7 +366,13 @@ impl Trainer {
         let n = self.config.validation_patches.max(1);
         let x = self.batch(VALIDATION_STEP, n)?;
         let noise = Tensor::zeros((n, self.config.arch.latent), DType::F32, &self.device)?;
-        let loss = self.model.loss(&x, &noise, self.config.beta, false)?;
+        let loss = self.model.loss(
+            &x,
+            &noise,
+            self.config.beta,
+            self.config.height_weight,
+            false,
+        )?;
         let point = LossPoint {
             step: self.opt.step,
             total: loss.total.to_scalar::<f32>()? as f64,
@@ -372,7 +408,13 @@ impl Trainer {
             tensors.push(tensor_entry(format!("opt.m.{}", slot.name), &slot.m)?);
             tensors.push(tensor_entry(format!("opt.v.{}", slot.name), &slot.v)?);
         }
-        write_weights(path, self.config.arch, BN_EPS as f32, &tensors, &self.metadata()?)?;
+        write_weights(
+            path,
+            self.config.arch,
+            BN_EPS as f32,
+            &tensors,
+            &self.metadata()?,
+        )?;
         Ok(())
     }
 

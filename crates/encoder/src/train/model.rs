@@ -140,11 +140,32 @@ impl VaeModel {
     /// Reconstruction (squared error summed over a patch) + β·KL, means over the
     /// batch. `noise` (`[B, latent]`, standard normal) is the reparameterisation's ε,
     /// drawn by the caller's seeded generator.
-    pub fn loss(&self, x: &Tensor, noise: &Tensor, beta: f64, train: bool) -> Result<VaeLoss> {
+    ///
+    /// `height_weight` multiplies the height channel's squared error: with plain
+    /// weights the three colour channels outvote the one height channel, and the
+    /// latent would describe colour far better than relief.
+    pub fn loss(
+        &self,
+        x: &Tensor,
+        noise: &Tensor,
+        beta: f64,
+        height_weight: f64,
+        train: bool,
+    ) -> Result<VaeLoss> {
         let (mu, logvar) = self.encode(x, train)?;
         let z = (&mu + (logvar.affine(0.5, 0.0)?.exp()? * noise)?)?;
         let xhat = self.decode(&z, train)?;
-        let recon = (xhat - x)?.sqr()?.flatten_from(1)?.sum(D::Minus1)?.mean_all()?;
+        let weights = Tensor::from_vec(
+            vec![1.0f32, 1.0, 1.0, height_weight as f32],
+            (1, 4, 1, 1),
+            x.device(),
+        )?;
+        let recon = (xhat - x)?
+            .sqr()?
+            .broadcast_mul(&weights)?
+            .flatten_from(1)?
+            .sum(D::Minus1)?
+            .mean_all()?;
         let kl = ((logvar.exp()? + mu.sqr()?)? - &logvar)?
             .affine(1.0, -1.0)?
             .sum(D::Minus1)?

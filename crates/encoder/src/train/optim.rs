@@ -56,15 +56,22 @@ impl AdamW {
             let Some(g) = grads.get(&slot.var) else {
                 continue;
             };
-            slot.m = ((&slot.m * self.beta1)? + (g * (1.0 - self.beta1))?)?;
-            slot.v = ((&slot.v * self.beta2)? + (g.sqr()? * (1.0 - self.beta2))?)?;
+            // Detached: a gradient carries its backward graph, and moments that kept
+            // it would chain every step's graph to the next (unbounded memory).
+            let g = g.detach();
+            slot.m = ((&slot.m * self.beta1)? + (&g * (1.0 - self.beta1))?)?.detach();
+            slot.v = ((&slot.v * self.beta2)? + (g.sqr()? * (1.0 - self.beta2))?)?.detach();
             let m_hat = (&slot.m / c1)?;
             let v_hat = (&slot.v / c2)?;
             let update = (m_hat / (v_hat.sqrt()? + self.eps)?)?;
             let theta = slot.var.as_tensor();
             // Decay kernels and matrices only: shrinking biases and batch-norm scales
             // regularises nothing and shifts activations.
-            let decay = if theta.rank() >= 2 { self.weight_decay } else { 0.0 };
+            let decay = if theta.rank() >= 2 {
+                self.weight_decay
+            } else {
+                0.0
+            };
             let decayed = (theta * (1.0 - lr * decay))?;
             slot.var.set(&(decayed - (update * lr)?)?)?;
         }

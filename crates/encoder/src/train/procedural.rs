@@ -20,9 +20,9 @@ pub fn draw(rng: &mut Pcg64Mcg, rgb: &mut [f32]) {
         2 => dots(rng, &mut mask),
         3 => {
             {
-            let cell = rng.random_range(2.0..8.0);
-            smooth_noise(rng, cell, &mut mask);
-        }
+                let cell = rng.random_range(2.0..8.0);
+                smooth_noise(rng, cell, &mut mask);
+            }
             let t = rng.random_range(-0.3..0.3f32);
             let hard = rng.random_range(2.0..30.0f32);
             for m in mask.iter_mut() {
@@ -31,9 +31,9 @@ pub fn draw(rng: &mut Pcg64Mcg, rgb: &mut [f32]) {
         }
         _ => {
             {
-            let cell = rng.random_range(0.7..6.0);
-            smooth_noise(rng, cell, &mut mask);
-        }
+                let cell = rng.random_range(0.7..6.0);
+                smooth_noise(rng, cell, &mut mask);
+            }
             for m in mask.iter_mut() {
                 *m = (*m * 0.5 + 0.5).clamp(0.0, 1.0);
             }
@@ -106,7 +106,10 @@ fn dots(rng: &mut Pcg64Mcg, mask: &mut [f32]) {
     let radius = rng.random_range(0.6..4.0f32);
     mask.fill(0.0);
     for _ in 0..count {
-        let (cx, cy) = (rng.random_range(0.0..16.0f32), rng.random_range(0.0..16.0f32));
+        let (cx, cy) = (
+            rng.random_range(0.0..16.0f32),
+            rng.random_range(0.0..16.0f32),
+        );
         for y in 0..PATCH_SIZE {
             for x in 0..PATCH_SIZE {
                 let d2 = (x as f32 + 0.5 - cx).powi(2) + (y as f32 + 0.5 - cy).powi(2);
@@ -125,7 +128,9 @@ pub fn smooth_noise(rng: &mut Pcg64Mcg, cell: f32, out: &mut [f32]) {
     for (octave, amp) in [(1.0f32, 0.7f32), (0.5, 0.3)] {
         let step = (cell * octave).max(0.5);
         let n = (PATCH_SIZE as f32 / step).ceil() as usize + 2;
-        let lattice: Vec<f32> = (0..n * n).map(|_| rng.random::<f32>() * 2.0 - 1.0).collect();
+        let lattice: Vec<f32> = (0..n * n)
+            .map(|_| rng.random::<f32>() * 2.0 - 1.0)
+            .collect();
         let (ox, oy) = (rng.random::<f32>(), rng.random::<f32>());
         for y in 0..PATCH_SIZE {
             for x in 0..PATCH_SIZE {

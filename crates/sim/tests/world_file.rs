@@ -1,0 +1,133 @@
+//! World files parse, and impossible ones are refused with a message naming the field.
+
+use trav_sim::{Area, WorldError, WorldSpec};
+
+const PARK: &str = r#"
+name = "tiny-park"
+extent = { min = [0.0, 0.0], max = [40.0, 30.0] }
+
+[[classes]]
+name = "grass"
+[[classes]]
+name = "path"
+[[classes]]
+name = "tree"
+obstacle = true
+[[classes]]
+name = "water"
+obstacle = true
+
+[[materials]]
+name = "lawn"
+texture = "../../data/textures/sim/grass--steppe__grass_01.jpg"
+tile_size = 3.0
+class = "grass"
+
+[[materials]]
+name = "gravel-path"
+texture = "gravel.jpg"
+class = "path"
+roughness = 0.01
+
+[[regions]]
+material = "lawn"
+everywhere = true
+
+[[regions]]
+material = "gravel-path"
+polyline = [[2.0, 15.0], [38.0, 15.0]]
+width = 2.5
+
+[[water]]
+level = -0.2
+class = "water"
+center = [30.0, 5.0]
+radius = 4.0
+
+[[scatter]]
+kind = "tree"
+density = 0.5
+polygon = [[0.0, 18.0], [40.0, 18.0], [40.0, 30.0], [0.0, 30.0]]
+
+[terrain]
+base_height = 10.0
+noise = [{ amplitude = 0.3, wavelength = 12.0 }]
+hills = [{ center = [10.0, 25.0], radius = 8.0, height = 2.0 }]
+"#;
+
+#[test]
+fn a_park_parses_with_defaults_filled_in() {
+    let w = WorldSpec::from_toml(PARK, "park").unwrap();
+    assert_eq!(w.seed, 1);
+    assert_eq!(w.class_id("tree"), Some(2));
+    assert_eq!(w.materials[0].tile_size, 3.0);
+    assert_eq!(w.materials[1].tile_size, 4.0);
+    assert!(matches!(w.regions[1].area, Area::Band { width, .. } if width == 2.5));
+    assert!(matches!(w.water[0].area, Area::Disc { radius, .. } if radius == 4.0));
+    assert_eq!(w.sun.elevation, 45.0);
+    // Round trip through TOML keeps everything.
+    let again = WorldSpec::from_toml(&toml::to_string(&w).unwrap(), "again").unwrap();
+    assert_eq!(again, w);
+}
+
+#[test]
+fn texture_paths_resolve_against_the_world_files_folder() {
+    let dir = std::env::temp_dir().join(format!("trav-world-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("park.toml");
+    std::fs::write(&path, PARK).unwrap();
+    let w = WorldSpec::load(&path).unwrap();
+    assert_eq!(w.materials[1].texture, dir.join("gravel.jpg"));
+    assert!(matches!(
+        WorldSpec::load(&dir.join("missing.toml")),
+        Err(WorldError::Io { .. })
+    ));
+}
+
+#[test]
+fn impossible_worlds_name_what_is_wrong() {
+    let cases = [
+        (
+            PARK.replace("max = [40.0, 30.0]", "max = [-1.0, 30.0]"),
+            "extent",
+        ),
+        (
+            PARK.replace("class = \"path\"", "class = \"road\""),
+            "unknown class `road`",
+        ),
+        (
+            PARK.replace("material = \"gravel-path\"", "material = \"tarmac\""),
+            "unknown material `tarmac`",
+        ),
+        (
+            PARK.replace("width = 2.5", "width = -1.0"),
+            "positive width",
+        ),
+        // A misspelt shape key matches no shape: still an error, never ignored.
+        (
+            PARK.replace("width = 2.5", "widht = 2.5"),
+            "did not match any variant",
+        ),
+        (PARK.replace("density = 0.5", "density = -3.0"), "density"),
+        (
+            PARK.replace("name = \"tiny-park\"", "name = \"x\"\ncolour = 3"),
+            "unknown field",
+        ),
+        (
+            PARK.replace(
+                "[[classes]]\nname = \"path\"",
+                "[[classes]]\nname = \"grass\"",
+            ),
+            "listed twice",
+        ),
+    ];
+    for (text, needle) in cases {
+        let err = WorldSpec::from_toml(&text, "bad.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains(needle) && err.starts_with("bad.toml"),
+            "expected `{needle}` in: {err}"
+        );
+    }
+}
