@@ -1,11 +1,18 @@
 //! Procedural outdoor worlds with perfect ground truth (issue #6, in progress).
 //!
 //! So far: the world description file ([`WorldSpec`], TOML, validated with errors that
-//! name the field) and its 2-D shapes ([`Area`]: polygons, bands along polylines,
-//! discs). The terrain, obstacles, sensors and the bag recorder build on these.
+//! name the field), its 2-D shapes ([`Area`]: polygons, bands along polylines, discs),
+//! the relief ([`Terrain`]: noise, hills of given radius or steepest slope, ramps of
+//! given inclination, flats, height rasters) and the ground surface ([`Ground`]:
+//! materials painted by regions, material roughness and offsets, water bodies) with its
+//! ground-truth class map. Obstacles, sensors and the bag recorder build on these.
 
+pub mod ground;
 pub mod shapes;
+pub mod terrain;
 pub mod world;
 
+pub use ground::{Ground, Surface};
 pub use shapes::{Area, P2};
+pub use terrain::Terrain;
 pub use world::{WorldError, WorldSpec};

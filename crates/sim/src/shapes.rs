@@ -29,6 +29,33 @@ impl Area {
         }
     }
 
+    /// Distance to the boundary, positive inside and negative outside (for soft
+    /// edges); `+∞` for `everywhere`.
+    pub fn inside_distance(&self, p: P2) -> f64 {
+        match self {
+            Area::Polygon { polygon } => {
+                let n = polygon.len();
+                let d = (0..n)
+                    .map(|i| distance_to_segment(p, polygon[i], polygon[(i + 1) % n]))
+                    .fold(f64::INFINITY, f64::min);
+                if point_in_polygon(p, polygon) {
+                    d
+                } else {
+                    -d
+                }
+            }
+            Area::Band { polyline, width } => width / 2.0 - distance_to_polyline(p, polyline),
+            Area::Disc { center, radius } => radius - (p[0] - center[0]).hypot(p[1] - center[1]),
+            Area::Everywhere { everywhere } => {
+                if *everywhere {
+                    f64::INFINITY
+                } else {
+                    f64::NEG_INFINITY
+                }
+            }
+        }
+    }
+
     /// Axis-aligned bounds (min, max); `None` for `everywhere`.
     pub fn bounds(&self) -> Option<(P2, P2)> {
         let pts: Vec<P2> = match self {

@@ -89,6 +89,10 @@ pub struct MaterialSpec {
     pub height_offset: f64,
 }
 
+fn default_blend() -> f64 {
+    2.0
+}
+
 fn default_tile() -> f64 {
     4.0
 }
@@ -153,32 +157,43 @@ pub struct NoiseOctave {
     pub wavelength: f64,
 }
 
-/// A smooth (cosine-shaped) hill.
+/// A smooth (cosine-shaped) hill: `height · (1 + cos(π r / radius)) / 2` within
+/// `radius`. Give `max_slope` (degrees) instead of `radius` to get a hill whose steepest
+/// flank has that inclination (radius = π · height / (2 · tan max_slope)).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HillSpec {
     pub center: P2,
-    pub radius: f64,
+    #[serde(default)]
+    pub radius: Option<f64>,
+    #[serde(default)]
+    pub max_slope: Option<f64>,
     pub height: f64,
 }
 
-/// A planar incline inside an area: the ground rises at `inclination` degrees
-/// towards `direction` (degrees, 0 = +x, 90 = +y), starting from the area's edge.
-// No deny_unknown_fields: serde cannot combine it with `flatten`; the flattened
-// `Area` rejects every key it does not know instead.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct SlopeSpec {
-    pub inclination: f64,
-    pub direction: f64,
-    /// Soft edge width where the slope blends in (m).
-    #[serde(default = "default_blend")]
-    pub blend: f64,
-    #[serde(flatten)]
-    pub area: Area,
+impl HillSpec {
+    /// The radius, given or derived from `max_slope`.
+    pub fn effective_radius(&self) -> Option<f64> {
+        match (self.radius, self.max_slope) {
+            (Some(r), None) if r > 0.0 => Some(r),
+            (None, Some(s)) if s > 0.0 && s < 89.0 && self.height != 0.0 => {
+                Some(std::f64::consts::PI * self.height.abs() / (2.0 * s.to_radians().tan()))
+            }
+            _ => None,
+        }
+    }
 }
 
-fn default_blend() -> f64 {
-    2.0
+/// A planar ramp between two contour lines: the ground is at +0 m up to the line
+/// through `from` (perpendicular to `from → to`), rises at `inclination` degrees, and
+/// stays at the top height beyond the line through `to` — a terrace step without
+/// cliffs, extending across the whole world.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SlopeSpec {
+    pub inclination: f64,
+    pub from: P2,
+    pub to: P2,
 }
 
 // No deny_unknown_fields: serde cannot combine it with `flatten`; the flattened
@@ -192,8 +207,8 @@ pub struct FlatSpec {
     pub area: Area,
 }
 
-/// A raw little-endian f32 raster (row-major, row 0 at `origin`'s y), or a 16-bit
-/// grey PNG scaled by `scale` and offset by `offset`.
+/// A 16-bit grey PNG height raster: height = value · `scale` + `offset` (m); pixel
+/// (0, 0) is at `origin` and row 0 is the southern (min y) row.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RasterSpec {
@@ -216,6 +231,9 @@ fn one() -> f64 {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ScatterSpec {
     pub kind: ObstacleKind,
+    /// Ground-truth class of the obstacles (default: the kind's name, e.g. `tree`).
+    #[serde(default)]
+    pub class: Option<String>,
     /// Obstacles per 100 m².
     pub density: f64,
     /// Size multiplier range (1 = the kind's nominal size).
@@ -237,6 +255,9 @@ fn unit_range() -> [f64; 2] {
 #[serde(deny_unknown_fields)]
 pub struct ObstacleSpec {
     pub kind: ObstacleKind,
+    /// Ground-truth class (default: the kind's name).
+    #[serde(default)]
+    pub class: Option<String>,
     pub position: P2,
     #[serde(default = "one")]
     pub scale: f64,
@@ -259,6 +280,21 @@ pub enum ObstacleKind {
     LampPost,
     Wall,
     Building,
+}
+
+impl ObstacleKind {
+    /// The name used in files, and the default class name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ObstacleKind::Tree => "tree",
+            ObstacleKind::Bush => "bush",
+            ObstacleKind::Rock => "rock",
+            ObstacleKind::FallenTrunk => "fallen_trunk",
+            ObstacleKind::LampPost => "lamp_post",
+            ObstacleKind::Wall => "wall",
+            ObstacleKind::Building => "building",
+        }
+    }
 }
 
 /// Where the sun is: shading and cast shadows.
@@ -420,6 +456,17 @@ impl WorldSpec {
                 return Err(format!("scatter[{i}]: scale must be a range 0 < lo ≤ hi"));
             }
         }
+        for (i, o) in self.obstacles.iter().enumerate() {
+            class(
+                &format!("obstacles[{i}]"),
+                o.class.as_deref().unwrap_or(o.kind.name()),
+            )?;
+            if !(o.scale > 0.0 && o.position.iter().all(|v| v.is_finite())) {
+                return Err(format!(
+                    "obstacles[{i}]: needs a finite position and a positive scale"
+                ));
+            }
+        }
         let t = &self.terrain;
         for o in &t.noise {
             if !(o.wavelength > 0.0 && o.amplitude.is_finite()) {
@@ -427,17 +474,23 @@ impl WorldSpec {
             }
         }
         for h in &t.hills {
-            if !(h.radius > 0.0 && h.height.is_finite()) {
-                return Err("terrain.hills: radius must be positive".into());
+            if h.effective_radius().is_none() || !h.height.is_finite() {
+                return Err(
+                    "terrain.hills: give a positive radius or a max_slope in (0, 89) \
+                     degrees (not both) and a non-zero height"
+                        .into(),
+                );
             }
         }
         for s in &t.slopes {
-            if !(0.0..89.0).contains(&s.inclination) {
-                return Err("terrain.slopes: inclination must be in [0, 89) degrees".into());
+            let run = (s.to[0] - s.from[0]).hypot(s.to[1] - s.from[1]);
+            if !(0.0..89.0).contains(&s.inclination) || run.is_nan() || run <= 0.0 {
+                return Err(
+                    "terrain.slopes: inclination must be in [0, 89) degrees and `from` \
+                     must differ from `to`"
+                        .into(),
+                );
             }
-            s.area
-                .validate()
-                .map_err(|m| format!("terrain.slopes: {m}"))?;
         }
         for f in &t.flats {
             f.area
