@@ -5,14 +5,21 @@
 //! the relief ([`Terrain`]: noise, hills of given radius or steepest slope, ramps of
 //! given inclination, flats, height rasters) and the ground surface ([`Ground`]:
 //! materials painted by regions, material roughness and offsets, water bodies) with its
-//! ground-truth class map. Obstacles, sensors and the bag recorder build on these.
+//! ground-truth class map; obstacles ([`Obstacle`]: trees, bushes, rocks, fallen trunks,
+//! lamp posts, walls, buildings) of exact ray-traceable [`Primitive`]s, placed or
+//! scattered by density, in the class map ([`Scene`]). Sensors and the bag recorder
+//! build on these.
 
 pub mod ground;
+pub mod obstacles;
+pub mod scene;
 pub mod shapes;
 pub mod terrain;
 pub mod world;
 
 pub use ground::{Ground, Surface};
+pub use obstacles::{Obstacle, Primitive, Ray};
+pub use scene::Scene;
 pub use shapes::{Area, P2};
 pub use terrain::Terrain;
 pub use world::{WorldError, WorldSpec};
