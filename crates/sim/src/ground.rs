@@ -115,7 +115,7 @@ impl Ground {
             path: self.spec.name.clone(),
             message: m,
         };
-        if !(resolution > 0.0) {
+        if resolution.is_nan() || resolution <= 0.0 {
             return Err(bad(format!(
                 "class map resolution must be positive, got {resolution}"
             )));

@@ -7,18 +7,24 @@
 //! materials painted by regions, material roughness and offsets, water bodies) with its
 //! ground-truth class map; obstacles ([`Obstacle`]: trees, bushes, rocks, fallen trunks,
 //! lamp posts, walls, buildings) of exact ray-traceable [`Primitive`]s, placed or
-//! scattered by density, in the class map ([`Scene`]). Sensors and the bag recorder
-//! build on these.
+//! scattered by density, in the class map ([`Scene`]); ray casting against a sampled
+//! surface with block skipping ([`SurfaceRaster`]) and a spinning LiDAR with labelled
+//! returns ([`scan`], OS1-64 and VLP-16 presets). The camera, trajectories and the bag
+//! recorder build on these.
 
 pub mod ground;
+pub mod lidar;
 pub mod obstacles;
+pub mod raycast;
 pub mod scene;
 pub mod shapes;
 pub mod terrain;
 pub mod world;
 
 pub use ground::{Ground, Surface};
+pub use lidar::{scan, LidarPoint, LidarSpec, Pose};
 pub use obstacles::{Obstacle, Primitive, Ray};
+pub use raycast::{Hit, SurfaceRaster};
 pub use scene::Scene;
 pub use shapes::{Area, P2};
 pub use terrain::Terrain;

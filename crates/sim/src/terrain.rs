@@ -46,7 +46,7 @@ impl Raster {
             path: what.to_owned(),
             message: format!("terrain.raster {}: {message}", spec.file.display()),
         };
-        if !(spec.resolution > 0.0) {
+        if spec.resolution.is_nan() || spec.resolution <= 0.0 {
             return Err(bad("resolution must be positive".into()));
         }
         let ext = spec.file.extension().and_then(|e| e.to_str()).unwrap_or("");
