@@ -31,11 +31,19 @@ hills = [{ center = [70.0, 70.0], radius = 20.0, height = 6.0 }]
 "#;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let scene = Scene::build(&WorldSpec::from_toml(WORLD, "speed")?)?;
+    let density = std::env::var("TREES").unwrap_or_else(|_| "3.0".into());
+    let world = WORLD.replace("density = 3.0", &format!("density = {density}"));
+    let scene = Scene::build(&WorldSpec::from_toml(&world, "speed")?)?;
     let t = Instant::now();
     let surface = SurfaceRaster::new(&scene, 0.05);
-    println!("surface raster 2001×2001 at 0.05 m: {:.2} s", t.elapsed().as_secs_f64());
-    for (name, spec) in [("OS1-64", LidarSpec::os1_64()), ("VLP-16", LidarSpec::vlp_16())] {
+    println!(
+        "surface raster 2001×2001 at 0.05 m: {:.2} s",
+        t.elapsed().as_secs_f64()
+    );
+    for (name, spec) in [
+        ("OS1-64", LidarSpec::os1_64()),
+        ("VLP-16", LidarSpec::vlp_16()),
+    ] {
         let rays = (spec.beams * spec.columns) as f64;
         let mut times = Vec::new();
         let mut points = 0;

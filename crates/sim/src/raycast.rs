@@ -41,6 +41,12 @@ pub struct SurfaceRaster {
     bx: usize,
     by: usize,
     block_max: Vec<f32>,
+    /// Bound on the ground's gradient (rise per metre) inside each block: how fast a
+    /// ray can close on the ground, so it can stride safely (sphere tracing on a
+    /// height field).
+    block_slope: Vec<f32>,
+    /// The highest ground anywhere: a ray above it going up hits no ground.
+    global_max: f64,
 }
 
 impl SurfaceRaster {
@@ -99,6 +105,24 @@ impl SurfaceRaster {
                 }
             }
         }
+        let mut block_slope = vec![0.0f32; bx * by];
+        for j in 0..ny - 1 {
+            for i in 0..nx - 1 {
+                let h = |a: usize, b: usize| height[b * nx + a];
+                let edge = [
+                    (h(i + 1, j) - h(i, j)).abs(),
+                    (h(i, j + 1) - h(i, j)).abs(),
+                    (h(i + 1, j + 1) - h(i + 1, j)).abs(),
+                    (h(i + 1, j + 1) - h(i, j + 1)).abs(),
+                ]
+                .into_iter()
+                .fold(0.0f32, f32::max);
+                // A bilinear cell's gradient is at most √2 × its steepest edge; 1.5 for margin.
+                let g = 1.5 * edge / resolution as f32;
+                let b = &mut block_slope[(j / BLOCK) * bx + i / BLOCK];
+                *b = b.max(g);
+            }
+        }
         SurfaceRaster {
             origin: e.min,
             resolution,
@@ -109,7 +133,9 @@ impl SurfaceRaster {
             material,
             bx,
             by,
+            global_max: block_max.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64,
             block_max,
+            block_slope,
         }
     }
 
@@ -165,8 +191,12 @@ impl SurfaceRaster {
         let horizontal = ray.dir[0].hypot(ray.dir[1]);
         let mut t = t0;
         let mut prev: Option<(f64, f64)> = None; // (t, ray z − ground) at the last sample
+        let global_max = self.global_max;
         while t <= t1 {
             let p = ray.at(t);
+            if ray.dir[2] >= 0.0 && p[2] > global_max {
+                return None; // above all the ground and not coming down
+            }
             let block = self.block_of(p[0], p[1]);
             if let Some(b) = block {
                 let top = self.block_max[b] as f64;
@@ -211,10 +241,19 @@ impl SurfaceRaster {
                 });
             }
             prev = Some((t, f));
-            // Half a cell per sample along the horizontal; steep rays step by height.
-            t += (step * 0.5 / horizontal.max(1e-6))
-                .min(f.max(step * 0.5) / ray.dir[2].abs().max(1e-6))
-                .max(step * 0.05);
+            // Stride as far as the ground can rise to meet the ray (never past the
+            // block, whose bound is local), at least a tenth of a cell.
+            let (slope, exit) = match block {
+                Some(b) => (self.block_slope[b] as f64, self.block_exit(ray, t, b) - t),
+                None => (10.0, step),
+            };
+            let closing = slope * horizontal - ray.dir[2];
+            let safe = if closing > 1e-12 {
+                f / closing
+            } else {
+                f64::INFINITY
+            };
+            t += safe.min(exit.max(step * 0.1)).max(step * 0.1);
         }
         None
     }
@@ -262,46 +301,65 @@ impl SurfaceRaster {
     }
 }
 
-/// Obstacle parts near a sensor, for a scan's worth of rays.
+/// Side of the cells of the obstacle grid (m).
+const PART_CELL: f64 = 2.0;
+
+/// Obstacle parts near a sensor, in a 2-D grid, for a scan's worth of rays: a ray
+/// tests only the parts in the cells it crosses, nearest first, and stops once a hit
+/// is nearer than the next cell.
 pub struct NearbyParts<'a> {
-    parts: Vec<(&'a Primitive, u16, u32, [f64; 2], f64)>,
+    parts: Vec<(&'a Primitive, u16, u32)>,
+    origin: [f64; 2],
+    nx: usize,
+    ny: usize,
+    cells: Vec<Vec<u32>>,
 }
 
 impl<'a> NearbyParts<'a> {
     /// Parts whose bounds come within `range` of `at` (horizontal).
     pub fn gather(scene: &'a Scene, at: [f64; 2], range: f64) -> Self {
-        let mut parts = Vec::new();
+        let origin = [at[0] - range, at[1] - range];
+        let n = ((2.0 * range) / PART_CELL).ceil().max(1.0) as usize;
+        let mut grid = NearbyParts {
+            parts: Vec::new(),
+            origin,
+            nx: n,
+            ny: n,
+            cells: vec![Vec::new(); n * n],
+        };
         for o in &scene.obstacles {
             for p in &o.parts {
                 let (lo, hi, _) = p.bounds();
-                let c = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
-                let r = (hi[0] - lo[0]).hypot(hi[1] - lo[1]) / 2.0;
-                if (c[0] - at[0]).hypot(c[1] - at[1]) <= range + r {
-                    parts.push((p, o.class, o.instance, c, r));
+                let to_cell = |v: f64, k: usize| ((v - origin[k]) / PART_CELL).floor();
+                let (x0, x1) = (
+                    to_cell(lo[0], 0).max(0.0),
+                    to_cell(hi[0], 0).min(n as f64 - 1.0),
+                );
+                let (y0, y1) = (
+                    to_cell(lo[1], 1).max(0.0),
+                    to_cell(hi[1], 1).min(n as f64 - 1.0),
+                );
+                if x0 > x1 || y0 > y1 {
+                    continue;
+                }
+                let id = grid.parts.len() as u32;
+                grid.parts.push((p, o.class, o.instance));
+                for cy in y0 as usize..=y1 as usize {
+                    for cx in x0 as usize..=x1 as usize {
+                        grid.cells[cy * n + cx].push(id);
+                    }
                 }
             }
         }
-        NearbyParts { parts }
+        grid
     }
 
-    /// Nearest obstacle hit within `t_max`.
-    pub fn cast(&self, ray: &Ray, t_max: f64) -> Option<Hit> {
-        let mut best: Option<Hit> = None;
-        let h = ray.dir[0].hypot(ray.dir[1]);
-        for &(p, class, instance, c, r) in &self.parts {
-            // Horizontal distance from the part's centre to the ray's line: a cheap
-            // reject before the exact test.
-            if h > 1e-9 {
-                let (ox, oy) = (c[0] - ray.origin[0], c[1] - ray.origin[1]);
-                let along = (ox * ray.dir[0] + oy * ray.dir[1]) / h;
-                let perp = (ox * ray.dir[1] - oy * ray.dir[0]).abs() / h;
-                if perp > r || along < -r {
-                    continue;
-                }
-            }
+    fn test_cell(&self, cell: usize, ray: &Ray, best: &mut Option<Hit>, t_max: f64) {
+        for &id in &self.cells[cell] {
+            let (p, class, instance) = self.parts[id as usize];
             let limit = best.map_or(t_max, |b| b.t);
             if let Some((t, normal)) = p.intersect(ray, 1e-6, limit) {
-                best = Some(Hit {
+                *best = Some(Hit {
                     t,
                     point: ray.at(t),
                     normal,
@@ -311,7 +369,67 @@ impl<'a> NearbyParts<'a> {
                 });
             }
         }
-        best
+    }
+
+    /// Nearest obstacle hit within `t_max`.
+    pub fn cast(&self, ray: &Ray, t_max: f64) -> Option<Hit> {
+        let mut best: Option<Hit> = None;
+        let u = (ray.origin[0] - self.origin[0]) / PART_CELL;
+        let v = (ray.origin[1] - self.origin[1]) / PART_CELL;
+        if u < 0.0 || v < 0.0 || u >= self.nx as f64 || v >= self.ny as f64 {
+            return None; // rays start at the sensor, inside the grid
+        }
+        let (mut cx, mut cy) = (u as i64, v as i64);
+        let horizontal = ray.dir[0].hypot(ray.dir[1]);
+        if horizontal < 1e-9 {
+            self.test_cell(cy as usize * self.nx + cx as usize, ray, &mut best, t_max);
+            return best;
+        }
+        // Amanatides–Woo traversal in units of the 3-D ray parameter t.
+        let (dx, dy) = (ray.dir[0], ray.dir[1]);
+        let step_x = if dx > 0.0 { 1 } else { -1 };
+        let step_y = if dy > 0.0 { 1 } else { -1 };
+        let next_edge = |c: i64, s: i64, o: f64| self_edge(c, s) * PART_CELL + o;
+        let mut t_x = if dx.abs() > 1e-15 {
+            (next_edge(cx, step_x, self.origin[0]) - ray.origin[0]) / dx
+        } else {
+            f64::INFINITY
+        };
+        let mut t_y = if dy.abs() > 1e-15 {
+            (next_edge(cy, step_y, self.origin[1]) - ray.origin[1]) / dy
+        } else {
+            f64::INFINITY
+        };
+        let (dt_x, dt_y) = (
+            PART_CELL / dx.abs().max(1e-15),
+            PART_CELL / dy.abs().max(1e-15),
+        );
+        loop {
+            self.test_cell(cy as usize * self.nx + cx as usize, ray, &mut best, t_max);
+            let t_next = t_x.min(t_y);
+            if best.is_some_and(|b| b.t <= t_next) || t_next > t_max {
+                return best;
+            }
+            if t_x < t_y {
+                cx += step_x;
+                t_x += dt_x;
+            } else {
+                cy += step_y;
+                t_y += dt_y;
+            }
+            if cx < 0 || cy < 0 || cx >= self.nx as i64 || cy >= self.ny as i64 {
+                return best;
+            }
+        }
+    }
+}
+
+/// Index of the cell edge a ray stepping by `s` from cell `c` crosses next.
+fn self_edge(c: i64, s: i64) -> f64 {
+    if s > 0 {
+        (c + 1) as f64
+    } else {
+        c as f64
     }
 }
 
