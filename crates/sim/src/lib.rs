@@ -9,9 +9,11 @@
 //! lamp posts, walls, buildings) of exact ray-traceable [`Primitive`]s, placed or
 //! scattered by density, in the class map ([`Scene`]); ray casting against a sampled
 //! surface with block skipping ([`SurfaceRaster`]) and a spinning LiDAR with labelled
-//! returns ([`scan`], OS1-64 and VLP-16 presets). The camera, trajectories and the bag
+//! returns ([`scan`], OS1-64 and VLP-16 presets); a pinhole camera rendered with
+//! textures, sun shading and cast shadows ([`Renderer`]). Trajectories and the bag
 //! recorder build on these.
 
+pub mod camera;
 pub mod ground;
 pub mod lidar;
 pub mod obstacles;
@@ -21,6 +23,7 @@ pub mod shapes;
 pub mod terrain;
 pub mod world;
 
+pub use camera::{CameraSpec, Renderer};
 pub use ground::{Ground, Surface};
 pub use lidar::{scan, LidarPoint, LidarSpec, Pose};
 pub use obstacles::{Obstacle, Primitive, Ray};

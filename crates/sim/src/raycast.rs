@@ -22,6 +22,8 @@ pub struct Hit {
     pub class: u16,
     /// Obstacle instance (0 for the ground).
     pub instance: u32,
+    /// Index of the obstacle part hit (trunk 0, canopy 1, …); 0 for the ground.
+    pub part: u16,
     /// Material index for ground hits, `None` for obstacles and water.
     pub material: Option<usize>,
 }
@@ -233,6 +235,7 @@ impl SurfaceRaster {
                     normal: self.normal_at(q[0], q[1]),
                     class: self.class[v],
                     instance: 0,
+                    part: 0,
                     material: if water {
                         None
                     } else {
@@ -308,7 +311,7 @@ const PART_CELL: f64 = 2.0;
 /// tests only the parts in the cells it crosses, nearest first, and stops once a hit
 /// is nearer than the next cell.
 pub struct NearbyParts<'a> {
-    parts: Vec<(&'a Primitive, u16, u32)>,
+    parts: Vec<(&'a Primitive, u16, u32, u16)>,
     origin: [f64; 2],
     nx: usize,
     ny: usize,
@@ -328,7 +331,7 @@ impl<'a> NearbyParts<'a> {
             cells: vec![Vec::new(); n * n],
         };
         for o in &scene.obstacles {
-            for p in &o.parts {
+            for (part, p) in o.parts.iter().enumerate() {
                 let (lo, hi, _) = p.bounds();
                 let to_cell = |v: f64, k: usize| ((v - origin[k]) / PART_CELL).floor();
                 let (x0, x1) = (
@@ -343,7 +346,7 @@ impl<'a> NearbyParts<'a> {
                     continue;
                 }
                 let id = grid.parts.len() as u32;
-                grid.parts.push((p, o.class, o.instance));
+                grid.parts.push((p, o.class, o.instance, part as u16));
                 for cy in y0 as usize..=y1 as usize {
                     for cx in x0 as usize..=x1 as usize {
                         grid.cells[cy * n + cx].push(id);
@@ -356,7 +359,7 @@ impl<'a> NearbyParts<'a> {
 
     fn test_cell(&self, cell: usize, ray: &Ray, best: &mut Option<Hit>, t_max: f64) {
         for &id in &self.cells[cell] {
-            let (p, class, instance) = self.parts[id as usize];
+            let (p, class, instance, part) = self.parts[id as usize];
             let limit = best.map_or(t_max, |b| b.t);
             if let Some((t, normal)) = p.intersect(ray, 1e-6, limit) {
                 *best = Some(Hit {
@@ -365,6 +368,7 @@ impl<'a> NearbyParts<'a> {
                     normal,
                     class,
                     instance,
+                    part,
                     material: None,
                 });
             }

@@ -1,0 +1,264 @@
+//! A pinhole RGB camera rendered by ray casting: material textures sampled with
+//! bilinear filtering at their physical tile size, sun shading with cast shadows, sky.
+
+use std::path::Path;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::lidar::Pose;
+use crate::obstacles::Ray;
+use crate::raycast::{cast, Hit, NearbyParts, SurfaceRaster};
+use crate::scene::Scene;
+use crate::world::{ObstacleKind, WorldError};
+
+/// Intrinsics and exposure. The optical frame is ROS's: z forward, x right, y down.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    pub width: u32,
+    pub height: u32,
+    /// Horizontal field of view, degrees (square pixels, principal point at the centre).
+    pub hfov: f64,
+    /// Brightness multiplier.
+    pub exposure: f64,
+    pub max_range: f64,
+    pub rate_hz: f64,
+}
+
+impl Default for CameraSpec {
+    fn default() -> Self {
+        CameraSpec {
+            width: 640,
+            height: 480,
+            hfov: 90.0,
+            exposure: 1.0,
+            max_range: 80.0,
+            rate_hz: 10.0,
+        }
+    }
+}
+
+impl CameraSpec {
+    pub fn fx(&self) -> f64 {
+        self.width as f64 / 2.0 / (self.hfov.to_radians() / 2.0).tan()
+    }
+
+    /// The intrinsic matrix K, row-major, as `sensor_msgs/CameraInfo` carries it.
+    pub fn k(&self) -> [f64; 9] {
+        let f = self.fx();
+        [
+            f,
+            0.0,
+            self.width as f64 / 2.0,
+            0.0,
+            f,
+            self.height as f64 / 2.0,
+            0.0,
+            0.0,
+            1.0,
+        ]
+    }
+
+    /// Pixel coordinates (u right, v down; pixel centres at +0.5) of a point in the
+    /// optical frame, if in front of the camera.
+    pub fn project(&self, p: [f64; 3]) -> Option<[f64; 2]> {
+        let k = self.k();
+        (p[2] > 0.0).then(|| [k[0] * p[0] / p[2] + k[2], k[4] * p[1] / p[2] + k[5]])
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if self.width == 0 || self.height == 0 || self.width > 8192 || self.height > 8192 {
+            return Err("camera: width and height must be 1–8192 pixels".into());
+        }
+        if !(self.hfov > 1.0
+            && self.hfov < 179.0
+            && self.exposure > 0.0
+            && self.max_range > 0.0
+            && self.rate_hz > 0.0)
+        {
+            return Err(
+                "camera: hfov in (1, 179) degrees, positive exposure, max_range and rate".into(),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// A decoded material texture (linear interpretation of its 8-bit values).
+#[derive(Clone, Debug)]
+struct Texture {
+    width: usize,
+    height: usize,
+    rgb: Vec<u8>,
+    tile: f64,
+}
+
+impl Texture {
+    fn sample(&self, x: f64, y: f64) -> [f64; 3] {
+        let u = (x / self.tile).rem_euclid(1.0) * self.width as f64 - 0.5;
+        let v = (1.0 - (y / self.tile).rem_euclid(1.0)) * self.height as f64 - 0.5;
+        let (i0, j0) = (u.floor(), v.floor());
+        let (fu, fv) = (u - i0, v - j0);
+        let wrap = |a: f64, n: usize| (a as i64).rem_euclid(n as i64) as usize;
+        let mut out = [0.0; 3];
+        for (di, dj, w) in [
+            (0.0, 0.0, (1.0 - fu) * (1.0 - fv)),
+            (1.0, 0.0, fu * (1.0 - fv)),
+            (0.0, 1.0, (1.0 - fu) * fv),
+            (1.0, 1.0, fu * fv),
+        ] {
+            let (i, j) = (wrap(i0 + di, self.width), wrap(j0 + dj, self.height));
+            for (c, o) in out.iter_mut().enumerate() {
+                *o += w * self.rgb[(j * self.width + i) * 3 + c] as f64 / 255.0;
+            }
+        }
+        out
+    }
+}
+
+/// Renders camera frames of a scene.
+pub struct Renderer<'a> {
+    scene: &'a Scene,
+    surface: &'a SurfaceRaster,
+    textures: Vec<Texture>,
+    sun: [f64; 3],
+    ambient: f64,
+}
+
+impl<'a> Renderer<'a> {
+    /// Loads every material's texture (an unreadable one is an error naming it).
+    pub fn new(scene: &'a Scene, surface: &'a SurfaceRaster) -> Result<Self, WorldError> {
+        let spec = scene.spec();
+        let mut textures = Vec::new();
+        for m in &spec.materials {
+            let img = image::open(Path::new(&m.texture)).map_err(|e| WorldError::Texture {
+                path: spec.name.clone(),
+                texture: m.texture.clone(),
+                message: e.to_string(),
+            })?;
+            let rgb = img.to_rgb8();
+            textures.push(Texture {
+                width: rgb.width() as usize,
+                height: rgb.height() as usize,
+                rgb: rgb.into_raw(),
+                tile: m.tile_size,
+            });
+        }
+        let (az, el) = (
+            spec.sun.azimuth.to_radians(),
+            spec.sun.elevation.to_radians(),
+        );
+        Ok(Renderer {
+            scene,
+            surface,
+            textures,
+            sun: [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()],
+            ambient: spec.sun.ambient,
+        })
+    }
+
+    /// Unit vector towards the sun.
+    pub fn sun(&self) -> [f64; 3] {
+        self.sun
+    }
+
+    /// Light reaching a surface point with normal `n`: ambient sky light plus direct
+    /// sun unless something lies between the point and the sun.
+    pub fn illumination(&self, parts: &NearbyParts, point: [f64; 3], n: [f64; 3]) -> f64 {
+        let cos = n[0] * self.sun[0] + n[1] * self.sun[1] + n[2] * self.sun[2];
+        if cos <= 0.0 {
+            return self.ambient;
+        }
+        let origin = [
+            point[0] + n[0] * 0.02,
+            point[1] + n[1] * 0.02,
+            point[2] + n[2] * 0.02,
+        ];
+        let shadow = Ray {
+            origin,
+            dir: self.sun,
+        };
+        if cast(self.surface, parts, &shadow, 60.0).is_some() {
+            self.ambient
+        } else {
+            self.ambient + (1.0 - self.ambient) * cos
+        }
+    }
+
+    fn albedo(&self, hit: &Hit) -> [f64; 3] {
+        if let Some(m) = hit.material {
+            return self.textures[m].sample(hit.point[0], hit.point[1]);
+        }
+        if hit.instance == 0 {
+            // Water: its colour with a share of sky.
+            let w = self
+                .scene
+                .spec()
+                .water
+                .first()
+                .map_or([52, 86, 110], |w| w.colour);
+            return [
+                w[0] as f64 / 255.0 * 0.8 + 0.12,
+                w[1] as f64 / 255.0 * 0.8 + 0.14,
+                w[2] as f64 / 255.0 * 0.8 + 0.17,
+            ];
+        }
+        let kind = self.scene.obstacles[hit.instance as usize - 1].kind;
+        match (kind, hit.part) {
+            (ObstacleKind::Tree, 0) => [0.33, 0.24, 0.15],
+            (ObstacleKind::Tree, _) => [0.18, 0.36, 0.12],
+            (ObstacleKind::Bush, _) => [0.22, 0.42, 0.16],
+            (ObstacleKind::Rock, _) => [0.5, 0.48, 0.45],
+            (ObstacleKind::FallenTrunk, _) => [0.4, 0.3, 0.2],
+            (ObstacleKind::LampPost, _) => [0.3, 0.3, 0.32],
+            (ObstacleKind::Wall, _) => [0.62, 0.56, 0.5],
+            (ObstacleKind::Building, _) => [0.72, 0.66, 0.6],
+        }
+    }
+
+    fn sky(dir: [f64; 3]) -> [f64; 3] {
+        let t = dir[2].clamp(0.0, 1.0);
+        [0.78 - 0.4 * t, 0.84 - 0.28 * t, 0.92 - 0.05 * t]
+    }
+
+    /// An `rgb8` image (row-major, top row first) seen from `pose` (optical frame →
+    /// world).
+    pub fn render(&self, spec: &CameraSpec, pose: &Pose) -> Vec<u8> {
+        let parts = NearbyParts::gather(
+            self.scene,
+            [pose.position[0], pose.position[1]],
+            spec.max_range + 60.0,
+        );
+        let k = spec.k();
+        let (w, h) = (spec.width as usize, spec.height as usize);
+        let mut img = vec![0u8; w * h * 3];
+        img.par_chunks_mut(w * 3).enumerate().for_each(|(v, row)| {
+            for u in 0..w {
+                let d = [
+                    (u as f64 + 0.5 - k[2]) / k[0],
+                    (v as f64 + 0.5 - k[5]) / k[4],
+                    1.0,
+                ];
+                let n = (d[0] * d[0] + d[1] * d[1] + 1.0).sqrt();
+                let dir = pose.rotate([d[0] / n, d[1] / n, d[2] / n]);
+                let ray = Ray {
+                    origin: pose.position,
+                    dir,
+                };
+                let colour = match cast(self.surface, &parts, &ray, spec.max_range) {
+                    Some(hit) => {
+                        let a = self.albedo(&hit);
+                        let l = self.illumination(&parts, hit.point, hit.normal) * spec.exposure;
+                        [a[0] * l, a[1] * l, a[2] * l]
+                    }
+                    None => Self::sky(dir),
+                };
+                for c in 0..3 {
+                    row[u * 3 + c] = (colour[c].clamp(0.0, 1.0) * 255.0).round() as u8;
+                }
+            }
+        });
+        img
+    }
+}
