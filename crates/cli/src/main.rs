@@ -66,7 +66,7 @@ enum Command {
         /// Weights file to write; checkpoints, loss CSV and loss PNG go beside it.
         #[arg(long, default_value = "vae.safetensors")]
         out: PathBuf,
-        /// Optimisation steps (default 3000; with --resume, raises the total).
+        /// Optimisation steps (default 600; with --resume, raises the total).
         #[arg(long)]
         steps: Option<u64>,
         /// Patches per step (default 256).
@@ -87,7 +87,7 @@ enum Command {
         /// Weight of the KL term (default 1).
         #[arg(long)]
         beta: Option<f64>,
-        /// Weight of the height channel in the reconstruction loss (default 1).
+        /// Weight of the height channel in the reconstruction loss (default 4).
         #[arg(long)]
         height_weight: Option<f64>,
         /// Fraction of procedural patches (default 0.3).

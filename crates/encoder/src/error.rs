@@ -21,7 +21,7 @@ pub enum EncodeError {
 /// A weights file that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum WeightsError {
-    #[error("cannot read weights file {path}: {source}")]
+    #[error("cannot read weights file {path}")]
     Io {
         path: PathBuf,
         source: std::io::Error,

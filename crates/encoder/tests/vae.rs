@@ -30,11 +30,10 @@ fn trained(arch: VaeArch) -> (Trainer, std::path::PathBuf) {
     for _ in 0..5 {
         t.train_step().unwrap();
     }
-    let dir = std::env::temp_dir().join(format!(
-        "trav-enc-{}-{:?}",
-        std::process::id(),
-        arch.channels
-    ));
+    // One folder per call: the tests run in parallel and would share the file.
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("trav-enc-{}-{n}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("w.safetensors");
     t.export_weights(&path).unwrap();

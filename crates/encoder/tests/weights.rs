@@ -14,8 +14,13 @@ fn small_weights() -> Vec<u8> {
         ..TrainConfig::default()
     };
     let t = Trainer::new(config, TextureSet::default()).unwrap();
-    let path =
-        std::env::temp_dir().join(format!("trav-weights-{}.safetensors", std::process::id()));
+    // One file per call: the tests run in parallel.
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let path = std::env::temp_dir().join(format!(
+        "trav-weights-{}-{n}.safetensors",
+        std::process::id()
+    ));
     t.export_weights(&path).unwrap();
     let bytes = std::fs::read(&path).unwrap();
     let _ = std::fs::remove_file(&path);

@@ -322,7 +322,7 @@ impl Default for SunSpec {
 /// Why a world file cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum WorldError {
-    #[error("cannot read world file {path}: {source}")]
+    #[error("cannot read world file {path}")]
     Io {
         path: PathBuf,
         source: std::io::Error,

@@ -69,7 +69,7 @@ impl Texture {
 /// Why a texture folder could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum DataError {
-    #[error("cannot read texture folder {path}: {source}")]
+    #[error("cannot read texture folder {path}")]
     Io {
         path: PathBuf,
         source: std::io::Error,

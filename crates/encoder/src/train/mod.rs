@@ -62,14 +62,16 @@ impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
             arch: VaeArch::default(),
-            steps: 3000,
+            // The shipped model's settings (weights/MODEL_CARD.md): longer runs and
+            // an unweighted height channel discriminated worse on held-out ground.
+            steps: 600,
             batch: 256,
             lr: 2e-3,
             min_lr_fraction: 0.05,
             warmup: 100,
             weight_decay: 1e-4,
             beta: 1.0,
-            height_weight: 1.0,
+            height_weight: 4.0,
             seed: 1,
             augment: Augment::default(),
             validation_patches: 2048,
