@@ -10,8 +10,9 @@
 //! scattered by density, in the class map ([`Scene`]); ray casting against a sampled
 //! surface with block skipping ([`SurfaceRaster`]) and a spinning LiDAR with labelled
 //! returns ([`scan`], OS1-64 and VLP-16 presets); a pinhole camera rendered with
-//! textures, sun shading and cast shadows ([`Renderer`]). Trajectories and the bag
-//! recorder build on these.
+//! textures, sun shading and cast shadows ([`Renderer`]); the robot and its drive
+//! ([`Trajectory`]: waypoints at a speed, teleoperation spans, poses that follow the
+//! ground's slope). The bag recorder builds on these.
 
 pub mod camera;
 pub mod ground;
@@ -21,6 +22,7 @@ pub mod raycast;
 pub mod scene;
 pub mod shapes;
 pub mod terrain;
+pub mod trajectory;
 pub mod world;
 
 pub use camera::{CameraSpec, Renderer};
@@ -31,4 +33,5 @@ pub use raycast::{Hit, SurfaceRaster};
 pub use scene::Scene;
 pub use shapes::{Area, P2};
 pub use terrain::Terrain;
+pub use trajectory::{RobotSpec, Trajectory, TrajectorySpec};
 pub use world::{WorldError, WorldSpec};

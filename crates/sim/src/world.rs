@@ -35,6 +35,12 @@ pub struct WorldSpec {
     pub obstacles: Vec<ObstacleSpec>,
     #[serde(default)]
     pub sun: SunSpec,
+    /// The platform and its sensor mounts (default: a Husky).
+    #[serde(default)]
+    pub robot: crate::trajectory::RobotSpec,
+    /// Where the robot drives (needed to record a bag).
+    #[serde(default)]
+    pub trajectory: Option<crate::trajectory::TrajectorySpec>,
 }
 
 fn default_seed() -> u64 {
@@ -496,6 +502,13 @@ impl WorldSpec {
             f.area
                 .validate()
                 .map_err(|m| format!("terrain.flats: {m}"))?;
+        }
+        if let Some(t) = &self.trajectory {
+            crate::trajectory::Trajectory::new(t)?;
+        }
+        let r = &self.robot;
+        if !(r.length > 0.0 && r.width > 0.0 && r.base_height >= 0.0) {
+            return Err("robot: length and width must be positive, base_height ≥ 0".into());
         }
         let sun = &self.sun;
         if !(0.0..=90.0).contains(&sun.elevation) || !(0.0..=1.0).contains(&sun.ambient) {

@@ -49,6 +49,11 @@ kind = "tree"
 density = 0.5
 polygon = [[0.0, 18.0], [40.0, 18.0], [40.0, 30.0], [0.0, 30.0]]
 
+[trajectory]
+waypoints = [[2.0, 15.0], [38.0, 15.0]]
+speed = 1.5
+teleop = [[0.0, 10.0]]
+
 [terrain]
 base_height = 10.0
 noise = [{ amplitude = 0.3, wavelength = 12.0 }]
@@ -65,6 +70,8 @@ fn a_park_parses_with_defaults_filled_in() {
     assert!(matches!(w.regions[1].area, Area::Band { width, .. } if width == 2.5));
     assert!(matches!(w.water[0].area, Area::Disc { radius, .. } if radius == 4.0));
     assert_eq!(w.sun.elevation, 45.0);
+    assert_eq!(w.robot.length, 0.99, "a Husky by default");
+    assert_eq!(w.trajectory.as_ref().unwrap().speed, 1.5);
     // Round trip through TOML keeps everything.
     let again = WorldSpec::from_toml(&toml::to_string(&w).unwrap(), "again").unwrap();
     assert_eq!(again, w);
@@ -109,6 +116,7 @@ fn impossible_worlds_name_what_is_wrong() {
             "did not match any variant",
         ),
         (PARK.replace("density = 0.5", "density = -3.0"), "density"),
+        (PARK.replace("speed = 1.5", "speed = 0.0"), "speed"),
         (
             PARK.replace("name = \"tiny-park\"", "name = \"x\"\ncolour = 3"),
             "unknown field",
