@@ -61,6 +61,9 @@ pub enum Primitive {
 
 /// Rotates a world vector by −yaw about z (into a yawed local frame).
 fn to_local(v: [f64; 3], yaw: f64) -> [f64; 3] {
+    if yaw == 0.0 {
+        return v; // round canopies and posts: no trigonometry per ray
+    }
     let (s, c) = yaw.sin_cos();
     [c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]]
 }

@@ -49,7 +49,14 @@ pub struct SurfaceRaster {
     block_slope: Vec<f32>,
     /// The highest ground anywhere: a ray above it going up hits no ground.
     global_max: f64,
+    /// Slope bounds over super-blocks of SUPER × SUPER blocks, so rays far above the
+    /// ground stride past several blocks at once.
+    sx: usize,
+    super_slope: Vec<f32>,
 }
+
+/// Blocks per side of a super-block.
+const SUPER: usize = 8;
 
 impl SurfaceRaster {
     /// Samples the scene's ground every `resolution` metres over its extent.
@@ -125,8 +132,18 @@ impl SurfaceRaster {
                 *b = b.max(g);
             }
         }
+        let (sx, sy) = (bx.div_ceil(SUPER), by.div_ceil(SUPER));
+        let mut super_slope = vec![0.0f32; sx * sy];
+        for bj in 0..by {
+            for bi in 0..bx {
+                let v = &mut super_slope[(bj / SUPER) * sx + bi / SUPER];
+                *v = v.max(block_slope[bj * bx + bi]);
+            }
+        }
         SurfaceRaster {
             origin: e.min,
+            sx,
+            super_slope,
             resolution,
             nx,
             ny,
@@ -246,17 +263,34 @@ impl SurfaceRaster {
             prev = Some((t, f));
             // Stride as far as the ground can rise to meet the ray (never past the
             // block, whose bound is local), at least a tenth of a cell.
-            let (slope, exit) = match block {
-                Some(b) => (self.block_slope[b] as f64, self.block_exit(ray, t, b) - t),
-                None => (10.0, step),
+            // Two bounds, both safe: the block's (steep places stay local) and the
+            // super-block's (long strides over gentle ground); take the longer.
+            let stride = |slope: f64, exit: f64| {
+                let closing = slope * horizontal - ray.dir[2];
+                let safe = if closing > 1e-12 {
+                    f / closing
+                } else {
+                    f64::INFINITY
+                };
+                safe.min(exit)
             };
-            let closing = slope * horizontal - ray.dir[2];
-            let safe = if closing > 1e-12 {
-                f / closing
-            } else {
-                f64::INFINITY
+            let advance = match block {
+                Some(b) => {
+                    let (bi, bj) = (b % self.bx, b / self.bx);
+                    let near = stride(
+                        self.block_slope[b] as f64,
+                        self.cell_exit(ray, t, bi, bj, BLOCK) - t,
+                    );
+                    let s = (bj / SUPER) * self.sx + bi / SUPER;
+                    let far = stride(
+                        self.super_slope[s] as f64,
+                        self.cell_exit(ray, t, bi / SUPER, bj / SUPER, BLOCK * SUPER) - t,
+                    );
+                    near.max(far)
+                }
+                None => step,
             };
-            t += safe.min(exit.max(step * 0.1)).max(step * 0.1);
+            t += advance.max(step * 0.1);
         }
         None
     }
@@ -272,8 +306,12 @@ impl SurfaceRaster {
     }
 
     fn block_exit(&self, ray: &Ray, t: f64, b: usize) -> f64 {
-        let (bi, bj) = (b % self.bx, b / self.bx);
-        let side = BLOCK as f64 * self.resolution;
+        self.cell_exit(ray, t, b % self.bx, b / self.bx, BLOCK)
+    }
+
+    /// Where the ray leaves square (bi, bj) of `cells` × `cells` raster cells.
+    fn cell_exit(&self, ray: &Ray, t: f64, bi: usize, bj: usize, cells: usize) -> f64 {
+        let side = cells as f64 * self.resolution;
         let lo = [
             self.origin[0] + bi as f64 * side,
             self.origin[1] + bj as f64 * side,
@@ -311,7 +349,8 @@ const PART_CELL: f64 = 2.0;
 /// tests only the parts in the cells it crosses, nearest first, and stops once a hit
 /// is nearer than the next cell.
 pub struct NearbyParts<'a> {
-    parts: Vec<(&'a Primitive, u16, u32, u16)>,
+    /// Part, class, instance, part index, and its bounding circle (centre, radius).
+    parts: Vec<(&'a Primitive, u16, u32, u16, [f64; 2], f64)>,
     origin: [f64; 2],
     nx: usize,
     ny: usize,
@@ -346,7 +385,9 @@ impl<'a> NearbyParts<'a> {
                     continue;
                 }
                 let id = grid.parts.len() as u32;
-                grid.parts.push((p, o.class, o.instance, part as u16));
+                let c = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
+                let r = (hi[0] - lo[0]).hypot(hi[1] - lo[1]) / 2.0;
+                grid.parts.push((p, o.class, o.instance, part as u16, c, r));
                 for cy in y0 as usize..=y1 as usize {
                     for cx in x0 as usize..=x1 as usize {
                         grid.cells[cy * n + cx].push(id);
@@ -358,8 +399,15 @@ impl<'a> NearbyParts<'a> {
     }
 
     fn test_cell(&self, cell: usize, ray: &Ray, best: &mut Option<Hit>, t_max: f64) {
+        let h2 = ray.dir[0] * ray.dir[0] + ray.dir[1] * ray.dir[1];
         for &id in &self.cells[cell] {
-            let (p, class, instance, part) = self.parts[id as usize];
+            let (p, class, instance, part, c, r) = self.parts[id as usize];
+            // Cheap reject: the ray's line passes farther than the bounding circle.
+            let (ox, oy) = (c[0] - ray.origin[0], c[1] - ray.origin[1]);
+            let cross = ox * ray.dir[1] - oy * ray.dir[0];
+            if h2 > 1e-18 && cross * cross > r * r * h2 {
+                continue;
+            }
             let limit = best.map_or(t_max, |b| b.t);
             if let Some((t, normal)) = p.intersect(ray, 1e-6, limit) {
                 *best = Some(Hit {
