@@ -342,6 +342,17 @@ impl SurfaceRaster {
     }
 }
 
+/// A part in the obstacle grid, with what a hit reports and its bounding circle.
+#[derive(Clone, Copy)]
+struct GridPart<'a> {
+    shape: &'a Primitive,
+    class: u16,
+    instance: u32,
+    part: u16,
+    center: [f64; 2],
+    radius: f64,
+}
+
 /// Side of the cells of the obstacle grid (m).
 const PART_CELL: f64 = 2.0;
 
@@ -349,8 +360,7 @@ const PART_CELL: f64 = 2.0;
 /// tests only the parts in the cells it crosses, nearest first, and stops once a hit
 /// is nearer than the next cell.
 pub struct NearbyParts<'a> {
-    /// Part, class, instance, part index, and its bounding circle (centre, radius).
-    parts: Vec<(&'a Primitive, u16, u32, u16, [f64; 2], f64)>,
+    parts: Vec<GridPart<'a>>,
     origin: [f64; 2],
     nx: usize,
     ny: usize,
@@ -387,7 +397,14 @@ impl<'a> NearbyParts<'a> {
                 let id = grid.parts.len() as u32;
                 let c = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
                 let r = (hi[0] - lo[0]).hypot(hi[1] - lo[1]) / 2.0;
-                grid.parts.push((p, o.class, o.instance, part as u16, c, r));
+                grid.parts.push(GridPart {
+                    shape: p,
+                    class: o.class,
+                    instance: o.instance,
+                    part: part as u16,
+                    center: c,
+                    radius: r,
+                });
                 for cy in y0 as usize..=y1 as usize {
                     for cx in x0 as usize..=x1 as usize {
                         grid.cells[cy * n + cx].push(id);
@@ -401,7 +418,14 @@ impl<'a> NearbyParts<'a> {
     fn test_cell(&self, cell: usize, ray: &Ray, best: &mut Option<Hit>, t_max: f64) {
         let h2 = ray.dir[0] * ray.dir[0] + ray.dir[1] * ray.dir[1];
         for &id in &self.cells[cell] {
-            let (p, class, instance, part, c, r) = self.parts[id as usize];
+            let GridPart {
+                shape: p,
+                class,
+                instance,
+                part,
+                center: c,
+                radius: r,
+            } = self.parts[id as usize];
             // Cheap reject: the ray's line passes farther than the bounding circle.
             let (ox, oy) = (c[0] - ray.origin[0], c[1] - ray.origin[1]);
             let cross = ox * ray.dir[1] - oy * ray.dir[0];
