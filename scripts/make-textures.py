@@ -13,7 +13,8 @@ cannot prove the sets disjoint: every SuperTuxKart candidate is compared with ev
 0 A.D. candidate (normalised cross-correlation of 32x32 grey thumbnails, in all 8
 flips/rotations, and colour-mean distance) and dropped when it looks like one.
 
-Usage:  python3 scripts/make-textures.py [--pkgs DIR]   (needs Pillow)
+Usage:  python3 scripts/make-textures.py [--pkgs DIR]   (needs Pillow and NumPy; output is
+byte-identical to the committed sets on a re-run)
 The packages are fetched with `apt-get download` into DIR (default /tmp/trav-pkgs) and
 unpacked with `dpkg -x`; nothing is installed system-wide.
 """
