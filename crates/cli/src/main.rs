@@ -60,49 +60,7 @@ enum Command {
         maps: PathBuf,
     },
     /// Train the patch VAE on a folder of texture images.
-    TrainEncoder {
-        /// Folder of images, or a DTD root (images/<category>/*.jpg).
-        data: PathBuf,
-        /// Weights file to write; checkpoints, loss CSV and loss PNG go beside it.
-        #[arg(long, default_value = "vae.safetensors")]
-        out: PathBuf,
-        /// Optimisation steps (default 600; with --resume, raises the total).
-        #[arg(long)]
-        steps: Option<u64>,
-        /// Patches per step (default 256).
-        #[arg(long)]
-        batch: Option<usize>,
-        /// Seed of initial weights and of every batch (default 1).
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Widths of the three convolutions (default 32,64,128).
-        #[arg(long, value_delimiter = ',')]
-        channels: Option<Vec<usize>>,
-        /// Latent size (default 32).
-        #[arg(long)]
-        latent: Option<usize>,
-        /// Peak learning rate (default 2e-3).
-        #[arg(long)]
-        lr: Option<f64>,
-        /// Weight of the KL term (default 1).
-        #[arg(long)]
-        beta: Option<f64>,
-        /// Weight of the height channel in the reconstruction loss (default 4).
-        #[arg(long)]
-        height_weight: Option<f64>,
-        /// Fraction of procedural patches (default 0.3).
-        #[arg(long)]
-        procedural: Option<f32>,
-        /// Continue from a checkpoint (its configuration wins, except --steps).
-        #[arg(long)]
-        resume: Option<PathBuf>,
-        /// Validate and checkpoint every N steps.
-        #[arg(long, default_value_t = 250)]
-        checkpoint_every: u64,
-        /// Print a JSON summary.
-        #[arg(long)]
-        json: bool,
-    },
+    TrainEncoder(train_encoder::Options),
     /// Measure the performance figures quoted in the READMEs on this machine.
     Bench {
         /// Print machine-readable JSON instead of a table.
@@ -172,42 +130,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Sim { .. } => not_yet("sim", 6),
         Command::Run { .. } => not_yet("run", 8),
         Command::Eval { .. } => not_yet("eval", 9),
-        Command::TrainEncoder {
-            data,
-            out,
-            steps,
-            batch,
-            seed,
-            channels,
-            latent,
-            lr,
-            beta,
-            height_weight,
-            procedural,
-            resume,
-            checkpoint_every,
-            json,
-        } => {
-            anyhow::ensure!(
-                checkpoint_every >= 1,
-                "--checkpoint-every must be at least 1"
-            );
-            train_encoder::run(train_encoder::Options {
-                data,
-                out,
-                steps,
-                batch,
-                seed,
-                channels,
-                latent,
-                lr,
-                beta,
-                height_weight,
-                procedural,
-                resume,
-                checkpoint_every,
-                json,
-            })?;
+        Command::TrainEncoder(options) => {
+            train_encoder::run(options)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench {

@@ -5,6 +5,8 @@ use std::path::Path;
 use std::sync::Once;
 
 use anyhow::{Context, Result};
+use plotters::coord::ranged1d::ValueFormatter;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
@@ -60,50 +62,11 @@ pub fn line_plot(
             .y_label_area_size(70);
         if log_y {
             let mut chart = builder.build_cartesian_2d(x0..x1, (y0 * 0.9..y1 * 1.1).log_scale())?;
-            chart
-                .configure_mesh()
-                .x_desc(x_label)
-                .y_desc(y_label)
-                .draw()?;
-            for s in series {
-                let c = s.colour;
-                chart
-                    .draw_series(LineSeries::new(
-                        s.points.iter().copied().filter(|p| p.1 > 0.0),
-                        c.stroke_width(2),
-                    ))?
-                    .label(s.name)
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                    });
-            }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()?;
+            draw_lines(&mut chart, series, x_label, y_label, |y| y > 0.0)?;
         } else {
             let pad = (y1 - y0) * 0.05;
             let mut chart = builder.build_cartesian_2d(x0..x1, y0 - pad..y1 + pad)?;
-            chart
-                .configure_mesh()
-                .x_desc(x_label)
-                .y_desc(y_label)
-                .draw()?;
-            for s in series {
-                let c = s.colour;
-                chart
-                    .draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(2)))?
-                    .label(s.name)
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                    });
-            }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()?;
+            draw_lines(&mut chart, series, x_label, y_label, |_| true)?;
         }
         root.present()?;
         Ok(())
@@ -111,4 +74,39 @@ pub fn line_plot(
     draw()
         .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("drawing {}", path.display()))
+}
+
+/// Axes, one line per series (points failing `keep` left out: a log axis cannot show
+/// y ≤ 0) and the legend, on a linear or logarithmic y axis.
+fn draw_lines<'a, DB, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, Y>>,
+    series: &[Series],
+    x_label: &str,
+    y_label: &str,
+    keep: impl Fn(f64) -> bool,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>
+where
+    DB: DrawingBackend + 'a,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .draw()?;
+    for s in series {
+        let c = s.colour;
+        chart
+            .draw_series(LineSeries::new(
+                s.points.iter().copied().filter(|p| keep(p.1)),
+                c.stroke_width(2),
+            ))?
+            .label(s.name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
 }

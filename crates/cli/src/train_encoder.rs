@@ -10,20 +10,49 @@ use trav_encoder::VaeArch;
 
 use crate::plot::{line_plot, Series};
 
+/// The command line of `trav train-encoder`.
+#[derive(clap::Args)]
 pub struct Options {
+    /// Folder of images, or a DTD root (images/<category>/*.jpg).
     pub data: PathBuf,
+    /// Weights file to write; checkpoints, loss CSV and loss PNG go beside it.
+    #[arg(long, default_value = "vae.safetensors")]
     pub out: PathBuf,
+    /// Optimisation steps (default 600; with --resume, raises the total).
+    #[arg(long)]
     pub steps: Option<u64>,
+    /// Patches per step (default 256).
+    #[arg(long)]
     pub batch: Option<usize>,
+    /// Seed of initial weights and of every batch (default 1).
+    #[arg(long)]
     pub seed: Option<u64>,
+    /// Widths of the three convolutions (default 32,64,128).
+    #[arg(long, value_delimiter = ',')]
     pub channels: Option<Vec<usize>>,
+    /// Latent size (default 32).
+    #[arg(long)]
     pub latent: Option<usize>,
+    /// Peak learning rate (default 2e-3).
+    #[arg(long)]
     pub lr: Option<f64>,
+    /// Weight of the KL term (default 1).
+    #[arg(long)]
     pub beta: Option<f64>,
+    /// Weight of the height channel in the reconstruction loss (default 4).
+    #[arg(long)]
     pub height_weight: Option<f64>,
+    /// Fraction of procedural patches (default 0.3).
+    #[arg(long)]
     pub procedural: Option<f32>,
+    /// Continue from a checkpoint (its configuration wins, except --steps).
+    #[arg(long)]
     pub resume: Option<PathBuf>,
+    /// Validate and checkpoint every N steps.
+    #[arg(long, default_value_t = 250)]
     pub checkpoint_every: u64,
+    /// Print a JSON summary.
+    #[arg(long)]
     pub json: bool,
 }
 
@@ -38,6 +67,10 @@ fn sibling(out: &Path, suffix: &str) -> PathBuf {
 }
 
 pub fn run(o: Options) -> Result<()> {
+    anyhow::ensure!(
+        o.checkpoint_every >= 1,
+        "--checkpoint-every must be at least 1"
+    );
     let textures = TextureSet::load_dir(&o.data)?;
     for (path, why) in &textures.skipped {
         eprintln!("warning: skipped {}: {why}", path.display());
