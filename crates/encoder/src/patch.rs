@@ -26,13 +26,20 @@ pub fn relative_height(patch: &[f32]) -> f32 {
 /// r, g, b → (v − RGB_MEAN) / RGB_SCALE; elevation → (h − mean h) / HEIGHT_SCALE_M.
 /// Inference writes the same values in NHWC order (`vae.rs`).
 pub fn normalise_patch(patch: &[f32], dst: &mut [f32]) {
-    use crate::arch::{HEIGHT_SCALE_M, RGB_MEAN, RGB_SCALE};
     let h0 = relative_height(patch);
     for (i, (d, &v)) in dst.iter_mut().zip(patch).enumerate() {
-        *d = if i < 3 * PLANE {
-            (v - RGB_MEAN) / RGB_SCALE
-        } else {
-            (v - h0) / HEIGHT_SCALE_M
-        };
+        *d = normalised(i / PLANE, v, h0);
+    }
+}
+
+/// One input value of channel `channel` (0–2 colour, 3 elevation) for a patch whose
+/// mean elevation is `h0`: the single definition training and inference share.
+#[inline(always)]
+pub(crate) fn normalised(channel: usize, v: f32, h0: f32) -> f32 {
+    use crate::arch::{HEIGHT_SCALE_M, RGB_MEAN, RGB_SCALE};
+    if channel < 3 {
+        (v - RGB_MEAN) / RGB_SCALE
+    } else {
+        (v - h0) / HEIGHT_SCALE_M
     }
 }

@@ -12,8 +12,7 @@
 
 use rayon::prelude::*;
 
-use crate::arch::{HEIGHT_SCALE_M, RGB_MEAN, RGB_SCALE};
-use crate::patch::PLANE;
+use crate::patch::{normalised, PLANE};
 use crate::{
     check_batch, patch_is_finite, relative_height, EncodeError, Encoder, VaeArch, VaeWeights,
     WeightsError, PATCH_LEN, PATCH_SIZE,
@@ -166,11 +165,9 @@ impl VaeEncoder {
 fn write_nhwc(patch: &[f32], dst: &mut [f32]) {
     let h0 = relative_height(patch);
     for cell in 0..PLANE {
-        let d = &mut dst[cell * 4..cell * 4 + 4];
-        for (c, v) in d.iter_mut().take(3).enumerate() {
-            *v = (patch[c * PLANE + cell] - RGB_MEAN) / RGB_SCALE;
+        for (c, v) in dst[cell * 4..cell * 4 + 4].iter_mut().enumerate() {
+            *v = normalised(c, patch[c * PLANE + cell], h0);
         }
-        d[3] = (patch[3 * PLANE + cell] - h0) / HEIGHT_SCALE_M;
     }
 }
 
