@@ -73,10 +73,16 @@ impl Ground {
 
     /// Height of the ground itself: relief + the material's offset and roughness.
     pub fn ground_height(&self, p: P2) -> f64 {
-        let m = &self.spec.materials[self.material_at(p)];
+        self.ground_height_on(p, self.material_at(p))
+    }
+
+    /// [`Ground::ground_height`] when the material at `p` is already known: the region
+    /// search is the costly part of a point query.
+    fn ground_height_on(&self, p: P2, material: usize) -> f64 {
+        let m = &self.spec.materials[material];
         let mut h = self.terrain.height(p[0], p[1]) + m.height_offset;
         if m.roughness > 0.0 {
-            let seed = self.spec.seed ^ 0xA5A5_0000 ^ (self.material_at(p) as u64);
+            let seed = self.spec.seed ^ 0xA5A5_0000 ^ (material as u64);
             // Value noise has an RMS of about 0.4 of its amplitude.
             h += m.roughness / 0.4 * value_noise(p[0], p[1], m.roughness_scale, seed);
         }
@@ -87,7 +93,7 @@ impl Ground {
     /// the ground.
     pub fn surface(&self, p: P2) -> Surface {
         let material = self.material_at(p);
-        let ground = self.ground_height(p);
+        let ground = self.ground_height_on(p, material);
         for (i, w) in self.spec.water.iter().enumerate().rev() {
             if w.level > ground && w.area.contains(p) {
                 return Surface {

@@ -89,8 +89,8 @@ impl LidarSpec {
     }
 }
 
-/// A sensor pose in the world: position and rotation (rows = world axes of the
-/// sensor's x, y, z… stored column-major as sensor→world).
+/// A frame's pose in the world: its origin, and the rotation taking vectors in the
+/// frame to world vectors (so the columns are the frame's axes in world coordinates).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pose {
     pub position: [f64; 3],

@@ -68,7 +68,8 @@ fn to_local(v: [f64; 3], yaw: f64) -> [f64; 3] {
     [c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]]
 }
 
-/// Smallest root ≥ `t_min` of a·t² + b·t + c = 0, with the other root for "inside" rays.
+/// Both real roots of a·t² + b·t + c = 0, smaller first (the larger is the exit, the
+/// hit for a ray that starts inside the shape).
 fn quadratic(a: f64, b: f64, c: f64) -> Option<(f64, f64)> {
     if a.abs() < 1e-300 {
         return None;
@@ -331,19 +332,7 @@ pub fn build(
 ) -> Vec<Primitive> {
     let s = scale;
     match kind {
-        ObstacleKind::Tree => vec![
-            Primitive::Cylinder {
-                center: at,
-                radius: 0.15 * s,
-                z0: z - 0.3,
-                z1: z + 3.2 * s,
-            },
-            Primitive::Ellipsoid {
-                center: [at[0], at[1], z + 3.8 * s],
-                radii: [1.8 * s, 1.8 * s, 1.4 * s],
-                yaw,
-            },
-        ],
+        ObstacleKind::Tree => pole_with_head(at, z, 0.15 * s, 3.2 * s, 3.8 * s, [1.8 * s, 1.4 * s]),
         ObstacleKind::Bush => vec![Primitive::Ellipsoid {
             center: [at[0], at[1], z + 0.35 * s],
             radii: [0.7 * s, 0.6 * s, 0.55 * s],
@@ -361,19 +350,9 @@ pub fn build(
             yaw,
             z: z + 0.15 * s,
         }],
-        ObstacleKind::LampPost => vec![
-            Primitive::Cylinder {
-                center: at,
-                radius: 0.07 * s,
-                z0: z - 0.3,
-                z1: z + 4.0 * s,
-            },
-            Primitive::Ellipsoid {
-                center: [at[0], at[1], z + 4.1 * s],
-                radii: [0.25 * s, 0.25 * s, 0.15 * s],
-                yaw,
-            },
-        ],
+        ObstacleKind::LampPost => {
+            pole_with_head(at, z, 0.07 * s, 4.0 * s, 4.1 * s, [0.25 * s, 0.15 * s])
+        }
         ObstacleKind::Wall => vec![Primitive::Cuboid {
             center: at,
             half: [length.unwrap_or(5.0) / 2.0, 0.15 * s],
@@ -394,20 +373,59 @@ pub fn build(
     }
 }
 
+/// An upright pole (trunk, lamp post) sunk 0.3 m into the ground, with a head (canopy,
+/// lamp) round in plan: `head` = [horizontal, vertical] radii, centred `head_z` up.
+/// The head's yaw is 0 — any yaw gives the same shape, and 0 spares the rotation per ray.
+fn pole_with_head(
+    at: P2,
+    z: f64,
+    radius: f64,
+    height: f64,
+    head_z: f64,
+    head: [f64; 2],
+) -> Vec<Primitive> {
+    vec![
+        Primitive::Cylinder {
+            center: at,
+            radius,
+            z0: z - 0.3,
+            z1: z + height,
+        },
+        Primitive::Ellipsoid {
+            center: [at[0], at[1], z + head_z],
+            radii: [head[0], head[0], head[1]],
+            yaw: 0.0,
+        },
+    ]
+}
+
 /// Every obstacle of a world: the placed ones, then each scatter's, seeded.
 pub fn place_all(spec: &WorldSpec, ground: &Ground) -> Vec<Obstacle> {
-    let mut out = Vec::new();
-    let class_of = |name: Option<&str>, kind: ObstacleKind| {
-        spec.class_id(name.unwrap_or(kind.name())).unwrap_or(0)
+    let mut out: Vec<Obstacle> = Vec::new();
+    // Standing on the ground under it, numbered in order of placement.
+    let mut add = |kind: ObstacleKind,
+                   class: Option<&str>,
+                   at: P2,
+                   scale: f64,
+                   yaw: f64,
+                   length: Option<f64>| {
+        let instance = out.len() as u32 + 1;
+        out.push(Obstacle {
+            kind,
+            class: spec.class_id(class.unwrap_or(kind.name())).unwrap_or(0),
+            instance,
+            parts: build(kind, at, ground.ground_height(at), scale, yaw, length),
+        });
     };
     for o in &spec.obstacles {
-        let z = ground.ground_height(o.position);
-        out.push(Obstacle {
-            kind: o.kind,
-            class: class_of(o.class.as_deref(), o.kind),
-            instance: out.len() as u32 + 1,
-            parts: build(o.kind, o.position, z, o.scale, o.yaw.to_radians(), o.length),
-        });
+        add(
+            o.kind,
+            o.class.as_deref(),
+            o.position,
+            o.scale,
+            o.yaw.to_radians(),
+            o.length,
+        );
     }
     let bands: Vec<&Area> = spec
         .regions
@@ -443,13 +461,7 @@ pub fn place_all(spec: &WorldSpec, ground: &Ground) -> Vec<Obstacle> {
             if !s.area.contains(p) || bands.iter().any(|b| b.inside_distance(p) > -s.clearance) {
                 continue;
             }
-            let z = ground.ground_height(p);
-            out.push(Obstacle {
-                kind: s.kind,
-                class: class_of(s.class.as_deref(), s.kind),
-                instance: out.len() as u32 + 1,
-                parts: build(s.kind, p, z, scale, yaw, None),
-            });
+            add(s.kind, s.class.as_deref(), p, scale, yaw, None);
             placed += 1;
         }
     }

@@ -49,14 +49,7 @@ pub struct SurfaceRaster {
     block_slope: Vec<f32>,
     /// The highest ground anywhere: a ray above it going up hits no ground.
     global_max: f64,
-    /// Slope bounds over super-blocks of SUPER × SUPER blocks, so rays far above the
-    /// ground stride past several blocks at once.
-    sx: usize,
-    super_slope: Vec<f32>,
 }
-
-/// Blocks per side of a super-block.
-const SUPER: usize = 8;
 
 impl SurfaceRaster {
     /// Samples the scene's ground every `resolution` metres over its extent.
@@ -132,18 +125,8 @@ impl SurfaceRaster {
                 *b = b.max(g);
             }
         }
-        let (sx, sy) = (bx.div_ceil(SUPER), by.div_ceil(SUPER));
-        let mut super_slope = vec![0.0f32; sx * sy];
-        for bj in 0..by {
-            for bi in 0..bx {
-                let v = &mut super_slope[(bj / SUPER) * sx + bi / SUPER];
-                *v = v.max(block_slope[bj * bx + bi]);
-            }
-        }
         SurfaceRaster {
             origin: e.min,
-            sx,
-            super_slope,
             resolution,
             nx,
             ny,
@@ -263,33 +246,17 @@ impl SurfaceRaster {
             prev = Some((t, f));
             // Stride as far as the ground can rise to meet the ray (never past the
             // block, whose bound is local), at least a tenth of a cell.
-            // Two bounds, both safe: the block's (steep places stay local) and the
-            // super-block's (long strides over gentle ground); take the longer.
-            let stride = |slope: f64, exit: f64| {
-                let closing = slope * horizontal - ray.dir[2];
-                let safe = if closing > 1e-12 {
-                    f / closing
-                } else {
-                    f64::INFINITY
-                };
-                safe.min(exit)
+            let (slope, exit) = match block {
+                Some(b) => (self.block_slope[b] as f64, self.block_exit(ray, t, b) - t),
+                None => (10.0, step),
             };
-            let advance = match block {
-                Some(b) => {
-                    let (bi, bj) = (b % self.bx, b / self.bx);
-                    let near = stride(
-                        self.block_slope[b] as f64,
-                        self.cell_exit(ray, t, bi, bj, BLOCK) - t,
-                    );
-                    let s = (bj / SUPER) * self.sx + bi / SUPER;
-                    let far = stride(
-                        self.super_slope[s] as f64,
-                        self.cell_exit(ray, t, bi / SUPER, bj / SUPER, BLOCK * SUPER) - t,
-                    );
-                    near.max(far)
-                }
-                None => step,
+            let closing = slope * horizontal - ray.dir[2];
+            let safe = if closing > 1e-12 {
+                f / closing
+            } else {
+                f64::INFINITY
             };
+            let advance = safe.min(exit);
             t += advance.max(step * 0.1);
         }
         None
@@ -305,13 +272,10 @@ impl SurfaceRaster {
         (bi < self.bx && bj < self.by).then_some(bj * self.bx + bi)
     }
 
+    /// Where the ray, at `t`, leaves block `b`.
     fn block_exit(&self, ray: &Ray, t: f64, b: usize) -> f64 {
-        self.cell_exit(ray, t, b % self.bx, b / self.bx, BLOCK)
-    }
-
-    /// Where the ray leaves square (bi, bj) of `cells` × `cells` raster cells.
-    fn cell_exit(&self, ray: &Ray, t: f64, bi: usize, bj: usize, cells: usize) -> f64 {
-        let side = cells as f64 * self.resolution;
+        let (bi, bj) = (b % self.bx, b / self.bx);
+        let side = BLOCK as f64 * self.resolution;
         let lo = [
             self.origin[0] + bi as f64 * side,
             self.origin[1] + bj as f64 * side,
