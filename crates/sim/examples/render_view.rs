@@ -68,13 +68,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // optical z = (c, 0, −s), optical x = (0, −1, 0), optical y = (−s, 0, −c)
         rotation: [[0.0, -s, c], [-1.0, 0.0, 0.0], [0.0, -c, -s]],
     };
-    let t = Instant::now();
-    let img = renderer.render(&spec, &pose);
+    // Ten frames 0.1 m apart, as at 1 m/s and 10 Hz: the first fills the ground's
+    // shadow cache, the others mostly reuse it.
+    let mut times = Vec::new();
+    let mut img = Vec::new();
+    for i in 0..10 {
+        let mut p = pose;
+        p.position[0] += 0.1 * i as f64;
+        let t = Instant::now();
+        img = renderer.render(&spec, &p);
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let first = times[0];
+    let mut rest = times[1..].to_vec();
+    rest.sort_by(f64::total_cmp);
     println!(
-        "{}×{} frame in {:.0} ms",
+        "{}×{}: first frame {first:.0} ms, then {:.0} ms (median of 9)",
         spec.width,
         spec.height,
-        t.elapsed().as_secs_f64() * 1e3
+        rest[rest.len() / 2]
     );
     image::save_buffer(&out, &img, spec.width, spec.height, image::ColorType::Rgb8)?;
     Ok(())

@@ -49,7 +49,15 @@ pub struct SurfaceRaster {
     block_slope: Vec<f32>,
     /// The highest ground anywhere: a ray above it going up hits no ground.
     global_max: f64,
+    /// Max height over super-blocks of SUPER × SUPER blocks: a ray high above the
+    /// ground (a camera's far rows, a LiDAR's upper beams) skips 6.4 m at a time.
+    sx: usize,
+    sy: usize,
+    super_max: Vec<f32>,
 }
+
+/// Blocks per side of a super-block.
+const SUPER: usize = 8;
 
 impl SurfaceRaster {
     /// Samples the scene's ground every `resolution` metres over its extent.
@@ -125,8 +133,19 @@ impl SurfaceRaster {
                 *b = b.max(g);
             }
         }
+        let (sx, sy) = (bx.div_ceil(SUPER), by.div_ceil(SUPER));
+        let mut super_max = vec![f32::NEG_INFINITY; sx * sy];
+        for bj in 0..by {
+            for bi in 0..bx {
+                let v = &mut super_max[(bj / SUPER) * sx + bi / SUPER];
+                *v = v.max(block_max[bj * bx + bi]);
+            }
+        }
         SurfaceRaster {
             origin: e.min,
+            sx,
+            sy,
+            super_max,
             resolution,
             nx,
             ny,
@@ -199,6 +218,23 @@ impl SurfaceRaster {
             if ray.dir[2] >= 0.0 && p[2] > global_max {
                 return None; // above all the ground and not coming down
             }
+            if let Some((si, sj)) = self.super_of(p[0], p[1]) {
+                let top = self.super_max[sj * self.sx + si] as f64;
+                if p[2] > top + 1e-6 {
+                    let t_exit = self.cell_exit(ray, t, si, sj, BLOCK * SUPER).min(t1);
+                    let t_drop = if ray.dir[2] < 0.0 {
+                        t + (p[2] - top) / -ray.dir[2]
+                    } else {
+                        f64::INFINITY
+                    };
+                    let next = t_exit.min(t_drop).max(t + 1e-9);
+                    if next > t + step {
+                        prev = None;
+                        t = next;
+                        continue;
+                    }
+                }
+            }
             let block = self.block_of(p[0], p[1]);
             if let Some(b) = block {
                 let top = self.block_max[b] as f64;
@@ -257,7 +293,7 @@ impl SurfaceRaster {
                 f64::INFINITY
             };
             let advance = safe.min(exit);
-            t += advance.max(step * 0.1);
+            t += advance.max(step);
         }
         None
     }
@@ -272,10 +308,24 @@ impl SurfaceRaster {
         (bi < self.bx && bj < self.by).then_some(bj * self.bx + bi)
     }
 
+    fn super_of(&self, x: f64, y: f64) -> Option<(usize, usize)> {
+        let u = (x - self.origin[0]) / self.resolution;
+        let v = (y - self.origin[1]) / self.resolution;
+        if u < 0.0 || v < 0.0 {
+            return None;
+        }
+        let (si, sj) = (u as usize / (BLOCK * SUPER), v as usize / (BLOCK * SUPER));
+        (si < self.sx && sj < self.sy).then_some((si, sj))
+    }
+
     /// Where the ray, at `t`, leaves block `b`.
     fn block_exit(&self, ray: &Ray, t: f64, b: usize) -> f64 {
-        let (bi, bj) = (b % self.bx, b / self.bx);
-        let side = BLOCK as f64 * self.resolution;
+        self.cell_exit(ray, t, b % self.bx, b / self.bx, BLOCK)
+    }
+
+    /// Where the ray, at `t`, leaves square (bi, bj) of `cells` × `cells` raster cells.
+    fn cell_exit(&self, ray: &Ray, t: f64, bi: usize, bj: usize, cells: usize) -> f64 {
+        let side = cells as f64 * self.resolution;
         let lo = [
             self.origin[0] + bi as f64 * side,
             self.origin[1] + bj as f64 * side,
@@ -329,6 +379,8 @@ pub struct NearbyParts<'a> {
     nx: usize,
     ny: usize,
     cells: Vec<Vec<u32>>,
+    /// The highest point of any gathered part: a rising ray above it hits nothing.
+    ceiling: f64,
 }
 
 impl<'a> NearbyParts<'a> {
@@ -342,10 +394,11 @@ impl<'a> NearbyParts<'a> {
             nx: n,
             ny: n,
             cells: vec![Vec::new(); n * n],
+            ceiling: f64::NEG_INFINITY,
         };
         for o in &scene.obstacles {
             for (part, p) in o.parts.iter().enumerate() {
-                let (lo, hi, _) = p.bounds();
+                let (lo, hi, top) = p.bounds();
                 let to_cell = |v: f64, k: usize| ((v - origin[k]) / PART_CELL).floor();
                 let (x0, x1) = (
                     to_cell(lo[0], 0).max(0.0),
@@ -358,6 +411,7 @@ impl<'a> NearbyParts<'a> {
                 if x0 > x1 || y0 > y1 {
                     continue;
                 }
+                grid.ceiling = grid.ceiling.max(top);
                 let id = grid.parts.len() as u32;
                 let c = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
                 let r = (hi[0] - lo[0]).hypot(hi[1] - lo[1]) / 2.0;
@@ -444,10 +498,17 @@ impl<'a> NearbyParts<'a> {
             PART_CELL / dx.abs().max(1e-15),
             PART_CELL / dy.abs().max(1e-15),
         );
+        // A rising ray is above every part once it passes the ceiling.
+        let t_ceiling = if ray.dir[2] > 1e-12 {
+            (self.ceiling - ray.origin[2]) / ray.dir[2]
+        } else {
+            f64::INFINITY
+        };
+        let t_stop = t_max.min(t_ceiling.max(0.0));
         loop {
             self.test_cell(cy as usize * self.nx + cx as usize, ray, &mut best, t_max);
             let t_next = t_x.min(t_y);
-            if best.is_some_and(|b| b.t <= t_next) || t_next > t_max {
+            if best.is_some_and(|b| b.t <= t_next) || t_next > t_stop {
                 return best;
             }
             if t_x < t_y {
@@ -473,12 +534,19 @@ fn self_edge(c: i64, s: i64) -> f64 {
     }
 }
 
-/// Nearest hit of ground or obstacle.
+/// Nearest hit of ground or obstacle. A ray going down meets the ground soon, so the
+/// ground is cast first and bounds the obstacle search; a ray going up rarely meets
+/// the ground at all, so obstacles go first.
 pub fn cast(surface: &SurfaceRaster, parts: &NearbyParts, ray: &Ray, t_max: f64) -> Option<Hit> {
-    let obstacle = parts.cast(ray, t_max);
-    let ground = surface.cast(ray, obstacle.map_or(t_max, |h| h.t));
+    let (ground, obstacle) = if ray.dir[2] < 0.0 {
+        let ground = surface.cast(ray, t_max);
+        (ground, parts.cast(ray, ground.map_or(t_max, |h| h.t)))
+    } else {
+        let obstacle = parts.cast(ray, t_max);
+        (surface.cast(ray, obstacle.map_or(t_max, |h| h.t)), obstacle)
+    };
     match (ground, obstacle) {
-        (Some(g), Some(o)) => Some(if g.t < o.t { g } else { o }),
+        (Some(g), Some(o)) => Some(if g.t <= o.t { g } else { o }),
         (g, o) => g.or(o),
     }
 }
