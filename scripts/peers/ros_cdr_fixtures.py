@@ -67,6 +67,7 @@ def main():
     MAL = T["std_msgs/msg/MultiArrayLayout"]
     msgs = {
         "std_msgs/msg/Bool": T["std_msgs/msg/Bool"](data=True),
+        "std_msgs/msg/String": T["std_msgs/msg/String"](data='{"classes": ["grass", "path ✓"]}'),
         "std_msgs/msg/Header": hdr("base_link", 1700000000),
         "sensor_msgs/msg/PointCloud2": T["sensor_msgs/msg/PointCloud2"](
             header=hdr("os_sensor", 1700000001), height=1, width=3,

@@ -114,6 +114,7 @@ fn rosbags_and_mcap_ros2_read_what_we_write() {
         let b = hex(doc["le"].as_str().unwrap());
         match ty {
             "std_msgs/msg/Bool" => reencode::<Bool>(&mut w, &topic, t, &b),
+            "std_msgs/msg/String" => reencode::<StringMsg>(&mut w, &topic, t, &b),
             "std_msgs/msg/Header" => reencode::<Header>(&mut w, &topic, t, &b),
             "sensor_msgs/msg/PointCloud2" => reencode::<PointCloud2>(&mut w, &topic, t, &b),
             "sensor_msgs/msg/Image" => reencode::<Image>(&mut w, &topic, t, &b),

@@ -48,6 +48,7 @@ fn every_type_matches_rosbags() {
         let doc: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
         match doc["type"].as_str().unwrap() {
             "std_msgs/msg/Bool" => check::<Bool>(&doc),
+            "std_msgs/msg/String" => check::<StringMsg>(&doc),
             "std_msgs/msg/Header" => check::<Header>(&doc),
             "sensor_msgs/msg/PointCloud2" => check::<PointCloud2>(&doc),
             "sensor_msgs/msg/Image" => check::<Image>(&doc),
@@ -68,5 +69,5 @@ fn every_type_matches_rosbags() {
         }
         seen += 1;
     }
-    assert_eq!(seen, 15, "expected one fixture per message type");
+    assert_eq!(seen, 16, "expected one fixture per message type");
 }

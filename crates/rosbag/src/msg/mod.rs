@@ -24,7 +24,7 @@ pub use nav::{MapMetaData, OccupancyGrid, Odometry, Path};
 pub use sensor::{
     CameraInfo, CompressedImage, Image, Joy, PointCloud2, PointField, RegionOfInterest,
 };
-pub use std_msgs::{Bool, Header, Time};
+pub use std_msgs::{Bool, Header, StringMsg, Time};
 pub use tf::TfMessage;
 pub use visualization::{ColorRgba, Marker, MarkerArray, MeshFile, UvCoordinate};
 

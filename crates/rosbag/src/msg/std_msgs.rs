@@ -17,6 +17,11 @@ pub static BOOL: TypeDef = TypeDef {
     fields: "bool data\n",
     deps: &[],
 };
+pub static STRING: TypeDef = TypeDef {
+    name: "std_msgs/String",
+    fields: "string data\n",
+    deps: &[],
+};
 
 /// `builtin_interfaces/Time`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
@@ -89,5 +94,23 @@ impl RosMessage for Bool {
 
     fn write(&self, w: &mut CdrWriter) {
         w.bool(self.data);
+    }
+}
+
+/// `std_msgs/String` (UTF-8 text: the simulator's class legend, as JSON).
+#[derive(Debug, Clone, PartialEq, Eq, Default, serde::Serialize)]
+pub struct StringMsg {
+    pub data: String,
+}
+
+impl RosMessage for StringMsg {
+    const DEF: &'static TypeDef = &STRING;
+
+    fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        Ok(Self { data: r.string()? })
+    }
+
+    fn write(&self, w: &mut CdrWriter) {
+        w.string(&self.data);
     }
 }

@@ -78,6 +78,7 @@ fn json_of<M: RosMessage + serde::Serialize>(data: &[u8]) -> Result<Value, Strin
 pub fn decode_json(type_name: &str, data: &[u8]) -> Result<Value, String> {
     match type_name {
         "std_msgs/msg/Bool" => json_of::<Bool>(data),
+        "std_msgs/msg/String" => json_of::<StringMsg>(data),
         "std_msgs/msg/Header" => json_of::<Header>(data),
         "sensor_msgs/msg/PointCloud2" => json_of::<PointCloud2>(data),
         "sensor_msgs/msg/Image" => json_of::<Image>(data),
