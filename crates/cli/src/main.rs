@@ -4,6 +4,7 @@ mod bag_info;
 mod bench;
 mod config;
 mod plot;
+mod sim;
 mod train_encoder;
 
 use std::path::PathBuf;
@@ -33,17 +34,7 @@ enum Command {
         out: PathBuf,
     },
     /// Record a rosbag2 (MCAP) of a simulated world with ground truth.
-    Sim {
-        /// World description (TOML).
-        #[arg(long, conflicts_with = "scenario")]
-        world: Option<PathBuf>,
-        /// A built-in scenario.
-        #[arg(long)]
-        scenario: Option<String>,
-        /// Output bag.
-        #[arg(long)]
-        out: PathBuf,
-    },
+    Sim(sim::Options),
     /// Process a rosbag2 recording into maps and a learned experience model.
     Run {
         /// Bag directory, .mcap or .db3 file.
@@ -127,7 +118,10 @@ fn not_yet(command: &str, issue: u32) -> Result<ExitCode> {
 fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Command::Demo { .. } => not_yet("demo", 9),
-        Command::Sim { .. } => not_yet("sim", 6),
+        Command::Sim(options) => {
+            sim::run(options)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Run { .. } => not_yet("run", 8),
         Command::Eval { .. } => not_yet("eval", 9),
         Command::TrainEncoder(options) => {

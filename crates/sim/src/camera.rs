@@ -14,7 +14,7 @@ use crate::world::{ObstacleKind, WorldError};
 
 /// Intrinsics and exposure. The optical frame is ROS's: z forward, x right, y down.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct CameraSpec {
     pub width: u32,
     pub height: u32,

@@ -12,7 +12,7 @@ use crate::scene::Scene;
 
 /// Sensor parameters.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct LidarSpec {
     /// Elevation of every beam, degrees (uniform between the two when `beams` is set).
     pub fov_down: f64,
@@ -28,6 +28,12 @@ pub struct LidarSpec {
     pub dropout: f64,
     /// Revolutions per second (the scan rate).
     pub rate_hz: f64,
+}
+
+impl Default for LidarSpec {
+    fn default() -> Self {
+        LidarSpec::os1_64()
+    }
 }
 
 impl LidarSpec {
@@ -123,6 +129,46 @@ impl Pose {
         ]
     }
 
+    /// `self ∘ other`: `other` is a pose in this frame; the result is in this frame's
+    /// parent (base in world ∘ sensor in base = sensor in world).
+    pub fn compose(&self, other: &Pose) -> Pose {
+        let a = &self.rotation;
+        let b = &other.rotation;
+        let mut rotation = [[0.0; 3]; 3];
+        for (i, row) in rotation.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = (0..3).map(|k| a[i][k] * b[k][j]).sum();
+            }
+        }
+        let p = self.rotate(other.position);
+        Pose {
+            position: [
+                self.position[0] + p[0],
+                self.position[1] + p[1],
+                self.position[2] + p[2],
+            ],
+            rotation,
+        }
+    }
+
+    pub fn inverse(&self) -> Pose {
+        let r = &self.rotation;
+        let rotation = [
+            [r[0][0], r[1][0], r[2][0]],
+            [r[0][1], r[1][1], r[2][1]],
+            [r[0][2], r[1][2], r[2][2]],
+        ];
+        let back = Pose {
+            position: [0.0; 3],
+            rotation,
+        };
+        let p = back.rotate(self.position);
+        Pose {
+            position: [-p[0], -p[1], -p[2]],
+            rotation,
+        }
+    }
+
     /// World point → sensor frame.
     pub fn to_sensor(&self, p: [f64; 3]) -> [f64; 3] {
         let d = [
@@ -206,7 +252,7 @@ pub fn scan(
 }
 
 /// A standard normal (Box–Muller).
-fn gaussian(rng: &mut Pcg64Mcg) -> f64 {
+pub(crate) fn gaussian(rng: &mut Pcg64Mcg) -> f64 {
     let u1: f64 = rng.random_range(f64::EPSILON..1.0);
     let u2: f64 = rng.random();
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()

@@ -298,15 +298,17 @@ impl Primitive {
     }
 
     /// Whether the vertical line through `p` meets the shape below height `below`
-    /// (the class map's test: a canopy high above the ground does not block). A
-    /// downward ray from `below` hits a convex shape iff part of it lies under that
-    /// point on the line (from outside it enters, from inside it exits).
+    /// (the class map's test: a canopy high above the ground does not block). An
+    /// upward ray from far below enters a convex shape at its lowest point on the
+    /// line; the shape reaches below `below` iff that entry is under it. (A ray from
+    /// `below` itself would start inside a building and see no entry.)
     pub fn covers(&self, p: P2, below: f64) -> bool {
-        let down = Ray {
-            origin: [p[0], p[1], below],
-            dir: [0.0, 0.0, -1.0],
+        const DEPTH: f64 = 1.0e4;
+        let up = Ray {
+            origin: [p[0], p[1], below - DEPTH],
+            dir: [0.0, 0.0, 1.0],
         };
-        self.intersect(&down, 0.0, f64::INFINITY).is_some()
+        self.intersect(&up, 0.0, DEPTH).is_some()
     }
 }
 

@@ -41,6 +41,9 @@ pub struct WorldSpec {
     /// Where the robot drives (needed to record a bag).
     #[serde(default)]
     pub trajectory: Option<crate::trajectory::TrajectorySpec>,
+    /// What it records (default: OS1-64-like LiDAR, 640 × 480 camera, 50 Hz odometry).
+    #[serde(default)]
+    pub sensors: crate::rig::SensorsSpec,
 }
 
 fn default_seed() -> u64 {
@@ -346,14 +349,22 @@ pub enum WorldError {
 }
 
 impl WorldSpec {
-    /// Parses and validates a world file; relative texture paths are resolved against
-    /// the file's folder.
+    /// Parses and validates a world file; relative texture and raster paths are
+    /// resolved against the folder of the file given (not of its `base`).
     pub fn load(path: &Path) -> Result<Self, WorldError> {
-        let text = std::fs::read_to_string(path).map_err(|source| WorldError::Io {
-            path: path.to_owned(),
-            source,
+        let what = path.display().to_string();
+        let table = Self::load_table(path, 0)?;
+        let mut spec: WorldSpec =
+            toml::Value::Table(table)
+                .try_into()
+                .map_err(|e: toml::de::Error| WorldError::Parse {
+                    path: what.clone(),
+                    message: e.to_string(),
+                })?;
+        spec.validate().map_err(|message| WorldError::Invalid {
+            path: what.clone(),
+            message,
         })?;
-        let mut spec = Self::from_toml(&text, &path.display().to_string())?;
         let base = path.parent().unwrap_or(Path::new("."));
         for m in &mut spec.materials {
             if m.texture.is_relative() {
@@ -366,6 +377,40 @@ impl WorldSpec {
             }
         }
         Ok(spec)
+    }
+
+    /// A world file's top-level table, with its `base` file (if it names one) under
+    /// it: keys of the file replace the base's keys whole (so a scenario can reuse a
+    /// world and give it another `trajectory`). Bases may chain, four deep.
+    fn load_table(path: &Path, depth: usize) -> Result<toml::Table, WorldError> {
+        let what = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| WorldError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        let mut table: toml::Table = toml::from_str(&text).map_err(|e| WorldError::Parse {
+            path: what.clone(),
+            message: e.to_string(),
+        })?;
+        let Some(base) = table.remove("base") else {
+            return Ok(table);
+        };
+        let Some(base) = base.as_str() else {
+            return Err(WorldError::Invalid {
+                path: what,
+                message: "base: must be the path of another world file".into(),
+            });
+        };
+        if depth >= 4 {
+            return Err(WorldError::Invalid {
+                path: what,
+                message: "base: world files may chain at most four deep".into(),
+            });
+        }
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let mut merged = Self::load_table(&dir.join(base), depth + 1)?;
+        merged.extend(table);
+        Ok(merged)
     }
 
     /// Parses and validates world TOML; `what` names the source in errors.
@@ -510,6 +555,7 @@ impl WorldSpec {
         if !(r.length > 0.0 && r.width > 0.0 && r.base_height >= 0.0) {
             return Err("robot: length and width must be positive, base_height ≥ 0".into());
         }
+        self.sensors.validate()?;
         let sun = &self.sun;
         if !(0.0..=90.0).contains(&sun.elevation) || !(0.0..=1.0).contains(&sun.ambient) {
             return Err("sun: elevation must be in [0, 90] degrees and ambient in [0, 1]".into());

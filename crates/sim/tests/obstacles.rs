@@ -179,3 +179,50 @@ fn obstacles_are_placed_seeded_clear_of_paths_and_mapped() {
     let off = (iy * nx + ix + 10).min(class.len() - 1); // 1 m east: under the canopy
     assert_ne!(class[off], 2.0, "canopy does not block");
 }
+
+#[test]
+fn a_building_fills_its_whole_footprint_in_the_class_map() {
+    // Regression: the map's vertical test once started inside tall boxes and saw no
+    // entry, so buildings and walls were missing from the ground truth.
+    let world = r#"
+name = "block"
+extent = { min = [0.0, 0.0], max = [30.0, 30.0] }
+[[classes]]
+name = "grass"
+[[classes]]
+name = "building"
+obstacle = true
+[[classes]]
+name = "wall"
+obstacle = true
+[[materials]]
+name = "lawn"
+texture = "a.jpg"
+class = "grass"
+[[regions]]
+material = "lawn"
+everywhere = true
+[[obstacles]]
+kind = "building"
+position = [10.0, 10.0]
+length = 10.0
+[[obstacles]]
+kind = "wall"
+position = [20.0, 25.0]
+length = 6.0
+"#;
+    let scene = Scene::build(&WorldSpec::from_toml(world, "block").unwrap()).unwrap();
+    let map = scene.class_map(0.5).unwrap();
+    let class = map.layer("class").unwrap().data();
+    let nx = map.size().nx;
+    let at = |x: f64, y: f64| class[(y / 0.5) as usize * nx + (x / 0.5) as usize];
+    // The building is 10 × 8 m centred at (10, 10).
+    for (x, y) in [(10.2, 10.2), (5.3, 6.3), (14.7, 13.7)] {
+        assert_eq!(at(x, y), 1.0, "inside the building at ({x}, {y})");
+    }
+    for (x, y) in [(4.2, 10.0), (10.0, 14.7)] {
+        assert_eq!(at(x, y), 0.0, "outside the building at ({x}, {y})");
+    }
+    assert_eq!(at(20.2, 25.0), 2.0, "on the wall");
+    assert_eq!(at(20.2, 26.0), 0.0, "beside the wall");
+}

@@ -1,0 +1,119 @@
+//! `trav sim`: record a simulated world (a file or a built-in scenario) as a rosbag2.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use trav_sim::{record, scenario, RecordOptions, WorldSpec, SCENARIOS};
+
+#[derive(clap::Args)]
+pub struct Options {
+    /// World description (TOML).
+    #[arg(long, conflicts_with = "scenario")]
+    world: Option<PathBuf>,
+    /// A built-in scenario (`--list` shows them).
+    #[arg(long)]
+    scenario: Option<String>,
+    /// Output bag folder (must not exist yet).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Seconds to record (default: the whole drive).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Record LiDAR, odometry and ground truth only.
+    #[arg(long)]
+    no_camera: bool,
+    /// Cell size of the ground-truth class map (m).
+    #[arg(long, default_value_t = 0.1)]
+    truth_resolution: f64,
+    /// Override the world's seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Write a picture (camera view with LiDAR overlay, class map) instead of a bag.
+    #[arg(long, value_name = "PNG", conflicts_with = "out")]
+    preview: Option<PathBuf>,
+    /// Moment of the drive the picture shows (s).
+    #[arg(long, default_value_t = 20.0)]
+    preview_time: f64,
+    /// List the built-in scenarios.
+    #[arg(long)]
+    list: bool,
+    /// Print a JSON summary.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(o: Options) -> Result<()> {
+    if o.list {
+        for (name, what) in SCENARIOS {
+            println!("{name:<16} {what}");
+        }
+        return Ok(());
+    }
+    let mut spec: WorldSpec = match (&o.world, &o.scenario) {
+        (Some(path), _) => WorldSpec::load(path)?,
+        (None, Some(name)) => scenario(name)?,
+        (None, None) => anyhow::bail!("trav sim: give --world FILE or --scenario NAME (--list)"),
+    };
+    if let Some(seed) = o.seed {
+        spec.seed = seed;
+    }
+    if let Some(png) = &o.preview {
+        let picture = trav_sim::preview(&spec, o.preview_time, 360)?;
+        picture
+            .save(png)
+            .with_context(|| format!("cannot write {}", png.display()))?;
+        eprintln!("{}: wrote {}", spec.name, png.display());
+        return Ok(());
+    }
+    let out = o
+        .out
+        .context("trav sim: give --out BAG (a folder that does not exist yet)")?;
+    let options = RecordOptions {
+        duration: o.duration,
+        ground_truth_resolution: o.truth_resolution,
+        no_camera: o.no_camera,
+        ..RecordOptions::default()
+    };
+    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) && !o.json {
+        ProgressBar::new(1000)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{msg} [{bar:40}] {percent}% ({elapsed} / ~{duration})")?
+            .progress_chars("=> "),
+    );
+    bar.set_message(format!("recording {}", spec.name));
+    let summary = record(&spec, &out, &options, &mut |t, total| {
+        if total > 0.0 {
+            bar.set_position((1000.0 * t / total) as u64);
+        }
+    })?;
+    bar.finish_and_clear();
+    if o.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        let busy = summary.seconds_setup
+            + summary.seconds_lidar
+            + summary.seconds_camera
+            + summary.seconds_write;
+        println!(
+            "{}: {:.1} s of drive → {} ({} scans, {} points, {} images, {} odometry) in {:.1} s \
+             (setup {:.1}, LiDAR {:.1}, camera {:.1}, writing {:.1})",
+            summary.world,
+            summary.duration_s,
+            summary.bag.display(),
+            summary.scans,
+            summary.points,
+            summary.images,
+            summary.odometry,
+            busy,
+            summary.seconds_setup,
+            summary.seconds_lidar,
+            summary.seconds_camera,
+            summary.seconds_write
+        );
+    }
+    Ok(())
+}
