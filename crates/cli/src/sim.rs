@@ -94,13 +94,9 @@ pub fn run(o: Options) -> Result<()> {
     if o.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
-        let busy = summary.seconds_setup
-            + summary.seconds_lidar
-            + summary.seconds_camera
-            + summary.seconds_write;
         println!(
             "{}: {:.1} s of drive → {} ({} scans, {} points, {} images, {} odometry) in {:.1} s \
-             (setup {:.1}, LiDAR {:.1}, camera {:.1}, writing {:.1})",
+             (setup {:.1}, sensing {:.1}, writer busy {:.1} alongside)",
             summary.world,
             summary.duration_s,
             summary.bag.display(),
@@ -108,10 +104,9 @@ pub fn run(o: Options) -> Result<()> {
             summary.points,
             summary.images,
             summary.odometry,
-            busy,
+            summary.seconds_total,
             summary.seconds_setup,
-            summary.seconds_lidar,
-            summary.seconds_camera,
+            summary.seconds_sensing,
             summary.seconds_write
         );
     }

@@ -429,11 +429,19 @@ pub fn place_all(spec: &WorldSpec, ground: &Ground) -> Vec<Obstacle> {
             o.length,
         );
     }
+    // Scattered obstacles keep `clearance` from every band region (paths, roads) and
+    // from the robot's drive (its footprint's diagonal wide), so no drive goes
+    // through a rock.
+    let drive = spec.trajectory.as_ref().map(|t| Area::Band {
+        polyline: t.waypoints.clone(),
+        width: spec.robot.length.hypot(spec.robot.width),
+    });
     let bands: Vec<&Area> = spec
         .regions
         .iter()
         .map(|r| &r.area)
         .filter(|a| matches!(a, Area::Band { .. }))
+        .chain(drive.as_ref())
         .collect();
     for (k, s) in spec.scatter.iter().enumerate() {
         let mut rng = Pcg64Mcg::seed_from_u64(spec.seed ^ (0x5CA7_7E00 + k as u64));

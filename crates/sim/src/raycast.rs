@@ -1,9 +1,10 @@
 //! Ray casting against the ground surface and the obstacles.
 //!
-//! The ground is sampled once into a raster (height and class at every vertex) with a
-//! coarse max-height level over blocks of [`BLOCK`] × [`BLOCK`] cells; a ray skips every
-//! block it passes above and is tested cell by cell (height linear along the ray
-//! between the cell's entry and exit) only where it may touch the ground.
+//! The ground is sampled once into a raster (height and class at every vertex) with
+//! max-height levels over squares of 128, 16 and 4 cells; a ray skips, at the coarsest
+//! level it can, every square it passes above, and elsewhere strides as far as the
+//! ground's slope bound in its [`BLOCK`] × [`BLOCK`] block allows (at least a cell),
+//! the hit refined linearly between the last two samples.
 
 use rayon::prelude::*;
 
@@ -42,22 +43,77 @@ pub struct SurfaceRaster {
     material: Vec<u16>,
     bx: usize,
     by: usize,
-    block_max: Vec<f32>,
     /// Bound on the ground's gradient (rise per metre) inside each block: how fast a
     /// ray can close on the ground, so it can stride safely (sphere tracing on a
     /// height field).
     block_slope: Vec<f32>,
     /// The highest ground anywhere: a ray above it going up hits no ground.
     global_max: f64,
-    /// Max height over super-blocks of SUPER × SUPER blocks: a ray high above the
-    /// ground (a camera's far rows, a LiDAR's upper beams) skips 6.4 m at a time.
-    sx: usize,
-    sy: usize,
-    super_max: Vec<f32>,
+    /// Max-height levels, coarsest first: a ray high above the ground (a camera's
+    /// far rows, a LiDAR's upper beams) skips 6.4 m at a time, one grazing rough
+    /// ground 0.2 m at a time.
+    levels: Vec<MaxLevel>,
 }
 
-/// Blocks per side of a super-block.
-const SUPER: usize = 8;
+/// Raster cells per side of the squares of each max-height level, coarsest first.
+const LEVEL_CELLS: [usize; 3] = [BLOCK * 8, BLOCK, 4];
+
+/// The highest vertex of every `cells` × `cells` square of the raster.
+#[derive(Clone, Debug)]
+struct MaxLevel {
+    cells: usize,
+    nx: usize,
+    ny: usize,
+    max: Vec<f32>,
+}
+
+impl MaxLevel {
+    /// From the vertex heights (a vertex bounds every square it is a corner of).
+    fn from_vertices(height: &[f32], nx: usize, ny: usize, cells: usize) -> Self {
+        let (bx, by) = ((nx - 1).div_ceil(cells), (ny - 1).div_ceil(cells));
+        let mut max = vec![f32::NEG_INFINITY; bx * by];
+        for j in 0..ny {
+            for i in 0..nx {
+                let v = height[j * nx + i];
+                for (bi, bj) in [
+                    (i / cells, j / cells),
+                    (i.saturating_sub(1) / cells, j / cells),
+                    (i / cells, j.saturating_sub(1) / cells),
+                    (i.saturating_sub(1) / cells, j.saturating_sub(1) / cells),
+                ] {
+                    if bi < bx && bj < by {
+                        let b = &mut max[bj * bx + bi];
+                        *b = b.max(v);
+                    }
+                }
+            }
+        }
+        MaxLevel {
+            cells,
+            nx: bx,
+            ny: by,
+            max,
+        }
+    }
+
+    /// A coarser level whose squares are `k` × `k` of this one's.
+    fn coarser(&self, k: usize) -> Self {
+        let (bx, by) = (self.nx.div_ceil(k), self.ny.div_ceil(k));
+        let mut max = vec![f32::NEG_INFINITY; bx * by];
+        for j in 0..self.ny {
+            for i in 0..self.nx {
+                let b = &mut max[(j / k) * bx + i / k];
+                *b = b.max(self.max[j * self.nx + i]);
+            }
+        }
+        MaxLevel {
+            cells: self.cells * k,
+            nx: bx,
+            ny: by,
+            max,
+        }
+    }
+}
 
 impl SurfaceRaster {
     /// Samples the scene's ground every `resolution` metres over its extent.
@@ -97,24 +153,6 @@ impl SurfaceRaster {
             material.extend(m);
         }
         let (bx, by) = ((nx - 1).div_ceil(BLOCK), (ny - 1).div_ceil(BLOCK));
-        let mut block_max = vec![f32::NEG_INFINITY; bx * by];
-        for j in 0..ny {
-            for i in 0..nx {
-                let v = height[j * nx + i];
-                // A vertex bounds every block it is a corner of.
-                for (bi, bj) in [
-                    (i / BLOCK, j / BLOCK),
-                    (i.saturating_sub(1) / BLOCK, j / BLOCK),
-                    (i / BLOCK, j.saturating_sub(1) / BLOCK),
-                    (i.saturating_sub(1) / BLOCK, j.saturating_sub(1) / BLOCK),
-                ] {
-                    if bi < bx && bj < by {
-                        let b = &mut block_max[bj * bx + bi];
-                        *b = b.max(v);
-                    }
-                }
-            }
-        }
         let mut block_slope = vec![0.0f32; bx * by];
         for j in 0..ny - 1 {
             for i in 0..nx - 1 {
@@ -133,19 +171,13 @@ impl SurfaceRaster {
                 *b = b.max(g);
             }
         }
-        let (sx, sy) = (bx.div_ceil(SUPER), by.div_ceil(SUPER));
-        let mut super_max = vec![f32::NEG_INFINITY; sx * sy];
-        for bj in 0..by {
-            for bi in 0..bx {
-                let v = &mut super_max[(bj / SUPER) * sx + bi / SUPER];
-                *v = v.max(block_max[bj * bx + bi]);
-            }
-        }
+        let fine = MaxLevel::from_vertices(&height, nx, ny, LEVEL_CELLS[2]);
+        let mid = fine.coarser(LEVEL_CELLS[1] / LEVEL_CELLS[2]);
+        let coarse = mid.coarser(LEVEL_CELLS[0] / LEVEL_CELLS[1]);
+        let global_max = coarse.max.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
         SurfaceRaster {
             origin: e.min,
-            sx,
-            sy,
-            super_max,
+            levels: vec![coarse, mid, fine],
             resolution,
             nx,
             ny,
@@ -154,8 +186,7 @@ impl SurfaceRaster {
             material,
             bx,
             by,
-            global_max: block_max.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64,
-            block_max,
+            global_max,
             block_slope,
         }
     }
@@ -213,15 +244,20 @@ impl SurfaceRaster {
         let mut t = t0;
         let mut prev: Option<(f64, f64)> = None; // (t, ray z − ground) at the last sample
         let global_max = self.global_max;
-        while t <= t1 {
+        'march: while t <= t1 {
             let p = ray.at(t);
             if ray.dir[2] >= 0.0 && p[2] > global_max {
                 return None; // above all the ground and not coming down
             }
-            if let Some((si, sj)) = self.super_of(p[0], p[1]) {
-                let top = self.super_max[sj * self.sx + si] as f64;
+            // Skip, at the coarsest level whose square lies below the ray, to where
+            // the ray leaves that square or drops to its top.
+            for level in &self.levels {
+                let Some((bi, bj)) = self.square_of(p[0], p[1], level) else {
+                    break;
+                };
+                let top = level.max[bj * level.nx + bi] as f64;
                 if p[2] > top + 1e-6 {
-                    let t_exit = self.cell_exit(ray, t, si, sj, BLOCK * SUPER).min(t1);
+                    let t_exit = self.cell_exit(ray, t, bi, bj, level.cells).min(t1);
                     let t_drop = if ray.dir[2] < 0.0 {
                         t + (p[2] - top) / -ray.dir[2]
                     } else {
@@ -231,29 +267,11 @@ impl SurfaceRaster {
                     if next > t + step {
                         prev = None;
                         t = next;
-                        continue;
+                        continue 'march;
                     }
                 }
             }
             let block = self.block_of(p[0], p[1]);
-            if let Some(b) = block {
-                let top = self.block_max[b] as f64;
-                if p[2] > top + 1e-6 {
-                    // Skip to where the ray leaves this block or drops to its top.
-                    let t_exit = self.block_exit(ray, t, b).min(t1);
-                    let t_drop = if ray.dir[2] < 0.0 {
-                        t + (p[2] - top) / -ray.dir[2]
-                    } else {
-                        f64::INFINITY
-                    };
-                    let next = t_exit.min(t_drop).max(t + 1e-9);
-                    if next > t + step {
-                        prev = None;
-                        t = next;
-                        continue;
-                    }
-                }
-            }
             let g = self.height_at(p[0], p[1])?;
             let f = p[2] - g;
             if f <= 0.0 {
@@ -308,14 +326,14 @@ impl SurfaceRaster {
         (bi < self.bx && bj < self.by).then_some(bj * self.bx + bi)
     }
 
-    fn super_of(&self, x: f64, y: f64) -> Option<(usize, usize)> {
+    fn square_of(&self, x: f64, y: f64, level: &MaxLevel) -> Option<(usize, usize)> {
         let u = (x - self.origin[0]) / self.resolution;
         let v = (y - self.origin[1]) / self.resolution;
         if u < 0.0 || v < 0.0 {
             return None;
         }
-        let (si, sj) = (u as usize / (BLOCK * SUPER), v as usize / (BLOCK * SUPER));
-        (si < self.sx && sj < self.sy).then_some((si, sj))
+        let (bi, bj) = (u as usize / level.cells, v as usize / level.cells);
+        (bi < level.nx && bj < level.ny).then_some((bi, bj))
     }
 
     /// Where the ray, at `t`, leaves block `b`.

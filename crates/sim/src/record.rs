@@ -91,11 +91,13 @@ pub struct RecordSummary {
     pub points: usize,
     pub images: usize,
     pub odometry: usize,
-    /// Wall-clock seconds: preparing the world, LiDAR, camera, encoding and writing.
+    /// Wall-clock seconds: preparing the world; sensing (LiDAR and camera); the
+    /// writer thread busy encoding, compressing and writing (alongside the sensing);
+    /// the whole recording.
     pub seconds_setup: f64,
-    pub seconds_lidar: f64,
-    pub seconds_camera: f64,
+    pub seconds_sensing: f64,
     pub seconds_write: f64,
+    pub seconds_total: f64,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -386,32 +388,109 @@ pub fn record(
         images: 0,
         odometry: 0,
         seconds_setup: setup.elapsed().as_secs_f64(),
-        seconds_lidar: 0.0,
-        seconds_camera: 0.0,
+        seconds_sensing: 0.0,
         seconds_write: 0.0,
+        seconds_total: 0.0,
     };
+    // Messages are encoded, compressed and written on a thread of their own while the
+    // next frames are sensed; a bounded queue keeps memory flat.
+    let (queue, jobs) = std::sync::mpsc::sync_channel::<Job>(8);
+    let rig = Rig {
+        scene: &scene,
+        surface: &surface,
+        renderer: &renderer,
+        lidar: &lidar,
+        camera,
+        lidar_in_base,
+        camera_in_base,
+    };
+    std::thread::scope(|threads| {
+        let writer = threads.spawn(move || -> Result<f64, RecordError> {
+            let mut busy = 0.0;
+            for job in jobs {
+                let start = Instant::now();
+                job(&mut bag)?;
+                busy += start.elapsed().as_secs_f64();
+            }
+            let start = Instant::now();
+            bag.finish()?;
+            Ok(busy + start.elapsed().as_secs_f64())
+        });
+        let sensed = sense_and_queue(
+            spec,
+            &trajectory,
+            &rig,
+            &events,
+            t0,
+            duration,
+            &queue,
+            &mut odometry,
+            &mut summary,
+            progress,
+        );
+        drop(queue);
+        let written = writer.join().map_err(|_| RecordError::Invalid {
+            world: spec.name.clone(),
+            message: "the bag writer thread panicked".into(),
+        })?;
+        // A writer error explains a failed send, so it goes first.
+        summary.seconds_write = written?;
+        sensed
+    })?;
+    summary.seconds_total = setup.elapsed().as_secs_f64();
+    Ok(summary)
+}
+
+/// A message (or two) to write, run on the writer thread.
+type Job<'a> = Box<dyn FnOnce(&mut BagWriter) -> Result<(), RecordError> + Send + 'a>;
+
+/// What senses: the world and the sensors on the robot.
+struct Rig<'a> {
+    scene: &'a Scene,
+    surface: &'a SurfaceRaster,
+    renderer: &'a Renderer<'a>,
+    lidar: &'a LidarSpec,
+    camera: &'a CameraSpec,
+    lidar_in_base: Pose,
+    camera_in_base: Pose,
+}
+
+/// Walks the events in order, sensing and queueing messages. A LiDAR scan and a
+/// camera frame at the same stamp are sensed together (both are parallel inside, and
+/// together they keep the cores busier).
+#[allow(clippy::too_many_arguments)]
+fn sense_and_queue<'a>(
+    spec: &'a WorldSpec,
+    trajectory: &Trajectory,
+    rig: &Rig<'a>,
+    events: &[(u64, Stream)],
+    t0: u64,
+    duration: f64,
+    queue: &std::sync::mpsc::SyncSender<Job<'a>>,
+    odometry: &mut OdometryIntegrator,
+    summary: &mut RecordSummary,
+    progress: &mut dyn FnMut(f64, f64),
+) -> Result<(), RecordError> {
+    let send = |job: Job<'a>| {
+        // A closed queue means the writer stopped on an error, which `record` reports.
+        queue.send(job).map_err(|_| RecordError::Invalid {
+            world: spec.name.clone(),
+            message: "the bag writer stopped".into(),
+        })
+    };
+    let camera = rig.camera;
     let mut last_odom: Option<(u64, [f64; 3])> = None;
-    for (t_ns, stream) in events {
+    let mut pending_image: Option<(u64, Vec<u8>)> = None;
+    for (i, &(t_ns, stream)) in events.iter().enumerate() {
         let t = t_ns as f64 * 1e-9;
         let stamp = t0 + t_ns;
-        let base = trajectory.base_pose(t, &scene.ground, &spec.robot);
+        let base = trajectory.base_pose(t, &rig.scene.ground, &spec.robot);
         match stream {
             Stream::Odometry => {
-                let write = Instant::now();
                 let truth = [base.position[0], base.position[1], yaw_of(&base.rotation)];
                 let est = odometry.step(truth);
                 let in_odom = with_yaw(&base, [est[0], est[1], base.position[2]], est[2]);
                 let map_to_odom = base.compose(&in_odom.inverse());
-                bag.write(
-                    "/tf",
-                    stamp,
-                    &TfMessage {
-                        transforms: vec![
-                            transform(MAP_FRAME, ODOM_FRAME, stamp, &map_to_odom),
-                            transform(ODOM_FRAME, BASE_FRAME, stamp, &in_odom),
-                        ],
-                    },
-                )?;
                 let (v, w) = match last_odom {
                     Some((tp, p)) if t_ns > tp => {
                         let dt = (t_ns - tp) as f64 * 1e-9;
@@ -423,108 +502,129 @@ pub fn record(
                     _ => (0.0, 0.0),
                 };
                 last_odom = Some((t_ns, est));
-                let q = quaternion(&in_odom.rotation);
-                let mut pose_cov = [0.0; 36];
-                let mut twist_cov = [0.0; 36];
-                for i in 0..6 {
-                    pose_cov[i * 7] = 1e-3;
-                    twist_cov[i * 7] = 1e-3;
-                }
-                bag.write(
-                    TOPIC_ODOM,
-                    stamp,
-                    &Odometry {
-                        header: header(ODOM_FRAME, stamp),
-                        child_frame_id: BASE_FRAME.into(),
-                        pose: PoseWithCovariance {
-                            pose: trav_rosbag::msg::Pose {
-                                position: Vector3 {
-                                    x: in_odom.position[0],
-                                    y: in_odom.position[1],
-                                    z: in_odom.position[2],
-                                },
-                                orientation: Quaternion {
-                                    x: q[0],
-                                    y: q[1],
-                                    z: q[2],
-                                    w: q[3],
-                                },
-                            },
-                            covariance: pose_cov,
+                send(Box::new(move |bag| {
+                    bag.write(
+                        "/tf",
+                        stamp,
+                        &TfMessage {
+                            transforms: vec![
+                                transform(MAP_FRAME, ODOM_FRAME, stamp, &map_to_odom),
+                                transform(ODOM_FRAME, BASE_FRAME, stamp, &in_odom),
+                            ],
                         },
-                        twist: TwistWithCovariance {
-                            twist: Twist {
-                                linear: Vector3 {
-                                    x: v,
-                                    y: 0.0,
-                                    z: 0.0,
-                                },
-                                angular: Vector3 {
-                                    x: 0.0,
-                                    y: 0.0,
-                                    z: w,
-                                },
-                            },
-                            covariance: twist_cov,
-                        },
-                    },
-                )?;
+                    )?;
+                    bag.write(TOPIC_ODOM, stamp, &odometry_message(stamp, &in_odom, v, w))?;
+                    Ok(())
+                }))?;
                 summary.odometry += 1;
-                summary.seconds_write += write.elapsed().as_secs_f64();
             }
-            Stream::Teleop => bag.write(
-                TOPIC_TELEOP,
-                stamp,
-                &Bool {
-                    data: trajectory.teleoperated(t),
-                },
-            )?,
+            Stream::Teleop => {
+                let data = trajectory.teleoperated(t);
+                send(Box::new(move |bag| {
+                    Ok(bag.write(TOPIC_TELEOP, stamp, &Bool { data })?)
+                }))?;
+            }
             Stream::Lidar => {
                 let sense = Instant::now();
                 let seed =
                     spec.seed ^ (summary.scans as u64 + 1).wrapping_mul(0xA24B_AED4_963E_E407);
-                let points = scan(
-                    &scene,
-                    &surface,
-                    &lidar,
-                    &base.compose(&lidar_in_base),
-                    seed,
-                );
-                summary.seconds_lidar += sense.elapsed().as_secs_f64();
-                let write = Instant::now();
-                bag.write(TOPIC_POINTS, stamp, &cloud_message(&points, stamp)?)?;
-                summary.seconds_write += write.elapsed().as_secs_f64();
+                let lidar_pose = base.compose(&rig.lidar_in_base);
+                let scan_now = || scan(rig.scene, rig.surface, rig.lidar, &lidar_pose, seed);
+                let points = if events.get(i + 1) == Some(&(t_ns, Stream::Camera)) {
+                    let camera_pose = base.compose(&rig.camera_in_base);
+                    let (points, rgb) =
+                        rayon::join(scan_now, || rig.renderer.render(camera, &camera_pose));
+                    pending_image = Some((t_ns, rgb));
+                    points
+                } else {
+                    scan_now()
+                };
+                summary.seconds_sensing += sense.elapsed().as_secs_f64();
                 summary.scans += 1;
                 summary.points += points.len();
+                send(Box::new(move |bag| {
+                    Ok(bag.write(TOPIC_POINTS, stamp, &cloud_message(&points, stamp)?)?)
+                }))?;
                 progress(t, duration);
             }
             Stream::Camera => {
-                let sense = Instant::now();
-                let rgb = renderer.render(camera, &base.compose(&camera_in_base));
-                summary.seconds_camera += sense.elapsed().as_secs_f64();
-                let write = Instant::now();
-                bag.write(TOPIC_CAMERA_INFO, stamp, &camera_info(camera, stamp))?;
-                bag.write(
-                    TOPIC_IMAGE,
-                    stamp,
-                    &Image {
-                        header: header(CAMERA_FRAME, stamp),
-                        height: camera.height,
-                        width: camera.width,
-                        encoding: "rgb8".into(),
-                        is_bigendian: 0,
-                        step: camera.width * 3,
-                        data: rgb,
-                    },
-                )?;
-                summary.seconds_write += write.elapsed().as_secs_f64();
+                let rgb = match pending_image.take() {
+                    Some((at, rgb)) if at == t_ns => rgb,
+                    _ => {
+                        let sense = Instant::now();
+                        let rgb = rig
+                            .renderer
+                            .render(camera, &base.compose(&rig.camera_in_base));
+                        summary.seconds_sensing += sense.elapsed().as_secs_f64();
+                        rgb
+                    }
+                };
                 summary.images += 1;
+                send(Box::new(move |bag| {
+                    bag.write(TOPIC_CAMERA_INFO, stamp, &camera_info(camera, stamp))?;
+                    bag.write(
+                        TOPIC_IMAGE,
+                        stamp,
+                        &Image {
+                            header: header(CAMERA_FRAME, stamp),
+                            height: camera.height,
+                            width: camera.width,
+                            encoding: "rgb8".into(),
+                            is_bigendian: 0,
+                            step: camera.width * 3,
+                            data: rgb,
+                        },
+                    )?;
+                    Ok(())
+                }))?;
                 progress(t, duration);
             }
         }
     }
-    let write = Instant::now();
-    bag.finish()?;
-    summary.seconds_write += write.elapsed().as_secs_f64();
-    Ok(summary)
+    Ok(())
+}
+
+fn odometry_message(stamp: u64, in_odom: &Pose, v: f64, w: f64) -> Odometry {
+    let q = quaternion(&in_odom.rotation);
+    let mut pose_cov = [0.0; 36];
+    let mut twist_cov = [0.0; 36];
+    for i in 0..6 {
+        pose_cov[i * 7] = 1e-3;
+        twist_cov[i * 7] = 1e-3;
+    }
+    Odometry {
+        header: header(ODOM_FRAME, stamp),
+        child_frame_id: BASE_FRAME.into(),
+        pose: PoseWithCovariance {
+            pose: trav_rosbag::msg::Pose {
+                position: Vector3 {
+                    x: in_odom.position[0],
+                    y: in_odom.position[1],
+                    z: in_odom.position[2],
+                },
+                orientation: Quaternion {
+                    x: q[0],
+                    y: q[1],
+                    z: q[2],
+                    w: q[3],
+                },
+            },
+            covariance: pose_cov,
+        },
+        twist: TwistWithCovariance {
+            twist: Twist {
+                linear: Vector3 {
+                    x: v,
+                    y: 0.0,
+                    z: 0.0,
+                },
+                angular: Vector3 {
+                    x: 0.0,
+                    y: 0.0,
+                    z: w,
+                },
+            },
+            covariance: twist_cov,
+        },
+    }
 }

@@ -248,7 +248,8 @@ pub struct ScatterSpec {
     /// Size multiplier range (1 = the kind's nominal size).
     #[serde(default = "unit_range")]
     pub scale: [f64; 2],
-    /// Keep this far (m) from every `keep_clear` area (paths the robot drives).
+    /// Keep this far (m) from every band region (paths, roads) and from the robot's
+    /// drive (measured from the obstacle's centre).
     #[serde(default)]
     pub clearance: f64,
     #[serde(flatten)]

@@ -226,3 +226,25 @@ length = 6.0
     assert_eq!(at(20.2, 25.0), 2.0, "on the wall");
     assert_eq!(at(20.2, 26.0), 0.0, "beside the wall");
 }
+
+#[test]
+fn scattered_obstacles_keep_clear_of_the_drive() {
+    let world = format!("{WORLD}\n[trajectory]\nwaypoints = [[2.0, 2.0], [18.0, 18.0]]\n");
+    let spec = WorldSpec::from_toml(&world, "posts").unwrap();
+    let scene = Scene::build(&spec).unwrap();
+    let mut trees = 0;
+    for o in scene.obstacles.iter().filter(|o| o.class == 2) {
+        let Primitive::Cylinder { center, .. } = o.parts[0] else {
+            panic!("a trunk first")
+        };
+        // Distance to the diagonal x = y.
+        let d = (center[0] - center[1]).abs() / 2f64.sqrt();
+        let half_drive = spec.robot.length.hypot(spec.robot.width) / 2.0;
+        assert!(
+            d > half_drive + 1.0 - 1e-9,
+            "tree at {center:?} on the drive"
+        );
+        trees += 1;
+    }
+    assert!(trees >= 6, "{trees} trees placed");
+}
