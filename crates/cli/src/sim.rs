@@ -26,6 +26,10 @@ pub struct Options {
     /// Cell size of the ground-truth class map (m).
     #[arg(long, default_value_t = 0.1)]
     truth_resolution: f64,
+    /// Sampling of the ground for ray casting (m): finer shows more relief detail,
+    /// coarser records faster.
+    #[arg(long, default_value_t = 0.05)]
+    surface_resolution: f64,
     /// Override the world's seed.
     #[arg(long)]
     seed: Option<u64>,
@@ -72,6 +76,7 @@ pub fn run(o: Options) -> Result<()> {
     let options = RecordOptions {
         duration: o.duration,
         ground_truth_resolution: o.truth_resolution,
+        surface_resolution: o.surface_resolution,
         no_camera: o.no_camera,
         ..RecordOptions::default()
     };

@@ -34,6 +34,7 @@ pub struct Hit {
 pub struct SurfaceRaster {
     origin: [f64; 2],
     resolution: f64,
+    inv_resolution: f64,
     /// Vertices per side (cells + 1).
     nx: usize,
     ny: usize,
@@ -56,12 +57,21 @@ pub struct SurfaceRaster {
 }
 
 /// Raster cells per side of the squares of each max-height level, coarsest first.
+/// (Powers of two, so a square is found by a shift.)
 const LEVEL_CELLS: [usize; 3] = [BLOCK * 8, BLOCK, 4];
+const _: () = assert!(
+    LEVEL_CELLS[0].is_power_of_two()
+        && LEVEL_CELLS[1].is_power_of_two()
+        && LEVEL_CELLS[2].is_power_of_two()
+        && LEVEL_CELLS[1] == BLOCK
+);
 
 /// The highest vertex of every `cells` × `cells` square of the raster.
 #[derive(Clone, Debug)]
 struct MaxLevel {
     cells: usize,
+    /// log2(cells): square index = cell index >> shift.
+    shift: u32,
     nx: usize,
     ny: usize,
     max: Vec<f32>,
@@ -90,6 +100,7 @@ impl MaxLevel {
         }
         MaxLevel {
             cells,
+            shift: cells.trailing_zeros(),
             nx: bx,
             ny: by,
             max,
@@ -108,6 +119,7 @@ impl MaxLevel {
         }
         MaxLevel {
             cells: self.cells * k,
+            shift: (self.cells * k).trailing_zeros(),
             nx: bx,
             ny: by,
             max,
@@ -179,6 +191,7 @@ impl SurfaceRaster {
             origin: e.min,
             levels: vec![coarse, mid, fine],
             resolution,
+            inv_resolution: 1.0 / resolution,
             nx,
             ny,
             height,
@@ -193,8 +206,8 @@ impl SurfaceRaster {
 
     /// Bilinear height; `None` outside the raster.
     pub fn height_at(&self, x: f64, y: f64) -> Option<f64> {
-        let u = (x - self.origin[0]) / self.resolution;
-        let v = (y - self.origin[1]) / self.resolution;
+        let u = (x - self.origin[0]) * self.inv_resolution;
+        let v = (y - self.origin[1]) * self.inv_resolution;
         if !(u >= 0.0 && v >= 0.0 && u <= (self.nx - 1) as f64 && v <= (self.ny - 1) as f64) {
             return None;
         }
@@ -237,10 +250,18 @@ impl SurfaceRaster {
         if t0 >= t1 {
             return None;
         }
-        // Step through cells along the ray (2-D DDA), skipping whole blocks that lie
-        // below the ray.
+        // March along the ray, skipping squares that lie below it. Divisions are
+        // hoisted out of the loop (reciprocals per ray, shifts per level): they were
+        // most of a ray's cost.
         let step = self.resolution;
-        let horizontal = ray.dir[0].hypot(ray.dir[1]);
+        let inv_res = 1.0 / self.resolution;
+        let inv_dir = [recip(ray.dir[0]), recip(ray.dir[1])];
+        let inv_down = if ray.dir[2] < 0.0 {
+            -1.0 / ray.dir[2]
+        } else {
+            f64::INFINITY
+        };
+        let horizontal = (ray.dir[0] * ray.dir[0] + ray.dir[1] * ray.dir[1]).sqrt();
         let mut t = t0;
         let mut prev: Option<(f64, f64)> = None; // (t, ray z − ground) at the last sample
         let global_max = self.global_max;
@@ -249,21 +270,24 @@ impl SurfaceRaster {
             if ray.dir[2] >= 0.0 && p[2] > global_max {
                 return None; // above all the ground and not coming down
             }
+            let u = (p[0] - self.origin[0]) * inv_res;
+            let v = (p[1] - self.origin[1]) * inv_res;
+            if !(u >= 0.0 && v >= 0.0) {
+                return None; // left the raster (clipping rounds at its edge)
+            }
+            let (ui, vi) = (u as usize, v as usize);
             // Skip, at the coarsest level whose square lies below the ray, to where
             // the ray leaves that square or drops to its top.
             for level in &self.levels {
-                let Some((bi, bj)) = self.square_of(p[0], p[1], level) else {
+                let (bi, bj) = (ui >> level.shift, vi >> level.shift);
+                if bi >= level.nx || bj >= level.ny {
                     break;
-                };
+                }
                 let top = level.max[bj * level.nx + bi] as f64;
                 if p[2] > top + 1e-6 {
-                    let t_exit = self.cell_exit(ray, t, bi, bj, level.cells).min(t1);
-                    let t_drop = if ray.dir[2] < 0.0 {
-                        t + (p[2] - top) / -ray.dir[2]
-                    } else {
-                        f64::INFINITY
-                    };
-                    let next = t_exit.min(t_drop).max(t + 1e-9);
+                    let t_exit = self.square_exit(ray, &inv_dir, t, bi, bj, level.cells);
+                    let t_drop = t + (p[2] - top) * inv_down;
+                    let next = t_exit.min(t1).min(t_drop).max(t + 1e-9);
                     if next > t + step {
                         prev = None;
                         t = next;
@@ -271,7 +295,6 @@ impl SurfaceRaster {
                     }
                 }
             }
-            let block = self.block_of(p[0], p[1]);
             let g = self.height_at(p[0], p[1])?;
             let f = p[2] - g;
             if f <= 0.0 {
@@ -299,10 +322,15 @@ impl SurfaceRaster {
             }
             prev = Some((t, f));
             // Stride as far as the ground can rise to meet the ray (never past the
-            // block, whose bound is local), at least a tenth of a cell.
-            let (slope, exit) = match block {
-                Some(b) => (self.block_slope[b] as f64, self.block_exit(ray, t, b) - t),
-                None => (10.0, step),
+            // block, whose bound is local), at least a cell.
+            let (bi, bj) = (ui / BLOCK, vi / BLOCK);
+            let (slope, exit) = if bi < self.bx && bj < self.by {
+                (
+                    self.block_slope[bj * self.bx + bi] as f64,
+                    self.square_exit(ray, &inv_dir, t, bi, bj, BLOCK) - t,
+                )
+            } else {
+                (10.0, step)
             };
             let closing = slope * horizontal - ray.dir[2];
             let safe = if closing > 1e-12 {
@@ -310,50 +338,33 @@ impl SurfaceRaster {
             } else {
                 f64::INFINITY
             };
-            let advance = safe.min(exit);
-            t += advance.max(step);
+            t += safe.min(exit).max(step);
         }
         None
     }
 
-    fn block_of(&self, x: f64, y: f64) -> Option<usize> {
-        let u = (x - self.origin[0]) / self.resolution;
-        let v = (y - self.origin[1]) / self.resolution;
-        if u < 0.0 || v < 0.0 {
-            return None;
-        }
-        let (bi, bj) = (u as usize / BLOCK, v as usize / BLOCK);
-        (bi < self.bx && bj < self.by).then_some(bj * self.bx + bi)
-    }
-
-    fn square_of(&self, x: f64, y: f64, level: &MaxLevel) -> Option<(usize, usize)> {
-        let u = (x - self.origin[0]) / self.resolution;
-        let v = (y - self.origin[1]) / self.resolution;
-        if u < 0.0 || v < 0.0 {
-            return None;
-        }
-        let (bi, bj) = (u as usize / level.cells, v as usize / level.cells);
-        (bi < level.nx && bj < level.ny).then_some((bi, bj))
-    }
-
-    /// Where the ray, at `t`, leaves block `b`.
-    fn block_exit(&self, ray: &Ray, t: f64, b: usize) -> f64 {
-        self.cell_exit(ray, t, b % self.bx, b / self.bx, BLOCK)
-    }
-
-    /// Where the ray, at `t`, leaves square (bi, bj) of `cells` × `cells` raster cells.
-    fn cell_exit(&self, ray: &Ray, t: f64, bi: usize, bj: usize, cells: usize) -> f64 {
+    /// Where the ray, at `t`, leaves square (bi, bj) of `cells` × `cells` raster cells
+    /// (`inv_dir`: reciprocals of its horizontal direction).
+    fn square_exit(
+        &self,
+        ray: &Ray,
+        inv_dir: &[f64; 2],
+        t: f64,
+        bi: usize,
+        bj: usize,
+        cells: usize,
+    ) -> f64 {
         let side = cells as f64 * self.resolution;
         let lo = [
             self.origin[0] + bi as f64 * side,
             self.origin[1] + bj as f64 * side,
         ];
         let mut exit = f64::INFINITY;
-        for (k, &start) in lo.iter().enumerate() {
+        for k in 0..2 {
             let d = ray.dir[k];
-            if d.abs() > 1e-15 {
-                let edge = if d > 0.0 { start + side } else { start };
-                exit = exit.min((edge - ray.origin[k]) / d);
+            if inv_dir[k].is_finite() {
+                let edge = if d > 0.0 { lo[k] + side } else { lo[k] };
+                exit = exit.min((edge - ray.origin[k]) * inv_dir[k]);
             }
         }
         exit.max(t) + 1e-9
@@ -540,6 +551,15 @@ impl<'a> NearbyParts<'a> {
                 return best;
             }
         }
+    }
+}
+
+/// 1/d, or infinity for a direction component too small to cross a cell edge.
+fn recip(d: f64) -> f64 {
+    if d.abs() > 1e-15 {
+        1.0 / d
+    } else {
+        f64::INFINITY
     }
 }
 
