@@ -61,7 +61,6 @@ fn printed_defaults_pass_the_checker() {
 fn unfinished_commands_refuse_in_one_line() {
     for args in [
         vec!["demo"],
-        vec!["sim", "--out", "x.mcap"],
         vec!["run", "bag"],
         vec!["eval", "b", "--maps", "m"],
     ] {
@@ -240,5 +239,128 @@ fn bag_info_counts_topics() {
     let missing = trav(&["bag", "info", dir.join("nope").to_str().unwrap()]);
     assert!(!missing.status.success());
     assert!(String::from_utf8_lossy(&missing.stderr).contains("nope"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn sim_records_a_scenario_that_independent_readers_decode() {
+    let dir = std::env::temp_dir().join(format!("trav-cli-sim-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let bag = dir.join("crossing");
+    let out = trav(&[
+        "sim",
+        "--scenario",
+        "campus-crossing",
+        "--duration",
+        "0.2",
+        "--out",
+        bag.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["scans"], 3);
+    assert_eq!(summary["images"], 3);
+
+    // rosbags and Foxglove's mcap-ros2 decode every message, the same ones.
+    let python = std::env::var("TRAV_PYTHON").unwrap_or_else(|_| "python3".into());
+    let peer = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scripts/peers/ros_bag_peer.py"
+    );
+    let read = Command::new(python)
+        .args([peer, "read", bag.to_str().unwrap()])
+        .output()
+        .expect("run the Python peer");
+    assert!(
+        read.status.success(),
+        "{}",
+        String::from_utf8_lossy(&read.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&read.stdout).unwrap();
+    for reader in ["rosbags", "mcap_ros2"] {
+        let msgs = v[reader].as_array().unwrap();
+        let count = |topic: &str| msgs.iter().filter(|m| m["topic"] == topic).count();
+        assert_eq!(count("/lidar/points"), 3, "{reader}");
+        assert_eq!(count("/camera/image_raw"), 3, "{reader}");
+        assert_eq!(count("/tf"), 11, "{reader}");
+        assert_eq!(count("/sim/ground_truth"), 1, "{reader}");
+        let legend = msgs
+            .iter()
+            .find(|m| m["topic"] == "/sim/class_legend")
+            .unwrap();
+        assert!(
+            legend["value"]["data"]
+                .as_str()
+                .unwrap()
+                .contains("crosswalk"),
+            "{reader}"
+        );
+        let cloud = msgs.iter().find(|m| m["topic"] == "/lidar/points").unwrap();
+        let fields: Vec<&str> = cloud["value"]["fields"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f["name"].as_str().unwrap())
+            .collect();
+        assert_eq!(
+            fields,
+            [
+                "x",
+                "y",
+                "z",
+                "intensity",
+                "ring",
+                "label",
+                "instance",
+                "time"
+            ],
+            "{reader}"
+        );
+    }
+
+    let list = trav(&["sim", "--list"]);
+    let text = String::from_utf8_lossy(&list.stdout);
+    for name in [
+        "park",
+        "hill",
+        "hill-steep",
+        "forest",
+        "lake",
+        "campus-grass",
+        "campus-crossing",
+    ] {
+        assert!(
+            text.lines().any(|l| l.starts_with(name)),
+            "{name} not listed"
+        );
+    }
+    let unknown = trav(&["sim", "--scenario", "moon", "--out", "x"]);
+    assert!(!unknown.status.success());
+    let err = String::from_utf8_lossy(&unknown.stderr);
+    assert!(err.contains("moon") && err.contains("park"), "{err}");
+    let again = trav(&["sim", "--scenario", "park", "--out", bag.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&again.stderr).contains("already exists"));
+
+    let png = dir.join("park.png");
+    let shot = trav(&[
+        "sim",
+        "--scenario",
+        "park",
+        "--preview",
+        png.to_str().unwrap(),
+    ]);
+    assert!(
+        shot.status.success(),
+        "{}",
+        String::from_utf8_lossy(&shot.stderr)
+    );
+    let picture = image::open(&png).unwrap();
+    assert_eq!(picture.height(), 360);
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -1,18 +1,14 @@
-//! Procedural outdoor worlds with perfect ground truth (issue #6, in progress).
+//! Procedural outdoor worlds with perfect ground truth, recorded as rosbag2 bags.
 //!
-//! So far: the world description file ([`WorldSpec`], TOML, validated with errors that
-//! name the field), its 2-D shapes ([`Area`]: polygons, bands along polylines, discs),
-//! the relief ([`Terrain`]: noise, hills of given radius or steepest slope, ramps of
-//! given inclination, flats, height rasters) and the ground surface ([`Ground`]:
-//! materials painted by regions, material roughness and offsets, water bodies) with its
-//! ground-truth class map; obstacles ([`Obstacle`]: trees, bushes, rocks, fallen trunks,
-//! lamp posts, walls, buildings) of exact ray-traceable [`Primitive`]s, placed or
-//! scattered by density, in the class map ([`Scene`]); ray casting against a sampled
-//! surface with block skipping ([`SurfaceRaster`]) and a spinning LiDAR with labelled
-//! returns ([`scan`], OS1-64 and VLP-16 presets); a pinhole camera rendered with
-//! textures, sun shading and cast shadows ([`Renderer`]); the robot and its drive
-//! ([`Trajectory`]: waypoints at a speed, teleoperation spans, poses that follow the
-//! ground's slope). The bag recorder builds on these.
+//! A world description file ([`WorldSpec`], TOML, validated with errors that name the
+//! field) gives the relief ([`Terrain`]), materials painted by regions over it
+//! ([`Ground`], real textures, water bodies), obstacles of exact ray-traceable
+//! [`Primitive`]s ([`Scene`]), the robot, its drive ([`Trajectory`]) and its sensors
+//! ([`SensorsSpec`]). Rays are cast against a sampled surface with max-height levels
+//! ([`SurfaceRaster`]); a spinning LiDAR returns labelled points ([`scan`]) and a
+//! pinhole camera renders textures with sun shading and cast shadows ([`Renderer`]).
+//! [`record()`] drives the robot and writes the bag (`trav sim`); [`scenario()`] loads the
+//! built-in worlds; [`preview()`] draws their pictures.
 
 pub mod camera;
 pub mod ground;
