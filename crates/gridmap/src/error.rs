@@ -8,6 +8,8 @@ pub enum GridMapError {
     InvalidGeometry(String),
     #[error("no layer named `{0}` in the grid map")]
     UnknownLayer(String),
+    #[error("layer `{0}` is asked for twice")]
+    DuplicateLayer(String),
     #[error("index ({}, {}) is outside the {}×{} map", index.ix, index.iy, size.nx, size.ny)]
     OutOfBounds { index: Index, size: Size },
     #[error("layer `{layer}` has {got} values, the {}×{} map needs {}", size.nx, size.ny, size.cells())]

@@ -188,6 +188,32 @@ impl GridMap {
             .collect()
     }
 
+    /// Several distinct layers' data at once, mutably, in the order asked (for code
+    /// that updates many layers per cell, like sensor fusion). Unknown or repeated
+    /// names are errors.
+    pub fn layers_data_mut(&mut self, names: &[&str]) -> Result<Vec<&mut [f32]>, GridMapError> {
+        for (i, n) in names.iter().enumerate() {
+            if !self.layers.contains_key(*n) {
+                return Err(GridMapError::UnknownLayer((*n).to_owned()));
+            }
+            if names[..i].contains(n) {
+                return Err(GridMapError::DuplicateLayer((*n).to_owned()));
+            }
+        }
+        let mut found: Vec<(usize, &mut [f32])> = self
+            .layers
+            .iter_mut()
+            .filter_map(|(name, data)| {
+                names
+                    .iter()
+                    .position(|n| n == name)
+                    .map(|i| (i, data.as_mut_slice()))
+            })
+            .collect();
+        found.sort_by_key(|(i, _)| *i);
+        Ok(found.into_iter().map(|(_, d)| d).collect())
+    }
+
     pub(crate) fn layers_iter_mut(&mut self) -> impl Iterator<Item = (&String, &mut Vec<f32>)> {
         self.layers.iter_mut()
     }

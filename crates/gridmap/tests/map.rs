@@ -183,3 +183,29 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn several_layers_borrow_mutably_in_the_order_asked() {
+    let g = GridGeometry::new(1.0, Size::new(3, 2), [0.0, 0.0]).unwrap();
+    let mut map = GridMap::new(g, "map");
+    map.add_layer("a", 1.0);
+    map.add_layer("b", 2.0);
+    map.add_layer("c", 3.0);
+    {
+        let mut layers = map.layers_data_mut(&["c", "a"]).unwrap();
+        assert_eq!((layers[0][0], layers[1][0]), (3.0, 1.0));
+        layers[0][5] = 30.0;
+        layers[1][0] = 10.0;
+    }
+    assert_eq!(map.layer("c").unwrap().data()[5], 30.0);
+    assert_eq!(map.layer("a").unwrap().data()[0], 10.0);
+    assert_eq!(map.layer("b").unwrap().data()[0], 2.0);
+    assert!(matches!(
+        map.layers_data_mut(&["a", "zz"]),
+        Err(GridMapError::UnknownLayer(n)) if n == "zz"
+    ));
+    assert!(matches!(
+        map.layers_data_mut(&["a", "a"]),
+        Err(GridMapError::DuplicateLayer(_))
+    ));
+}

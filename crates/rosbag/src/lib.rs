@@ -5,7 +5,6 @@
 //! * [`msg`]: the message types trav uses, with codecs and `ros2msg` definitions.
 //! * [`mcap_bag`]: rosbag2 bags in MCAP storage, written and read.
 //! * [`pointcloud`]: PointCloud2 fields by name, zero-copy.
-//! * [`tf`]: a TF buffer with interpolated lookups.
 
 pub mod cdr;
 mod error;
@@ -13,7 +12,6 @@ pub mod mcap_bag;
 pub mod msg;
 pub mod pointcloud;
 mod sqlite_bag;
-pub mod tf;
 
 pub use error::{BagError, CdrError};
 pub use msg::RosMessage;

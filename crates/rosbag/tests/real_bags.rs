@@ -6,9 +6,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use trav_mapping::transform::TfBuffer;
 use trav_rosbag::mcap_bag::BagReader;
 use trav_rosbag::msg::{Odometry, PoseWithCovarianceStamped, TfMessage};
-use trav_rosbag::tf::TfBuffer;
 
 fn evo_data() -> PathBuf {
     let dir = std::env::temp_dir().join(format!("trav-evo-{}", std::process::id()));
@@ -87,7 +87,13 @@ fn check_nav2(path: &Path) {
                 "/amcl_pose" => {
                     last_amcl = Some((m.log_time_ns, m.decode::<PoseWithCovarianceStamped>()?))
                 }
-                "/tf" => tf.insert_all(&m.decode::<TfMessage>()?, false),
+                "/tf" => tf.insert_parts(
+                    m.decode::<TfMessage>()?
+                        .transforms
+                        .iter()
+                        .map(|t| t.parts()),
+                    false,
+                ),
                 "/tf_static" => {
                     let s: TfMessage = m.decode()?;
                     assert_eq!(s.transforms.len(), 29);
@@ -98,7 +104,7 @@ fn check_nav2(path: &Path) {
                         ),
                         ("base_link", "base_footprint")
                     );
-                    tf.insert_all(&s, true);
+                    tf.insert_parts(s.transforms.iter().map(|t| t.parts()), true);
                 }
                 other => panic!("unexpected topic {other}"),
             }

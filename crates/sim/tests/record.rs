@@ -6,11 +6,11 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use trav_gridmap::convert::GridMapMsgData;
 use trav_gridmap::GridMap;
+use trav_mapping::transform::TfBuffer;
 use trav_rosbag::mcap_bag::{BagMessage, BagReader};
 use trav_rosbag::msg::{
     CameraInfo, GridMapMsg, Image, Odometry, PointCloud2, StringMsg, TfMessage,
 };
-use trav_rosbag::tf::TfBuffer;
 use trav_sim::lidar::Pose;
 use trav_sim::trajectory::Trajectory;
 use trav_sim::{record, RecordError, RecordOptions, Scene, WorldSpec};
@@ -116,8 +116,22 @@ fn a_bag_holds_every_stream_and_its_labels_match_the_ground_truth() {
     let mut truth: Option<GridMap> = None;
     for m in &all {
         match m.topic.as_str() {
-            "/tf" => tf.insert_all(&m.decode::<TfMessage>().unwrap(), false),
-            "/tf_static" => tf.insert_all(&m.decode::<TfMessage>().unwrap(), true),
+            "/tf" => tf.insert_parts(
+                m.decode::<TfMessage>()
+                    .unwrap()
+                    .transforms
+                    .iter()
+                    .map(|t| t.parts()),
+                false,
+            ),
+            "/tf_static" => tf.insert_parts(
+                m.decode::<TfMessage>()
+                    .unwrap()
+                    .transforms
+                    .iter()
+                    .map(|t| t.parts()),
+                true,
+            ),
             "/sim/ground_truth" => {
                 let msg = m.decode::<GridMapMsg>().unwrap();
                 truth = Some(GridMap::from_grid_map_msg(&GridMapMsgData::from(&msg)).unwrap());
@@ -224,8 +238,22 @@ fn the_camera_frame_in_tf_sees_a_known_point_where_camera_info_says() {
     let mut tf = TfBuffer::new(u64::MAX / 4);
     for m in &all {
         match m.topic.as_str() {
-            "/tf" => tf.insert_all(&m.decode::<TfMessage>().unwrap(), false),
-            "/tf_static" => tf.insert_all(&m.decode::<TfMessage>().unwrap(), true),
+            "/tf" => tf.insert_parts(
+                m.decode::<TfMessage>()
+                    .unwrap()
+                    .transforms
+                    .iter()
+                    .map(|t| t.parts()),
+                false,
+            ),
+            "/tf_static" => tf.insert_parts(
+                m.decode::<TfMessage>()
+                    .unwrap()
+                    .transforms
+                    .iter()
+                    .map(|t| t.parts()),
+                true,
+            ),
             _ => {}
         }
     }
@@ -288,7 +316,14 @@ fn drifting_odometry_keeps_map_to_base_exact() {
     let all = messages(&dir);
     let mut tf = TfBuffer::new(u64::MAX / 4);
     for m in all.iter().filter(|m| m.topic == "/tf") {
-        tf.insert_all(&m.decode::<TfMessage>().unwrap(), false);
+        tf.insert_parts(
+            m.decode::<TfMessage>()
+                .unwrap()
+                .transforms
+                .iter()
+                .map(|t| t.parts()),
+            false,
+        );
     }
     let trajectory = Trajectory::new(spec.trajectory.as_ref().unwrap()).unwrap();
     let scene = Scene::build(&spec).unwrap();

@@ -1,27 +1,19 @@
-use trav_rosbag::msg::{Header, Quaternion, TfMessage, Time, Transform, TransformStamped, Vector3};
-use trav_rosbag::tf::{TfBuffer, TfError};
+use trav_mapping::transform::{Isometry, TfBuffer, TfError};
 
-fn tf(parent: &str, child: &str, t_ns: u64, xyz: [f64; 3], yaw: f64) -> TransformStamped {
-    TransformStamped {
-        header: Header {
-            stamp: Time::from_nanos(t_ns),
-            frame_id: parent.into(),
-        },
-        child_frame_id: child.into(),
-        transform: Transform {
-            translation: Vector3 {
-                x: xyz[0],
-                y: xyz[1],
-                z: xyz[2],
-            },
-            rotation: Quaternion {
-                x: 0.0,
-                y: 0.0,
-                z: (yaw / 2.0).sin(),
-                w: (yaw / 2.0).cos(),
-            },
-        },
-    }
+/// A transform `parent → child` at `t_ns`: a translation and a yaw.
+struct Tf<'a>(&'a str, &'a str, u64, Isometry);
+
+fn tf<'a>(parent: &'a str, child: &'a str, t_ns: u64, xyz: [f64; 3], yaw: f64) -> Tf<'a> {
+    Tf(
+        parent,
+        child,
+        t_ns,
+        Isometry::new(xyz, [0.0, 0.0, (yaw / 2.0).sin(), (yaw / 2.0).cos()]),
+    )
+}
+
+fn put(buf: &mut TfBuffer, t: Tf, is_static: bool) {
+    buf.insert(t.0, t.1, t.2, t.3, is_static);
 }
 
 fn close(a: [f64; 3], b: [f64; 3]) -> bool {
@@ -34,13 +26,15 @@ const S: u64 = 1_000_000_000;
 fn chains_interpolates_and_refuses_what_it_cannot_know() {
     let mut buf = TfBuffer::new(10 * S);
     // map → odom static, odom → base_link moving, base_link → lidar static.
-    buf.insert(&tf("map", "odom", 0, [10.0, 0.0, 0.0], 0.0), true);
-    buf.insert(
-        &tf("odom", "base_link", 100 * S, [0.0, 0.0, 0.0], 0.0),
+    put(&mut buf, tf("map", "odom", 0, [10.0, 0.0, 0.0], 0.0), true);
+    put(
+        &mut buf,
+        tf("odom", "base_link", 100 * S, [0.0, 0.0, 0.0], 0.0),
         false,
     );
-    buf.insert(
-        &tf(
+    put(
+        &mut buf,
+        tf(
             "odom",
             "base_link",
             102 * S,
@@ -49,10 +43,9 @@ fn chains_interpolates_and_refuses_what_it_cannot_know() {
         ),
         false,
     );
-    buf.insert_all(
-        &TfMessage {
-            transforms: vec![tf("base_link", "lidar", 0, [0.5, 0.0, 1.0], 0.0)],
-        },
+    put(
+        &mut buf,
+        tf("base_link", "lidar", 0, [0.5, 0.0, 1.0], 0.0),
         true,
     );
 
@@ -90,7 +83,7 @@ fn chains_interpolates_and_refuses_what_it_cannot_know() {
         buf.lookup("map", "camera", 100 * S),
         Err(TfError::UnknownFrame("camera".into()))
     );
-    buf.insert(&tf("world", "gps", 0, [0.0; 3], 0.0), true);
+    put(&mut buf, tf("world", "gps", 0, [0.0; 3], 0.0), true);
     assert!(matches!(
         buf.lookup("map", "gps", 100 * S),
         Err(TfError::NotConnected { .. })
@@ -103,8 +96,9 @@ fn chains_interpolates_and_refuses_what_it_cannot_know() {
 fn the_cache_keeps_only_its_length() {
     let mut buf = TfBuffer::new(5 * S);
     for k in 0..20 {
-        buf.insert(
-            &tf("odom", "base_link", k * S, [k as f64, 0.0, 0.0], 0.0),
+        put(
+            &mut buf,
+            tf("odom", "base_link", k * S, [k as f64, 0.0, 0.0], 0.0),
             false,
         );
     }
@@ -115,10 +109,33 @@ fn the_cache_keeps_only_its_length() {
         "older than the cache"
     );
     // Out of order samples land in order.
-    buf.insert(
-        &tf("odom", "base_link", 17 * S + S / 2, [100.0, 0.0, 0.0], 0.0),
+    put(
+        &mut buf,
+        tf("odom", "base_link", 17 * S + S / 2, [100.0, 0.0, 0.0], 0.0),
         false,
     );
     let t = buf.lookup("odom", "base_link", 17 * S + S / 4).unwrap();
     assert!(close(t.apply([0.0; 3]), [58.5, 0.0, 0.0]));
+}
+
+#[test]
+fn the_rotation_matrix_agrees_with_the_quaternion() {
+    let iso = Isometry::new([1.0, 2.0, 3.0], [0.1, -0.3, 0.2, 0.9]);
+    let m = iso.matrix();
+    for v in [[1.0, 0.0, 0.0], [0.3, -2.0, 0.7], [0.0, 0.0, -1.5]] {
+        let by_matrix = [
+            m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
+            m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
+            m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2],
+        ];
+        assert!(
+            close(by_matrix, iso.rotate(v)),
+            "{by_matrix:?} vs {:?}",
+            iso.rotate(v)
+        );
+    }
+    assert_eq!(
+        Isometry::new([0.0; 3], [0.0; 4]).rotation,
+        [0.0, 0.0, 0.0, 1.0]
+    );
 }

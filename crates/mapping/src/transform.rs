@@ -1,9 +1,8 @@
-//! A TF buffer: static and dynamic transforms, lookups along the frame tree at a
-//! time with interpolation, a bounded cache, and errors that say what is missing.
+//! Rigid transforms and a TF buffer: static and dynamic transforms, lookups along the
+//! frame tree at a time with interpolation, a bounded cache, and errors that say what
+//! is missing. Free of ROS types: adapters insert what `/tf` and `/tf_static` carry.
 
 use std::collections::{HashMap, VecDeque};
-
-use crate::msg::{Quaternion, TransformStamped, Vector3};
 
 /// A rigid transform: `p' = rotation · p + translation`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -45,11 +44,35 @@ impl Isometry {
         translation: [0.0; 3],
     };
 
-    pub fn from_msg(translation: &Vector3, rotation: &Quaternion) -> Self {
+    /// From a translation and a quaternion (x, y, z, w), normalised (a zero or
+    /// non-finite quaternion becomes the identity rotation).
+    pub fn new(translation: [f64; 3], rotation: [f64; 4]) -> Self {
         Self {
-            rotation: normalize([rotation.x, rotation.y, rotation.z, rotation.w]),
-            translation: [translation.x, translation.y, translation.z],
+            rotation: normalize(rotation),
+            translation,
         }
+    }
+
+    /// The rotation as a row-major 3 × 3 matrix (for transforming many points).
+    pub fn matrix(&self) -> [[f64; 3]; 3] {
+        let [x, y, z, w] = self.rotation;
+        [
+            [
+                1.0 - 2.0 * (y * y + z * z),
+                2.0 * (x * y - z * w),
+                2.0 * (x * z + y * w),
+            ],
+            [
+                2.0 * (x * y + z * w),
+                1.0 - 2.0 * (x * x + z * z),
+                2.0 * (y * z - x * w),
+            ],
+            [
+                2.0 * (x * z - y * w),
+                2.0 * (y * z + x * w),
+                1.0 - 2.0 * (x * x + y * y),
+            ],
+        ]
     }
 
     pub fn rotate(&self, v: [f64; 3]) -> [f64; 3] {
@@ -168,16 +191,24 @@ impl TfBuffer {
         }
     }
 
-    /// Adds a transform (`/tf_static` ones with `is_static`). Samples older than the
-    /// cache behind the newest are dropped; out-of-order samples are inserted in order.
-    pub fn insert(&mut self, t: &TransformStamped, is_static: bool) {
-        let child = t.child_frame_id.trim_start_matches('/').to_owned();
-        let parent = t.header.frame_id.trim_start_matches('/').to_owned();
+    /// Adds the transform taking points in `child` to `parent` at `stamp_ns`
+    /// (`/tf_static` ones with `is_static`). Samples older than the cache behind the
+    /// newest are dropped; out-of-order samples are inserted in order; a leading `/`
+    /// on a frame name is ignored; empty or self-parented frames are ignored.
+    pub fn insert(
+        &mut self,
+        parent: &str,
+        child: &str,
+        stamp_ns: u64,
+        iso: Isometry,
+        is_static: bool,
+    ) {
+        let child = child.trim_start_matches('/').to_owned();
+        let parent = parent.trim_start_matches('/').to_owned();
         if child.is_empty() || parent.is_empty() || child == parent {
             return;
         }
-        let iso = Isometry::from_msg(&t.transform.translation, &t.transform.rotation);
-        let stamp = t.header.stamp.to_nanos();
+        let stamp = stamp_ns;
         let edge = self.edges.entry(child).or_insert_with(|| Edge {
             parent: parent.clone(),
             is_static,
@@ -212,10 +243,21 @@ impl TfBuffer {
         }
     }
 
-    /// All transforms of a `tf2_msgs/TFMessage`.
-    pub fn insert_all(&mut self, msg: &crate::msg::TfMessage, is_static: bool) {
-        for t in &msg.transforms {
-            self.insert(t, is_static);
+    /// Many transforms given as (parent, child, stamp ns, translation, quaternion
+    /// x y z w), e.g. `msg.transforms.iter().map(|t| t.parts())` of a TF message.
+    pub fn insert_parts<'a>(
+        &mut self,
+        parts: impl IntoIterator<Item = (&'a str, &'a str, u64, [f64; 3], [f64; 4])>,
+        is_static: bool,
+    ) {
+        for (parent, child, stamp, translation, rotation) in parts {
+            self.insert(
+                parent,
+                child,
+                stamp,
+                Isometry::new(translation, rotation),
+                is_static,
+            );
         }
     }
 

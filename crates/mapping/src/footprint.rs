@@ -1,0 +1,207 @@
+//! The robot's footprint swept along its poses into the `traversed` layer, and the
+//! sub-map windows under the robot that the learner takes every so many metres.
+
+use serde::{Deserialize, Serialize};
+use trav_gridmap::iter::PolygonIter;
+use trav_gridmap::{GridMap, Region};
+
+use crate::elevation::TRAVERSED;
+use crate::transform::Isometry;
+
+/// The footprint and how the learner samples it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FootprintConfig {
+    /// Polygon in `base_link` (x forward, y left), metres, in order around it.
+    pub polygon: Vec<[f64; 2]>,
+    /// Distance driven between two takes of the windows under the robot (m).
+    pub every: f64,
+    /// Side of a learner window in cells (the encoder's patch: 16).
+    pub window_cells: usize,
+    /// Spacing of window centres over the footprint (m); the centre window is always
+    /// taken, more where the footprint is larger than one window.
+    pub window_spacing: f64,
+}
+
+impl Default for FootprintConfig {
+    /// A Clearpath Husky: 0.99 × 0.67 m.
+    fn default() -> Self {
+        FootprintConfig {
+            polygon: vec![
+                [0.495, 0.335],
+                [-0.495, 0.335],
+                [-0.495, -0.335],
+                [0.495, -0.335],
+            ],
+            every: 0.2,
+            window_cells: 16,
+            window_spacing: 0.8,
+        }
+    }
+}
+
+impl FootprintConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if self.polygon.len() < 3 || !self.polygon.iter().flatten().all(|v| v.is_finite()) {
+            return Err("footprint: the polygon needs at least three finite corners".into());
+        }
+        if !(self.every > 0.0 && self.every.is_finite()) {
+            return Err("footprint: `every` must be a positive distance".into());
+        }
+        if self.window_cells == 0 || self.window_cells > 1024 {
+            return Err("footprint: window_cells must be 1–1024".into());
+        }
+        if self.window_spacing.is_nan() || self.window_spacing <= 0.0 {
+            return Err("footprint: window_spacing must be positive".into());
+        }
+        Ok(())
+    }
+}
+
+/// Follows the robot's poses.
+#[derive(Clone, Debug)]
+pub struct FootprintTracker {
+    config: FootprintConfig,
+    last: Option<(f64, f64, f64)>,
+    since_take: f64,
+}
+
+fn planar(pose: &Isometry) -> (f64, f64, f64) {
+    let m = pose.matrix();
+    (
+        pose.translation[0],
+        pose.translation[1],
+        m[1][0].atan2(m[0][0]),
+    )
+}
+
+impl FootprintTracker {
+    pub fn new(config: FootprintConfig) -> Result<Self, String> {
+        config.validate()?;
+        Ok(FootprintTracker {
+            config,
+            last: None,
+            since_take: 0.0,
+        })
+    }
+
+    pub fn config(&self) -> &FootprintConfig {
+        &self.config
+    }
+
+    fn corners(&self, (x, y, yaw): (f64, f64, f64)) -> Vec<[f64; 2]> {
+        let (s, c) = yaw.sin_cos();
+        self.config
+            .polygon
+            .iter()
+            .map(|p| [x + c * p[0] - s * p[1], y + s * p[0] + c * p[1]])
+            .collect()
+    }
+
+    /// The robot is at `base_to_map` (its planar part is used): marks the footprint
+    /// in `traversed` along the way from the previous pose (in steps of at most half a
+    /// cell, so a fast robot leaves no gaps) and returns the learner's windows when
+    /// `every` metres have been driven since the last take (the first pose takes at
+    /// once). Windows reaching outside the map are left out.
+    pub fn update(&mut self, map: &mut GridMap, base_to_map: &Isometry) -> Vec<Region> {
+        let now = planar(base_to_map);
+        if !(now.0.is_finite() && now.1.is_finite() && now.2.is_finite()) {
+            return Vec::new();
+        }
+        let step = map.resolution() / 2.0;
+        let poses: Vec<(f64, f64, f64)> = match self.last {
+            None => vec![now],
+            Some(prev) => {
+                let dist = (now.0 - prev.0).hypot(now.1 - prev.1);
+                self.since_take += dist;
+                let n = ((dist / step).ceil() as usize).clamp(1, 10_000);
+                let dyaw = (now.2 - prev.2 + std::f64::consts::PI)
+                    .rem_euclid(std::f64::consts::TAU)
+                    - std::f64::consts::PI;
+                (1..=n)
+                    .map(|k| {
+                        let f = k as f64 / n as f64;
+                        (
+                            prev.0 + f * (now.0 - prev.0),
+                            prev.1 + f * (now.1 - prev.1),
+                            prev.2 + f * dyaw,
+                        )
+                    })
+                    .collect()
+            }
+        };
+        let first = self.last.is_none();
+        self.last = Some(now);
+        let geometry = *map.geometry();
+        if let Ok(mut layer) = map.layer_mut(TRAVERSED) {
+            for pose in &poses {
+                for index in PolygonIter::new(&geometry, &self.corners(*pose)) {
+                    if let Some(v) = layer.get_mut(index) {
+                        *v = 1.0;
+                    }
+                }
+            }
+        }
+        if !(first || self.since_take >= self.config.every) {
+            return Vec::new();
+        }
+        self.since_take = 0.0;
+        self.windows_at(&geometry, now)
+    }
+
+    /// The windows under the robot at a planar pose: centres on a grid of
+    /// `window_spacing` over the footprint (inside the polygon), the centre first.
+    fn windows_at(
+        &self,
+        geometry: &trav_gridmap::GridGeometry,
+        pose: (f64, f64, f64),
+    ) -> Vec<Region> {
+        let poly = &self.config.polygon;
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for p in poly {
+            for k in 0..2 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+        let mut centres = vec![[0.0, 0.0]];
+        let sp = self.config.window_spacing;
+        let (ni, nj) = (
+            ((hi[0] - lo[0]) / sp).floor() as i64,
+            ((hi[1] - lo[1]) / sp).floor() as i64,
+        );
+        for i in -ni..=ni {
+            for j in -nj..=nj {
+                let c = [i as f64 * sp, j as f64 * sp];
+                if (i, j) != (0, 0) && inside(poly, c) {
+                    centres.push(c);
+                }
+            }
+        }
+        let side = self.config.window_cells as f64 * geometry.resolution();
+        let (s, c) = pose.2.sin_cos();
+        centres
+            .into_iter()
+            .filter_map(|p| {
+                let at = [pose.0 + c * p[0] - s * p[1], pose.1 + s * p[0] + c * p[1]];
+                let r = geometry.region_around(at, [side, side])?;
+                (!r.was_clipped()).then_some(r.region)
+            })
+            .collect()
+    }
+}
+
+/// Even–odd point-in-polygon test.
+fn inside(poly: &[[f64; 2]], p: [f64; 2]) -> bool {
+    let mut odd = false;
+    let n = poly.len();
+    for k in 0..n {
+        let (a, b) = (poly[k], poly[(k + n - 1) % n]);
+        if (a[1] > p[1]) != (b[1] > p[1])
+            && p[0] < (b[0] - a[0]) * (p[1] - a[1]) / (b[1] - a[1]) + a[0]
+        {
+            odd = !odd;
+        }
+    }
+    odd
+}

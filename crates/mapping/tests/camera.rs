@@ -1,0 +1,130 @@
+//! The camera model against hand-computed pixels and its own inverse.
+
+use proptest::prelude::*;
+use trav_mapping::{CameraError, CameraIntrinsics, CameraModel, Distortion, Roi};
+
+fn info(model: &str, d: Vec<f64>) -> CameraIntrinsics {
+    CameraIntrinsics {
+        width: 640,
+        height: 480,
+        distortion_model: model.into(),
+        d,
+        k: [500.0, 0.0, 320.0, 0.0, 510.0, 240.0, 0.0, 0.0, 1.0],
+        p: [
+            500.0, 0.0, 320.0, 0.0, 0.0, 510.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0,
+        ],
+        ..CameraIntrinsics::default()
+    }
+}
+
+#[test]
+fn a_point_lands_on_the_hand_computed_pixel() {
+    let cam = CameraModel::new(&info("plumb_bob", vec![0.0; 5])).unwrap();
+    // u = fx·x/z + cx = 500·0.1 + 320, v = fy·y/z + cy = 510·(−0.05) + 240.
+    let px = cam.project([0.2, -0.1, 2.0]).unwrap();
+    assert!(
+        (px[0] - 370.0).abs() < 1e-9 && (px[1] - 214.5).abs() < 1e-9,
+        "{px:?}"
+    );
+    assert_eq!(cam.project([0.2, -0.1, -2.0]), None, "behind the camera");
+    assert_eq!(cam.project([5.0, 0.0, 1.0]), None, "outside the image");
+
+    // With plumb_bob distortion, by hand: x = 0.1, y = −0.05, r² = 0.0125.
+    let d = [-0.2, 0.05, 0.001, -0.002, 0.01];
+    let cam = CameraModel::new(&info("plumb_bob", d.to_vec())).unwrap();
+    let (x, y, r2) = (0.1f64, -0.05f64, 0.0125f64);
+    let radial = 1.0 + d[0] * r2 + d[1] * r2 * r2 + d[4] * r2 * r2 * r2;
+    let xd = x * radial + 2.0 * d[2] * x * y + d[3] * (r2 + 2.0 * x * x);
+    let yd = y * radial + d[2] * (r2 + 2.0 * y * y) + 2.0 * d[3] * x * y;
+    let px = cam.project([0.2, -0.1, 2.0]).unwrap();
+    assert!((px[0] - (500.0 * xd + 320.0)).abs() < 1e-9);
+    assert!((px[1] - (510.0 * yd + 240.0)).abs() < 1e-9);
+}
+
+#[test]
+fn binning_and_roi_map_full_resolution_pixels_into_the_delivered_image() {
+    let mut i = info("plumb_bob", vec![0.0; 5]);
+    i.binning_x = 2;
+    i.binning_y = 2;
+    i.roi = Roi {
+        x_offset: 100,
+        y_offset: 40,
+        width: 400,
+        height: 300,
+    };
+    i.width = 200;
+    i.height = 150;
+    let cam = CameraModel::new(&i).unwrap();
+    // Full-resolution pixel (370, 214.5) → ((370 − 100) / 2, (214.5 − 40) / 2).
+    let px = cam.project([0.2, -0.1, 2.0]).unwrap();
+    assert!(
+        (px[0] - 135.0).abs() < 1e-9 && (px[1] - 87.25).abs() < 1e-9,
+        "{px:?}"
+    );
+    // Full-resolution (50, 240) is left of the ROI.
+    assert_eq!(cam.project([-0.54 * 2.0, 0.0, 2.0]), None);
+}
+
+#[test]
+fn impossible_camera_infos_are_refused() {
+    let mut i = info("plumb_bob", vec![0.0; 5]);
+    i.k[0] = 0.0;
+    assert!(matches!(CameraModel::new(&i), Err(CameraError::Invalid(_))));
+    let i = info("kannala_brandt", vec![0.1, 0.0, 0.0, 0.0]);
+    assert!(matches!(
+        CameraModel::new(&i),
+        Err(CameraError::UnsupportedModel(m)) if m == "kannala_brandt"
+    ));
+    let i = info("rational_polynomial", vec![0.1; 3]);
+    let e = CameraModel::new(&i).unwrap_err().to_string();
+    assert!(e.contains("8 distortion coefficients"), "{e}");
+    let mut i = info("plumb_bob", vec![0.0; 5]);
+    i.width = 0;
+    assert!(CameraModel::new(&i).is_err());
+}
+
+#[test]
+fn strong_distortion_does_not_fold_far_points_into_the_image() {
+    // A barrel lens whose polynomial turns back beyond the view: a point 66° off axis
+    // would land inside the image if projected blindly.
+    let cam = CameraModel::new(&info("plumb_bob", vec![-0.2, 0.0, 0.0, 0.0, 0.0])).unwrap();
+    let far = [2.3, 0.0, 1.0];
+    let blind = Distortion::PlumbBob([-0.2, 0.0, 0.0, 0.0, 0.0])
+        .apply(2.3, 0.0)
+        .0
+        * 500.0
+        + 320.0;
+    assert!(
+        (0.0..640.0).contains(&blind),
+        "the polynomial folds back ({blind})"
+    );
+    assert_eq!(cam.project(far), None);
+}
+
+fn round_trip(model: &str, d: Vec<f64>, u: f64, v: f64) -> Result<(), TestCaseError> {
+    let cam = CameraModel::new(&info(model, d)).unwrap();
+    let ray = cam.unproject([u, v]).expect("invertible inside the image");
+    let back = cam.project(ray).expect("in view");
+    prop_assert!(
+        (back[0] - u).abs() < 0.01 && (back[1] - v).abs() < 0.01,
+        "({u}, {v}) → {ray:?} → {back:?}"
+    );
+    Ok(())
+}
+
+proptest! {
+    #[test]
+    fn plumb_bob_round_trips_within_a_hundredth_of_a_pixel(u in 0.5f64..639.5, v in 0.5f64..479.5) {
+        round_trip("plumb_bob", vec![-0.28, 0.07, 0.0012, -0.0008, 0.0], u, v)?;
+    }
+
+    #[test]
+    fn rational_polynomial_round_trips_within_a_hundredth_of_a_pixel(u in 0.5f64..639.5, v in 0.5f64..479.5) {
+        round_trip(
+            "rational_polynomial",
+            vec![0.4, -0.05, 0.0005, 0.0007, -0.002, 0.75, 0.02, -0.01],
+            u,
+            v,
+        )?;
+    }
+}
