@@ -243,24 +243,6 @@ impl TfBuffer {
         }
     }
 
-    /// Many transforms given as (parent, child, stamp ns, translation, quaternion
-    /// x y z w), e.g. `msg.transforms.iter().map(|t| t.parts())` of a TF message.
-    pub fn insert_parts<'a>(
-        &mut self,
-        parts: impl IntoIterator<Item = (&'a str, &'a str, u64, [f64; 3], [f64; 4])>,
-        is_static: bool,
-    ) {
-        for (parent, child, stamp, translation, rotation) in parts {
-            self.insert(
-                parent,
-                child,
-                stamp,
-                Isometry::new(translation, rotation),
-                is_static,
-            );
-        }
-    }
-
     pub fn has_frame(&self, frame: &str) -> bool {
         self.edges.contains_key(frame) || self.edges.values().any(|e| e.parent == frame)
     }

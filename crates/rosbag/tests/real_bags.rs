@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use trav_mapping::transform::TfBuffer;
+use trav_rosbag::frames::insert_tf;
 use trav_rosbag::mcap_bag::BagReader;
 use trav_rosbag::msg::{Odometry, PoseWithCovarianceStamped, TfMessage};
 
@@ -87,13 +88,7 @@ fn check_nav2(path: &Path) {
                 "/amcl_pose" => {
                     last_amcl = Some((m.log_time_ns, m.decode::<PoseWithCovarianceStamped>()?))
                 }
-                "/tf" => tf.insert_parts(
-                    m.decode::<TfMessage>()?
-                        .transforms
-                        .iter()
-                        .map(|t| t.parts()),
-                    false,
-                ),
+                "/tf" => insert_tf(&mut tf, &m.decode::<TfMessage>()?, false),
                 "/tf_static" => {
                     let s: TfMessage = m.decode()?;
                     assert_eq!(s.transforms.len(), 29);
@@ -104,7 +99,7 @@ fn check_nav2(path: &Path) {
                         ),
                         ("base_link", "base_footprint")
                     );
-                    tf.insert_parts(s.transforms.iter().map(|t| t.parts()), true);
+                    insert_tf(&mut tf, &s, true);
                 }
                 other => panic!("unexpected topic {other}"),
             }

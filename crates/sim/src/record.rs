@@ -113,12 +113,34 @@ pub enum RecordError {
 /// One message-producing moment.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 enum Stream {
-    // Declaration order is the write order at equal stamps: poses before the sensor
-    // data that needs them.
+    // Declaration order is the order of events at equal stamps: poses before the
+    // sensor data that needs them. (A camera frame paired with a scan is written
+    // before the scan's cloud, so a consumer holds the image when the cloud arrives.)
     Odometry,
     Teleop,
     Lidar,
     Camera,
+}
+
+/// The two messages of a camera frame.
+fn camera_job<'a>(camera: &'a CameraSpec, stamp: u64, rgb: Vec<u8>) -> Job<'a> {
+    Box::new(move |bag| {
+        bag.write(TOPIC_CAMERA_INFO, stamp, &camera_info(camera, stamp))?;
+        bag.write(
+            TOPIC_IMAGE,
+            stamp,
+            &Image {
+                header: header(CAMERA_FRAME, stamp),
+                height: camera.height,
+                width: camera.width,
+                encoding: "rgb8".into(),
+                is_bigendian: 0,
+                step: camera.width * 3,
+                data: rgb,
+            },
+        )?;
+        Ok(())
+    })
 }
 
 /// Nanosecond stamps `k / rate` for every k with stamp ≤ `duration_ns`.
@@ -480,7 +502,7 @@ fn sense_and_queue<'a>(
     };
     let camera = rig.camera;
     let mut last_odom: Option<(u64, [f64; 3])> = None;
-    let mut pending_image: Option<(u64, Vec<u8>)> = None;
+    let mut image_written_at: Option<u64> = None;
     for (i, &(t_ns, stream)) in events.iter().enumerate() {
         let t = t_ns as f64 * 1e-9;
         let stamp = t0 + t_ns;
@@ -534,7 +556,9 @@ fn sense_and_queue<'a>(
                     let camera_pose = base.compose(&rig.camera_in_base);
                     let (points, rgb) =
                         rayon::join(scan_now, || rig.renderer.render(camera, &camera_pose));
-                    pending_image = Some((t_ns, rgb));
+                    send(camera_job(camera, stamp, rgb))?;
+                    image_written_at = Some(t_ns);
+                    summary.images += 1;
                     points
                 } else {
                     scan_now()
@@ -548,35 +572,16 @@ fn sense_and_queue<'a>(
                 progress(t, duration);
             }
             Stream::Camera => {
-                let rgb = match pending_image.take() {
-                    Some((at, rgb)) if at == t_ns => rgb,
-                    _ => {
-                        let sense = Instant::now();
-                        let rgb = rig
-                            .renderer
-                            .render(camera, &base.compose(&rig.camera_in_base));
-                        summary.seconds_sensing += sense.elapsed().as_secs_f64();
-                        rgb
-                    }
-                };
+                if image_written_at == Some(t_ns) {
+                    continue; // sensed and written with the scan of this stamp
+                }
+                let sense = Instant::now();
+                let rgb = rig
+                    .renderer
+                    .render(camera, &base.compose(&rig.camera_in_base));
+                summary.seconds_sensing += sense.elapsed().as_secs_f64();
                 summary.images += 1;
-                send(Box::new(move |bag| {
-                    bag.write(TOPIC_CAMERA_INFO, stamp, &camera_info(camera, stamp))?;
-                    bag.write(
-                        TOPIC_IMAGE,
-                        stamp,
-                        &Image {
-                            header: header(CAMERA_FRAME, stamp),
-                            height: camera.height,
-                            width: camera.width,
-                            encoding: "rgb8".into(),
-                            is_bigendian: 0,
-                            step: camera.width * 3,
-                            data: rgb,
-                        },
-                    )?;
-                    Ok(())
-                }))?;
+                send(camera_job(camera, stamp, rgb))?;
                 progress(t, duration);
             }
         }

@@ -7,6 +7,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use trav_gridmap::convert::GridMapMsgData;
 use trav_gridmap::GridMap;
 use trav_mapping::transform::TfBuffer;
+use trav_rosbag::frames::insert_tf;
 use trav_rosbag::mcap_bag::{BagMessage, BagReader};
 use trav_rosbag::msg::{
     CameraInfo, GridMapMsg, Image, Odometry, PointCloud2, StringMsg, TfMessage,
@@ -116,22 +117,8 @@ fn a_bag_holds_every_stream_and_its_labels_match_the_ground_truth() {
     let mut truth: Option<GridMap> = None;
     for m in &all {
         match m.topic.as_str() {
-            "/tf" => tf.insert_parts(
-                m.decode::<TfMessage>()
-                    .unwrap()
-                    .transforms
-                    .iter()
-                    .map(|t| t.parts()),
-                false,
-            ),
-            "/tf_static" => tf.insert_parts(
-                m.decode::<TfMessage>()
-                    .unwrap()
-                    .transforms
-                    .iter()
-                    .map(|t| t.parts()),
-                true,
-            ),
+            "/tf" => insert_tf(&mut tf, &m.decode::<TfMessage>().unwrap(), false),
+            "/tf_static" => insert_tf(&mut tf, &m.decode::<TfMessage>().unwrap(), true),
             "/sim/ground_truth" => {
                 let msg = m.decode::<GridMapMsg>().unwrap();
                 truth = Some(GridMap::from_grid_map_msg(&GridMapMsgData::from(&msg)).unwrap());
@@ -238,22 +225,8 @@ fn the_camera_frame_in_tf_sees_a_known_point_where_camera_info_says() {
     let mut tf = TfBuffer::new(u64::MAX / 4);
     for m in &all {
         match m.topic.as_str() {
-            "/tf" => tf.insert_parts(
-                m.decode::<TfMessage>()
-                    .unwrap()
-                    .transforms
-                    .iter()
-                    .map(|t| t.parts()),
-                false,
-            ),
-            "/tf_static" => tf.insert_parts(
-                m.decode::<TfMessage>()
-                    .unwrap()
-                    .transforms
-                    .iter()
-                    .map(|t| t.parts()),
-                true,
-            ),
+            "/tf" => insert_tf(&mut tf, &m.decode::<TfMessage>().unwrap(), false),
+            "/tf_static" => insert_tf(&mut tf, &m.decode::<TfMessage>().unwrap(), true),
             _ => {}
         }
     }
@@ -316,14 +289,7 @@ fn drifting_odometry_keeps_map_to_base_exact() {
     let all = messages(&dir);
     let mut tf = TfBuffer::new(u64::MAX / 4);
     for m in all.iter().filter(|m| m.topic == "/tf") {
-        tf.insert_parts(
-            m.decode::<TfMessage>()
-                .unwrap()
-                .transforms
-                .iter()
-                .map(|t| t.parts()),
-            false,
-        );
+        insert_tf(&mut tf, &m.decode::<TfMessage>().unwrap(), false);
     }
     let trajectory = Trajectory::new(spec.trajectory.as_ref().unwrap()).unwrap();
     let scene = Scene::build(&spec).unwrap();

@@ -160,21 +160,6 @@ pub struct TransformStamped {
     pub transform: Transform,
 }
 
-impl TransformStamped {
-    /// Parent frame, child frame, stamp (ns), translation and rotation quaternion
-    /// (x, y, z, w): what a TF buffer needs, in plain types.
-    pub fn parts(&self) -> (&str, &str, u64, [f64; 3], [f64; 4]) {
-        let (t, q) = (&self.transform.translation, &self.transform.rotation);
-        (
-            &self.header.frame_id,
-            &self.child_frame_id,
-            self.header.stamp.to_nanos(),
-            [t.x, t.y, t.z],
-            [q.x, q.y, q.z, q.w],
-        )
-    }
-}
-
 impl RosMessage for TransformStamped {
     const DEF: &'static TypeDef = &TRANSFORM_STAMPED;
 

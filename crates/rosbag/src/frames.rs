@@ -1,0 +1,108 @@
+//! ROS messages into the sensor types of `trav-mapping` (what the fusion reads): TF
+//! messages into a TF buffer, `CameraInfo` into intrinsics, images (raw or compressed)
+//! into checked images, `PointCloud2` into points with optional colour.
+
+use trav_mapping::camera::{CameraIntrinsics, Roi};
+use trav_mapping::image::{Image as MapImage, ImageError};
+use trav_mapping::transform::{Isometry, TfBuffer};
+
+use crate::msg::{CameraInfo, CompressedImage, Image, PointCloud2, TfMessage};
+use crate::pointcloud::CloudError;
+
+/// Every transform of a `/tf` (or, with `is_static`, `/tf_static`) message.
+pub fn insert_tf(buffer: &mut TfBuffer, msg: &TfMessage, is_static: bool) {
+    for t in &msg.transforms {
+        let (v, q) = (&t.transform.translation, &t.transform.rotation);
+        buffer.insert(
+            &t.header.frame_id,
+            &t.child_frame_id,
+            t.header.stamp.to_nanos(),
+            Isometry::new([v.x, v.y, v.z], [q.x, q.y, q.z, q.w]),
+            is_static,
+        );
+    }
+}
+
+pub fn camera_intrinsics(info: &CameraInfo) -> CameraIntrinsics {
+    CameraIntrinsics {
+        width: info.width,
+        height: info.height,
+        distortion_model: info.distortion_model.clone(),
+        d: info.d.clone(),
+        k: info.k,
+        p: info.p,
+        binning_x: info.binning_x,
+        binning_y: info.binning_y,
+        roi: Roi {
+            x_offset: info.roi.x_offset,
+            y_offset: info.roi.y_offset,
+            width: info.roi.width,
+            height: info.roi.height,
+        },
+    }
+}
+
+/// A raw image (its encoding and size checked).
+pub fn image(msg: &Image) -> Result<MapImage, ImageError> {
+    MapImage::new(
+        msg.width,
+        msg.height,
+        &msg.encoding,
+        msg.step as usize,
+        msg.data.clone(),
+    )
+}
+
+/// Why a compressed image could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum CompressedError {
+    #[error("cannot decode compressed image: {0}")]
+    Decode(#[from] image::ImageError),
+    #[error(transparent)]
+    Image(#[from] ImageError),
+}
+
+/// A JPEG or PNG image, decoded to `rgb8`.
+pub fn compressed_image(msg: &CompressedImage) -> Result<MapImage, CompressedError> {
+    let rgb = msg.decode_rgb()?;
+    let (w, h) = (rgb.width(), rgb.height());
+    Ok(MapImage::from_rgb8(w, h, rgb.into_raw())?)
+}
+
+/// A cloud's points in its frame, with one colour per point when it has them.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CloudPoints {
+    pub xyz: Vec<[f32; 3]>,
+    pub rgb: Option<Vec<[u8; 3]>>,
+}
+
+impl CloudPoints {
+    /// What [`trav_mapping::fusion::Fuser::fuse`] takes.
+    pub fn as_points(&self) -> trav_mapping::fusion::Points<'_> {
+        trav_mapping::fusion::Points {
+            xyz: &self.xyz,
+            rgb: self.rgb.as_deref(),
+        }
+    }
+}
+
+/// A cloud's points (NaN ones kept: the fusion counts and drops them) and, when it
+/// has an `rgb`/`rgba` field, their colours.
+pub fn points(cloud: &PointCloud2) -> Result<CloudPoints, CloudError> {
+    let view = cloud.view()?;
+    let (x, y, z) = (view.field("x")?, view.field("y")?, view.field("z")?);
+    let rgb_field = view.rgb_field();
+    let mut xyz = Vec::with_capacity(view.len());
+    let mut rgb = rgb_field.map(|_| Vec::with_capacity(view.len()));
+    for p in view.points() {
+        xyz.push([
+            view.value(p, x) as f32,
+            view.value(p, y) as f32,
+            view.value(p, z) as f32,
+        ]);
+        if let (Some(field), Some(out)) = (rgb_field, rgb.as_mut()) {
+            out.push(view.rgb(p, field));
+        }
+    }
+    Ok(CloudPoints { xyz, rgb })
+}
