@@ -5,40 +5,18 @@ use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
-use trav_gridmap::{EdgePolicy, GridGeometry};
+use trav_gridmap::EdgePolicy;
+use trav_mapping::{FootprintConfig, FusionConfig, MapSpec};
 
 /// Everything `trav` can be configured with. Sections are added by the issues that
 /// build their parts.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct TravConfig {
-    pub map: MapConfig,
+    pub map: MapSpec,
+    pub fusion: FusionConfig,
+    pub footprint: FootprintConfig,
     pub windows: WindowConfig,
-}
-
-/// The grid map the sensors are fused into.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct MapConfig {
-    /// Metres per cell.
-    pub resolution: f64,
-    /// Side lengths in metres (x, y).
-    pub length: [f64; 2],
-    /// Frame the map is published in.
-    pub frame_id: String,
-    /// Keep the map centred on the robot (moving window) instead of fixed in place.
-    pub follow_robot: bool,
-}
-
-impl Default for MapConfig {
-    fn default() -> Self {
-        Self {
-            resolution: 0.1,
-            length: [40.0, 40.0],
-            frame_id: "map".into(),
-            follow_robot: true,
-        }
-    }
 }
 
 /// The sliding window of the traversability layer (the paper's n and step).
@@ -83,17 +61,91 @@ impl From<EdgeConfig> for EdgePolicy {
 
 /// Comments printed above each key by `trav config --print-defaults`.
 const KEY_DOCS: &[(&str, &str, &str)] = &[
+    ("map", "frame_id", "fixed frame the map lives in and is published in"),
     (
         "map",
         "resolution",
         "metres per cell (the paper's best: 0.10)",
     ),
     ("map", "length", "side lengths [x, y] in metres"),
-    ("map", "frame_id", "frame the map is published in"),
     (
         "map",
         "follow_robot",
-        "true: the map moves with the robot; false: fixed in place",
+        "true: the map moves with the robot; false: fixed, centred on `center`",
+    ),
+    ("map", "center", "centre [x, y] of a fixed map, metres in frame_id"),
+    (
+        "fusion",
+        "base_frame",
+        "the robot's body frame (body box, height band, centre of a following map)",
+    ),
+    ("fusion", "min_range", "points nearer to the sensor are dropped (m)"),
+    ("fusion", "max_range", "points farther from the sensor are dropped (m)"),
+    (
+        "fusion",
+        "body_box",
+        "[min corner, max corner] in base_frame: points inside are the robot itself",
+    ),
+    (
+        "fusion",
+        "min_height",
+        "points lower than this in base_frame are dropped (m)",
+    ),
+    (
+        "fusion",
+        "max_height",
+        "points higher than this in base_frame are dropped: overhangs, canopies (m)",
+    ),
+    (
+        "fusion",
+        "estimator",
+        "cell elevation: \"kalman\" (elevation_mapping's), \"mean\" or \"max\"",
+    ),
+    (
+        "fusion",
+        "noise",
+        "height noise of a point at range r: σ = base + per_m · r (m)",
+    ),
+    (
+        "fusion",
+        "mahalanobis_threshold",
+        "kalman: a point this many σ off the estimate is an outlier",
+    ),
+    (
+        "fusion",
+        "multi_height_noise",
+        "kalman: variance added per outlier from a later cloud, so lasting changes are taken up (m²)",
+    ),
+    ("fusion", "min_variance", "floor of a cell's variance (m²)"),
+    (
+        "fusion",
+        "image_tolerance",
+        "an image colours a cloud up to this far apart in time (s)",
+    ),
+    (
+        "fusion",
+        "use_cloud_colour",
+        "use a cloud's own rgb/rgba field when it has one",
+    ),
+    (
+        "fusion",
+        "cameras",
+        "cameras that colour points: [{ name = \"/camera/image_raw\", frame = \"…\" (optional), time_offset = 0.0 }]",
+    ),
+    (
+        "footprint",
+        "polygon",
+        "the robot's footprint in base_frame, corners in order (default: a Husky, 0.99 × 0.67 m)",
+    ),
+    (
+        "footprint",
+        "every",
+        "metres driven between two takes of the windows under the robot",
+    ),
+    (
+        "footprint",
+        "window_spacing",
+        "spacing of learner windows over a footprint larger than one window (m)",
     ),
     (
         "windows",
@@ -118,6 +170,14 @@ const SECTION_DOCS: &[(&str, &str)] = &[
         "The multi-layer grid map the LiDAR and camera are fused into.",
     ),
     (
+        "fusion",
+        "How point clouds and camera images become cells (as elevation_mapping does it).",
+    ),
+    (
+        "footprint",
+        "The robot's footprint: the `traversed` layer and the learner's windows under it.",
+    ),
+    (
         "windows",
         "The sliding window of the traversability layer (the paper's Algorithm 1).",
     ),
@@ -139,12 +199,11 @@ impl TravConfig {
 
     /// Refuses values no part of trav can work with, naming the field.
     pub fn validate(&self) -> Result<()> {
-        let m = &self.map;
-        GridGeometry::from_center([0.0, 0.0], m.length, m.resolution)
-            .map_err(|e| anyhow::anyhow!("[map] resolution/length: {e}"))?;
-        if m.frame_id.is_empty() {
-            bail!("[map] frame_id must not be empty");
-        }
+        self.map.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+        self.fusion.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+        self.footprint
+            .validate()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
         let w = &self.windows;
         if w.size < 2 {
             bail!("[windows] size must be at least 2 cells, got {}", w.size);
@@ -223,6 +282,25 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("wrap"), "{err}");
+        let err = TravConfig::parse("[fusion]\nestimator = \"median\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("median"), "{err}");
+        let err = TravConfig::parse("[fusion]\nmin_range = 5.0\nmax_range = 2.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("[fusion]") && err.contains("min_range"),
+            "{err}"
+        );
+        let err = TravConfig::parse("[footprint]\npolygon = [[0.0, 0.0]]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("[footprint]"), "{err}");
+        let cams =
+            TravConfig::parse("[fusion]\ncameras = [{ name = \"/cam\", time_offset = 0.02 }]\n")
+                .unwrap();
+        assert_eq!(cams.fusion.cameras[0].time_offset, 0.02);
         let partial = TravConfig::parse("[map]\nresolution = 0.2\n").unwrap();
         assert_eq!(partial.map.resolution, 0.2);
         assert_eq!(partial.windows, WindowConfig::default());

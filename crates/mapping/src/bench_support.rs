@@ -1,7 +1,7 @@
 //! Workloads shared by the criterion benchmark and `trav bench` (not a public API).
 
 use crate::camera::CameraIntrinsics;
-use crate::config::{CameraConfig, FusionConfig, MapPlacement};
+use crate::config::{CameraConfig, FusionConfig, MapSpec};
 use crate::fusion::Fuser;
 use crate::image::Image;
 use crate::transform::Isometry;
@@ -34,9 +34,12 @@ pub fn os1_like_cloud(n: usize) -> Vec<[f32; 3]> {
 /// A fuser with a fixed 500 × 500 map at 0.1 m around the sensor, the TF tree set,
 /// and (if `camera`) a 640 × 480 forward camera with an image at the returned stamp.
 pub fn fuser_with_camera(camera: bool) -> (Fuser, u64) {
-    let config = FusionConfig {
+    let map = MapSpec {
         length: [50.0, 50.0],
-        placement: MapPlacement::Fixed { center: [0.0, 0.0] },
+        follow_robot: false,
+        ..MapSpec::default()
+    };
+    let config = FusionConfig {
         min_range: 0.3,
         max_range: 40.0,
         cameras: if camera {
@@ -50,7 +53,7 @@ pub fn fuser_with_camera(camera: bool) -> (Fuser, u64) {
         },
         ..FusionConfig::default()
     };
-    let mut fuser = match Fuser::new(config) {
+    let mut fuser = match Fuser::new(map, config) {
         Ok(f) => f,
         Err(e) => panic!("benchmark configuration: {e}"),
     };

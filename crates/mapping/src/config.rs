@@ -1,5 +1,5 @@
-//! What the fusion does, with a documented default for every field (the `[mapping]`
-//! table of trav's configuration file).
+//! The map and the fusion, with a documented default for every field (the `[map]` and
+//! `[fusion]` tables of trav's configuration file).
 
 use serde::{Deserialize, Serialize};
 
@@ -19,15 +19,55 @@ pub enum Estimator {
     Max,
 }
 
-/// Where the map lies.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case", tag = "kind")]
-pub enum MapPlacement {
-    /// A window of `length` that follows the robot (re-centred on `base_frame` before
-    /// each cloud; cells that leave are forgotten).
-    Follow,
-    /// A fixed map centred at `center` in `map_frame`.
-    Fixed { center: [f64; 2] },
+/// The map: where it lies and how fine it is (the `[map]` table).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MapSpec {
+    /// The fixed frame the map lives in.
+    pub frame_id: String,
+    /// Cell size (m).
+    pub resolution: f64,
+    /// Side lengths (m).
+    pub length: [f64; 2],
+    /// Re-centre the map on the robot before each cloud (a moving window; cells that
+    /// leave it are forgotten); otherwise it stays centred on `center`.
+    pub follow_robot: bool,
+    /// Centre of a fixed map in `frame_id` (m).
+    pub center: [f64; 2],
+}
+
+impl Default for MapSpec {
+    fn default() -> Self {
+        MapSpec {
+            frame_id: "map".into(),
+            resolution: 0.1,
+            length: [40.0, 40.0],
+            follow_robot: true,
+            center: [0.0, 0.0],
+        }
+    }
+}
+
+impl MapSpec {
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = |v: f64| v > 0.0 && v.is_finite();
+        if !positive(self.resolution) || !positive(self.length[0]) || !positive(self.length[1]) {
+            return Err("[map] resolution and length must be positive".into());
+        }
+        let cells = (self.length[0] / self.resolution) * (self.length[1] / self.resolution);
+        if cells > 1.0e8 {
+            return Err(format!(
+                "[map] {cells:.0} cells is too many (at most 10⁸: length / resolution ≤ 10 000 per side)"
+            ));
+        }
+        if self.frame_id.is_empty() {
+            return Err("[map] frame_id must not be empty".into());
+        }
+        if !(self.center[0].is_finite() && self.center[1].is_finite()) {
+            return Err("[map] center must be finite".into());
+        }
+        Ok(())
+    }
 }
 
 /// The range-dependent noise of a point's height: σ(r) = `base` + `per_m` · r.
@@ -62,19 +102,12 @@ pub struct CameraConfig {
     pub time_offset: f64,
 }
 
-/// The whole fusion.
+/// How clouds and images become cells (the `[fusion]` table).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FusionConfig {
-    /// The fixed frame the map lives in.
-    pub map_frame: String,
-    /// The robot's body frame (body box, height band and `Follow` centre).
+    /// The robot's body frame (body box, height band, the centre of a following map).
     pub base_frame: String,
-    /// Cell size (m).
-    pub resolution: f64,
-    /// Map side lengths (m).
-    pub length: [f64; 2],
-    pub placement: MapPlacement,
     /// Points nearer to or farther from the sensor are dropped (m).
     pub min_range: f64,
     pub max_range: f64,
@@ -101,11 +134,7 @@ pub struct FusionConfig {
 impl Default for FusionConfig {
     fn default() -> Self {
         FusionConfig {
-            map_frame: "map".into(),
             base_frame: "base_link".into(),
-            resolution: 0.1,
-            length: [40.0, 40.0],
-            placement: MapPlacement::Follow,
             min_range: 0.5,
             max_range: 30.0,
             body_box: [[-0.6, -0.45, -0.3], [0.6, 0.45, 0.9]],
@@ -127,59 +156,47 @@ impl FusionConfig {
     /// Checks every field; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
         let positive = |v: f64| v > 0.0 && v.is_finite();
-        if !positive(self.resolution) || !positive(self.length[0]) || !positive(self.length[1]) {
-            return Err("mapping: resolution and length must be positive".into());
-        }
-        let cells = (self.length[0] / self.resolution) * (self.length[1] / self.resolution);
-        if cells > 1.0e8 {
-            return Err(format!(
-                "mapping: {:.0} cells is too many (length / resolution ≤ 10 000 per side)",
-                cells
-            ));
+        if self.base_frame.is_empty() {
+            return Err("[fusion] base_frame must not be empty".into());
         }
         if !(self.min_range >= 0.0 && self.min_range < self.max_range && self.max_range.is_finite())
         {
-            return Err("mapping: need 0 ≤ min_range < max_range".into());
+            return Err("[fusion] need 0 ≤ min_range < max_range".into());
         }
         if self.min_height.is_nan()
             || self.max_height.is_nan()
             || self.min_height >= self.max_height
         {
-            return Err("mapping: need min_height < max_height".into());
+            return Err("[fusion] need min_height < max_height".into());
         }
         if !(0..3).all(|k| self.body_box[0][k] <= self.body_box[1][k]) {
-            return Err("mapping: body_box is [min corner, max corner]".into());
+            return Err("[fusion] body_box is [min corner, max corner]".into());
         }
         if !(self.noise.base >= 0.0
             && self.noise.per_m >= 0.0
             && self.noise.base + self.noise.per_m > 0.0)
         {
-            return Err("mapping: noise base and per_m must be ≥ 0, not both 0".into());
+            return Err("[fusion] noise base and per_m must be ≥ 0, not both 0".into());
         }
         if !(positive(self.mahalanobis_threshold)
             && self.multi_height_noise >= 0.0
             && positive(self.min_variance))
         {
             return Err(
-                "mapping: mahalanobis_threshold and min_variance must be positive, \
+                "[fusion] mahalanobis_threshold and min_variance must be positive, \
                  multi_height_noise ≥ 0"
                     .into(),
             );
         }
         if self.image_tolerance.is_nan() || self.image_tolerance < 0.0 {
-            return Err("mapping: image_tolerance must be ≥ 0".into());
+            return Err("[fusion] image_tolerance must be ≥ 0".into());
         }
         for c in &self.cameras {
             if !c.time_offset.is_finite() {
                 return Err(format!(
-                    "mapping: camera `{}` time_offset must be finite",
+                    "[fusion] camera `{}` time_offset must be finite",
                     c.name
                 ));
-            }
-        }
-        if let MapPlacement::Fixed { center } = self.placement {
-            if !(center[0].is_finite() && center[1].is_finite()) {
-                return Err("mapping: placement centre must be finite".into());
             }
         }
         Ok(())

@@ -16,8 +16,6 @@ pub struct FootprintConfig {
     pub polygon: Vec<[f64; 2]>,
     /// Distance driven between two takes of the windows under the robot (m).
     pub every: f64,
-    /// Side of a learner window in cells (the encoder's patch: 16).
-    pub window_cells: usize,
     /// Spacing of window centres over the footprint (m); the centre window is always
     /// taken, more where the footprint is larger than one window.
     pub window_spacing: f64,
@@ -34,7 +32,6 @@ impl Default for FootprintConfig {
                 [0.495, -0.335],
             ],
             every: 0.2,
-            window_cells: 16,
             window_spacing: 0.8,
         }
     }
@@ -43,16 +40,13 @@ impl Default for FootprintConfig {
 impl FootprintConfig {
     pub fn validate(&self) -> Result<(), String> {
         if self.polygon.len() < 3 || !self.polygon.iter().flatten().all(|v| v.is_finite()) {
-            return Err("footprint: the polygon needs at least three finite corners".into());
+            return Err("[footprint] the polygon needs at least three finite corners".into());
         }
         if !(self.every > 0.0 && self.every.is_finite()) {
-            return Err("footprint: `every` must be a positive distance".into());
-        }
-        if self.window_cells == 0 || self.window_cells > 1024 {
-            return Err("footprint: window_cells must be 1–1024".into());
+            return Err("[footprint] `every` must be a positive distance".into());
         }
         if self.window_spacing.is_nan() || self.window_spacing <= 0.0 {
-            return Err("footprint: window_spacing must be positive".into());
+            return Err("[footprint] window_spacing must be positive".into());
         }
         Ok(())
     }
@@ -62,6 +56,7 @@ impl FootprintConfig {
 #[derive(Clone, Debug)]
 pub struct FootprintTracker {
     config: FootprintConfig,
+    window_cells: usize,
     last: Option<(f64, f64, f64)>,
     since_take: f64,
 }
@@ -76,10 +71,18 @@ fn planar(pose: &Isometry) -> (f64, f64, f64) {
 }
 
 impl FootprintTracker {
-    pub fn new(config: FootprintConfig) -> Result<Self, String> {
+    /// `window_cells`: side of a learner window in cells (the encoder's patch, the
+    /// traversability layer's window: one value for all three).
+    pub fn new(config: FootprintConfig, window_cells: usize) -> Result<Self, String> {
         config.validate()?;
+        if window_cells == 0 || window_cells > 1024 {
+            return Err(format!(
+                "[footprint] windows of 1–1024 cells, not {window_cells}"
+            ));
+        }
         Ok(FootprintTracker {
             config,
+            window_cells,
             last: None,
             since_take: 0.0,
         })
@@ -178,7 +181,7 @@ impl FootprintTracker {
                 }
             }
         }
-        let side = self.config.window_cells as f64 * geometry.resolution();
+        let side = self.window_cells as f64 * geometry.resolution();
         let (s, c) = pose.2.sin_cos();
         centres
             .into_iter()

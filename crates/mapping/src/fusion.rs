@@ -7,7 +7,7 @@ use std::collections::{HashMap, VecDeque};
 use trav_gridmap::{GridGeometry, GridMap};
 
 use crate::camera::{CameraIntrinsics, CameraModel};
-use crate::config::{FusionConfig, MapPlacement};
+use crate::config::{FusionConfig, MapSpec};
 use crate::diagnostics::Diagnostics;
 use crate::elevation::{new_map, update_colour, update_elevation, Cell, CellRule, Layers};
 use crate::image::Image;
@@ -89,6 +89,7 @@ struct ActiveCamera<'a> {
 
 /// The fusion: owns the map, the TF buffer and the latest camera images.
 pub struct Fuser {
+    spec: MapSpec,
     config: FusionConfig,
     rule: CellRule,
     map: GridMap,
@@ -100,14 +101,11 @@ pub struct Fuser {
 }
 
 impl Fuser {
-    pub fn new(config: FusionConfig) -> Result<Self, String> {
+    pub fn new(spec: MapSpec, config: FusionConfig) -> Result<Self, String> {
+        spec.validate()?;
         config.validate()?;
-        let center = match config.placement {
-            MapPlacement::Fixed { center } => center,
-            MapPlacement::Follow => [0.0, 0.0],
-        };
-        let geometry = GridGeometry::from_center(center, config.length, config.resolution)
-            .map_err(|e| format!("mapping: {e}"))?;
+        let geometry = GridGeometry::from_center(spec.center, spec.length, spec.resolution)
+            .map_err(|e| format!("[map] {e}"))?;
         let cameras = config
             .cameras
             .iter()
@@ -121,7 +119,8 @@ impl Fuser {
             .collect();
         Ok(Fuser {
             rule: CellRule::from_config(&config),
-            map: new_map(geometry, &config.map_frame),
+            map: new_map(geometry, &spec.frame_id),
+            spec,
             config,
             tf: TfBuffer::default(),
             cameras,
@@ -133,6 +132,10 @@ impl Fuser {
 
     pub fn config(&self) -> &FusionConfig {
         &self.config
+    }
+
+    pub fn map_spec(&self) -> &MapSpec {
+        &self.spec
     }
 
     pub fn map(&self) -> &GridMap {
@@ -235,10 +238,7 @@ impl Fuser {
                 });
             return None;
         }
-        let (map_frame, base_frame) = (
-            self.config.map_frame.clone(),
-            self.config.base_frame.clone(),
-        );
+        let (map_frame, base_frame) = (self.spec.frame_id.clone(), self.config.base_frame.clone());
         let looked_up = self
             .tf
             .lookup(&map_frame, frame_id, stamp_ns)
@@ -253,7 +253,7 @@ impl Fuser {
             }
         };
         self.last_cloud_ns.insert(source.to_owned(), stamp_ns);
-        if self.config.placement == MapPlacement::Follow {
+        if self.spec.follow_robot {
             let base = to_map.compose(&to_base.inverse()).translation;
             self.map.move_to([base[0], base[1]]);
         }
@@ -273,6 +273,7 @@ impl Fuser {
                 &self.cameras,
                 &self.tf,
                 &self.config,
+                &self.spec.frame_id,
                 &mut self.diagnostics,
                 stamp_ns,
                 &to_map,
@@ -309,6 +310,7 @@ fn active_cameras<'a>(
     cameras: &'a [CameraSlot],
     tf: &TfBuffer,
     config: &FusionConfig,
+    map_frame: &str,
     diagnostics: &mut Diagnostics,
     stamp_ns: u64,
     to_map: &Isometry,
@@ -344,7 +346,7 @@ fn active_cameras<'a>(
         }
         // The point's place at the cloud's time, seen from where the camera was
         // when it took the image.
-        match tf.lookup(&nearest.frame, &config.map_frame, nearest.stamp_ns) {
+        match tf.lookup(&nearest.frame, map_frame, nearest.stamp_ns) {
             Ok(map_to_camera) => out.push(ActiveCamera {
                 model,
                 image: &nearest.image,

@@ -28,7 +28,7 @@ pub mod image;
 pub mod transform;
 
 pub use camera::{CameraError, CameraIntrinsics, CameraModel, Distortion, Roi};
-pub use config::{CameraConfig, Estimator, FusionConfig, MapPlacement, NoiseModel};
+pub use config::{CameraConfig, Estimator, FusionConfig, MapSpec, NoiseModel};
 pub use diagnostics::Diagnostics;
 pub use footprint::{FootprintConfig, FootprintTracker};
 pub use fusion::{CloudReport, Fuser, Points};

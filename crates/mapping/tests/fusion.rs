@@ -4,7 +4,7 @@ use trav_gridmap::GridMap;
 use trav_mapping::elevation::{BLUE, COLOUR_OBSERVATIONS, ELEVATION, OBSERVATIONS, RED, TRAVERSED};
 use trav_mapping::{
     CameraConfig, CameraIntrinsics, Estimator, FootprintConfig, FootprintTracker, Fuser,
-    FusionConfig, Image, ImageError, Isometry, MapPlacement, Points,
+    FusionConfig, Image, ImageError, Isometry, MapSpec, Points,
 };
 
 const S: u64 = 1_000_000_000;
@@ -12,12 +12,12 @@ const S: u64 = 1_000_000_000;
 /// A fixed 20 × 20 m map at 0.1 m; the LiDAR 1 m above `base_link`, which sits at the
 /// map origin.
 fn fuser(config: FusionConfig) -> Fuser {
-    let mut f = Fuser::new(FusionConfig {
+    let map = MapSpec {
         length: [20.0, 20.0],
-        placement: MapPlacement::Fixed { center: [0.0, 0.0] },
-        ..config
-    })
-    .unwrap();
+        follow_robot: false,
+        ..MapSpec::default()
+    };
+    let mut f = Fuser::new(map, config).unwrap();
     let tf = f.tf_mut();
     tf.insert("map", "base_link", 0, Isometry::IDENTITY, true);
     tf.insert(
@@ -501,11 +501,11 @@ fn bad_input_is_skipped_counted_and_leaves_the_map_alone() {
 
 #[test]
 fn a_following_map_recentres_on_the_robot() {
-    let mut f = Fuser::new(FusionConfig {
+    let map = MapSpec {
         length: [10.0, 10.0],
-        ..FusionConfig::default()
-    })
-    .unwrap();
+        ..MapSpec::default()
+    };
+    let mut f = Fuser::new(map, FusionConfig::default()).unwrap();
     let tf = f.tf_mut();
     tf.insert(
         "base_link",
@@ -568,11 +568,11 @@ fn a_following_map_recentres_on_the_robot() {
 #[test]
 fn the_footprint_marks_its_path_and_takes_windows_every_so_often() {
     let mut f = fuser(FusionConfig::default());
-    let mut tracker = FootprintTracker::new(FootprintConfig {
+    let config = FootprintConfig {
         every: 1.0,
         ..FootprintConfig::default()
-    })
-    .unwrap();
+    };
+    let mut tracker = FootprintTracker::new(config, 16).unwrap();
     let mut takes = Vec::new();
     // Drive 5 m along +x in jumps of 0.35 m (faster than one cell per pose).
     for k in 0..=14 {

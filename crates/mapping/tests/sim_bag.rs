@@ -4,7 +4,7 @@
 use trav_gridmap::convert::GridMapMsgData;
 use trav_gridmap::GridMap;
 use trav_mapping::elevation::{BLUE, ELEVATION, GREEN, RED};
-use trav_mapping::{CameraConfig, Fuser, FusionConfig, MapPlacement};
+use trav_mapping::{CameraConfig, Fuser, FusionConfig, MapSpec};
 use trav_rosbag::frames::{camera_intrinsics, image, insert_tf, points};
 use trav_rosbag::mcap_bag::BagReader;
 use trav_rosbag::msg::{CameraInfo, GridMapMsg, Image, PointCloud2, TfMessage};
@@ -69,19 +69,21 @@ fn fused_elevation_matches_the_simulated_terrain() {
     };
     record(&world(), &dir, &options, &mut |_, _| {}).unwrap();
 
-    let mut fuser = Fuser::new(FusionConfig {
+    let map = MapSpec {
         length: [50.0, 40.0],
-        placement: MapPlacement::Fixed {
-            center: [25.0, 20.0],
-        },
+        follow_robot: false,
+        center: [25.0, 20.0],
+        ..MapSpec::default()
+    };
+    let fusion = FusionConfig {
         cameras: vec![CameraConfig {
             name: "/camera/image_raw".into(),
             frame: None,
             time_offset: 0.0,
         }],
         ..FusionConfig::default()
-    })
-    .unwrap();
+    };
+    let mut fuser = Fuser::new(map, fusion).unwrap();
     let mut truth: Option<GridMap> = None;
     let mut clouds = 0;
     BagReader::open(&dir)
