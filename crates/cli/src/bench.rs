@@ -303,3 +303,39 @@ pub fn encoder(data: Option<&Path>, repeats: usize) -> Result<Vec<BenchResult>> 
     }
     Ok(results)
 }
+
+/// Fusing an OS1-64-size cloud (65 536 points) into a 500 × 500 map, without and with
+/// one 640 × 480 camera colouring it (one thread: the fusion is single-threaded).
+pub fn mapping(repeats: usize) -> Result<Vec<BenchResult>> {
+    use trav_mapping::bench_support::{fuser_with_camera, os1_like_cloud};
+    use trav_mapping::Points;
+    let cloud = os1_like_cloud(65_536);
+    let mut results = Vec::new();
+    for camera in [false, true] {
+        let (mut fuser, stamp) = fuser_with_camera(camera);
+        let mut t = stamp;
+        let mut fused = 0;
+        let name = if camera {
+            "mapping.fuse_os1_64_cloud_one_camera_500x500"
+        } else {
+            "mapping.fuse_os1_64_cloud_500x500"
+        };
+        let r = measure(name, "points", cloud.len() as f64, repeats, || {
+            t += 1;
+            fused = fuser
+                .fuse(
+                    "/points",
+                    t,
+                    "lidar",
+                    Points {
+                        xyz: black_box(&cloud),
+                        rgb: None,
+                    },
+                )
+                .map_or(0, |r| r.coloured.max(r.fused));
+        });
+        ensure!(fused > 0, "{name}: nothing was fused");
+        results.push(r);
+    }
+    Ok(results)
+}

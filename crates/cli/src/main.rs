@@ -107,6 +107,7 @@ enum BenchGroup {
     Gridmap,
     Birch,
     Encoder,
+    Mapping,
 }
 
 /// Commands whose issue has not landed yet: a clear one-line refusal, not a stub.
@@ -151,6 +152,9 @@ fn run(cli: Cli) -> Result<ExitCode> {
             }
             if wanted(BenchGroup::Encoder) {
                 results.extend(bench::encoder(encoder_data.as_deref(), repeats)?);
+            }
+            if wanted(BenchGroup::Mapping) {
+                results.extend(bench::mapping(repeats)?);
             }
             if json {
                 println!("{}", serde_json::to_string_pretty(&results)?);

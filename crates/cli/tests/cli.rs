@@ -206,6 +206,26 @@ fn bench_prints_json_figures() {
         assert!(item["name"].as_str().unwrap().starts_with("gridmap."));
     }
     assert!(!trav(&["bench", "--cells", "4"]).status.success());
+    let out = trav(&["bench", "--json", "--only", "mapping", "--repeats", "1"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let names: Vec<&str> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| i["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "mapping.fuse_os1_64_cloud_500x500",
+            "mapping.fuse_os1_64_cloud_one_camera_500x500"
+        ]
+    );
 }
 
 #[test]
