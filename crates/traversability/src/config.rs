@@ -1,0 +1,71 @@
+//! The traversability layer's parameters (the `[traversability]` table).
+
+use serde::{Deserialize, Serialize};
+use trav_encoder::PATCH_SIZE;
+
+/// Algorithm 1 and the learner's shared window rules.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LayerConfig {
+    /// Window side n in cells (the encoders' patch: 16).
+    pub window: usize,
+    /// Cells between window positions s (1 ≤ s < n: windows overlap).
+    pub step: usize,
+    /// ε: latent distance at which a window's score reaches 0. The score is
+    /// `max(0, 1 − d / ε)` for the distance d to the nearest learned subcluster.
+    pub epsilon: f32,
+    /// Width of the centre-weighted kernel: a Gaussian of σ = `kernel_sigma` · n cells,
+    /// 1 at the window's centre.
+    pub kernel_sigma: f64,
+    /// Largest share of a window's cells that may be unknown; they are filled with the
+    /// mean of the window's known cells (per channel). Windows with more are skipped.
+    pub max_unknown: f64,
+    /// τ: cells scoring at least this are traversable in the binary map.
+    pub tau: f32,
+}
+
+impl Default for LayerConfig {
+    fn default() -> Self {
+        LayerConfig {
+            window: PATCH_SIZE,
+            step: 2,
+            epsilon: 1.0,
+            kernel_sigma: 0.3,
+            max_unknown: 0.1,
+            tau: 0.5,
+        }
+    }
+}
+
+impl LayerConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if self.window != PATCH_SIZE {
+            return Err(format!(
+                "[traversability] window must be {PATCH_SIZE} cells (the encoders' patch), got {}",
+                self.window
+            ));
+        }
+        if self.step == 0 || self.step >= self.window {
+            return Err(format!(
+                "[traversability] step must satisfy 1 ≤ step < window (= {}), got {}",
+                self.window, self.step
+            ));
+        }
+        if !(self.epsilon > 0.0 && self.epsilon.is_finite()) {
+            return Err(format!(
+                "[traversability] epsilon must be positive, got {}",
+                self.epsilon
+            ));
+        }
+        if !(self.kernel_sigma > 0.0 && self.kernel_sigma.is_finite()) {
+            return Err("[traversability] kernel_sigma must be positive".into());
+        }
+        if !(0.0..1.0).contains(&self.max_unknown) {
+            return Err("[traversability] max_unknown must be in [0, 1)".into());
+        }
+        if !(0.0..=1.0).contains(&self.tau) {
+            return Err("[traversability] tau must be in [0, 1]".into());
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,78 @@
+//! Reading a window of the fused map as an encoder patch, filling a few unknown cells.
+//!
+//! Inputs are quantised on the way in — colour to the camera's own 1/255 steps,
+//! elevation to 1 mm — so that the sub-millimetre drift of a converged Kalman cell
+//! does not make a window "changed": incremental updates re-encode only windows whose
+//! quantised inputs changed, and a full recompute sees the very same inputs.
+
+use trav_encoder::{PATCH_CHANNELS, PATCH_LEN, PATCH_SIZE};
+use trav_gridmap::{GridMap, GridMapError};
+use trav_mapping::elevation::{BLUE, ELEVATION, GREEN, RED};
+
+/// The map's input layers, in the encoders' channel order (r, g, b, elevation).
+pub struct InputLayers<'a> {
+    layers: [&'a [f32]; PATCH_CHANNELS],
+    nx: usize,
+}
+
+impl<'a> InputLayers<'a> {
+    pub fn of(map: &'a GridMap) -> Result<Self, GridMapError> {
+        let l = map.layers_data(&[RED, GREEN, BLUE, ELEVATION])?;
+        Ok(InputLayers {
+            layers: [l[0], l[1], l[2], l[3]],
+            nx: map.size().nx,
+        })
+    }
+
+    /// Copies the window whose min cell is (ix, iy) into `out` (channel-major) and
+    /// fills its unknown cells with the mean of its known ones, channel by channel. A
+    /// cell is unknown when any channel is NaN (no colour yet, or no elevation).
+    /// Returns false, leaving `out` unspecified, when more than `max_unknown` cells
+    /// are unknown.
+    pub fn read(&self, ix: usize, iy: usize, max_unknown: usize, out: &mut [f32]) -> bool {
+        debug_assert_eq!(out.len(), PATCH_LEN);
+        let n = PATCH_SIZE;
+        for (c, layer) in self.layers.iter().enumerate() {
+            for row in 0..n {
+                let src = (iy + row) * self.nx + ix;
+                let dst = &mut out[c * n * n + row * n..c * n * n + (row + 1) * n];
+                for (d, v) in dst.iter_mut().zip(&layer[src..src + n]) {
+                    *d = quantise(c, *v);
+                }
+            }
+        }
+        let unknown = |k: usize| (0..PATCH_CHANNELS).any(|c| out[c * n * n + k].is_nan());
+        let missing = (0..n * n).filter(|&k| unknown(k)).count();
+        if missing > max_unknown {
+            return false;
+        }
+        if missing > 0 {
+            let mask: Vec<bool> = (0..n * n).map(unknown).collect();
+            for c in 0..PATCH_CHANNELS {
+                let plane = &mut out[c * n * n..(c + 1) * n * n];
+                let (sum, count) = plane
+                    .iter()
+                    .zip(&mask)
+                    .filter(|(_, &m)| !m)
+                    .fold((0.0f64, 0usize), |(s, k), (v, _)| (s + *v as f64, k + 1));
+                let mean = (sum / count.max(1) as f64) as f32;
+                for (v, &m) in plane.iter_mut().zip(&mask) {
+                    if m {
+                        *v = mean;
+                    }
+                }
+            }
+        }
+        true
+    }
+}
+
+/// The value the encoders see for channel `c` (0–2 colour, 3 elevation).
+#[inline]
+pub fn quantise(c: usize, v: f32) -> f32 {
+    if c < 3 {
+        (v * 255.0).round() / 255.0
+    } else {
+        (v * 1000.0).round() / 1000.0
+    }
+}
