@@ -339,3 +339,118 @@ pub fn mapping(repeats: usize) -> Result<Vec<BenchResult>> {
     }
     Ok(results)
 }
+
+/// Algorithm 1 on a 500 × 500 map (n = 16, s = 2: 58 081 windows) against a model of
+/// a few hundred subclusters: a full update (fresh caches), and an incremental update
+/// after what one scan does while driving (the map follows the robot by one cell, a
+/// new column of cells appears, a 2 m disc around the robot changes).
+pub fn traversability(repeats: usize) -> Result<Vec<BenchResult>> {
+    use trav_encoder::{Encoder, HandcraftedEncoder, VaeEncoder};
+    use trav_mapping::elevation::{new_map, BLUE, ELEVATION, GREEN, RED};
+    use trav_traversability::{LayerConfig, Learner, TraversabilityLayer};
+    let cells = 500usize;
+    let paint = |map: &mut GridMap, offset: i64, only_new_column: bool| -> Result<()> {
+        let size = map.size();
+        let mut l = map.layers_data_mut(&[RED, GREEN, BLUE, ELEVATION])?;
+        for iy in 0..size.ny {
+            let cols = if only_new_column {
+                size.nx - 1..size.nx
+            } else {
+                0..size.nx
+            };
+            for ix in cols {
+                let (gx, gy) = (ix as i64 + offset, iy as i64);
+                let t = ((gx / 37 + gy / 23) % 3) as f32;
+                let wobble = ((gx * 13 + gy * 7) % 11) as f32 / 11.0;
+                let c = iy * size.nx + ix;
+                l[0][c] = 0.2 + 0.2 * t + 0.05 * wobble;
+                l[1][c] = 0.5 - 0.1 * t + 0.04 * wobble;
+                l[2][c] = 0.2 + 0.05 * t;
+                l[3][c] = 0.03 * wobble + 0.2 * t;
+            }
+        }
+        Ok(())
+    };
+    let geometry = GridGeometry::new(0.1, Size::new(cells, cells), [0.0, 0.0])?;
+    let mut base = new_map(geometry, "map");
+    paint(&mut base, 0, false)?;
+    let config = LayerConfig::default();
+    let learner = Learner::new(&config).map_err(anyhow::Error::msg)?;
+    let encoders: Vec<Box<dyn Encoder>> = vec![
+        Box::new(VaeEncoder::default_model()?),
+        Box::new(HandcraftedEncoder::default()),
+    ];
+    let mut results = Vec::new();
+    for encoder in &encoders {
+        let mut model = Birch::new(
+            encoder.dim(),
+            BirchParams {
+                threshold: 0.1,
+                ..BirchParams::default()
+            },
+        )?;
+        // Experience: windows along a drive across the map.
+        let drive: Vec<Region> = (0..240)
+            .map(|k| {
+                Region::new(
+                    Index::new(2 * k - (2 * k / 480) * 480, 100 + (k % 7) * 40),
+                    Size::new(16, 16),
+                )
+            })
+            .collect();
+        learner.learn(&base, &drive, &mut model, encoder.as_ref())?;
+        let mut map = base.clone();
+        let name = encoder.name().to_owned();
+        let windows = {
+            let mut layer = TraversabilityLayer::new(config.clone()).map_err(anyhow::Error::msg)?;
+            layer.update(&mut map, &model, encoder.as_ref())?.windows
+        };
+        let mut full = measure(
+            &format!("traversability.full_500x500_{name}"),
+            "windows",
+            windows as f64,
+            repeats,
+            || {
+                let mut layer = TraversabilityLayer::new(config.clone()).expect("valid config");
+                layer
+                    .update(&mut map, &model, encoder.as_ref())
+                    .expect("update");
+            },
+        );
+        full.subclusters = Some(model.len());
+        results.push(full);
+
+        let mut layer = TraversabilityLayer::new(config.clone()).map_err(anyhow::Error::msg)?;
+        let mut map = base.clone();
+        layer.update(&mut map, &model, encoder.as_ref())?;
+        let mut offset = 0i64;
+        let mut encoded = 0;
+        let mut incremental = measure(
+            &format!("traversability.incremental_after_scan_500x500_{name}"),
+            "updates",
+            1.0,
+            repeats,
+            || {
+                offset += 1;
+                map.shift_by(1, 0);
+                paint(&mut map, offset, true).expect("paint");
+                let mut e = map.layer_mut(ELEVATION).expect("layer");
+                for iy in 230..270 {
+                    for ix in 230..270 {
+                        if (ix as i64 - 250).pow(2) + (iy as i64 - 250).pow(2) <= 400 {
+                            *e.get_mut(Index::new(ix, iy)).expect("inside") += 0.002;
+                        }
+                    }
+                }
+                encoded = layer
+                    .update(&mut map, &model, encoder.as_ref())
+                    .expect("update")
+                    .encoded;
+            },
+        );
+        ensure!(encoded > 0, "the incremental update encoded nothing");
+        incremental.subclusters = Some(model.len());
+        results.push(incremental);
+    }
+    Ok(results)
+}

@@ -108,6 +108,7 @@ enum BenchGroup {
     Birch,
     Encoder,
     Mapping,
+    Traversability,
 }
 
 /// Commands whose issue has not landed yet: a clear one-line refusal, not a stub.
@@ -155,6 +156,9 @@ fn run(cli: Cli) -> Result<ExitCode> {
             }
             if wanted(BenchGroup::Mapping) {
                 results.extend(bench::mapping(repeats)?);
+            }
+            if wanted(BenchGroup::Traversability) {
+                results.extend(bench::traversability(repeats)?);
             }
             if json {
                 println!("{}", serde_json::to_string_pretty(&results)?);

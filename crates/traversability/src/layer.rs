@@ -186,8 +186,8 @@ impl TraversabilityLayer {
                 positions.push((wx, wy));
             }
         }
-        let inside: HashSet<(i64, i64)> = positions.iter().copied().collect();
-        self.windows.retain(|k, _| inside.contains(k));
+        self.windows
+            .retain(|&(wx, wy), _| (wx0..=wx1).contains(&wx) && (wy0..=wy1).contains(&wy));
 
         // Windows to (re-)encode: new ones and ones with a changed cell.
         let local =
@@ -286,23 +286,39 @@ impl TraversabilityLayer {
         stats.searched_changed = partial;
         self.centres = centres;
 
-        // Spread each window's score with the kernel and max-merge (order-free).
-        let mut layer = vec![f32::NEG_INFINITY; nx * ny];
-        let eps2 = self.config.epsilon;
+        // Spread each window's score with the kernel and max-merge (order-free), in
+        // bands of rows on all cores: a band takes the windows that overlap it.
+        let eps = self.config.epsilon;
         let w = self.config.window;
-        for (&p, e) in &self.windows {
-            if e.latent.is_none() {
-                continue;
-            }
-            let sc = score(e.dist2.sqrt(), eps2);
-            let (ix, iy) = local(p);
-            for row in 0..w {
-                let dst = &mut layer[(iy + row) * nx + ix..(iy + row) * nx + ix + w];
-                for (d, k) in dst.iter_mut().zip(&self.kernel[row * w..(row + 1) * w]) {
-                    *d = d.max(sc * k);
+        let mut scored: Vec<(usize, usize, f32)> = self
+            .windows
+            .iter()
+            .filter(|(_, e)| e.latent.is_some())
+            .map(|(&p, e)| {
+                let (ix, iy) = local(p);
+                (iy, ix, score(e.dist2.sqrt(), eps))
+            })
+            .collect();
+        scored.sort_unstable_by_key(|&(iy, ix, _)| (iy, ix));
+        let mut layer = vec![f32::NEG_INFINITY; nx * ny];
+        const BAND: usize = 32;
+        let kernel = &self.kernel;
+        layer
+            .par_chunks_mut(BAND * nx)
+            .enumerate()
+            .for_each(|(b, band)| {
+                let (y0, y1) = (b * BAND, (b * BAND + band.len() / nx).min(ny));
+                let first = scored.partition_point(|&(iy, _, _)| iy + w <= y0);
+                for &(iy, ix, sc) in scored[first..].iter().take_while(|&&(iy, _, _)| iy < y1) {
+                    for row in iy.max(y0)..(iy + w).min(y1) {
+                        let k = &kernel[(row - iy) * w..(row - iy + 1) * w];
+                        let dst = &mut band[(row - y0) * nx + ix..(row - y0) * nx + ix + w];
+                        for (d, k) in dst.iter_mut().zip(k) {
+                            *d = d.max(sc * k);
+                        }
+                    }
                 }
-            }
-        }
+            });
         let elevation = current[3];
         for (v, h) in layer.iter_mut().zip(elevation) {
             if *v == f32::NEG_INFINITY || h.is_nan() {
