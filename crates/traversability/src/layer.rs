@@ -347,27 +347,32 @@ impl TraversabilityLayer {
     ) -> Vec<u32> {
         let w = nx + 1;
         let mut sat = vec![0u32; w * (ny + 1)];
+        let mut changed = vec![true; nx];
         for iy in 0..ny {
-            let mut row_sum = 0u32;
-            for ix in 0..nx {
-                let changed = match &self.previous {
-                    None => true,
-                    Some(p) => {
-                        let (px, py) = (
-                            ix as i64 + offset.0 - p.offset.0,
-                            iy as i64 + offset.1 - p.offset.1,
-                        );
-                        if px < 0 || py < 0 || px >= p.nx as i64 || py >= p.ny as i64 {
-                            true
-                        } else {
-                            let (a, b) = (iy * nx + ix, py as usize * p.nx + px as usize);
-                            !(0..current.len()).all(|c| {
-                                same_bits(quantise(c, current[c][a]), quantise(c, p.inputs[c][b]))
-                            })
+            changed.fill(true);
+            if let Some(p) = &self.previous {
+                let py = iy as i64 + offset.1 - p.offset.1;
+                if (0..p.ny as i64).contains(&py) {
+                    // The columns both placements share, compared channel by channel.
+                    let dx = offset.0 - p.offset.0;
+                    let (lo, hi) = ((-dx).max(0), (p.nx as i64 - dx).min(nx as i64));
+                    if lo < hi {
+                        let (lo, hi) = (lo as usize, hi as usize);
+                        changed[lo..hi].fill(false);
+                        for (c, now) in current.iter().enumerate() {
+                            let row = &now[iy * nx..(iy + 1) * nx];
+                            let before = &p.inputs[c][py as usize * p.nx..(py as usize + 1) * p.nx];
+                            for ix in lo..hi {
+                                let was = before[(ix as i64 + dx) as usize];
+                                changed[ix] |= !same_bits(quantise(c, row[ix]), quantise(c, was));
+                            }
                         }
                     }
-                };
-                row_sum += u32::from(changed);
+                }
+            }
+            let mut row_sum = 0u32;
+            for ix in 0..nx {
+                row_sum += u32::from(changed[ix]);
                 sat[(iy + 1) * w + ix + 1] = sat[iy * w + ix + 1] + row_sum;
             }
         }

@@ -67,12 +67,13 @@ impl<'a> InputLayers<'a> {
     }
 }
 
-/// The value the encoders see for channel `c` (0–2 colour, 3 elevation).
+/// The value the encoders see for channel `c` (0–2 colour, 3 elevation): rounded to
+/// the nearest 1/255 or 1 mm (ties to even, by the 1.5 · 2⁵² trick: libm's `round`
+/// is a function call, this is two additions; exact for |v| < 2⁵¹ steps; NaN stays
+/// NaN).
 #[inline]
 pub fn quantise(c: usize, v: f32) -> f32 {
-    if c < 3 {
-        (v * 255.0).round() / 255.0
-    } else {
-        (v * 1000.0).round() / 1000.0
-    }
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    let scale = if c < 3 { 255.0 } else { 1000.0 };
+    (((v as f64 * scale + MAGIC) - MAGIC) / scale) as f32
 }
