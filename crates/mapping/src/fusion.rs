@@ -184,6 +184,32 @@ impl Fuser {
         }
     }
 
+    /// [`add_image`](Self::add_image) for an image the adapter may have failed to
+    /// read (an unknown encoding, a size that does not match its data, a compressed
+    /// image that does not decode): a failure is counted and reported against the
+    /// camera, and the camera keeps colouring with its earlier images.
+    pub fn add_image_or_warn<E: std::fmt::Display>(
+        &mut self,
+        camera: usize,
+        stamp_ns: u64,
+        frame_id: &str,
+        image: Result<Image, E>,
+    ) {
+        match image {
+            Ok(image) => self.add_image(camera, stamp_ns, frame_id, image),
+            Err(e) => {
+                let name = self
+                    .cameras
+                    .get(camera)
+                    .map_or_else(|| format!("camera {camera}"), |c| c.name.clone());
+                self.diagnostics
+                    .warn(&name, "unreadable image", stamp_ns, || {
+                        format!("{e}; skipped")
+                    });
+            }
+        }
+    }
+
     /// Keeps an image to colour the clouds near it in time. Images older than the
     /// camera's newest are out of order: counted and skipped.
     pub fn add_image(&mut self, camera: usize, stamp_ns: u64, frame_id: &str, image: Image) {

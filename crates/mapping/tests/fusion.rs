@@ -602,3 +602,87 @@ fn the_footprint_marks_its_path_and_takes_windows_every_so_often() {
         assert_eq!((windows[0].size.nx, windows[0].size.ny), (16, 16));
     }
 }
+
+#[test]
+fn two_cameras_each_colour_what_they_see_and_bad_images_are_reported() {
+    let cameras = ["/front/image", "/rear/image"].map(|n| CameraConfig {
+        name: n.into(),
+        frame: None,
+        time_offset: 0.0,
+    });
+    let mut f = fuser(FusionConfig {
+        cameras: cameras.to_vec(),
+        ..FusionConfig::default()
+    });
+    // Both look straight down from 2 m, 1.5 m ahead of and behind the base; the front
+    // one sees red, the rear one blue.
+    f.tf_mut().insert(
+        "base_link",
+        "front",
+        0,
+        Isometry::new([1.5, 0.0, 2.0], [1.0, 0.0, 0.0, 0.0]),
+        true,
+    );
+    f.tf_mut().insert(
+        "base_link",
+        "rear",
+        0,
+        Isometry::new([-1.5, 0.0, 2.0], [1.0, 0.0, 0.0, 0.0]),
+        true,
+    );
+    let info = CameraIntrinsics {
+        width: 100,
+        height: 100,
+        distortion_model: "plumb_bob".into(),
+        d: vec![0.0; 5],
+        k: [100.0, 0.0, 50.0, 0.0, 100.0, 50.0, 0.0, 0.0, 1.0],
+        ..CameraIntrinsics::default()
+    };
+    for (cam, (frame, colour)) in [("front", [255u8, 0, 0]), ("rear", [0, 0, 255])]
+        .iter()
+        .enumerate()
+    {
+        f.set_camera_info(cam, &info, S);
+        let data: Vec<u8> = colour.iter().copied().cycle().take(100 * 100 * 3).collect();
+        f.add_image_or_warn(cam, S, frame, Image::from_rgb8(100, 100, data));
+    }
+    // A rear image that cannot be read is reported, and the earlier one still serves.
+    f.add_image_or_warn(
+        1,
+        S,
+        "rear",
+        Image::new(100, 100, "yuv422", 200, vec![0; 20_000]),
+    );
+    let xyz = grid_cloud(|_, _| -1.0);
+    let r = f
+        .fuse(
+            "/points",
+            S,
+            "lidar",
+            Points {
+                xyz: &xyz,
+                rgb: None,
+            },
+        )
+        .unwrap();
+    assert!(r.coloured > 0);
+    let map = f.map();
+    assert_eq!(
+        (at(map, RED, 1.5, 0.0), at(map, BLUE, 1.5, 0.0)),
+        (1.0, 0.0)
+    );
+    assert_eq!(
+        (at(map, RED, -1.5, 0.0), at(map, BLUE, -1.5, 0.0)),
+        (0.0, 1.0)
+    );
+    assert!(
+        at(map, RED, 6.0, 0.0).is_nan(),
+        "neither camera sees 6 m ahead"
+    );
+    let messages = f.diagnostics_mut().drain_messages();
+    assert_eq!(messages.len(), 1, "{messages:?}");
+    assert!(
+        messages[0].starts_with("/rear/image: unreadable image") && messages[0].contains("yuv422"),
+        "{messages:?}"
+    );
+}
