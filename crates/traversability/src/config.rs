@@ -12,7 +12,11 @@ pub struct LayerConfig {
     /// Cells between window positions s (1 ≤ s < n: windows overlap).
     pub step: usize,
     /// ε: latent distance at which a window's score reaches 0. The score is
-    /// `max(0, 1 − d / ε)` for the distance d to the nearest learned subcluster.
+    /// `max(0, 1 − d / ε)` for the distance d to the nearest learned subcluster. The
+    /// default 2.0 suits the shipped VAE with a BIRCH threshold of 0.3: on a simulated
+    /// gravel path through grass (tests/pipeline_sim.rs), ε = 1, 1.5, 2, 3 put 38 %,
+    /// 94 %, 100 %, 100 % of the undriven path's cells at τ or above and 0 % of the
+    /// grass's at each.
     pub epsilon: f32,
     /// Width of the centre-weighted kernel: a Gaussian of σ = `kernel_sigma` · n cells,
     /// 1 at the window's centre.
@@ -29,7 +33,7 @@ impl Default for LayerConfig {
         LayerConfig {
             window: PATCH_SIZE,
             step: 2,
-            epsilon: 1.0,
+            epsilon: 2.0,
             kernel_sigma: 0.3,
             max_unknown: 0.1,
             tau: 0.5,

@@ -15,7 +15,9 @@ pub mod kernel;
 pub mod layer;
 pub mod learner;
 pub mod patches;
+pub mod pipeline;
 
 pub use config::LayerConfig;
 pub use layer::{LayerError, TraversabilityLayer, UpdateStats, TRAVERSABILITY};
 pub use learner::{LearnStats, Learner};
+pub use pipeline::{Frame, LearningGate, Pipeline, PipelineConfig, PipelineError, PipelineStats};

@@ -1,0 +1,278 @@
+//! One `Pipeline` from time-ordered sensor frames to maps: fusion, the footprint, the
+//! learner and the traversability layer. Bags, the simulator and a live node feed it
+//! the same [`Frame`]s.
+
+use serde::{Deserialize, Serialize};
+use trav_birch::Birch;
+use trav_encoder::Encoder;
+use trav_gridmap::GridMap;
+use trav_mapping::{
+    CameraIntrinsics, Diagnostics, FootprintConfig, FootprintTracker, Fuser, FusionConfig, Image,
+    Isometry, MapSpec, Points,
+};
+
+use crate::config::LayerConfig;
+use crate::layer::{LayerError, TraversabilityLayer, UpdateStats};
+use crate::learner::{LearnStats, Learner};
+
+/// When the robot learns from the ground under it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LearningGate {
+    /// The whole recording (the default: a recording of a teleoperated drive).
+    Always,
+    /// Only while the last teleop flag said so (off until the first flag).
+    Teleop,
+}
+
+/// Everything the pipeline is configured with.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PipelineConfig {
+    pub map: MapSpec,
+    pub fusion: FusionConfig,
+    pub footprint: FootprintConfig,
+    pub layer: LayerConfig,
+    pub learning: LearningGate,
+    /// Clouds between two updates of the traversability layer (1: after every cloud).
+    pub update_every: usize,
+}
+
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        PipelineConfig {
+            map: MapSpec::default(),
+            fusion: FusionConfig::default(),
+            footprint: FootprintConfig::default(),
+            layer: LayerConfig::default(),
+            learning: LearningGate::Always,
+            update_every: 1,
+        }
+    }
+}
+
+/// One input, in time order.
+#[derive(Debug)]
+pub enum Frame<'a> {
+    Transform {
+        parent: &'a str,
+        child: &'a str,
+        stamp_ns: u64,
+        transform: Isometry,
+        is_static: bool,
+    },
+    CameraInfo {
+        camera: usize,
+        stamp_ns: u64,
+        info: &'a CameraIntrinsics,
+    },
+    /// An image the adapter decoded, or why it could not.
+    Image {
+        camera: usize,
+        stamp_ns: u64,
+        frame: &'a str,
+        image: Result<Image, String>,
+    },
+    Cloud {
+        source: &'a str,
+        stamp_ns: u64,
+        frame: &'a str,
+        points: Points<'a>,
+    },
+    /// Learning on or off (a `std_msgs/Bool` teleop flag, a dead-man button).
+    Teleop { stamp_ns: u64, on: bool },
+}
+
+/// What the pipeline has done so far.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct PipelineStats {
+    pub clouds: usize,
+    pub clouds_skipped: usize,
+    pub points_fused: usize,
+    pub windows_learned: usize,
+    pub windows_not_learned: usize,
+    pub layer_updates: usize,
+}
+
+/// The whole method, fed one frame at a time.
+pub struct Pipeline {
+    fuser: Fuser,
+    tracker: FootprintTracker,
+    learner: Learner,
+    layer: TraversabilityLayer,
+    model: Birch,
+    encoder: Box<dyn Encoder>,
+    config: PipelineConfig,
+    learning_on: bool,
+    clouds_since_update: usize,
+    stats: PipelineStats,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    #[error("{0}")]
+    Config(String),
+    #[error(transparent)]
+    Layer(#[from] LayerError),
+}
+
+impl Pipeline {
+    /// `model` is the experience to start from (empty, or loaded from a file).
+    pub fn new(
+        config: PipelineConfig,
+        encoder: Box<dyn Encoder>,
+        model: Birch,
+    ) -> Result<Self, PipelineError> {
+        if model.dim() != encoder.dim() {
+            return Err(PipelineError::Layer(LayerError::Dimension {
+                encoder: encoder.dim(),
+                model: model.dim(),
+            }));
+        }
+        if config.update_every == 0 {
+            return Err(PipelineError::Config(
+                "[traversability] update_every must be at least 1".into(),
+            ));
+        }
+        let fuser =
+            Fuser::new(config.map.clone(), config.fusion.clone()).map_err(PipelineError::Config)?;
+        let tracker = FootprintTracker::new(config.footprint.clone(), config.layer.window)
+            .map_err(PipelineError::Config)?;
+        let learner = Learner::new(&config.layer).map_err(PipelineError::Config)?;
+        let layer =
+            TraversabilityLayer::new(config.layer.clone()).map_err(PipelineError::Config)?;
+        Ok(Pipeline {
+            learning_on: config.learning == LearningGate::Always,
+            fuser,
+            tracker,
+            learner,
+            layer,
+            model,
+            encoder,
+            config,
+            clouds_since_update: 0,
+            stats: PipelineStats::default(),
+        })
+    }
+
+    pub fn map(&self) -> &GridMap {
+        self.fuser.map()
+    }
+
+    pub fn model(&self) -> &Birch {
+        &self.model
+    }
+
+    pub fn into_model(self) -> Birch {
+        self.model
+    }
+
+    pub fn stats(&self) -> PipelineStats {
+        self.stats
+    }
+
+    pub fn diagnostics_mut(&mut self) -> &mut Diagnostics {
+        self.fuser.diagnostics_mut()
+    }
+
+    pub fn fuser(&self) -> &Fuser {
+        &self.fuser
+    }
+
+    /// Index of the configured camera named `name` (what `Frame::Image` and
+    /// `Frame::CameraInfo` take).
+    pub fn camera_index(&self, name: &str) -> Option<usize> {
+        self.fuser.camera_index(name)
+    }
+
+    /// Takes one frame; returns the layer update's statistics when the frame led to
+    /// one (after every `update_every` fused clouds).
+    pub fn push(&mut self, frame: Frame<'_>) -> Result<Option<UpdateStats>, PipelineError> {
+        match frame {
+            Frame::Transform {
+                parent,
+                child,
+                stamp_ns,
+                transform,
+                is_static,
+            } => {
+                self.fuser
+                    .tf_mut()
+                    .insert(parent, child, stamp_ns, transform, is_static);
+                Ok(None)
+            }
+            Frame::CameraInfo {
+                camera,
+                stamp_ns,
+                info,
+            } => {
+                self.fuser.set_camera_info(camera, info, stamp_ns);
+                Ok(None)
+            }
+            Frame::Image {
+                camera,
+                stamp_ns,
+                frame,
+                image,
+            } => {
+                self.fuser.add_image_or_warn(camera, stamp_ns, frame, image);
+                Ok(None)
+            }
+            Frame::Teleop { on, .. } => {
+                if self.config.learning == LearningGate::Teleop {
+                    self.learning_on = on;
+                }
+                Ok(None)
+            }
+            Frame::Cloud {
+                source,
+                stamp_ns,
+                frame,
+                points,
+            } => self.cloud(source, stamp_ns, frame, points),
+        }
+    }
+
+    fn cloud(
+        &mut self,
+        source: &str,
+        stamp_ns: u64,
+        frame: &str,
+        points: Points<'_>,
+    ) -> Result<Option<UpdateStats>, PipelineError> {
+        let Some(report) = self.fuser.fuse(source, stamp_ns, frame, points) else {
+            self.stats.clouds_skipped += 1;
+            return Ok(None);
+        };
+        self.stats.clouds += 1;
+        self.stats.points_fused += report.fused;
+        // The fusion just placed this cloud, so the base's pose at its stamp exists.
+        let base = self.fuser.tf().lookup(
+            &self.config.map.frame_id,
+            &self.config.fusion.base_frame,
+            stamp_ns,
+        );
+        if let Ok(base) = base {
+            let windows = self.tracker.update(self.fuser.map_mut(), &base);
+            if self.learning_on && !windows.is_empty() {
+                let LearnStats { inserted, skipped } = self.learner.learn(
+                    self.fuser.map(),
+                    &windows,
+                    &mut self.model,
+                    self.encoder.as_ref(),
+                )?;
+                self.stats.windows_learned += inserted;
+                self.stats.windows_not_learned += skipped;
+            }
+        }
+        self.clouds_since_update += 1;
+        if self.clouds_since_update < self.config.update_every {
+            return Ok(None);
+        }
+        self.clouds_since_update = 0;
+        let stats = self
+            .layer
+            .update(self.fuser.map_mut(), &self.model, self.encoder.as_ref())?;
+        self.stats.layer_updates += 1;
+        Ok(Some(stats))
+    }
+}
