@@ -5,56 +5,94 @@ use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
-use trav_gridmap::EdgePolicy;
 use trav_mapping::{FootprintConfig, FusionConfig, MapSpec};
+use trav_traversability::{LayerConfig, LearningGate};
 
 /// Everything `trav` can be configured with. Sections are added by the issues that
 /// build their parts.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct TravConfig {
+    pub topics: TopicsConfig,
     pub map: MapSpec,
     pub fusion: FusionConfig,
     pub footprint: FootprintConfig,
-    pub windows: WindowConfig,
+    pub experience: ExperienceConfig,
+    pub traversability: LayerConfig,
+    pub output: OutputConfig,
 }
 
-/// The sliding window of the traversability layer (the paper's n and step).
+/// Which topics of a recording feed the pipeline.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct WindowConfig {
-    /// Window side in cells (the encoder's patch size).
-    pub size: usize,
-    /// Cells between window positions; smaller than `size` so windows overlap.
-    pub step: usize,
-    /// What windows do at the map edge.
-    pub edge: EdgeConfig,
+pub struct TopicsConfig {
+    /// `sensor_msgs/PointCloud2` topics; empty: every PointCloud2 topic of the bag.
+    pub clouds: Vec<String>,
+    /// `std_msgs/Bool` learning flag (used when `learning = "teleop"`).
+    pub teleop: String,
+    /// When the robot learns: "always" (the whole recording) or "teleop".
+    pub learning: LearningGate,
 }
 
-impl Default for WindowConfig {
+impl Default for TopicsConfig {
     fn default() -> Self {
-        Self {
-            size: 16,
-            step: 2,
-            edge: EdgeConfig::Pad,
+        TopicsConfig {
+            clouds: Vec::new(),
+            teleop: "/teleop".into(),
+            learning: LearningGate::Always,
         }
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum EdgeConfig {
-    Inside,
-    Crop,
-    Pad,
+/// The experience model and the encoder that feeds it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExperienceConfig {
+    /// "vae" (the shipped weights, or `weights`) or "handcrafted".
+    pub encoder: EncoderKind,
+    /// VAE weights file; empty: the shipped model.
+    pub weights: String,
+    /// BIRCH threshold (radius of a subcluster in latent space).
+    pub threshold: f64,
+    /// BIRCH branching factor.
+    pub branching_factor: usize,
 }
 
-impl From<EdgeConfig> for EdgePolicy {
-    fn from(e: EdgeConfig) -> Self {
-        match e {
-            EdgeConfig::Inside => EdgePolicy::Inside,
-            EdgeConfig::Crop => EdgePolicy::Crop,
-            EdgeConfig::Pad => EdgePolicy::Pad,
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EncoderKind {
+    Vae,
+    Handcrafted,
+}
+
+impl Default for ExperienceConfig {
+    fn default() -> Self {
+        ExperienceConfig {
+            encoder: EncoderKind::Vae,
+            weights: String::new(),
+            threshold: 0.3,
+            branching_factor: 50,
+        }
+    }
+}
+
+/// What `trav run` writes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputConfig {
+    /// Clouds between two updates of the traversability layer (10: once a second
+    /// for a 10 Hz LiDAR; every cloud is still fused and learned from).
+    pub update_every: usize,
+    /// Seconds between two `grid_map_msgs/GridMap` messages in the output bag (every
+    /// layer update also writes a `nav_msgs/OccupancyGrid`).
+    pub grid_map_period: f64,
+}
+
+impl Default for OutputConfig {
+    fn default() -> Self {
+        OutputConfig {
+            update_every: 10,
+            grid_map_period: 1.0,
         }
     }
 }
@@ -148,19 +186,71 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "spacing of learner windows over a footprint larger than one window (m)",
     ),
     (
-        "windows",
-        "size",
-        "window side in cells (the encoder's 16×16 patch)",
+        "topics",
+        "clouds",
+        "PointCloud2 topics to fuse; [] = every PointCloud2 topic of the bag",
+    ),
+    ("topics", "teleop", "std_msgs/Bool topic: learning on while true"),
+    (
+        "topics",
+        "learning",
+        "when the robot learns: \"always\" (the whole recording) or \"teleop\"",
     ),
     (
-        "windows",
+        "experience",
+        "encoder",
+        "patch encoder: \"vae\" (the paper's) or \"handcrafted\" (15 features)",
+    ),
+    (
+        "experience",
+        "weights",
+        "VAE weights file (trav train-encoder); \"\" = the shipped model",
+    ),
+    (
+        "experience",
+        "threshold",
+        "BIRCH threshold: a subcluster's radius in latent space",
+    ),
+    ("experience", "branching_factor", "BIRCH branching factor"),
+    (
+        "traversability",
+        "window",
+        "window side n in cells (the encoders' 16×16 patch)",
+    ),
+    (
+        "traversability",
         "step",
-        "cells between window positions, 1 ≤ step < size",
+        "cells between window positions s, 1 ≤ s < n",
     ),
     (
-        "windows",
-        "edge",
-        "windows at the map edge: \"inside\" (skip), \"crop\" or \"pad\" (unknown outside)",
+        "traversability",
+        "epsilon",
+        "latent distance at which a window's score reaches 0: score = max(0, 1 − d/ε)",
+    ),
+    (
+        "traversability",
+        "kernel_sigma",
+        "centre-weighted kernel: a Gaussian of σ = kernel_sigma · n cells, 1 at the centre",
+    ),
+    (
+        "traversability",
+        "max_unknown",
+        "share of a window's cells that may be unknown (filled with the window's mean)",
+    ),
+    (
+        "traversability",
+        "tau",
+        "cells scoring at least τ are traversable (binary map, Nav2 map)",
+    ),
+    (
+        "output",
+        "update_every",
+        "clouds between two updates of the traversability layer",
+    ),
+    (
+        "output",
+        "grid_map_period",
+        "seconds between GridMap messages in the output bag",
     ),
 ];
 
@@ -178,9 +268,18 @@ const SECTION_DOCS: &[(&str, &str)] = &[
         "The robot's footprint: the `traversed` layer and the learner's windows under it.",
     ),
     (
-        "windows",
-        "The sliding window of the traversability layer (the paper's Algorithm 1).",
+        "topics",
+        "Which topics of a recording feed the pipeline (cameras: [fusion] cameras, or every image topic with a camera_info beside it).",
     ),
+    (
+        "experience",
+        "The experience: the patch encoder and the BIRCH model of the ground driven on.",
+    ),
+    (
+        "traversability",
+        "The traversability layer (the paper's Algorithm 1).",
+    ),
+    ("output", "What `trav run` writes and how often."),
 ];
 
 impl TravConfig {
@@ -204,15 +303,27 @@ impl TravConfig {
         self.footprint
             .validate()
             .map_err(|e| anyhow::anyhow!("{e}"))?;
-        let w = &self.windows;
-        if w.size < 2 {
-            bail!("[windows] size must be at least 2 cells, got {}", w.size);
+        self.traversability
+            .validate()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let e = &self.experience;
+        if !(e.threshold > 0.0 && e.threshold.is_finite()) || e.branching_factor < 2 {
+            bail!("[experience] threshold must be positive and branching_factor at least 2");
         }
-        if w.step == 0 || w.step >= w.size {
+        let o = &self.output;
+        if o.update_every == 0 || !(o.grid_map_period >= 0.0 && o.grid_map_period.is_finite()) {
+            bail!("[output] update_every must be at least 1 and grid_map_period ≥ 0 s");
+        }
+        let cells = self
+            .map
+            .length
+            .map(|l| (l / self.map.resolution).round() as usize);
+        if cells[0] < self.traversability.window || cells[1] < self.traversability.window {
             bail!(
-                "[windows] step must satisfy 1 ≤ step < size (= {}), got {}",
-                w.size,
-                w.step
+                "[map] a {}×{}-cell map cannot hold one {}-cell window of [traversability]",
+                cells[0],
+                cells[1],
+                self.traversability.window
             );
         }
         Ok(())
@@ -274,14 +385,22 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("[map]"), "{err}");
-        let err = TravConfig::parse("[windows]\nsize = 16\nstep = 16\n")
+        let err = TravConfig::parse("[traversability]\nstep = 16\n")
             .unwrap_err()
             .to_string();
         assert!(err.contains("step"), "{err}");
-        let err = TravConfig::parse("[windows]\nedge = \"wrap\"\n")
+        let err = TravConfig::parse("[traversability]\nepsilon = 0.0\n")
             .unwrap_err()
             .to_string();
-        assert!(err.contains("wrap"), "{err}");
+        assert!(err.contains("epsilon"), "{err}");
+        let err = TravConfig::parse("[topics]\nlearning = \"sometimes\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("sometimes"), "{err}");
+        let err = TravConfig::parse("[map]\nlength = [1.0, 1.0]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("window"), "{err}");
         let err = TravConfig::parse("[fusion]\nestimator = \"median\"\n")
             .unwrap_err()
             .to_string();
@@ -303,6 +422,6 @@ mod tests {
         assert_eq!(cams.fusion.cameras[0].time_offset, 0.02);
         let partial = TravConfig::parse("[map]\nresolution = 0.2\n").unwrap();
         assert_eq!(partial.map.resolution, 0.2);
-        assert_eq!(partial.windows, WindowConfig::default());
+        assert_eq!(partial.traversability, LayerConfig::default());
     }
 }

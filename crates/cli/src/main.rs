@@ -4,6 +4,7 @@ mod bag_info;
 mod bench;
 mod config;
 mod plot;
+mod run;
 mod sim;
 mod train_encoder;
 
@@ -36,14 +37,7 @@ enum Command {
     /// Record a rosbag2 (MCAP) of a simulated world with ground truth.
     Sim(sim::Options),
     /// Process a rosbag2 recording into maps and a learned experience model.
-    Run {
-        /// Bag directory, .mcap or .db3 file.
-        bag: PathBuf,
-        #[arg(long)]
-        config: Option<PathBuf>,
-        #[arg(long)]
-        out: Option<PathBuf>,
-    },
+    Run(run::Options),
     /// Score the maps of `trav run` against a bag's ground truth.
     Eval {
         bag: PathBuf,
@@ -124,7 +118,10 @@ fn run(cli: Cli) -> Result<ExitCode> {
             sim::run(options)?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Run { .. } => not_yet("run", 8),
+        Command::Run(options) => {
+            run::run(options)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Eval { .. } => not_yet("eval", 9),
         Command::TrainEncoder(options) => {
             train_encoder::run(options)?;

@@ -59,11 +59,7 @@ fn printed_defaults_pass_the_checker() {
 
 #[test]
 fn unfinished_commands_refuse_in_one_line() {
-    for args in [
-        vec!["demo"],
-        vec!["run", "bag"],
-        vec!["eval", "b", "--maps", "m"],
-    ] {
+    for args in [vec!["demo"], vec!["eval", "b", "--maps", "m"]] {
         let out = trav(&args);
         assert_eq!(out.status.code(), Some(2), "{args:?}");
         let err = String::from_utf8_lossy(&out.stderr);
@@ -382,5 +378,146 @@ fn sim_records_a_scenario_that_independent_readers_decode() {
     );
     let picture = image::open(&png).unwrap();
     assert_eq!(picture.height(), 360);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn run_turns_a_recording_into_maps_and_experience() {
+    let dir = std::env::temp_dir().join(format!("trav-cli-run-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let bag = dir.join("bag");
+    let rec = trav(&[
+        "sim",
+        "--scenario",
+        "campus-grass",
+        "--duration",
+        "8",
+        "--out",
+        bag.to_str().unwrap(),
+    ]);
+    assert!(
+        rec.status.success(),
+        "{}",
+        String::from_utf8_lossy(&rec.stderr)
+    );
+    let out = dir.join("out");
+    let run = trav(&[
+        "run",
+        bag.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    // (A VLP-16 sees the ground from 3 m ahead on: the first metres are not learned.)
+    assert_eq!(summary["clouds"], 81);
+    assert!(
+        summary["windows_learned"].as_u64().unwrap() > 5,
+        "{summary}"
+    );
+    assert!(summary["subclusters"].as_u64().unwrap() > 0);
+    assert!(summary["known_cells"].as_u64().unwrap() > 1000, "{summary}");
+    for f in [
+        "traversability.png",
+        "colour.png",
+        "map.pgm",
+        "map.yaml",
+        "experience.birch",
+        "summary.json",
+    ] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    // The Nav2 map: a P5 PGM of the map's size and a YAML that says how to read it.
+    let pgm = std::fs::read(out.join("map.pgm")).unwrap();
+    assert!(pgm.starts_with(b"P5\n400 400\n255\n"), "{:?}", &pgm[..16]);
+    assert_eq!(pgm.len(), "P5\n400 400\n255\n".len() + 400 * 400);
+    assert!(pgm.iter().skip(15).all(|&v| v == 0 || v == 205 || v == 254));
+    let yaml = std::fs::read_to_string(out.join("map.yaml")).unwrap();
+    assert!(
+        yaml.contains("image: map.pgm")
+            && yaml.contains("resolution: 0.1")
+            && yaml.contains("mode: trinary")
+    );
+    // The output bag: an OccupancyGrid per layer update, GridMaps once a second.
+    let info = trav(&["bag", "info", "--json", out.join("maps").to_str().unwrap()]);
+    let v: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    let topics = v["topics"].as_array().unwrap();
+    let count = |name: &str| {
+        topics
+            .iter()
+            .find(|t| t["name"] == name)
+            .map(|t| t["count"].as_u64().unwrap())
+    };
+    assert_eq!(count("/traversability/occupancy"), Some(8), "{v}");
+    assert_eq!(count("/traversability/grid_map"), Some(8), "{v}");
+
+    // Learning continues from a saved experience.
+    let more = dir.join("more");
+    let again = trav(&[
+        "run",
+        bag.to_str().unwrap(),
+        "--out",
+        more.to_str().unwrap(),
+        "--json",
+        "--experience-in",
+        out.join("experience.birch").to_str().unwrap(),
+    ]);
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    let s2: serde_json::Value = serde_json::from_slice(&again.stdout).unwrap();
+    assert!(s2["subclusters"].as_u64() >= summary["subclusters"].as_u64());
+
+    // Bad input: a corrupt experience file, a bag without clouds, a bad config.
+    let corrupt = dir.join("corrupt.birch");
+    std::fs::write(&corrupt, b"not an experience").unwrap();
+    let e = trav(&[
+        "run",
+        bag.to_str().unwrap(),
+        "--out",
+        dir.join("x").to_str().unwrap(),
+        "--experience-in",
+        corrupt.to_str().unwrap(),
+    ]);
+    assert!(!e.status.success());
+    assert!(
+        String::from_utf8_lossy(&e.stderr).contains("corrupt.birch"),
+        "{}",
+        String::from_utf8_lossy(&e.stderr)
+    );
+    let e = trav(&[
+        "run",
+        out.join("maps").to_str().unwrap(),
+        "--out",
+        dir.join("y").to_str().unwrap(),
+    ]);
+    assert!(!e.status.success());
+    assert!(
+        String::from_utf8_lossy(&e.stderr).contains("no PointCloud2"),
+        "{}",
+        String::from_utf8_lossy(&e.stderr)
+    );
+    let cfg = dir.join("bad.toml");
+    std::fs::write(&cfg, "[traversability]\nstep = 20\n").unwrap();
+    let e = trav(&[
+        "run",
+        bag.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+    ]);
+    assert!(!e.status.success());
+    assert!(
+        String::from_utf8_lossy(&e.stderr).contains("step"),
+        "{}",
+        String::from_utf8_lossy(&e.stderr)
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -17,7 +17,7 @@ use crate::learner::{LearnStats, Learner};
 
 /// When the robot learns from the ground under it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+#[serde(rename_all = "lowercase")]
 pub enum LearningGate {
     /// The whole recording (the default: a recording of a teleoperated drive).
     Always,
