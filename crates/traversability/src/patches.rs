@@ -42,6 +42,10 @@ impl<'a> InputLayers<'a> {
             }
         }
         let unknown = |k: usize| (0..PATCH_CHANNELS).any(|c| out[c * n * n + k].is_nan());
+        // Fast path: NaN survives the sums, so a finite total means no unknown cell.
+        if out.iter().sum::<f32>().is_finite() {
+            return true;
+        }
         let missing = (0..n * n).filter(|&k| unknown(k)).count();
         if missing > max_unknown {
             return false;
@@ -74,6 +78,10 @@ impl<'a> InputLayers<'a> {
 #[inline]
 pub fn quantise(c: usize, v: f32) -> f32 {
     const MAGIC: f64 = 6_755_399_441_055_744.0;
-    let scale = if c < 3 { 255.0 } else { 1000.0 };
-    (((v as f64 * scale + MAGIC) - MAGIC) / scale) as f32
+    let (scale, step) = if c < 3 {
+        (255.0, 1.0 / 255.0)
+    } else {
+        (1000.0, 1.0 / 1000.0)
+    };
+    (((v as f64 * scale + MAGIC) - MAGIC) * step) as f32
 }
