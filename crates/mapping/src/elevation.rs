@@ -26,8 +26,8 @@ pub const COLOUR_OBSERVATIONS: &str = "colour_observations";
 pub const LAST_UPDATE: &str = "last_update";
 pub const TRAVERSED: &str = "traversed";
 
-/// Every layer of the fused map, in the order they are added.
-pub const LAYERS: [&str; 9] = [
+/// The layers the fusion writes per point, in [`Layers`]' order.
+pub const FUSED: [&str; 8] = [
     ELEVATION,
     VARIANCE,
     RED,
@@ -36,8 +36,19 @@ pub const LAYERS: [&str; 9] = [
     OBSERVATIONS,
     COLOUR_OBSERVATIONS,
     LAST_UPDATE,
-    TRAVERSED,
 ];
+
+/// Every layer of the fused map, in the order they are added: [`FUSED`], then
+/// `traversed`.
+pub const LAYERS: [&str; 9] = {
+    let mut all = [TRAVERSED; 9];
+    let mut i = 0;
+    while i < FUSED.len() {
+        all[i] = FUSED[i];
+        i += 1;
+    }
+    all
+};
 
 /// A new map with every layer unknown.
 pub fn new_map(geometry: GridGeometry, frame: &str) -> GridMap {
@@ -168,18 +179,7 @@ pub struct Layers<'a> {
 
 impl<'a> Layers<'a> {
     pub fn of(map: &'a mut GridMap) -> Result<Self, GridMapError> {
-        let mut it = map
-            .layers_data_mut(&[
-                ELEVATION,
-                VARIANCE,
-                RED,
-                GREEN,
-                BLUE,
-                OBSERVATIONS,
-                COLOUR_OBSERVATIONS,
-                LAST_UPDATE,
-            ])?
-            .into_iter();
+        let mut it = map.layers_data_mut(&FUSED)?.into_iter();
         let mut next = || it.next().unwrap_or_default();
         Ok(Layers {
             elevation: next(),

@@ -187,75 +187,30 @@ fn a_camera_colours_the_points_it_sees() {
     assert!((at(map, ELEVATION, 5.0, 1.0) - 0.0).abs() < 1e-5);
 
     // An image too far in time (tolerance 0.05 s) does not colour.
-    let mut g = fuser(FusionConfig {
-        cameras: vec![CameraConfig {
-            name: "/cam/image".into(),
-            frame: None,
-            time_offset: 0.0,
-        }],
-        ..FusionConfig::default()
-    });
-    g.tf_mut().insert(
-        "base_link",
-        "cam",
-        0,
-        Isometry::new([0.0, 0.0, 2.0], [1.0, 0.0, 0.0, 0.0]),
-        true,
-    );
-    g.set_camera_info(0, &info, S);
-    g.add_image(
-        0,
-        S + 200_000_000,
-        "cam",
-        Image::from_rgb8(400, 480, vec![9; 400 * 480 * 3]).unwrap(),
-    );
-    let report = g
-        .fuse(
-            "/points",
-            S,
-            "lidar",
-            Points {
-                xyz: &xyz,
-                rgb: None,
-            },
-        )
-        .unwrap();
-    assert_eq!(report.coloured, 0);
-    // … unless the camera's clock is known to be 0.2 s late.
-    let mut h = fuser(FusionConfig {
-        cameras: vec![CameraConfig {
-            name: "/cam/image".into(),
-            frame: None,
-            time_offset: -0.2,
-        }],
-        ..FusionConfig::default()
-    });
-    h.tf_mut().insert(
-        "base_link",
-        "cam",
-        0,
-        Isometry::new([0.0, 0.0, 2.0], [1.0, 0.0, 0.0, 0.0]),
-        true,
-    );
-    h.set_camera_info(0, &info, S);
-    h.add_image(
-        0,
-        S + 200_000_000,
-        "cam",
-        Image::from_rgb8(400, 480, vec![9; 400 * 480 * 3]).unwrap(),
-    );
-    let report = h
-        .fuse(
-            "/points",
-            S,
-            "lidar",
-            Points {
-                xyz: &xyz,
-                rgb: None,
-            },
-        )
-        .unwrap();
-    assert!(report.coloured > 0);
+    // An image 0.2 s after the cloud (tolerance 0.05 s) does not colour it, unless the
+    // camera's clock is known to run 0.2 s late.
+    let coloured_with_offset = |time_offset: f64| {
+        let mut g = fuser(FusionConfig {
+            cameras: vec![CameraConfig {
+                name: "/cam/image".into(),
+                frame: None,
+                time_offset,
+            }],
+            ..FusionConfig::default()
+        });
+        let down = Isometry::new([0.0, 0.0, 2.0], [1.0, 0.0, 0.0, 0.0]);
+        g.tf_mut().insert("base_link", "cam", 0, down, true);
+        g.set_camera_info(0, &info, S);
+        let grey = Image::from_rgb8(400, 480, vec![9; 400 * 480 * 3]).unwrap();
+        g.add_image(0, S + 200_000_000, "cam", grey);
+        let points = Points {
+            xyz: &xyz,
+            rgb: None,
+        };
+        g.fuse("/points", S, "lidar", points).unwrap().coloured
+    };
+    assert_eq!(coloured_with_offset(0.0), 0);
+    assert!(coloured_with_offset(-0.2) > 0);
 }
 
 #[test]
