@@ -357,6 +357,21 @@ pub fn run(o: Options) -> Result<()> {
             }
         })?;
     bar.finish_and_clear();
+    if failure.is_none() {
+        // The recording has ended: clouds still waiting for images are fused, and the
+        // layer catches up with the last clouds.
+        match pipeline.finish() {
+            Ok(Some(_)) => {
+                let occ = pipeline
+                    .map()
+                    .to_occupancy_grid_inverted(TRAVERSABILITY, 0.0, 1.0)?;
+                let t = span.map_or(0, |s| s.1);
+                writer.write("/traversability/occupancy", t, &OccupancyGrid::from(&occ))?;
+            }
+            Ok(None) => {}
+            Err(e) => failure = Some(anyhow::Error::from(e).context("at the end of the recording")),
+        }
+    }
     writer.finish()?;
 
     let map = pipeline.map();

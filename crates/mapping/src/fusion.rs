@@ -163,6 +163,16 @@ impl Fuser {
         &mut self.diagnostics
     }
 
+    /// Number of configured cameras.
+    pub fn cameras(&self) -> usize {
+        self.cameras.len()
+    }
+
+    /// Stamp (with its time offset) of the newest image a camera has delivered.
+    pub fn latest_image_ns(&self, camera: usize) -> Option<u64> {
+        self.cameras.get(camera)?.images.back().map(|i| i.stamp_ns)
+    }
+
     /// Index of the configured camera called `name`.
     pub fn camera_index(&self, name: &str) -> Option<usize> {
         self.cameras.iter().position(|c| c.name == name)

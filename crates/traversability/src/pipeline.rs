@@ -82,6 +82,14 @@ pub enum Frame<'a> {
     Teleop { stamp_ns: u64, on: bool },
 }
 
+/// A cloud waiting for the camera images that may still colour it.
+struct PendingCloud {
+    source: String,
+    stamp_ns: u64,
+    frame: String,
+    xyz: Vec<[f32; 3]>,
+}
+
 /// What the pipeline has done so far.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 pub struct PipelineStats {
@@ -105,6 +113,10 @@ pub struct Pipeline {
     learning_on: bool,
     clouds_since_update: usize,
     stats: PipelineStats,
+    /// Clouds held until every camera has an image at least as new, or until the
+    /// input has moved `image_tolerance` past them (images often arrive a little after
+    /// the cloud they belong to). In stamp order.
+    pending: std::collections::VecDeque<PendingCloud>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -151,6 +163,7 @@ impl Pipeline {
             config,
             clouds_since_update: 0,
             stats: PipelineStats::default(),
+            pending: std::collections::VecDeque::new(),
         })
     }
 
@@ -184,9 +197,69 @@ impl Pipeline {
         self.fuser.camera_index(name)
     }
 
-    /// Takes one frame; returns the layer update's statistics when the frame led to
-    /// one (after every `update_every` fused clouds).
+    /// Takes one frame; returns the statistics of the last layer update the frame led
+    /// to (after every `update_every` fused clouds), if any. A cloud that cameras may
+    /// still colour waits until their images have caught up with it (or the input is
+    /// `image_tolerance` past it); call [`finish`](Self::finish) after the last frame.
     pub fn push(&mut self, frame: Frame<'_>) -> Result<Option<UpdateStats>, PipelineError> {
+        let now = match &frame {
+            Frame::Transform { stamp_ns, .. }
+            | Frame::CameraInfo { stamp_ns, .. }
+            | Frame::Image { stamp_ns, .. }
+            | Frame::Cloud { stamp_ns, .. }
+            | Frame::Teleop { stamp_ns, .. } => *stamp_ns,
+        };
+        let mut updated = self.handle(frame)?;
+        if let Some(u) = self.flush(Some(now))? {
+            updated = Some(u);
+        }
+        Ok(updated)
+    }
+
+    /// The input has ended: fuses every cloud still waiting for images, and updates the
+    /// layer if clouds came since its last update (so the final maps hold everything).
+    pub fn finish(&mut self) -> Result<Option<UpdateStats>, PipelineError> {
+        let mut updated = self.flush(None)?;
+        if self.clouds_since_update > 0 {
+            self.clouds_since_update = 0;
+            let stats =
+                self.layer
+                    .update(self.fuser.map_mut(), &self.model, self.encoder.as_ref())?;
+            self.stats.layer_updates += 1;
+            updated = Some(stats);
+        }
+        Ok(updated)
+    }
+
+    /// Fuses the waiting clouds that are ready (all of them with `now = None`).
+    fn flush(&mut self, now: Option<u64>) -> Result<Option<UpdateStats>, PipelineError> {
+        let tolerance = (self.config.fusion.image_tolerance * 1e9) as u64;
+        let mut updated = None;
+        while let Some(first) = self.pending.front() {
+            let cameras_caught_up = (0..self.fuser.cameras()).all(|c| {
+                self.fuser
+                    .latest_image_ns(c)
+                    .is_some_and(|t| t >= first.stamp_ns)
+            });
+            let waited_enough = now.is_none_or(|t| t >= first.stamp_ns.saturating_add(tolerance));
+            if !(cameras_caught_up || waited_enough) {
+                break;
+            }
+            let Some(cloud) = self.pending.pop_front() else {
+                break;
+            };
+            let points = Points {
+                xyz: &cloud.xyz,
+                rgb: None,
+            };
+            if let Some(u) = self.cloud(&cloud.source, cloud.stamp_ns, &cloud.frame, points)? {
+                updated = Some(u);
+            }
+        }
+        Ok(updated)
+    }
+
+    fn handle(&mut self, frame: Frame<'_>) -> Result<Option<UpdateStats>, PipelineError> {
         match frame {
             Frame::Transform {
                 parent,
@@ -228,7 +301,24 @@ impl Pipeline {
                 stamp_ns,
                 frame,
                 points,
-            } => self.cloud(source, stamp_ns, frame, points),
+            } => {
+                // No camera to wait for, or colour of its own: fuse now, after the
+                // clouds before it.
+                if self.fuser.cameras() == 0 || points.rgb.is_some() {
+                    let mut updated = self.flush(None)?;
+                    if let Some(u) = self.cloud(source, stamp_ns, frame, points)? {
+                        updated = Some(u);
+                    }
+                    return Ok(updated);
+                }
+                self.pending.push_back(PendingCloud {
+                    source: source.to_owned(),
+                    stamp_ns,
+                    frame: frame.to_owned(),
+                    xyz: points.xyz.to_vec(),
+                });
+                Ok(None)
+            }
         }
     }
 

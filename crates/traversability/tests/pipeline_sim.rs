@@ -153,6 +153,7 @@ fn the_driven_path_is_traversable_ahead_of_the_robot_and_the_grass_is_not() {
             Ok(())
         })
         .unwrap();
+    pipeline.finish().unwrap();
     let stats = pipeline.stats();
     eprintln!("{stats:?}, {} subclusters", pipeline.model().len());
     assert_eq!(stats.clouds, 111);
