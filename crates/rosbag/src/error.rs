@@ -28,12 +28,13 @@ pub enum BagError {
     },
     #[error("{path}: {reason}")]
     Format { path: PathBuf, reason: String },
-    #[error("topic {topic}: message at {stamp_ns} ns: {source}")]
+    /// The CDR error is part of the message (not a `source`), so that `{:#}` chains
+    /// do not print it twice.
+    #[error("topic {topic}: message at {stamp_ns} ns: {cause}")]
     Decode {
         topic: String,
         stamp_ns: u64,
-        #[source]
-        source: CdrError,
+        cause: CdrError,
     },
     #[error("topic {topic} has type {actual}, not {expected}")]
     WrongType {

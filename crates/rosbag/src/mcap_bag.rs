@@ -251,10 +251,10 @@ impl BagMessage {
                 actual: self.type_name.clone(),
             });
         }
-        M::decode(&self.data).map_err(|source| BagError::Decode {
+        M::decode(&self.data).map_err(|cause| BagError::Decode {
             topic: self.topic.clone(),
             stamp_ns: self.log_time_ns,
-            source,
+            cause,
         })
     }
 }

@@ -117,3 +117,23 @@ fn fuzz_regression_bad_uncompressed_chunk() {
     let (_, report) = BagReader::open(&path).unwrap().topics().unwrap();
     assert!(!report.warnings.is_empty());
 }
+
+#[test]
+fn a_decode_error_names_the_topic_and_says_its_cause_once() {
+    use std::error::Error;
+    let m = trav_rosbag::mcap_bag::BagMessage {
+        topic: "/teleop".into(),
+        type_name: <trav_rosbag::msg::Bool as trav_rosbag::RosMessage>::type_name(),
+        log_time_ns: 7,
+        data: vec![0, 1, 0],
+    };
+    let e = m.decode::<trav_rosbag::msg::Bool>().unwrap_err();
+    let text = e.to_string();
+    assert!(
+        text.starts_with("topic /teleop: message at 7 ns: "),
+        "{text}"
+    );
+    assert_eq!(text.matches("CDR").count(), 1, "{text}");
+    // Not chained as a source as well, or `{:#}` would print the cause twice.
+    assert!(e.source().is_none());
+}
