@@ -10,8 +10,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use trav_birch::{Birch, BirchParams};
 use trav_encoder::{Encoder, HandcraftedEncoder, VaeEncoder, VaeWeights};
 use trav_gridmap::{ColorMap, GridMap};
-use trav_mapping::{CameraConfig, Isometry};
-use trav_rosbag::frames::{camera_intrinsics, compressed_image, image, points};
+use trav_mapping::CameraConfig;
+use trav_rosbag::frames::{camera_intrinsics, compressed_image, image, points, transforms};
 use trav_rosbag::mcap_bag::{BagReader, BagWriter, Durability};
 use trav_rosbag::msg::{
     Bool, CameraInfo, CompressedImage, GridMapMsg, Image, OccupancyGrid, PointCloud2, TfMessage,
@@ -248,13 +248,12 @@ pub fn run(o: Options) -> Result<()> {
                 let topic = m.topic.as_str();
                 if topic == "/tf" || topic == "/tf_static" {
                     let msg = m.decode::<TfMessage>()?;
-                    for t in &msg.transforms {
-                        let (v, q) = (&t.transform.translation, &t.transform.rotation);
+                    for (parent, child, stamp_ns, transform) in transforms(&msg) {
                         pipeline.push(Frame::Transform {
-                            parent: &t.header.frame_id,
-                            child: &t.child_frame_id,
-                            stamp_ns: t.header.stamp.to_nanos(),
-                            transform: Isometry::new([v.x, v.y, v.z], [q.x, q.y, q.z, q.w]),
+                            parent,
+                            child,
+                            stamp_ns,
+                            transform,
                             is_static: topic == "/tf_static",
                         })?;
                     }

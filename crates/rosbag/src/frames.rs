@@ -9,17 +9,24 @@ use trav_mapping::transform::{Isometry, TfBuffer};
 use crate::msg::{CameraInfo, CompressedImage, Image, PointCloud2, TfMessage};
 use crate::pointcloud::CloudError;
 
-/// Every transform of a `/tf` (or, with `is_static`, `/tf_static`) message.
-pub fn insert_tf(buffer: &mut TfBuffer, msg: &TfMessage, is_static: bool) {
-    for t in &msg.transforms {
+/// One transform of a TF message in plain types: parent, child, stamp (ns) and the
+/// transform taking child-frame points to the parent frame.
+pub fn transforms(msg: &TfMessage) -> impl Iterator<Item = (&str, &str, u64, Isometry)> {
+    msg.transforms.iter().map(|t| {
         let (v, q) = (&t.transform.translation, &t.transform.rotation);
-        buffer.insert(
-            &t.header.frame_id,
-            &t.child_frame_id,
+        (
+            t.header.frame_id.as_str(),
+            t.child_frame_id.as_str(),
             t.header.stamp.to_nanos(),
             Isometry::new([v.x, v.y, v.z], [q.x, q.y, q.z, q.w]),
-            is_static,
-        );
+        )
+    })
+}
+
+/// Every transform of a `/tf` (or, with `is_static`, `/tf_static`) message.
+pub fn insert_tf(buffer: &mut TfBuffer, msg: &TfMessage, is_static: bool) {
+    for (parent, child, stamp, iso) in transforms(msg) {
+        buffer.insert(parent, child, stamp, iso, is_static);
     }
 }
 

@@ -6,8 +6,8 @@ use trav_birch::{Birch, BirchParams};
 use trav_encoder::{Encoder, VaeEncoder};
 use trav_gridmap::convert::GridMapMsgData;
 use trav_gridmap::GridMap;
-use trav_mapping::{CameraConfig, FusionConfig, Isometry, MapSpec};
-use trav_rosbag::frames::{camera_intrinsics, image, points};
+use trav_mapping::{CameraConfig, FusionConfig, MapSpec};
+use trav_rosbag::frames::{camera_intrinsics, image, points, transforms};
 use trav_rosbag::mcap_bag::BagReader;
 use trav_rosbag::msg::{CameraInfo, GridMapMsg, Image, PointCloud2, TfMessage};
 use trav_sim::{record, RecordOptions, WorldSpec};
@@ -98,14 +98,13 @@ fn the_driven_path_is_traversable_ahead_of_the_robot_and_the_grass_is_not() {
             match m.topic.as_str() {
                 "/tf" | "/tf_static" => {
                     let msg = m.decode::<TfMessage>()?;
-                    for t in &msg.transforms {
-                        let (v, q) = (&t.transform.translation, &t.transform.rotation);
+                    for (parent, child, stamp_ns, transform) in transforms(&msg) {
                         pipeline
                             .push(Frame::Transform {
-                                parent: &t.header.frame_id,
-                                child: &t.child_frame_id,
-                                stamp_ns: t.header.stamp.to_nanos(),
-                                transform: Isometry::new([v.x, v.y, v.z], [q.x, q.y, q.z, q.w]),
+                                parent,
+                                child,
+                                stamp_ns,
+                                transform,
                                 is_static: m.topic == "/tf_static",
                             })
                             .unwrap();
