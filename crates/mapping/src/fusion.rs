@@ -297,10 +297,8 @@ impl Fuser {
         let now = (stamp_ns.saturating_sub(origin) as f64 * 1e-9) as f32;
         self.map.set_timestamp_ns(stamp_ns);
 
-        let config = self.config.clone();
-        let rule = self.rule;
         let geometry = *self.map.geometry();
-        let cloud_colour = points.rgb.filter(|_| config.use_cloud_colour);
+        let cloud_colour = points.rgb.filter(|_| self.config.use_cloud_colour);
         // Cameras only when the cloud brings no colour of its own.
         let cameras = if cloud_colour.is_some() {
             Vec::new()
@@ -324,8 +322,8 @@ impl Fuser {
             ..CloudReport::default()
         };
         fuse_points(
-            &config,
-            &rule,
+            &self.config,
+            &self.rule,
             &geometry,
             &Affine::of(&to_map),
             &Affine::of(&to_base),

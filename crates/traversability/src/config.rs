@@ -42,6 +42,11 @@ impl Default for LayerConfig {
 }
 
 impl LayerConfig {
+    /// `max_unknown` as a number of a window's cells (rounded down).
+    pub fn max_unknown_cells(&self) -> usize {
+        (self.max_unknown * (self.window * self.window) as f64).floor() as usize
+    }
+
     pub fn validate(&self) -> Result<(), String> {
         if self.window != PATCH_SIZE {
             return Err(format!(

@@ -18,12 +18,11 @@ use rayon::prelude::*;
 use trav_birch::Birch;
 use trav_encoder::{Encoder, PATCH_LEN, PATCH_SIZE};
 use trav_gridmap::{GridMap, GridMapError};
-use trav_mapping::elevation::ELEVATION;
 
 use crate::config::LayerConfig;
 use crate::distance::Centres;
 use crate::kernel::{centre_kernel, score};
-use crate::patches::{quantise, InputLayers};
+use crate::patches::{quantise, InputLayers, INPUTS};
 
 /// Name of the output layer: scores in [0, 1], NaN where the map is unknown or no
 /// window could be scored.
@@ -99,8 +98,7 @@ impl TraversabilityLayer {
         config.validate()?;
         Ok(TraversabilityLayer {
             kernel: centre_kernel(config.window, config.kernel_sigma),
-            max_unknown_cells: (config.max_unknown * (config.window * config.window) as f64).floor()
-                as usize,
+            max_unknown_cells: config.max_unknown_cells(),
             config,
             previous: None,
             windows: HashMap::new(),
@@ -157,12 +155,7 @@ impl TraversabilityLayer {
             (g.origin()[1] / res).round() as i64,
         );
         let inputs = InputLayers::of(map)?;
-        let current: Vec<&[f32]> = map.layers_data(&[
-            trav_mapping::elevation::RED,
-            trav_mapping::elevation::GREEN,
-            trav_mapping::elevation::BLUE,
-            ELEVATION,
-        ])?;
+        let current: Vec<&[f32]> = map.layers_data(&INPUTS)?;
         let dirty = self.dirty_table(&current, offset, nx, ny);
         let dirty_in = |ix: usize, iy: usize| {
             let n = PATCH_SIZE;
@@ -225,7 +218,6 @@ impl TraversabilityLayer {
         for (p, patch) in todo.iter().zip(&read) {
             let latent = patch.as_ref().and_then(|_| next.next()).map(Box::from);
             stats.encoded += usize::from(latent.is_some());
-            stats.skipped += usize::from(latent.is_none());
             self.windows.insert(
                 *p,
                 Entry {
@@ -319,7 +311,7 @@ impl TraversabilityLayer {
                     }
                 }
             });
-        let elevation = current[3];
+        let elevation = current[3]; // INPUTS: r, g, b, elevation
         for (v, h) in layer.iter_mut().zip(elevation) {
             if *v == f32::NEG_INFINITY || h.is_nan() {
                 *v = f32::NAN;

@@ -27,8 +27,7 @@ impl Learner {
     pub fn new(config: &LayerConfig) -> Result<Self, String> {
         config.validate()?;
         Ok(Learner {
-            max_unknown_cells: (config.max_unknown * (config.window * config.window) as f64).floor()
-                as usize,
+            max_unknown_cells: config.max_unknown_cells(),
         })
     }
 

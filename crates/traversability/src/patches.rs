@@ -9,6 +9,9 @@ use trav_encoder::{PATCH_CHANNELS, PATCH_LEN, PATCH_SIZE};
 use trav_gridmap::{GridMap, GridMapError};
 use trav_mapping::elevation::{BLUE, ELEVATION, GREEN, RED};
 
+/// The layers the encoders read, in their channel order.
+pub const INPUTS: [&str; PATCH_CHANNELS] = [RED, GREEN, BLUE, ELEVATION];
+
 /// The map's input layers, in the encoders' channel order (r, g, b, elevation).
 pub struct InputLayers<'a> {
     layers: [&'a [f32]; PATCH_CHANNELS],
@@ -17,7 +20,7 @@ pub struct InputLayers<'a> {
 
 impl<'a> InputLayers<'a> {
     pub fn of(map: &'a GridMap) -> Result<Self, GridMapError> {
-        let l = map.layers_data(&[RED, GREEN, BLUE, ELEVATION])?;
+        let l = map.layers_data(&INPUTS)?;
         Ok(InputLayers {
             layers: [l[0], l[1], l[2], l[3]],
             nx: map.size().nx,
