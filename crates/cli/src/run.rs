@@ -96,6 +96,25 @@ fn write_nav2_map(map: &GridMap, tau: f32, dir: &Path) -> Result<()> {
     Ok(())
 }
 
+/// The maps after a layer update: an OccupancyGrid always, a GridMap when
+/// `period_ns` has passed since the last one.
+fn publish(
+    writer: &mut BagWriter,
+    map: &GridMap,
+    t: u64,
+    last_grid_map: &mut Option<u64>,
+    period_ns: u64,
+) -> Result<()> {
+    let occ = map.to_occupancy_grid_inverted(TRAVERSABILITY, 0.0, 1.0)?;
+    writer.write("/traversability/occupancy", t, &OccupancyGrid::from(&occ))?;
+    if last_grid_map.is_none_or(|last| t.saturating_sub(last) >= period_ns) {
+        let msg = map.to_grid_map_msg(None)?;
+        writer.write("/traversability/grid_map", t, &GridMapMsg::from(&msg))?;
+        *last_grid_map = Some(t);
+    }
+    Ok(())
+}
+
 #[derive(serde::Serialize)]
 struct Summary {
     bag: PathBuf,
@@ -244,18 +263,23 @@ pub fn run(o: Options) -> Result<()> {
                 bar.set_position(seen * 1000 / total.max(1));
             }
             span = Some(span.map_or((m.log_time_ns, m.log_time_ns), |(a, _)| (a, m.log_time_ns)));
-            let step = (|| -> Result<()> {
+            // Whether the message led to a layer update (a cloud may wait for its image
+            // and be fused when that arrives).
+            let step = (|| -> Result<bool> {
+                let mut updated = false;
                 let topic = m.topic.as_str();
                 if topic == "/tf" || topic == "/tf_static" {
                     let msg = m.decode::<TfMessage>()?;
                     for (parent, child, stamp_ns, transform) in transforms(&msg) {
-                        pipeline.push(Frame::Transform {
-                            parent,
-                            child,
-                            stamp_ns,
-                            transform,
-                            is_static: topic == "/tf_static",
-                        })?;
+                        updated |= pipeline
+                            .push(Frame::Transform {
+                                parent,
+                                child,
+                                stamp_ns,
+                                transform,
+                                is_static: topic == "/tf_static",
+                            })?
+                            .is_some();
                     }
                 } else if let Some((_, _, camera)) = cameras.iter().find(|c| c.0 == topic) {
                     let (stamp, frame, decoded) =
@@ -272,25 +296,31 @@ pub fn run(o: Options) -> Result<()> {
                                 img,
                             )
                         };
-                    pipeline.push(Frame::Image {
-                        camera: *camera,
-                        stamp_ns: stamp,
-                        frame: &frame,
-                        image: decoded,
-                    })?;
+                    updated |= pipeline
+                        .push(Frame::Image {
+                            camera: *camera,
+                            stamp_ns: stamp,
+                            frame: &frame,
+                            image: decoded,
+                        })?
+                        .is_some();
                 } else if let Some((_, _, camera)) = cameras.iter().find(|c| c.1 == topic) {
                     let info = camera_intrinsics(&m.decode::<CameraInfo>()?);
-                    pipeline.push(Frame::CameraInfo {
-                        camera: *camera,
-                        stamp_ns: m.log_time_ns,
-                        info: &info,
-                    })?;
+                    updated |= pipeline
+                        .push(Frame::CameraInfo {
+                            camera: *camera,
+                            stamp_ns: m.log_time_ns,
+                            info: &info,
+                        })?
+                        .is_some();
                 } else if topic == config.topics.teleop && m.type_name == "std_msgs/msg/Bool" {
                     let on = m.decode::<Bool>()?.data;
-                    pipeline.push(Frame::Teleop {
-                        stamp_ns: m.log_time_ns,
-                        on,
-                    })?;
+                    updated |= pipeline
+                        .push(Frame::Teleop {
+                            stamp_ns: m.log_time_ns,
+                            on,
+                        })?
+                        .is_some();
                 } else if clouds.iter().any(|c| c == topic) {
                     let cloud = m.decode::<PointCloud2>()?;
                     let pts = match points(&cloud) {
@@ -302,41 +332,32 @@ pub fn run(o: Options) -> Result<()> {
                                 m.log_time_ns,
                                 || e.to_string(),
                             );
-                            return Ok(());
+                            return Ok(false);
                         }
                     };
                     let stamp = cloud.header.stamp.to_nanos();
-                    let updated = pipeline.push(Frame::Cloud {
-                        source: topic,
-                        stamp_ns: stamp,
-                        frame: &cloud.header.frame_id,
-                        points: pts.as_points(),
-                    })?;
-                    if updated.is_some() {
-                        let map = pipeline.map();
-                        let occ = map.to_occupancy_grid_inverted(TRAVERSABILITY, 0.0, 1.0)?;
-                        writer.write(
-                            "/traversability/occupancy",
-                            m.log_time_ns,
-                            &OccupancyGrid::from(&occ),
-                        )?;
-                        if last_grid_map
-                            .is_none_or(|t| m.log_time_ns.saturating_sub(t) >= period_ns)
-                        {
-                            let msg = map.to_grid_map_msg(None)?;
-                            writer.write(
-                                "/traversability/grid_map",
-                                m.log_time_ns,
-                                &GridMapMsg::from(&msg),
-                            )?;
-                            last_grid_map = Some(m.log_time_ns);
-                        }
-                    }
+                    updated |= pipeline
+                        .push(Frame::Cloud {
+                            source: topic,
+                            stamp_ns: stamp,
+                            frame: &cloud.header.frame_id,
+                            points: pts.as_points(),
+                        })?
+                        .is_some();
+                }
+                if updated {
+                    publish(
+                        &mut writer,
+                        pipeline.map(),
+                        m.log_time_ns,
+                        &mut last_grid_map,
+                        period_ns,
+                    )?;
                 }
                 for line in pipeline.diagnostics_mut().drain_messages() {
                     bar.suspend(|| eprintln!("warning: {line}"));
                 }
-                Ok(())
+                Ok(updated)
             })();
             if let Err(e) = step {
                 // Keep what was learned: stop reading, save below, then report.
@@ -361,11 +382,14 @@ pub fn run(o: Options) -> Result<()> {
         // layer catches up with the last clouds.
         match pipeline.finish() {
             Ok(Some(_)) => {
-                let occ = pipeline
-                    .map()
-                    .to_occupancy_grid_inverted(TRAVERSABILITY, 0.0, 1.0)?;
                 let t = span.map_or(0, |s| s.1);
-                writer.write("/traversability/occupancy", t, &OccupancyGrid::from(&occ))?;
+                publish(
+                    &mut writer,
+                    pipeline.map(),
+                    t,
+                    &mut last_grid_map,
+                    period_ns,
+                )?;
             }
             Ok(None) => {}
             Err(e) => failure = Some(anyhow::Error::from(e).context("at the end of the recording")),
