@@ -12,4 +12,8 @@ if [ -z "${TRAV_PYTHON:-}" ]; then
   TRAV_PYTHON="$PWD/target/peers-venv/bin/python"
 fi
 export TRAV_PYTHON
-"$TRAV_PYTHON" -m pip install --quiet --disable-pip-version-check -r scripts/test-requirements.txt
+# One retry: a registry hiccup or a full pip cache should not fail the whole suite.
+pip_install() {
+  "$TRAV_PYTHON" -m pip install --quiet --disable-pip-version-check --no-cache-dir "$@"
+}
+pip_install -r scripts/test-requirements.txt || { sleep 10; pip_install -r scripts/test-requirements.txt; }
