@@ -11,6 +11,7 @@
 
 pub mod config;
 pub mod distance;
+pub mod geometry;
 pub mod kernel;
 pub mod layer;
 pub mod learner;
@@ -18,6 +19,7 @@ pub mod patches;
 pub mod pipeline;
 
 pub use config::LayerConfig;
+pub use geometry::{geometric_traversability, GeometricLimits, Geometry};
 pub use layer::{LayerError, TraversabilityLayer, UpdateStats, TRAVERSABILITY};
 pub use learner::{LearnStats, Learner};
 pub use pipeline::{Frame, LearningGate, Pipeline, PipelineConfig, PipelineError, PipelineStats};

@@ -1,0 +1,24 @@
+//! The paper's evaluation in map space (DESIGN.md step 6): a ground truth of labelled
+//! LiDAR pillars whose traversable classes are those the robot has driven so far,
+//! precision / recall / f0.5 / f1 / IoU over the cells both maps observe, at every
+//! change of the driven set and over time, and the time a new class takes to be learned.
+
+pub mod bag_truth;
+pub mod evaluator;
+pub mod metrics;
+pub mod truth;
+
+pub use bag_truth::{ground_truth_from_bag, TruthOptions};
+pub use evaluator::{Adaptation, Checkpoint, Evaluator, MethodResult, Sample};
+pub use metrics::{Confusion, Scores};
+pub use truth::{DrivenTimeline, DrivenTracker, GroundTruth, Legend, PillarMap};
+
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error("ground truth: {0}")]
+    Truth(String),
+    #[error("maps: {0}")]
+    Maps(String),
+    #[error(transparent)]
+    Bag(#[from] trav_rosbag::BagError),
+}
