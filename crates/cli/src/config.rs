@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use trav_mapping::{FootprintConfig, FusionConfig, MapSpec};
-use trav_traversability::{LayerConfig, LearningGate};
+use trav_traversability::{GeometricLimits, LayerConfig, LearningGate};
 
 /// Everything `trav` can be configured with. Sections are added by the issues that
 /// build their parts.
@@ -20,6 +20,31 @@ pub struct TravConfig {
     pub experience: ExperienceConfig,
     pub traversability: LayerConfig,
     pub output: OutputConfig,
+    pub geometric: GeometricLimits,
+    pub evaluation: EvaluationConfig,
+}
+
+/// How `trav eval` and `trav demo` score maps against a simulated ground truth.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvaluationConfig {
+    /// Points higher than this above the ground are left out of the ground truth's
+    /// pillars: the robot drives beneath canopies (m; `inf`: whole pillars).
+    pub clearance: f64,
+    /// Area of a class the footprint must cover before the class counts as driven (m²).
+    pub min_driven_area: f64,
+    /// Seconds of recording between two scored maps.
+    pub sample_period: f64,
+}
+
+impl Default for EvaluationConfig {
+    fn default() -> Self {
+        EvaluationConfig {
+            clearance: 2.0,
+            min_driven_area: 0.5,
+            sample_period: 1.0,
+        }
+    }
 }
 
 /// Which topics of a recording feed the pipeline.
@@ -252,6 +277,42 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "grid_map_period",
         "seconds between GridMap messages in the output bag",
     ),
+    (
+        "geometric",
+        "radius",
+        "half-side of the square each cell's plane is fitted over (m)",
+    ),
+    ("geometric", "max_slope_deg", "steepest traversable slope (degrees)"),
+    (
+        "geometric",
+        "max_step",
+        "highest traversable step between neighbouring cells (m)",
+    ),
+    (
+        "geometric",
+        "max_roughness",
+        "largest traversable RMS deviation from the fitted plane (m)",
+    ),
+    (
+        "geometric",
+        "min_known",
+        "least share of the square's cells that must be known to judge a cell",
+    ),
+    (
+        "evaluation",
+        "clearance",
+        "points higher than this above the ground are left out of the truth's pillars (m)",
+    ),
+    (
+        "evaluation",
+        "min_driven_area",
+        "area of a class the footprint must cover before it counts as driven (m²)",
+    ),
+    (
+        "evaluation",
+        "sample_period",
+        "seconds of recording between two scored maps",
+    ),
 ];
 
 const SECTION_DOCS: &[(&str, &str)] = &[
@@ -280,6 +341,14 @@ const SECTION_DOCS: &[(&str, &str)] = &[
         "The traversability layer (the paper's Algorithm 1).",
     ),
     ("output", "What `trav run` writes and how often."),
+    (
+        "geometric",
+        "The geometric baseline of `trav eval` / `trav demo`: slope, step and roughness limits of the robot.",
+    ),
+    (
+        "evaluation",
+        "How `trav eval` / `trav demo` score maps against a simulated ground truth.",
+    ),
 ];
 
 impl TravConfig {
@@ -306,6 +375,17 @@ impl TravConfig {
         self.traversability
             .validate()
             .map_err(|e| anyhow::anyhow!("{e}"))?;
+        self.geometric
+            .validate("geometric")
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let v = &self.evaluation;
+        if v.clearance.is_nan()
+            || v.clearance <= 0.0
+            || !(v.min_driven_area >= 0.0 && v.min_driven_area.is_finite())
+            || !(v.sample_period >= 0.0 && v.sample_period.is_finite())
+        {
+            bail!("[evaluation] clearance must be positive, min_driven_area and sample_period ≥ 0");
+        }
         let e = &self.experience;
         if !(e.threshold > 0.0 && e.threshold.is_finite()) || e.branching_factor < 2 {
             bail!("[experience] threshold must be positive and branching_factor at least 2");

@@ -3,7 +3,9 @@
 mod bag_info;
 mod bench;
 mod config;
+mod eval;
 mod plot;
+mod replay;
 mod run;
 mod sim;
 mod train_encoder;
@@ -39,11 +41,7 @@ enum Command {
     /// Process a rosbag2 recording into maps and a learned experience model.
     Run(run::Options),
     /// Score the maps of `trav run` against a bag's ground truth.
-    Eval {
-        bag: PathBuf,
-        #[arg(long)]
-        maps: PathBuf,
-    },
+    Eval(eval::Options),
     /// Train the patch VAE on a folder of texture images.
     TrainEncoder(train_encoder::Options),
     /// Measure the performance figures quoted in the READMEs on this machine.
@@ -122,7 +120,10 @@ fn run(cli: Cli) -> Result<ExitCode> {
             run::run(options)?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Eval { .. } => not_yet("eval", 9),
+        Command::Eval(options) => {
+            eval::run(options)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::TrainEncoder(options) => {
             train_encoder::run(options)?;
             Ok(ExitCode::SUCCESS)

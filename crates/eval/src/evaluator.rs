@@ -111,19 +111,26 @@ impl<'a> Evaluator<'a> {
         self.truth.span_ns.0 + (t * 1e9).round() as u64
     }
 
-    /// Scores `values` (a layer of `map`'s geometry, NaN unknown) at `stamp_ns`.
+    /// Scores `values` (a layer of `map`'s geometry) at `stamp_ns`. The cells scored
+    /// are those the ground truth observed and `coverage` knows (not NaN; all methods
+    /// compared are given the same coverage, the fused elevation, so they are scored on
+    /// the same cells); a NaN value there counts as "not traversable", as a planner
+    /// treats unknown ground. Without `coverage`, the cells `values` knows are scored.
     pub fn observe(
         &mut self,
         method: usize,
         stamp_ns: u64,
         map: &GridMap,
         values: &[f32],
+        coverage: Option<&[f32]>,
     ) -> Result<&Sample, EvalError> {
         let size = map.size();
-        if values.len() != size.nx * size.ny {
+        let n = size.nx * size.ny;
+        if values.len() != n || coverage.is_some_and(|c| c.len() != n) {
             return Err(EvalError::Maps(format!(
-                "a layer of {} values for a {}×{} map",
+                "a layer of {} values (coverage {:?}) for a {}×{} map",
                 values.len(),
+                coverage.map(<[f32]>::len),
                 size.nx,
                 size.ny
             )));
@@ -136,8 +143,9 @@ impl<'a> Evaluator<'a> {
         let mut class_cells = vec![(0u32, 0u32); MAX_CLASSES];
         for iy in 0..size.ny {
             for ix in 0..size.nx {
-                let v = values[iy * size.nx + ix];
-                if v.is_nan() {
+                let i = iy * size.nx + ix;
+                let v = values[i];
+                if coverage.map_or(v.is_nan(), |c| c[i].is_nan()) {
                     continue;
                 }
                 let centre = geometry.cell_center(Index { ix, iy });

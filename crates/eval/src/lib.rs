@@ -6,6 +6,7 @@
 pub mod bag_truth;
 pub mod evaluator;
 pub mod metrics;
+pub mod report;
 pub mod truth;
 
 pub use bag_truth::{ground_truth_from_bag, TruthOptions};

@@ -87,7 +87,9 @@ fn the_driven_set_decides_the_truth_and_checkpoints_close_each_stage() {
     // Stage 0 (path driven): predicts path and grass traversable, the tree cell not,
     // the unobserved cell is ignored, NaN ignored.
     let stage0 = [0.9, 0.8, 0.7, f32::NAN, 0.1, 1.0];
-    let s = eval.observe(m, T0 + 15_000_000_000, &map, &stage0).unwrap();
+    let s = eval
+        .observe(m, T0 + 15_000_000_000, &map, &stage0, None)
+        .unwrap();
     assert_eq!(s.stage, Some(0));
     // Truth: T T F F F (cell 3 unpredicted): tp 2, fp 1 (grass), tn 1 (tree cell).
     assert_eq!(
@@ -102,7 +104,9 @@ fn the_driven_set_decides_the_truth_and_checkpoints_close_each_stage() {
     // Stage 1 (grass driven too): the same prediction is now right about the grass;
     // the grass cell with a tree stays non-traversable (mixed cells are).
     let stage1 = [0.9, 0.8, 0.7, 0.2, 0.1, 1.0];
-    let s = eval.observe(m, T0 + 25_000_000_000, &map, &stage1).unwrap();
+    let s = eval
+        .observe(m, T0 + 25_000_000_000, &map, &stage1, None)
+        .unwrap();
     assert_eq!(
         s.scores.confusion,
         Confusion {
@@ -113,7 +117,7 @@ fn the_driven_set_decides_the_truth_and_checkpoints_close_each_stage() {
         }
     );
     let stage1_later = [0.9, 0.8, 0.7, 0.6, 0.1, 1.0];
-    eval.observe(m, T0 + 28_000_000_000, &map, &stage1_later)
+    eval.observe(m, T0 + 28_000_000_000, &map, &stage1_later, None)
         .unwrap();
     let result = &eval.results()[0];
     assert_eq!(result.checkpoints.len(), 2);
@@ -130,15 +134,38 @@ fn the_driven_set_decides_the_truth_and_checkpoints_close_each_stage() {
 }
 
 #[test]
+fn with_a_coverage_unknown_predictions_count_as_not_traversable() {
+    let truth = truth();
+    let map = map();
+    let mut eval = Evaluator::new(&truth, 0.5, 1.0);
+    let m = eval.add_method("test");
+    let values = [0.9, f32::NAN, 0.7, f32::NAN, 0.1, 1.0];
+    let coverage = [0.0, 0.0, 0.0, f32::NAN, 0.0, 0.0];
+    let s = eval
+        .observe(m, T0 + 15_000_000_000, &map, &values, Some(&coverage))
+        .unwrap();
+    // Cell 1 (path, unknown prediction) is a false negative; cell 3 is not covered.
+    assert_eq!(
+        s.scores.confusion,
+        Confusion {
+            tp: 1,
+            fp: 1,
+            fn_: 1,
+            tn: 1
+        }
+    );
+}
+
+#[test]
 fn samples_are_due_a_period_apart() {
     let truth = truth();
     let map = map();
     let mut eval = Evaluator::new(&truth, 0.5, 1.0);
     let m = eval.add_method("test");
     assert!(eval.due(m, T0));
-    eval.observe(m, T0 + 2_000_000_000, &map, &[0.0; 6])
+    eval.observe(m, T0 + 2_000_000_000, &map, &[0.0; 6], None)
         .unwrap();
     assert!(!eval.due(m, T0 + 2_500_000_000));
     assert!(eval.due(m, T0 + 3_000_000_000));
-    assert!(eval.observe(m, T0, &map, &[0.0; 5]).is_err());
+    assert!(eval.observe(m, T0, &map, &[0.0; 5], None).is_err());
 }

@@ -1,0 +1,174 @@
+//! `trav eval BAG --maps OUT`: scores the maps of `trav run` (its output bag's GridMap
+//! messages) against the ground truth the simulator recorded in BAG, beside the
+//! geometric baseline computed from the same maps' elevation.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use trav_eval::report::{adaptation_table, checkpoint_table, final_table};
+use trav_eval::{ground_truth_from_bag, Evaluator, TruthOptions};
+use trav_gridmap::convert::GridMapMsgData;
+use trav_gridmap::GridMap;
+use trav_mapping::elevation::{ELEVATION, RED};
+use trav_rosbag::mcap_bag::{BagReader, ReadOrder};
+use trav_rosbag::msg::GridMapMsg;
+use trav_traversability::{
+    geometric_traversability, GeometricLimits, LearningGate, TRAVERSABILITY,
+};
+
+use crate::config::TravConfig;
+use crate::run::TOPIC_GRID_MAP;
+
+#[derive(clap::Args)]
+pub struct Options {
+    /// The recording `trav run` processed (with the simulator's ground truth).
+    bag: PathBuf,
+    /// `trav run`'s output folder, or its `maps` bag.
+    #[arg(long)]
+    maps: PathBuf,
+    /// The configuration `trav run` used (footprint, τ, learning gate, evaluation).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Print the results as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Method names in tables.
+pub const GEOMETRIC: &str = "geometric";
+
+/// The ground-truth options `config` implies for maps of cell size `resolution`.
+pub fn truth_options(config: &TravConfig, resolution: f64) -> TruthOptions {
+    TruthOptions {
+        resolution,
+        clearance: config.evaluation.clearance,
+        min_driven_area: config.evaluation.min_driven_area,
+        footprint: config.footprint.polygon.clone(),
+        map_frame: config.map.frame_id.clone(),
+        base_frame: config.fusion.base_frame.clone(),
+        teleop_topic: (config.topics.learning == LearningGate::Teleop)
+            .then(|| config.topics.teleop.clone()),
+    }
+}
+
+/// The geometric baseline's verdict on `map`'s elevation layer.
+pub fn geometric_layer(map: &GridMap, limits: &GeometricLimits) -> Result<Vec<f32>> {
+    let size = map.size();
+    let elevation = map.layer(ELEVATION)?;
+    Ok(
+        geometric_traversability(elevation.data(), size.nx, size.ny, map.resolution(), limits)
+            .traversable,
+    )
+}
+
+/// The cells every method is scored on: those with the whole fused input, elevation
+/// and colour (colour comes from points seen by a camera, so those cells have an
+/// elevation too). Cells only the LiDAR saw, behind the camera, are left out for all.
+pub fn coverage(map: &GridMap) -> Result<&[f32]> {
+    Ok(map.layer(RED)?.data())
+}
+
+#[derive(serde::Serialize)]
+struct Output<'a> {
+    bag: &'a PathBuf,
+    maps: PathBuf,
+    scored_maps: usize,
+    results: Vec<trav_eval::MethodResult>,
+}
+
+pub fn run(o: Options) -> Result<()> {
+    let config = match &o.config {
+        Some(path) => TravConfig::load(path)?,
+        None => TravConfig::default(),
+    };
+    let maps = if o.maps.join("maps").is_dir() {
+        o.maps.join("maps")
+    } else {
+        o.maps.clone()
+    };
+    let reader = BagReader::open(&maps)
+        .with_context(|| format!("cannot open the maps {}", maps.display()))?
+        .order(ReadOrder::File);
+    // The truth is built at the maps' cell size, known from the first map; then the
+    // maps are scored one by one as they are read.
+    let mut resolution = None;
+    let _ = reader.for_each(Some(&[TOPIC_GRID_MAP]), None, |m| {
+        resolution = m.decode::<GridMapMsg>().ok().map(|msg| msg.info.resolution);
+        Err(trav_rosbag::BagError::Format {
+            path: maps.clone(),
+            reason: "first map read".into(),
+        })
+    });
+    let Some(resolution) = resolution else {
+        bail!(
+            "{}: no readable {TOPIC_GRID_MAP} message to score (is it the output of `trav run`?)",
+            maps.display()
+        );
+    };
+    let truth = ground_truth_from_bag(&o.bag, &truth_options(&config, resolution))?;
+    let mut evaluator = Evaluator::new(&truth, config.traversability.tau, 0.0);
+    let experience = evaluator.add_method("experience");
+    let geometric = evaluator.add_method(GEOMETRIC);
+    let mut scored = 0usize;
+    let mut failure = None;
+    let read = reader.for_each(Some(&[TOPIC_GRID_MAP]), None, |m| {
+        let step = (|| -> Result<()> {
+            let msg = m.decode::<GridMapMsg>()?;
+            let map = GridMap::from_grid_map_msg(&GridMapMsgData::from(&msg))
+                .with_context(|| format!("{TOPIC_GRID_MAP} at {} ns", m.log_time_ns))?;
+            let layer = map
+                .layer(TRAVERSABILITY)
+                .with_context(|| format!("{TOPIC_GRID_MAP} at {} ns", m.log_time_ns))?;
+            let coverage = coverage(&map)
+                .with_context(|| format!("{TOPIC_GRID_MAP} at {} ns", m.log_time_ns))?;
+            evaluator.observe(
+                experience,
+                m.log_time_ns,
+                &map,
+                layer.data(),
+                Some(coverage),
+            )?;
+            let geo = geometric_layer(&map, &config.geometric)?;
+            evaluator.observe(geometric, m.log_time_ns, &map, &geo, Some(coverage))?;
+            scored += 1;
+            Ok(())
+        })();
+        if let Err(e) = step {
+            failure = Some(e);
+            return Err(trav_rosbag::BagError::Format {
+                path: maps.clone(),
+                reason: "stopped".into(),
+            });
+        }
+        Ok(())
+    });
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    read?;
+    let results = evaluator.results();
+    if o.json {
+        let out = Output {
+            bag: &o.bag,
+            maps,
+            scored_maps: scored,
+            results,
+        };
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        let mut out = std::io::stdout().lock();
+        writeln!(
+            out,
+            "{} maps of {} scored against {} (τ = {}):\n\nf0.5 at the end of each stage of the driven set:\n\n{}\nAt the end:\n\n{}\nTime to adapt:\n\n{}",
+            scored,
+            maps.display(),
+            o.bag.display(),
+            config.traversability.tau,
+            checkpoint_table(&results, &[]),
+            final_table(&results),
+            adaptation_table(&results)
+        )?;
+    }
+    Ok(())
+}

@@ -1,0 +1,317 @@
+//! A recording through a [`Pipeline`]: the topics it reads (as configured, or found by
+//! type), the pipeline built from the configuration, and the message loop that
+//! decodes each message into frames. `trav run` writes maps from it, `trav demo` scores
+//! them as they come.
+
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+use indicatif::ProgressBar;
+use trav_birch::{Birch, BirchParams};
+use trav_encoder::{Encoder, HandcraftedEncoder, VaeEncoder, VaeWeights};
+use trav_mapping::CameraConfig;
+use trav_rosbag::frames::{camera_intrinsics, compressed_image, image, points, transforms};
+use trav_rosbag::mcap_bag::BagReader;
+use trav_rosbag::msg::{Bool, CameraInfo, CompressedImage, Image, PointCloud2, TfMessage};
+use trav_traversability::{Frame, LearningGate, Pipeline, PipelineConfig};
+
+use crate::config::{EncoderKind, TravConfig};
+
+/// The sibling `camera_info` topic of an image topic (`/ns/image_raw` → `/ns/camera_info`).
+pub fn info_topic(image: &str) -> String {
+    match image.rsplit_once('/') {
+        Some((ns, _)) => format!("{ns}/camera_info"),
+        None => "camera_info".into(),
+    }
+}
+
+pub fn encoder(config: &TravConfig) -> Result<Box<dyn Encoder>> {
+    Ok(match config.experience.encoder {
+        EncoderKind::Handcrafted => Box::new(HandcraftedEncoder::default()),
+        EncoderKind::Vae if config.experience.weights.is_empty() => {
+            Box::new(VaeEncoder::default_model()?)
+        }
+        EncoderKind::Vae => {
+            let path = Path::new(&config.experience.weights);
+            let weights = VaeWeights::load(path)
+                .with_context(|| format!("[experience] weights {}", path.display()))?;
+            Box::new(VaeEncoder::from_weights(&weights)?)
+        }
+    })
+}
+
+/// What a bag offers the pipeline.
+pub struct Inputs {
+    pub clouds: Vec<String>,
+    /// (image topic, camera_info topic, camera index in the pipeline).
+    pub cameras: Vec<(String, String, usize)>,
+    /// Messages in the bag (for progress).
+    pub messages: u64,
+}
+
+/// Finds the topics to read in `reader`'s bag: the configured clouds, or every
+/// PointCloud2; the configured cameras, or every image topic with a sibling
+/// CameraInfo (written into `config.fusion.cameras`). Fails naming what is missing.
+pub fn resolve_topics(bag: &Path, reader: &BagReader, config: &mut TravConfig) -> Result<Inputs> {
+    let (topics, _) = reader.topics()?;
+    let has = |name: &str, ty: &str| topics.iter().any(|t| t.name == name && t.type_name == ty);
+    let clouds: Vec<String> = if config.topics.clouds.is_empty() {
+        topics
+            .iter()
+            .filter(|t| t.type_name == "sensor_msgs/msg/PointCloud2")
+            .map(|t| t.name.clone())
+            .collect()
+    } else {
+        config.topics.clouds.clone()
+    };
+    for c in &clouds {
+        if !has(c, "sensor_msgs/msg/PointCloud2") {
+            bail!(
+                "{}: no PointCloud2 topic `{c}` (the bag has: {})",
+                bag.display(),
+                topics
+                    .iter()
+                    .map(|t| format!("{} [{}]", t.name, t.type_name))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+    }
+    if clouds.is_empty() {
+        bail!(
+            "{}: the bag has no PointCloud2 topic to fuse",
+            bag.display()
+        );
+    }
+    if config.fusion.cameras.is_empty() {
+        config.fusion.cameras = topics
+            .iter()
+            .filter(|t| {
+                (t.type_name == "sensor_msgs/msg/Image"
+                    || t.type_name == "sensor_msgs/msg/CompressedImage")
+                    && has(&info_topic(&t.name), "sensor_msgs/msg/CameraInfo")
+            })
+            .map(|t| CameraConfig {
+                name: t.name.clone(),
+                frame: None,
+                time_offset: 0.0,
+            })
+            .collect();
+    }
+    if config.topics.learning == LearningGate::Teleop
+        && !has(&config.topics.teleop, "std_msgs/msg/Bool")
+    {
+        bail!(
+            "{}: learning follows `{}`, but the bag has no std_msgs/Bool topic of that name",
+            bag.display(),
+            config.topics.teleop
+        );
+    }
+    Ok(Inputs {
+        clouds,
+        cameras: Vec::new(),
+        messages: topics.iter().map(|t| t.message_count).sum(),
+    })
+}
+
+/// The pipeline of `config`, starting from a saved experience or an empty model;
+/// `inputs.cameras` gets the pipeline's camera indices.
+pub fn build_pipeline(
+    config: &TravConfig,
+    experience_in: Option<&Path>,
+    inputs: &mut Inputs,
+) -> Result<Pipeline> {
+    let encoder = encoder(config)?;
+    let model = match experience_in {
+        Some(path) => Birch::load_with_dim(path, encoder.dim())
+            .with_context(|| format!("cannot use experience {}", path.display()))?,
+        None => Birch::new(
+            encoder.dim(),
+            BirchParams {
+                threshold: config.experience.threshold,
+                branching_factor: config.experience.branching_factor,
+                ..BirchParams::default()
+            },
+        )?,
+    };
+    let pipeline_config = PipelineConfig {
+        map: config.map.clone(),
+        fusion: config.fusion.clone(),
+        footprint: config.footprint.clone(),
+        layer: config.traversability.clone(),
+        learning: config.topics.learning,
+        update_every: config.output.update_every,
+    };
+    let pipeline = Pipeline::new(pipeline_config, encoder, model)?;
+    inputs.cameras = config
+        .fusion
+        .cameras
+        .iter()
+        .filter_map(|c| {
+            Some((
+                c.name.clone(),
+                info_topic(&c.name),
+                pipeline.camera_index(&c.name)?,
+            ))
+        })
+        .collect();
+    Ok(pipeline)
+}
+
+/// How a replay ended.
+pub struct ReplayEnd {
+    /// Log time of the first and last message.
+    pub span: Option<(u64, u64)>,
+    /// Why it stopped early, if it did: what was learned is still in the pipeline.
+    pub failure: Option<anyhow::Error>,
+}
+
+/// Plays the bag through `pipeline`, calling `on_update(pipeline, log_time)` after every
+/// message that led to a layer update, and once more if the end of the recording
+/// (clouds still waiting for images, the last clouds) did.
+pub fn replay(
+    reader: &BagReader,
+    bag: &Path,
+    config: &TravConfig,
+    inputs: &Inputs,
+    pipeline: &mut Pipeline,
+    bar: &ProgressBar,
+    on_update: &mut dyn FnMut(&Pipeline, u64) -> Result<()>,
+) -> Result<ReplayEnd> {
+    let mut seen = 0u64;
+    let mut span: Option<(u64, u64)> = None;
+    let mut failure: Option<anyhow::Error> = None;
+    reader
+        .for_each(None, None, |m| {
+            seen += 1;
+            if seen.is_multiple_of(64) {
+                bar.set_position(seen * 1000 / inputs.messages.max(1));
+            }
+            span = Some(span.map_or((m.log_time_ns, m.log_time_ns), |(a, _)| (a, m.log_time_ns)));
+            let step = (|| -> Result<()> {
+                let updated = push_message(&m, config, inputs, pipeline)?;
+                if updated {
+                    on_update(pipeline, m.log_time_ns)?;
+                }
+                for line in pipeline.diagnostics_mut().drain_messages() {
+                    bar.suspend(|| eprintln!("warning: {line}"));
+                }
+                Ok(())
+            })();
+            if let Err(e) = step {
+                // Keep what was learned: stop reading and let the caller save it.
+                failure = Some(e.context(format!("at {} on {}", m.log_time_ns, m.topic)));
+                return Err(trav_rosbag::BagError::Format {
+                    path: bag.to_path_buf(),
+                    reason: "stopped".into(),
+                });
+            }
+            Ok(())
+        })
+        .or_else(|e| {
+            if failure.is_some() {
+                Ok(Default::default())
+            } else {
+                Err(e)
+            }
+        })?;
+    if failure.is_none() {
+        // The recording has ended: clouds still waiting for images are fused, and the
+        // layer catches up with the last clouds.
+        match pipeline.finish() {
+            Ok(Some(_)) => {
+                if let Err(e) = on_update(pipeline, span.map_or(0, |s| s.1)) {
+                    failure = Some(e.context("at the end of the recording"));
+                }
+            }
+            Ok(None) => {}
+            Err(e) => failure = Some(anyhow::Error::from(e).context("at the end of the recording")),
+        }
+    }
+    Ok(ReplayEnd { span, failure })
+}
+
+/// One message into the pipeline; whether it led to a layer update (a cloud may wait
+/// for its image and be fused when that arrives).
+fn push_message(
+    m: &trav_rosbag::mcap_bag::BagMessage,
+    config: &TravConfig,
+    inputs: &Inputs,
+    pipeline: &mut Pipeline,
+) -> Result<bool> {
+    let mut updated = false;
+    let topic = m.topic.as_str();
+    if topic == "/tf" || topic == "/tf_static" {
+        let msg = m.decode::<TfMessage>()?;
+        for (parent, child, stamp_ns, transform) in transforms(&msg) {
+            updated |= pipeline
+                .push(Frame::Transform {
+                    parent,
+                    child,
+                    stamp_ns,
+                    transform,
+                    is_static: topic == "/tf_static",
+                })?
+                .is_some();
+        }
+    } else if let Some((_, _, camera)) = inputs.cameras.iter().find(|c| c.0 == topic) {
+        let (stamp, frame, decoded) = if m.type_name == "sensor_msgs/msg/CompressedImage" {
+            let msg = m.decode::<CompressedImage>()?;
+            let img = compressed_image(&msg).map_err(|e| e.to_string());
+            (msg.header.stamp.to_nanos(), msg.header.frame_id, img)
+        } else {
+            let msg = m.decode::<Image>()?;
+            let img = image(&msg).map_err(|e| e.to_string());
+            (
+                msg.header.stamp.to_nanos(),
+                msg.header.frame_id.clone(),
+                img,
+            )
+        };
+        updated |= pipeline
+            .push(Frame::Image {
+                camera: *camera,
+                stamp_ns: stamp,
+                frame: &frame,
+                image: decoded,
+            })?
+            .is_some();
+    } else if let Some((_, _, camera)) = inputs.cameras.iter().find(|c| c.1 == topic) {
+        let info = camera_intrinsics(&m.decode::<CameraInfo>()?);
+        updated |= pipeline
+            .push(Frame::CameraInfo {
+                camera: *camera,
+                stamp_ns: m.log_time_ns,
+                info: &info,
+            })?
+            .is_some();
+    } else if topic == config.topics.teleop && m.type_name == "std_msgs/msg/Bool" {
+        let on = m.decode::<Bool>()?.data;
+        updated |= pipeline
+            .push(Frame::Teleop {
+                stamp_ns: m.log_time_ns,
+                on,
+            })?
+            .is_some();
+    } else if inputs.clouds.iter().any(|c| c == topic) {
+        let cloud = m.decode::<PointCloud2>()?;
+        let pts = match points(&cloud) {
+            Ok(p) => p,
+            Err(e) => {
+                pipeline
+                    .diagnostics_mut()
+                    .warn(topic, "unreadable cloud", m.log_time_ns, || e.to_string());
+                return Ok(false);
+            }
+        };
+        updated |= pipeline
+            .push(Frame::Cloud {
+                source: topic,
+                stamp_ns: cloud.header.stamp.to_nanos(),
+                frame: &cloud.header.frame_id,
+                points: pts.as_points(),
+            })?
+            .is_some();
+    }
+    Ok(updated)
+}
