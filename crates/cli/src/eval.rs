@@ -62,11 +62,30 @@ pub fn geometric_layer(map: &GridMap, limits: &GeometricLimits) -> Result<Vec<f3
     )
 }
 
-/// The cells every method is scored on: those with the whole fused input, elevation
-/// and colour (colour comes from points seen by a camera, so those cells have an
-/// elevation too). Cells only the LiDAR saw, behind the camera, are left out for all.
+/// The cells every method is scored on: those the experience layer judged — cells
+/// under at least one window with enough known cells, the same for both encoders, as
+/// they share the fused map and the window rule. The geometric baseline is scored on
+/// the same cells, so the methods are compared cell for cell; the share of the mapped
+/// (coloured) cells this leaves is reported beside the scores.
 pub fn coverage(map: &GridMap) -> Result<&[f32]> {
-    Ok(map.layer(RED)?.data())
+    Ok(map.layer(TRAVERSABILITY)?.data())
+}
+
+/// Cells judged by the experience layer / cells with elevation and colour.
+pub fn judged_share(map: &GridMap) -> Result<f64> {
+    let judged = map
+        .layer(TRAVERSABILITY)?
+        .data()
+        .iter()
+        .filter(|v| !v.is_nan())
+        .count();
+    let mapped = map
+        .layer(RED)?
+        .data()
+        .iter()
+        .filter(|v| !v.is_nan())
+        .count();
+    Ok(judged as f64 / mapped.max(1) as f64)
 }
 
 #[derive(serde::Serialize)]

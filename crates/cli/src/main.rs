@@ -3,7 +3,9 @@
 mod bag_info;
 mod bench;
 mod config;
+mod demo;
 mod eval;
+mod figures;
 mod plot;
 mod replay;
 mod run;
@@ -28,14 +30,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Simulate the built-in worlds, run every method, evaluate, and write a report.
-    Demo {
-        /// One scenario name, or `all`.
-        #[arg(long, default_value = "all")]
-        scenario: String,
-        /// Folder for report.md, report.json and figures.
-        #[arg(long, default_value = "trav-demo")]
-        out: PathBuf,
-    },
+    Demo(demo::Options),
     /// Record a rosbag2 (MCAP) of a simulated world with ground truth.
     Sim(sim::Options),
     /// Process a rosbag2 recording into maps and a learned experience model.
@@ -103,15 +98,12 @@ enum BenchGroup {
     Traversability,
 }
 
-/// Commands whose issue has not landed yet: a clear one-line refusal, not a stub.
-fn not_yet(command: &str, issue: u32) -> Result<ExitCode> {
-    eprintln!("trav {command}: not implemented yet (tracked in issue #{issue})");
-    Ok(ExitCode::from(2))
-}
-
 fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
-        Command::Demo { .. } => not_yet("demo", 9),
+        Command::Demo(options) => {
+            demo::run(options)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Sim(options) => {
             sim::run(options)?;
             Ok(ExitCode::SUCCESS)

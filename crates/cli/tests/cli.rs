@@ -58,14 +58,15 @@ fn printed_defaults_pass_the_checker() {
 }
 
 #[test]
-fn unfinished_commands_refuse_in_one_line() {
-    for args in [vec!["demo"], vec!["eval", "b", "--maps", "m"]] {
-        let out = trav(&args);
-        assert_eq!(out.status.code(), Some(2), "{args:?}");
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(err.trim().lines().count(), 1, "{err}");
-        assert!(err.contains("not implemented yet"), "{err}");
-    }
+fn eval_and_demo_refuse_bad_input_naming_it() {
+    let out = trav(&["eval", "no-such-bag", "--maps", "no-such-maps"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("no-such-maps"), "{err}");
+    let out = trav(&["demo", "--scenario", "moon", "--out", "/nonexistent-demo"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("moon") && err.contains("park"), "{err}");
 }
 
 #[test]

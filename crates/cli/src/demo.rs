@@ -1,0 +1,514 @@
+//! `trav demo`: for each built-in scenario, simulate the drive (a bag with ground
+//! truth), run every method through the same pipeline and metric — the geometric
+//! baseline, experience with the hand-crafted encoder, experience with the VAE (the
+//! paper) — and write a paper-style report with figures and f0.5-over-time plots.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use indicatif::ProgressBar;
+use plotters::style::RGBColor;
+use serde::Serialize;
+use trav_eval::report::{adaptation_table, checkpoint_table, final_table};
+use trav_eval::{ground_truth_from_bag, Evaluator, MethodResult};
+use trav_gridmap::GridMap;
+use trav_mapping::elevation::{BLUE, ELEVATION, GREEN, RED};
+use trav_rosbag::mcap_bag::BagReader;
+use trav_sim::{record, scenario, RecordOptions, WorldSpec, SCENARIOS};
+use trav_traversability::TRAVERSABILITY;
+
+use crate::config::{EncoderKind, TravConfig};
+use crate::eval::{coverage, geometric_layer, judged_share, truth_options, GEOMETRIC};
+use crate::figures::scenario_figure;
+use crate::plot::{line_plot, Series};
+use crate::replay::{build_pipeline, replay, resolve_topics};
+
+#[derive(clap::Args)]
+pub struct Options {
+    /// One scenario name (`trav sim --list`), or `all`.
+    #[arg(long, default_value = "all")]
+    scenario: String,
+    /// Folder for report.md, report.json, figures and the simulated bags.
+    #[arg(long, default_value = "trav-demo")]
+    out: PathBuf,
+    /// Also run the VAE method at 0.05 m and 0.20 m cells (the paper's ablation).
+    #[arg(long)]
+    ablation: bool,
+    /// Simulate at most this many seconds of each drive (a quick look).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Record the bags again even when an identical one is in OUT.
+    #[arg(long)]
+    fresh: bool,
+}
+
+pub const HANDCRAFTED: &str = "hand-crafted";
+pub const VAE: &str = "VAE";
+const RESOLUTION: f64 = 0.1;
+const ABLATION: [f64; 2] = [0.05, 0.2];
+
+/// The paper's f0.5 per checkpoint (its Tables 2 and 4): NEGS-UGV Park, Hill (and the
+/// trajectory over the slopes), Forest, Lake; campus S1 pathway → pathway + grass, S2
+/// sidewalk → sidewalk + crosswalk.
+fn paper_targets(name: &str) -> &'static [f64] {
+    match name {
+        "park" => &[0.97],
+        "hill" => &[0.20],
+        "hill-steep" => &[0.757],
+        "forest" => &[0.475],
+        "lake" => &[0.919],
+        "campus-grass" => &[0.72, 0.92],
+        "campus-crossing" => &[0.63, 0.63],
+        _ => &[],
+    }
+}
+
+/// Targets laid on `rows` checkpoints: a single target is the end's; two are the first
+/// stage's and the end's.
+fn targets_for(name: &str, rows: usize) -> Vec<Option<f64>> {
+    let t = paper_targets(name);
+    let mut out = vec![None; rows];
+    if rows == 0 {
+        return out;
+    }
+    if let Some(last) = t.last() {
+        out[rows - 1] = Some(*last);
+    }
+    if t.len() == 2 && rows >= 2 {
+        out[0] = Some(t[0]);
+    }
+    out
+}
+
+#[derive(Serialize)]
+struct Timing {
+    simulate: f64,
+    truth: f64,
+    methods: Vec<(String, f64)>,
+    recording: f64,
+}
+
+#[derive(Serialize)]
+struct TargetCheck {
+    checkpoint: String,
+    paper: f64,
+    vae: Option<f64>,
+    met: bool,
+}
+
+#[derive(Serialize)]
+struct ScenarioResult {
+    scenario: String,
+    description: String,
+    classes: Vec<String>,
+    results: Vec<MethodResult>,
+    targets: Vec<TargetCheck>,
+    ablation: Vec<(f64, Option<f64>)>,
+    /// Share of the mapped (coloured) cells the experience layer judged at the end.
+    judged_share: f64,
+    timing: Timing,
+}
+
+/// A bag of `spec`'s drive in `dir`, recorded unless an identical one is there.
+fn simulate(spec: &WorldSpec, dir: &Path, options: &Options) -> Result<(PathBuf, f64)> {
+    let bag = dir.join("bag");
+    let key_path = dir.join("bag.key.json");
+    let key = serde_json::to_string(&(spec, options.duration))?;
+    if !options.fresh && bag.is_dir() && std::fs::read_to_string(&key_path).is_ok_and(|k| k == key)
+    {
+        return Ok((bag, 0.0));
+    }
+    if bag.exists() {
+        std::fs::remove_dir_all(&bag)
+            .with_context(|| format!("cannot replace {}", bag.display()))?;
+    }
+    let _ = std::fs::remove_file(&key_path);
+    let started = Instant::now();
+    let record_options = RecordOptions {
+        duration: options.duration,
+        ..RecordOptions::default()
+    };
+    record(spec, &bag, &record_options, &mut |_, _| {})?;
+    std::fs::write(&key_path, key)?;
+    Ok((bag, started.elapsed().as_secs_f64()))
+}
+
+/// The configuration of every method: a fixed map over the whole world at `resolution`.
+fn config_for(spec: &WorldSpec, resolution: f64, encoder: EncoderKind) -> TravConfig {
+    let mut config = TravConfig::default();
+    let (lo, hi) = (spec.extent.min, spec.extent.max);
+    config.map.follow_robot = false;
+    config.map.resolution = resolution;
+    config.map.center = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
+    config.map.length = [hi[0] - lo[0], hi[1] - lo[1]];
+    config.experience.encoder = encoder;
+    config
+}
+
+/// The layers a figure needs, copied from the final map.
+fn keep_layers(map: &GridMap) -> Result<GridMap> {
+    let mut kept = GridMap::new(*map.geometry(), map.frame_id());
+    for layer in [TRAVERSABILITY, ELEVATION, RED, GREEN, BLUE] {
+        kept.insert_layer(layer, map.layer(layer)?.data().to_vec())?;
+    }
+    Ok(kept)
+}
+
+/// Runs one experience method over the bag, scoring its maps (and, with
+/// `geometric`, the geometric baseline on the same maps) as they come; returns the
+/// final map and the seconds it took.
+fn run_method(
+    bag: &Path,
+    config: &TravConfig,
+    evaluator: &mut Evaluator,
+    method: usize,
+    geometric: Option<usize>,
+) -> Result<(GridMap, f64)> {
+    let started = Instant::now();
+    let mut config = config.clone();
+    let reader = BagReader::open(bag)?;
+    let mut inputs = resolve_topics(bag, &reader, &mut config)?;
+    let mut pipeline = build_pipeline(&config, None, &mut inputs)?;
+    let limits = config.geometric.clone();
+    let mut last_t = None;
+    let score = |map: &GridMap, t: u64, evaluator: &mut Evaluator| -> Result<()> {
+        let cover = coverage(map)?;
+        evaluator.observe(
+            method,
+            t,
+            map,
+            map.layer(TRAVERSABILITY)?.data(),
+            Some(cover),
+        )?;
+        if let Some(g) = geometric {
+            let geo = geometric_layer(map, &limits)?;
+            evaluator.observe(g, t, map, &geo, Some(cover))?;
+        }
+        Ok(())
+    };
+    let end = replay(
+        &reader,
+        bag,
+        &config,
+        &inputs,
+        &mut pipeline,
+        &ProgressBar::hidden(),
+        &mut |pipeline, t| {
+            if evaluator.due(method, t) {
+                score(pipeline.map(), t, evaluator)?;
+                last_t = Some(t);
+            }
+            Ok(())
+        },
+    )?;
+    if let Some(e) = end.failure {
+        return Err(e.context(format!("running {}", bag.display())));
+    }
+    // The end of the recording is always scored.
+    if let Some((_, t_end)) = end.span {
+        if last_t.is_none_or(|t| t < t_end) {
+            score(pipeline.map(), t_end, evaluator)?;
+        }
+    }
+    Ok((
+        keep_layers(pipeline.map())?,
+        started.elapsed().as_secs_f64(),
+    ))
+}
+
+fn colour(method: &str) -> RGBColor {
+    match method {
+        GEOMETRIC => RGBColor(120, 120, 120),
+        HANDCRAFTED => RGBColor(230, 140, 20),
+        _ => RGBColor(30, 100, 200),
+    }
+}
+
+fn run_scenario(
+    name: &str,
+    description: &str,
+    o: &Options,
+    log: &mut dyn Write,
+) -> Result<ScenarioResult> {
+    let spec = scenario(name)?;
+    let dir = o.out.join(name);
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    writeln!(log, "{name}: simulating…")?;
+    let (bag, simulate_s) = simulate(&spec, &dir, o)?;
+    let started = Instant::now();
+    let vae_config = config_for(&spec, RESOLUTION, EncoderKind::Vae);
+    let truth = ground_truth_from_bag(&bag, &truth_options(&vae_config, RESOLUTION))?;
+    let truth_s = started.elapsed().as_secs_f64();
+    let tau = vae_config.traversability.tau;
+    let mut evaluator = Evaluator::new(&truth, tau, vae_config.evaluation.sample_period);
+    let geometric = evaluator.add_method(GEOMETRIC);
+    let handcrafted = evaluator.add_method(HANDCRAFTED);
+    let vae = evaluator.add_method(VAE);
+    writeln!(log, "{name}: hand-crafted encoder…")?;
+    let hand_config = config_for(&spec, RESOLUTION, EncoderKind::Handcrafted);
+    let (hand_map, hand_s) = run_method(&bag, &hand_config, &mut evaluator, handcrafted, None)?;
+    writeln!(log, "{name}: VAE encoder (and the geometric baseline)…")?;
+    let (vae_map, vae_s) = run_method(&bag, &vae_config, &mut evaluator, vae, Some(geometric))?;
+    let results = evaluator.results();
+    drop(evaluator);
+
+    // Figure and curves.
+    let geo = geometric_layer(&vae_map, &vae_config.geometric)?;
+    scenario_figure(
+        &dir.join("maps.png"),
+        &vae_map,
+        &truth,
+        coverage(&vae_map)?,
+        &[
+            (GEOMETRIC, &geo),
+            (HANDCRAFTED, hand_map.layer(TRAVERSABILITY)?.data()),
+            (VAE, vae_map.layer(TRAVERSABILITY)?.data()),
+        ],
+        tau,
+    )?;
+    let series: Vec<Series> = results
+        .iter()
+        .map(|r| Series {
+            name: &r.method,
+            points: r
+                .curve
+                .iter()
+                .filter_map(|s| Some((s.t, s.scores.f05?)))
+                .collect(),
+            colour: colour(&r.method),
+        })
+        .collect();
+    if series.iter().any(|s| !s.points.is_empty()) {
+        line_plot(
+            &dir.join("f05.png"),
+            &format!("{name}: f0.5 over time"),
+            "time (s)",
+            "f0.5",
+            &series,
+            false,
+        )?;
+    }
+
+    let mut ablation = Vec::new();
+    if o.ablation {
+        for resolution in ABLATION {
+            writeln!(log, "{name}: VAE at {resolution} m cells…")?;
+            let config = config_for(&spec, resolution, EncoderKind::Vae);
+            let truth = ground_truth_from_bag(&bag, &truth_options(&config, resolution))?;
+            let mut evaluator = Evaluator::new(&truth, tau, config.evaluation.sample_period);
+            let m = evaluator.add_method(VAE);
+            run_method(&bag, &config, &mut evaluator, m, None)?;
+            let r = &evaluator.results()[0];
+            ablation.push((resolution, r.last.as_ref().and_then(|s| s.scores.f05)));
+        }
+    }
+    let vae_result = &results[vae];
+    let targets = targets_for(name, vae_result.checkpoints.len())
+        .into_iter()
+        .zip(&vae_result.checkpoints)
+        .filter_map(|(t, cp)| {
+            let paper = t?;
+            let vae = cp.scores.f05;
+            Some(TargetCheck {
+                checkpoint: cp.driven.join(" + "),
+                paper,
+                vae,
+                met: vae.is_some_and(|v| v >= paper),
+            })
+        })
+        .collect();
+    let recording = truth.span_ns.1.saturating_sub(truth.span_ns.0) as f64 * 1e-9;
+    Ok(ScenarioResult {
+        scenario: name.into(),
+        description: description.into(),
+        classes: truth
+            .legend
+            .classes
+            .iter()
+            .map(|c| c.name.clone())
+            .collect(),
+        results,
+        targets,
+        ablation,
+        judged_share: judged_share(&vae_map)?,
+        timing: Timing {
+            simulate: simulate_s,
+            truth: truth_s,
+            methods: vec![(HANDCRAFTED.into(), hand_s), (VAE.into(), vae_s)],
+            recording,
+        },
+    })
+}
+
+fn vae_value(s: &ScenarioResult) -> Option<f64> {
+    s.results
+        .iter()
+        .find(|r| r.method == VAE)?
+        .last
+        .as_ref()?
+        .scores
+        .f05
+}
+
+fn report(scenarios: &[ScenarioResult], o: &Options, seconds: f64) -> String {
+    let mut md =
+        String::from("# trav demo: experience-based traversability on simulated worlds\n\n");
+    md.push_str(&format!(
+        "Generated by `trav demo --scenario {}{}{}` in {seconds:.0} s. Each scenario is simulated \
+         (LiDAR with per-point class labels, camera, poses), then run through the same pipeline \
+         and metric with three methods: **geometric** (slope, step and roughness limits of a \
+         Husky on the fused elevation — the LiDAR-geometry family NAEX belongs to), experience \
+         with the **hand-crafted** encoder, and experience with the **VAE** encoder (the paper's \
+         method). Maps are scored as in the paper: f0.5 in map space, a cell being traversable in \
+         the ground truth when every class in its pillar of labelled points has been driven over \
+         by the robot *so far* and none is an obstacle. All methods are scored on the same cells: \
+         those the ground truth observed and the experience layer judged (cells under a window \
+         with few enough unknown cells, the same for both encoders); the share of the mapped \
+         cells that is, is given per scenario. Checkpoints are the last scored map \
+         (one per {} s of recording) before the set of driven classes grows, and the end.\n\n",
+        o.scenario,
+        if o.ablation { " --ablation" } else { "" },
+        o.duration
+            .map_or(String::new(), |d| format!(" --duration {d}")),
+        TravConfig::default().evaluation.sample_period,
+    ));
+    md.push_str("## Summary: VAE against the paper's f0.5\n\n| scenario | checkpoint | paper | trav VAE | |\n|---|---|---:|---:|---|\n");
+    for s in scenarios {
+        for t in &s.targets {
+            md.push_str(&format!(
+                "| {} | {} | {:.3} | {} | {} |\n",
+                s.scenario,
+                t.checkpoint,
+                t.paper,
+                t.vae.map_or("–".into(), |v| format!("{v:.3}")),
+                if t.met {
+                    "met".to_string()
+                } else {
+                    format!("missed by {:.3}", t.paper - t.vae.unwrap_or(0.0))
+                }
+            ));
+        }
+    }
+    for s in scenarios {
+        md.push_str(&format!("\n## {}\n\n{}\n\n", s.scenario, s.description));
+        let targets = targets_for(&s.scenario, s.results[0].checkpoints.len());
+        md.push_str(
+            "f0.5 at each checkpoint (best in bold; the paper's value for its own scene):\n\n",
+        );
+        md.push_str(&checkpoint_table(&s.results, &targets));
+        md.push_str(&format!(
+            "\nAt the end of the recording ({:.0} % of the mapped cells were judged by the \
+             experience layer and scored; the rest lie under windows with too many unknown cells):\n\n",
+            100.0 * s.judged_share
+        ));
+        md.push_str(&final_table(&s.results));
+        md.push_str("\nTime to adapt (from first driving onto a class until 80 % of its observed cells are traversable):\n\n");
+        md.push_str(&adaptation_table(&s.results));
+        md.push_str(&format!(
+            "\n![{0}: colour | ground truth | geometric | hand-crafted | VAE]({0}/maps.png)\n\n\
+             Colour of the fused map | ground truth at the end | geometric | hand-crafted | VAE \
+             (green traversable, red not, grey not scored).\n\n![{0}: f0.5 over time]({0}/f05.png)\n\n",
+            s.scenario
+        ));
+        let t = &s.timing;
+        md.push_str(&format!(
+            "Timing: {:.1} s of recording; simulated in {:.1} s{}, ground truth {:.1} s, {}.\n",
+            t.recording,
+            t.simulate,
+            if t.simulate == 0.0 {
+                " (bag reused)"
+            } else {
+                ""
+            },
+            t.truth,
+            t.methods
+                .iter()
+                .map(|(m, s)| format!("{m} {s:.1} s"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    if o.ablation {
+        md.push_str("\n## Cell-size ablation (VAE, f0.5 at the end, mean over scenarios)\n\n| cell size (m) | mean f0.5 | scenarios |\n|---:|---:|---|\n");
+        let mut rows: Vec<(f64, Vec<f64>)> = vec![(RESOLUTION, Vec::new())];
+        for r in ABLATION {
+            rows.push((r, Vec::new()));
+        }
+        for s in scenarios {
+            if let Some(v) = vae_value(s) {
+                rows[0].1.push(v);
+            }
+            for (r, v) in &s.ablation {
+                if let (Some(row), Some(v)) = (rows.iter_mut().find(|x| x.0 == *r), v) {
+                    row.1.push(*v);
+                }
+            }
+        }
+        rows.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for (r, values) in rows {
+            let mean = values.iter().sum::<f64>() / values.len().max(1) as f64;
+            md.push_str(&format!(
+                "| {r:.2} | {} | {} |\n",
+                if values.is_empty() {
+                    "–".into()
+                } else {
+                    format!("{mean:.3}")
+                },
+                values.len()
+            ));
+        }
+    }
+    md
+}
+
+pub fn run(o: Options) -> Result<()> {
+    let started = Instant::now();
+    let chosen: Vec<(&str, &str)> = if o.scenario == "all" {
+        SCENARIOS.to_vec()
+    } else {
+        match SCENARIOS.iter().find(|(n, _)| *n == o.scenario) {
+            Some(s) => vec![*s],
+            None => bail!(
+                "no scenario `{}` (built in: {}, or all)",
+                o.scenario,
+                SCENARIOS.map(|s| s.0).join(", ")
+            ),
+        }
+    };
+    std::fs::create_dir_all(&o.out)
+        .with_context(|| format!("cannot create {}", o.out.display()))?;
+    let mut log = std::io::stderr();
+    let mut scenarios = Vec::new();
+    for (name, description) in chosen {
+        let s = run_scenario(name, description, &o, &mut log)?;
+        let vae = &s.results[2];
+        writeln!(
+            log,
+            "{name}: f0.5 geometric {} | hand-crafted {} | VAE {}",
+            fmt_last(&s.results[0]),
+            fmt_last(&s.results[1]),
+            fmt_last(vae)
+        )?;
+        scenarios.push(s);
+    }
+    let seconds = started.elapsed().as_secs_f64();
+    let md = report(&scenarios, &o, seconds);
+    std::fs::write(o.out.join("report.md"), &md)?;
+    std::fs::write(
+        o.out.join("report.json"),
+        serde_json::to_string_pretty(&scenarios)?,
+    )?;
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{md}")?;
+    writeln!(out, "→ {}", o.out.join("report.md").display())?;
+    Ok(())
+}
+
+fn fmt_last(r: &MethodResult) -> String {
+    r.last
+        .as_ref()
+        .and_then(|s| s.scores.f05)
+        .map_or("–".into(), |v| format!("{v:.3}"))
+}
