@@ -523,3 +523,90 @@ fn run_turns_a_recording_into_maps_and_experience() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn demo_scores_every_method_and_eval_of_trav_run_agrees() {
+    let dir = std::env::temp_dir().join(format!("trav-cli-demo-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let demo = trav(&[
+        "demo",
+        "--scenario",
+        "campus-grass",
+        "--duration",
+        "6",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        demo.status.success(),
+        "{}",
+        String::from_utf8_lossy(&demo.stderr)
+    );
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(
+        md.contains("## campus-grass") && md.contains("| pathway |"),
+        "{md}"
+    );
+    assert!(String::from_utf8_lossy(&demo.stdout).contains("## campus-grass"));
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("report.json")).unwrap()).unwrap();
+    let results = report[0]["results"].as_array().unwrap();
+    let methods: Vec<&str> = results
+        .iter()
+        .map(|r| r["method"].as_str().unwrap())
+        .collect();
+    assert_eq!(methods, ["geometric", "hand-crafted", "VAE"]);
+    for r in results {
+        let cells = r["last"]["scores"]["cells"].as_u64().unwrap();
+        assert!(cells > 1000, "{r}");
+    }
+    for f in ["maps.png", "f05.png", "bag.key.json"] {
+        assert!(dir.join("campus-grass").join(f).exists(), "{f} missing");
+    }
+
+    // `trav run` + `trav eval` on the same bag and map geometry score the same final
+    // map as the demo's VAE run.
+    let bag = dir.join("campus-grass").join("bag");
+    let config = dir.join("fixed.toml");
+    std::fs::write(
+        &config,
+        "[map]\nfollow_robot = false\ncenter = [35.0, 25.0]\nlength = [70.0, 50.0]\n",
+    )
+    .unwrap();
+    let out = dir.join("run");
+    let run = trav(&[
+        "run",
+        bag.to_str().unwrap(),
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let eval = trav(&[
+        "eval",
+        bag.to_str().unwrap(),
+        "--maps",
+        out.to_str().unwrap(),
+        "--config",
+        config.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        eval.status.success(),
+        "{}",
+        String::from_utf8_lossy(&eval.stderr)
+    );
+    let scored: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
+    let experience = &scored["results"][0];
+    assert_eq!(experience["method"], "experience");
+    assert_eq!(
+        experience["last"]["scores"]["confusion"], results[2]["last"]["scores"]["confusion"],
+        "eval of trav run's last map vs the demo's VAE"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
