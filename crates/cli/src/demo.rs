@@ -12,7 +12,7 @@ use indicatif::ProgressBar;
 use plotters::style::RGBColor;
 use serde::Serialize;
 use trav_eval::report::{adaptation_table, checkpoint_table, final_table};
-use trav_eval::{ground_truth_from_bag, Evaluator, MethodResult};
+use trav_eval::{ground_truth_from_bag, Evaluator, GroundTruth, MethodResult};
 use trav_gridmap::GridMap;
 use trav_mapping::elevation::{BLUE, ELEVATION, GREEN, RED};
 use trav_rosbag::mcap_bag::BagReader;
@@ -226,33 +226,79 @@ fn colour(method: &str) -> RGBColor {
     }
 }
 
-fn run_scenario(
-    name: &str,
-    description: &str,
+/// A scenario's bag, simulated ahead on another thread.
+struct Simulated {
+    name: &'static str,
+    description: &'static str,
+    spec: WorldSpec,
+    bag: PathBuf,
+    seconds: f64,
+    truth: GroundTruth,
+    truth_seconds: f64,
+}
+
+fn simulate_scenario(
+    name: &'static str,
+    description: &'static str,
     o: &Options,
-    log: &mut dyn Write,
-) -> Result<ScenarioResult> {
+) -> Result<Simulated> {
     let spec = scenario(name)?;
     let dir = o.out.join(name);
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    writeln!(log, "{name}: simulating…")?;
-    let (bag, simulate_s) = simulate(&spec, &dir, o)?;
+    eprintln!("{name}: simulating and building the ground truth…");
+    let (bag, seconds) = simulate(&spec, &dir, o)?;
     let started = Instant::now();
+    let config = config_for(&spec, RESOLUTION, EncoderKind::Vae);
+    let truth = ground_truth_from_bag(&bag, &truth_options(&config, RESOLUTION))?;
+    Ok(Simulated {
+        name,
+        description,
+        spec,
+        bag,
+        seconds,
+        truth,
+        truth_seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
+    let Simulated {
+        name,
+        description,
+        spec,
+        bag,
+        seconds: simulate_s,
+        truth,
+        truth_seconds: truth_s,
+    } = sim;
+    let dir = o.out.join(name);
     let vae_config = config_for(&spec, RESOLUTION, EncoderKind::Vae);
-    let truth = ground_truth_from_bag(&bag, &truth_options(&vae_config, RESOLUTION))?;
-    let truth_s = started.elapsed().as_secs_f64();
     let tau = vae_config.traversability.tau;
-    let mut evaluator = Evaluator::new(&truth, tau, vae_config.evaluation.sample_period);
-    let geometric = evaluator.add_method(GEOMETRIC);
-    let handcrafted = evaluator.add_method(HANDCRAFTED);
-    let vae = evaluator.add_method(VAE);
-    writeln!(log, "{name}: hand-crafted encoder…")?;
+    let period = vae_config.evaluation.sample_period;
+    // The two encoders run side by side (two cores), each scoring into its own
+    // evaluator; the geometric baseline is scored on the VAE run's maps.
+    let mut hand_eval = Evaluator::new(&truth, tau, period);
+    let handcrafted = hand_eval.add_method(HANDCRAFTED);
+    let mut vae_eval = Evaluator::new(&truth, tau, period);
+    let geometric = vae_eval.add_method(GEOMETRIC);
+    let vae = vae_eval.add_method(VAE);
+    eprintln!("{name}: hand-crafted and VAE encoders (and the geometric baseline)…");
     let hand_config = config_for(&spec, RESOLUTION, EncoderKind::Handcrafted);
-    let (hand_map, hand_s) = run_method(&bag, &hand_config, &mut evaluator, handcrafted, None)?;
-    writeln!(log, "{name}: VAE encoder (and the geometric baseline)…")?;
-    let (vae_map, vae_s) = run_method(&bag, &vae_config, &mut evaluator, vae, Some(geometric))?;
-    let results = evaluator.results();
-    drop(evaluator);
+    let (hand, vae_run) = std::thread::scope(|scope| {
+        let hand =
+            scope.spawn(|| run_method(&bag, &hand_config, &mut hand_eval, handcrafted, None));
+        let vae_run = run_method(&bag, &vae_config, &mut vae_eval, vae, Some(geometric));
+        (hand.join(), vae_run)
+    });
+    let (hand_map, hand_s) =
+        hand.map_err(|_| anyhow::anyhow!("the hand-crafted run panicked"))??;
+    let (vae_map, vae_s) = vae_run?;
+    let mut by_method = vae_eval.results();
+    let vae_result = by_method.pop().context("VAE result")?;
+    let geometric_result = by_method.pop().context("geometric result")?;
+    let hand_result = hand_eval.results().pop().context("hand-crafted result")?;
+    let results = vec![geometric_result, hand_result, vae_result];
+    let vae = 2;
 
     // Figure and curves.
     let geo = geometric_layer(&vae_map, &vae_config.geometric)?;
@@ -293,15 +339,35 @@ fn run_scenario(
 
     let mut ablation = Vec::new();
     if o.ablation {
-        for resolution in ABLATION {
-            writeln!(log, "{name}: VAE at {resolution} m cells…")?;
-            let config = config_for(&spec, resolution, EncoderKind::Vae);
-            let truth = ground_truth_from_bag(&bag, &truth_options(&config, resolution))?;
-            let mut evaluator = Evaluator::new(&truth, tau, config.evaluation.sample_period);
-            let m = evaluator.add_method(VAE);
-            run_method(&bag, &config, &mut evaluator, m, None)?;
-            let r = &evaluator.results()[0];
-            ablation.push((resolution, r.last.as_ref().and_then(|s| s.scores.f05)));
+        eprintln!("{name}: VAE at {ABLATION:?} m cells…");
+        let runs: Vec<Result<(f64, Option<f64>)>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = ABLATION
+                .iter()
+                .map(|&resolution| {
+                    let (spec, bag) = (&spec, &bag);
+                    scope.spawn(move || -> Result<(f64, Option<f64>)> {
+                        let config = config_for(spec, resolution, EncoderKind::Vae);
+                        let truth =
+                            ground_truth_from_bag(bag, &truth_options(&config, resolution))?;
+                        let mut evaluator =
+                            Evaluator::new(&truth, tau, config.evaluation.sample_period);
+                        let m = evaluator.add_method(VAE);
+                        run_method(bag, &config, &mut evaluator, m, None)?;
+                        let r = evaluator.results().pop().context("ablation result")?;
+                        Ok((resolution, r.last.as_ref().and_then(|s| s.scores.f05)))
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| {
+                    h.join()
+                        .unwrap_or_else(|_| Err(anyhow::anyhow!("an ablation run panicked")))
+                })
+                .collect()
+        });
+        for r in runs {
+            ablation.push(r?);
         }
     }
     let vae_result = &results[vae];
@@ -465,7 +531,7 @@ fn report(scenarios: &[ScenarioResult], o: &Options, seconds: f64) -> String {
 
 pub fn run(o: Options) -> Result<()> {
     let started = Instant::now();
-    let chosen: Vec<(&str, &str)> = if o.scenario == "all" {
+    let chosen: Vec<(&'static str, &'static str)> = if o.scenario == "all" {
         SCENARIOS.to_vec()
     } else {
         match SCENARIOS.iter().find(|(n, _)| *n == o.scenario) {
@@ -479,20 +545,34 @@ pub fn run(o: Options) -> Result<()> {
     };
     std::fs::create_dir_all(&o.out)
         .with_context(|| format!("cannot create {}", o.out.display()))?;
-    let mut log = std::io::stderr();
+    // Bags are simulated one scenario ahead, on another thread, while the methods run
+    // on the previous one: the two overlap on two cores.
     let mut scenarios = Vec::new();
-    for (name, description) in chosen {
-        let s = run_scenario(name, description, &o, &mut log)?;
-        let vae = &s.results[2];
-        writeln!(
-            log,
-            "{name}: f0.5 geometric {} | hand-crafted {} | VAE {}",
-            fmt_last(&s.results[0]),
-            fmt_last(&s.results[1]),
-            fmt_last(vae)
-        )?;
-        scenarios.push(s);
-    }
+    std::thread::scope(|scope| -> Result<()> {
+        let (send, receive) = std::sync::mpsc::sync_channel::<Result<Simulated>>(0);
+        let o = &o;
+        scope.spawn(move || {
+            for (name, description) in chosen {
+                let sim = simulate_scenario(name, description, o);
+                let failed = sim.is_err();
+                if send.send(sim).is_err() || failed {
+                    return;
+                }
+            }
+        });
+        for sim in receive {
+            let s = run_scenario(sim?, o)?;
+            eprintln!(
+                "{}: f0.5 geometric {} | hand-crafted {} | VAE {}",
+                s.scenario,
+                fmt_last(&s.results[0]),
+                fmt_last(&s.results[1]),
+                fmt_last(&s.results[2])
+            );
+            scenarios.push(s);
+        }
+        Ok(())
+    })?;
     let seconds = started.elapsed().as_secs_f64();
     let md = report(&scenarios, &o, seconds);
     std::fs::write(o.out.join("report.md"), &md)?;

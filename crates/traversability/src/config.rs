@@ -13,10 +13,13 @@ pub struct LayerConfig {
     pub step: usize,
     /// ε: latent distance at which a window's score reaches 0. The score is
     /// `max(0, 1 − d / ε)` for the distance d to the nearest learned subcluster. The
-    /// default 2.0 suits the shipped VAE with a BIRCH threshold of 0.3: on a simulated
-    /// gravel path through grass (tests/pipeline_sim.rs), ε = 1, 1.5, 2, 3 put 38 %,
-    /// 94 %, 100 %, 100 % of the undriven path's cells at τ or above and 0 % of the
-    /// grass's at each.
+    /// default 3.0 (shipped VAE, BIRCH threshold 0.3) was chosen on a held-out world
+    /// (`data/worlds/tuning/meadow.toml`, textures no reported scenario uses) by
+    /// `scripts/tune-epsilon.sh`: the VAE's f0.5 after driving the road, then after
+    /// also crossing the meadow, was 0.948/0.636 at ε = 1.5, 0.963/0.694 at 2,
+    /// 0.952/0.915 at 3, 0.759/0.956 at 4 and 0.551/0.962 at 5 — 3 has the best mean.
+    /// Smaller ε is more conservative (undriven look-alikes stay non-traversable),
+    /// larger ε generalises further over a class once it is driven.
     pub epsilon: f32,
     /// Width of the centre-weighted kernel: a Gaussian of σ = `kernel_sigma` · n cells,
     /// 1 at the window's centre.
@@ -33,7 +36,7 @@ impl Default for LayerConfig {
         LayerConfig {
             window: PATCH_SIZE,
             step: 2,
-            epsilon: 2.0,
+            epsilon: 3.0,
             kernel_sigma: 0.3,
             max_unknown: 0.1,
             tau: 0.5,

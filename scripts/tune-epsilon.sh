@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Chooses ε (the latent distance at which a window's score reaches 0) on a held-out
+# world, data/worlds/tuning/meadow.toml — never one of the scenarios `trav demo`
+# reports, and painted with textures none of them uses. Prints, per ε, the VAE's f0.5
+# at each checkpoint of the driven set (road, then road + meadow) as `trav eval` scores
+# it. Usage: scripts/tune-epsilon.sh [ε ...]   (default 1.5 2 3 4 5 6 8)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+cargo build --release --locked -q -p trav-cli
+trav=target/release/trav
+work=target/tune-epsilon
+mkdir -p "$work"
+world=data/worlds/tuning/meadow.toml
+if [ ! -d "$work/bag" ] || [ "$world" -nt "$work/bag" ]; then
+  rm -rf "$work/bag"
+  "$trav" sim --world "$world" --out "$work/bag" > /dev/null
+fi
+values=("$@")
+[ ${#values[@]} -gt 0 ] || values=(1.5 2 3 4 5 6 8)
+run() {
+  local e=$1
+  printf '[map]\nfollow_robot = false\ncenter = [30.0, 20.0]\nlength = [60.0, 40.0]\n[traversability]\nepsilon = %s\n' "$e" > "$work/eps-$e.toml"
+  "$trav" run "$work/bag" --config "$work/eps-$e.toml" --out "$work/run-$e" > /dev/null
+  "$trav" eval "$work/bag" --maps "$work/run-$e" --config "$work/eps-$e.toml" --json > "$work/eval-$e.json"
+}
+# Two at a time: two cores.
+for ((i = 0; i < ${#values[@]}; i += 2)); do
+  run "${values[i]}" &
+  if [ $((i + 1)) -lt ${#values[@]} ]; then run "${values[i + 1]}" & fi
+  wait
+done
+for e in "${values[@]}"; do
+  "${TRAV_PYTHON:-python3}" - "$work/eval-$e.json" "$e" <<'PY'
+import json, sys
+r = json.load(open(sys.argv[1]))["results"][0]
+cps = ", ".join(f"{' + '.join(c['driven'])}: {c['scores']['f05']:.3f}" for c in r["checkpoints"])
+last = r["last"]["scores"]
+print(f"epsilon {sys.argv[2]:>4}: {cps}  (end: precision {last['precision']:.3f}, recall {last['recall']:.3f})")
+PY
+done
