@@ -3,7 +3,8 @@
 # world, data/worlds/tuning/meadow.toml — never one of the scenarios `trav demo`
 # reports, and painted with textures none of them uses. Prints, per ε, the VAE's f0.5
 # at each checkpoint of the driven set (road, then road + meadow) as `trav eval` scores
-# it. Usage: scripts/tune-epsilon.sh [ε ...]   (default 1.5 2 3 4 5 6 8)
+# it. Usage: [ENCODER=vae|handcrafted] scripts/tune-epsilon.sh [ε ...]
+# (default: the VAE, ε = 1.5 2 3 4 5 6 8)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --locked -q -p trav-cli
@@ -15,13 +16,15 @@ if [ ! -d "$work/bag" ] || [ "$world" -nt "$work/bag" ]; then
   rm -rf "$work/bag"
   "$trav" sim --world "$world" --out "$work/bag" > /dev/null
 fi
+encoder=${ENCODER:-vae}
 values=("$@")
 [ ${#values[@]} -gt 0 ] || values=(1.5 2 3 4 5 6 8)
 run() {
   local e=$1
-  printf '[map]\nfollow_robot = false\ncenter = [30.0, 20.0]\nlength = [60.0, 40.0]\n[traversability]\nepsilon = %s\n' "$e" > "$work/eps-$e.toml"
-  "$trav" run "$work/bag" --config "$work/eps-$e.toml" --out "$work/run-$e" > /dev/null
-  "$trav" eval "$work/bag" --maps "$work/run-$e" --config "$work/eps-$e.toml" --json > "$work/eval-$e.json"
+  local name="$encoder-$e"
+  printf '[map]\nfollow_robot = false\ncenter = [30.0, 20.0]\nlength = [60.0, 40.0]\n[experience]\nencoder = "%s"\n[traversability]\nepsilon = %s\n' "$encoder" "$e" > "$work/eps-$name.toml"
+  "$trav" run "$work/bag" --config "$work/eps-$name.toml" --out "$work/run-$name" > /dev/null
+  "$trav" eval "$work/bag" --maps "$work/run-$name" --config "$work/eps-$name.toml" --json > "$work/eval-$name.json"
 }
 # Two at a time: two cores.
 for ((i = 0; i < ${#values[@]}; i += 2)); do
@@ -30,11 +33,11 @@ for ((i = 0; i < ${#values[@]}; i += 2)); do
   wait
 done
 for e in "${values[@]}"; do
-  "${TRAV_PYTHON:-python3}" - "$work/eval-$e.json" "$e" <<'PY'
+  "${TRAV_PYTHON:-python3}" - "$work/eval-$encoder-$e.json" "$encoder, epsilon $e" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1]))["results"][0]
 cps = ", ".join(f"{' + '.join(c['driven'])}: {c['scores']['f05']:.3f}" for c in r["checkpoints"])
 last = r["last"]["scores"]
-print(f"epsilon {sys.argv[2]:>4}: {cps}  (end: precision {last['precision']:.3f}, recall {last['recall']:.3f})")
+print(f"{sys.argv[2]:>20}: {cps}  (end: precision {last['precision']:.3f}, recall {last['recall']:.3f})")
 PY
 done

@@ -21,7 +21,16 @@ pub struct TravConfig {
     pub traversability: LayerConfig,
     pub output: OutputConfig,
     pub geometric: GeometricLimits,
+    pub safety: SafetyConfig,
     pub evaluation: EvaluationConfig,
+}
+
+/// The optional geometric safety veto on the learned layer.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetyConfig {
+    /// Cells whose slope, step or roughness exceed `[geometric]` are set to 0.
+    pub veto: bool,
 }
 
 /// How `trav eval` and `trav demo` score maps against a simulated ground truth.
@@ -55,8 +64,14 @@ pub struct TopicsConfig {
     pub clouds: Vec<String>,
     /// `std_msgs/Bool` learning flag (used when `learning = "teleop"`).
     pub teleop: String,
-    /// When the robot learns: "always" (the whole recording) or "teleop".
+    /// When the robot learns: "always" (the whole recording), "teleop", "joy" or "spans".
     pub learning: LearningGate,
+    /// `sensor_msgs/Joy` topic (used when `learning = "joy"`).
+    pub joy: String,
+    /// The dead-man button's index in `buttons`: learning while it is held.
+    pub joy_button: usize,
+    /// `[start, end)` seconds after the recording's first message (`learning = "spans"`).
+    pub spans: Vec<[f64; 2]>,
 }
 
 impl Default for TopicsConfig {
@@ -65,6 +80,9 @@ impl Default for TopicsConfig {
             clouds: Vec::new(),
             teleop: "/teleop".into(),
             learning: LearningGate::Always,
+            joy: "/joy".into(),
+            joy_button: 0,
+            spans: Vec::new(),
         }
     }
 }
@@ -219,12 +237,28 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "topics",
         "learning",
-        "when the robot learns: \"always\" (the whole recording) or \"teleop\"",
+        "when the robot learns: \"always\" (the whole recording), \"teleop\" (the Bool), \"joy\" (the dead-man button) or \"spans\"",
+    ),
+    ("topics", "joy", "sensor_msgs/Joy topic (learning = \"joy\")"),
+    (
+        "topics",
+        "joy_button",
+        "index of the dead-man button in Joy.buttons: learning while it is held",
+    ),
+    (
+        "topics",
+        "spans",
+        "[[start, end], …] seconds after the first message during which the robot learns (learning = \"spans\")",
+    ),
+    (
+        "safety",
+        "veto",
+        "true: cells beyond the [geometric] limits are never traversable (off: comparable with the paper)",
     ),
     (
         "experience",
         "encoder",
-        "patch encoder: \"vae\" (the paper's) or \"handcrafted\" (15 features)",
+        "patch encoder: \"vae\" (the paper's) or \"handcrafted\" (15 features; set [traversability] epsilon = 0.75 with it, chosen on the held-out world)",
     ),
     (
         "experience",
@@ -346,6 +380,10 @@ const SECTION_DOCS: &[(&str, &str)] = &[
         "The geometric baseline of `trav eval` / `trav demo`: slope, step and roughness limits of the robot.",
     ),
     (
+        "safety",
+        "An optional safety veto: experience never overrides the robot's geometric limits.",
+    ),
+    (
         "evaluation",
         "How `trav eval` / `trav demo` score maps against a simulated ground truth.",
     ),
@@ -375,6 +413,12 @@ impl TravConfig {
         self.traversability
             .validate()
             .map_err(|e| anyhow::anyhow!("{e}"))?;
+        if self.topics.learning == LearningGate::Spans {
+            let valid = |[a, b]: &[f64; 2]| a.is_finite() && b.is_finite() && *a >= 0.0 && a < b;
+            if self.topics.spans.is_empty() || !self.topics.spans.iter().all(valid) {
+                bail!("[topics] learning = \"spans\" needs spans = [[start, end], …] in seconds, 0 ≤ start < end");
+            }
+        }
         self.geometric
             .validate("geometric")
             .map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -477,6 +521,28 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("sometimes"), "{err}");
+        let err = TravConfig::parse("[topics]\nlearning = \"spans\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("spans"), "{err}");
+        let err = TravConfig::parse("[topics]\nlearning = \"spans\"\nspans = [[5.0, 1.0]]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("start < end"), "{err}");
+        let ok = TravConfig::parse(
+            "[topics]\nlearning = \"joy\"\njoy = \"/joy\"\njoy_button = 4\n[safety]\nveto = true\n",
+        )
+        .unwrap();
+        assert_eq!(ok.topics.joy_button, 4);
+        assert!(ok.safety.veto);
+        let err = TravConfig::parse("[geometric]\nmax_step = -1.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("[geometric]"), "{err}");
+        let err = TravConfig::parse("[evaluation]\nclearance = 0.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("[evaluation]"), "{err}");
         let err = TravConfig::parse("[map]\nlength = [1.0, 1.0]\n")
             .unwrap_err()
             .to_string();

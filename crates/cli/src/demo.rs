@@ -46,7 +46,22 @@ pub struct Options {
 
 pub const HANDCRAFTED: &str = "hand-crafted";
 pub const VAE: &str = "VAE";
+pub const VAE_VETO: &str = "VAE + veto";
+
+/// `values` with the cells the geometric check rejects set to 0 (NaN kept).
+fn vetoed(values: &[f32], geometric: &[f32]) -> Vec<f32> {
+    values
+        .iter()
+        .zip(geometric)
+        .map(|(&v, &g)| if g == 0.0 && !v.is_nan() { 0.0 } else { v })
+        .collect()
+}
 const RESOLUTION: f64 = 0.1;
+/// ε for the hand-crafted features, whose distances are on another scale than the
+/// VAE's: chosen like the default on the held-out world (`ENCODER=handcrafted
+/// scripts/tune-epsilon.sh`): f0.5 road / road + meadow 0.961/0.930 at 0.5,
+/// 0.974/0.964 at 0.75, 0.854/0.968 at 1, 0.529/0.971 at 2.
+const HANDCRAFTED_EPSILON: f32 = 0.75;
 const ABLATION: [f64; 2] = [0.05, 0.2];
 
 /// The paper's f0.5 per checkpoint (its Tables 2 and 4): NEGS-UGV Park, Hill (and the
@@ -138,6 +153,9 @@ fn simulate(spec: &WorldSpec, dir: &Path, options: &Options) -> Result<(PathBuf,
 /// The configuration of every method: a fixed map over the whole world at `resolution`.
 fn config_for(spec: &WorldSpec, resolution: f64, encoder: EncoderKind) -> TravConfig {
     let mut config = TravConfig::default();
+    if encoder == EncoderKind::Handcrafted {
+        config.traversability.epsilon = HANDCRAFTED_EPSILON;
+    }
     let (lo, hi) = (spec.extent.min, spec.extent.max);
     config.map.follow_robot = false;
     config.map.resolution = resolution;
@@ -156,15 +174,15 @@ fn keep_layers(map: &GridMap) -> Result<GridMap> {
     Ok(kept)
 }
 
-/// Runs one experience method over the bag, scoring its maps (and, with
-/// `geometric`, the geometric baseline on the same maps) as they come; returns the
-/// final map and the seconds it took.
+/// Runs one experience method over the bag, scoring its maps (and, with `baselines`,
+/// the geometric baseline and the method under the safety veto, on the same maps) as
+/// they come; returns the final map and the seconds it took.
 fn run_method(
     bag: &Path,
     config: &TravConfig,
     evaluator: &mut Evaluator,
     method: usize,
-    geometric: Option<usize>,
+    baselines: Option<(usize, usize)>,
 ) -> Result<(GridMap, f64)> {
     let started = Instant::now();
     let mut config = config.clone();
@@ -182,9 +200,13 @@ fn run_method(
             map.layer(TRAVERSABILITY)?.data(),
             Some(cover),
         )?;
-        if let Some(g) = geometric {
+        if let Some((g, v)) = baselines {
             let geo = geometric_layer(map, &limits)?;
             evaluator.observe(g, t, map, &geo, Some(cover))?;
+            // What `[safety] veto = true` publishes: the layer is rewritten whole at
+            // every update, so the veto is this post-processing, exactly.
+            let vetoed = vetoed(map.layer(TRAVERSABILITY)?.data(), &geo);
+            evaluator.observe(v, t, map, &vetoed, Some(cover))?;
         }
         Ok(())
     };
@@ -222,6 +244,7 @@ fn colour(method: &str) -> RGBColor {
     match method {
         GEOMETRIC => RGBColor(120, 120, 120),
         HANDCRAFTED => RGBColor(230, 140, 20),
+        VAE_VETO => RGBColor(150, 40, 160),
         _ => RGBColor(30, 100, 200),
     }
 }
@@ -282,22 +305,30 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
     let mut vae_eval = Evaluator::new(&truth, tau, period);
     let geometric = vae_eval.add_method(GEOMETRIC);
     let vae = vae_eval.add_method(VAE);
+    let vae_veto = vae_eval.add_method(VAE_VETO);
     eprintln!("{name}: hand-crafted and VAE encoders (and the geometric baseline)…");
     let hand_config = config_for(&spec, RESOLUTION, EncoderKind::Handcrafted);
     let (hand, vae_run) = std::thread::scope(|scope| {
         let hand =
             scope.spawn(|| run_method(&bag, &hand_config, &mut hand_eval, handcrafted, None));
-        let vae_run = run_method(&bag, &vae_config, &mut vae_eval, vae, Some(geometric));
+        let vae_run = run_method(
+            &bag,
+            &vae_config,
+            &mut vae_eval,
+            vae,
+            Some((geometric, vae_veto)),
+        );
         (hand.join(), vae_run)
     });
     let (hand_map, hand_s) =
         hand.map_err(|_| anyhow::anyhow!("the hand-crafted run panicked"))??;
     let (vae_map, vae_s) = vae_run?;
     let mut by_method = vae_eval.results();
+    let veto_result = by_method.pop().context("VAE + veto result")?;
     let vae_result = by_method.pop().context("VAE result")?;
     let geometric_result = by_method.pop().context("geometric result")?;
     let hand_result = hand_eval.results().pop().context("hand-crafted result")?;
-    let results = vec![geometric_result, hand_result, vae_result];
+    let results = vec![geometric_result, hand_result, vae_result, veto_result];
     let vae = 2;
 
     // Figure and curves.
@@ -427,7 +458,8 @@ fn report(scenarios: &[ScenarioResult], o: &Options, seconds: f64) -> String {
          and metric with three methods: **geometric** (slope, step and roughness limits of a \
          Husky on the fused elevation — the LiDAR-geometry family NAEX belongs to), experience \
          with the **hand-crafted** encoder, and experience with the **VAE** encoder (the paper's \
-         method). Maps are scored as in the paper: f0.5 in map space, a cell being traversable in \
+         method); **VAE + veto** is the VAE under trav's optional safety veto (`[safety] veto`: \
+         cells beyond the geometric limits are set to 0), to show what the veto changes. Maps are scored as in the paper: f0.5 in map space, a cell being traversable in \
          the ground truth when every class in its pillar of labelled points has been driven over \
          by the robot *so far* and none is an obstacle. All methods are scored on the same cells: \
          those the ground truth observed and the experience layer judged (cells under a window \

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use trav_eval::report::{adaptation_table, checkpoint_table, final_table};
-use trav_eval::{ground_truth_from_bag, Evaluator, TruthOptions};
+use trav_eval::{ground_truth_from_bag, DrivenGate, Evaluator, TruthOptions};
 use trav_gridmap::convert::GridMapMsgData;
 use trav_gridmap::GridMap;
 use trav_mapping::elevation::{ELEVATION, RED};
@@ -47,8 +47,15 @@ pub fn truth_options(config: &TravConfig, resolution: f64) -> TruthOptions {
         footprint: config.footprint.polygon.clone(),
         map_frame: config.map.frame_id.clone(),
         base_frame: config.fusion.base_frame.clone(),
-        teleop_topic: (config.topics.learning == LearningGate::Teleop)
-            .then(|| config.topics.teleop.clone()),
+        gate: match config.topics.learning {
+            LearningGate::Always => DrivenGate::Always,
+            LearningGate::Teleop => DrivenGate::Flag(config.topics.teleop.clone()),
+            LearningGate::Joy => DrivenGate::Joy {
+                topic: config.topics.joy.clone(),
+                button: config.topics.joy_button,
+            },
+            LearningGate::Spans => DrivenGate::Spans(config.topics.spans.clone()),
+        },
     }
 }
 

@@ -12,7 +12,7 @@ use trav_encoder::{Encoder, HandcraftedEncoder, VaeEncoder, VaeWeights};
 use trav_mapping::CameraConfig;
 use trav_rosbag::frames::{camera_intrinsics, compressed_image, image, points, transforms};
 use trav_rosbag::mcap_bag::BagReader;
-use trav_rosbag::msg::{Bool, CameraInfo, CompressedImage, Image, PointCloud2, TfMessage};
+use trav_rosbag::msg::{Bool, CameraInfo, CompressedImage, Image, Joy, PointCloud2, TfMessage};
 use trav_traversability::{Frame, LearningGate, Pipeline, PipelineConfig};
 
 use crate::config::{EncoderKind, TravConfig};
@@ -107,6 +107,15 @@ pub fn resolve_topics(bag: &Path, reader: &BagReader, config: &mut TravConfig) -
             config.topics.teleop
         );
     }
+    if config.topics.learning == LearningGate::Joy
+        && !has(&config.topics.joy, "sensor_msgs/msg/Joy")
+    {
+        bail!(
+            "{}: learning follows the dead-man button of `{}`, but the bag has no sensor_msgs/Joy topic of that name",
+            bag.display(),
+            config.topics.joy
+        );
+    }
     Ok(Inputs {
         clouds,
         cameras: Vec::new(),
@@ -140,7 +149,9 @@ pub fn build_pipeline(
         footprint: config.footprint.clone(),
         layer: config.traversability.clone(),
         learning: config.topics.learning,
+        learning_spans: config.topics.spans.clone(),
         update_every: config.output.update_every,
+        veto: config.safety.veto.then(|| config.geometric.clone()),
     };
     let pipeline = Pipeline::new(pipeline_config, encoder, model)?;
     inputs.cameras = config
@@ -285,7 +296,21 @@ fn push_message(
                 info: &info,
             })?
             .is_some();
-    } else if topic == config.topics.teleop && m.type_name == "std_msgs/msg/Bool" {
+    } else if config.topics.learning == LearningGate::Joy
+        && topic == config.topics.joy
+        && m.type_name == "sensor_msgs/msg/Joy"
+    {
+        let held = m.decode::<Joy>()?.buttons.get(config.topics.joy_button) == Some(&1);
+        updated |= pipeline
+            .push(Frame::Teleop {
+                stamp_ns: m.log_time_ns,
+                on: held,
+            })?
+            .is_some();
+    } else if config.topics.learning == LearningGate::Teleop
+        && topic == config.topics.teleop
+        && m.type_name == "std_msgs/msg/Bool"
+    {
         let on = m.decode::<Bool>()?.data;
         updated |= pipeline
             .push(Frame::Teleop {

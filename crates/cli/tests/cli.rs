@@ -555,7 +555,7 @@ fn demo_scores_every_method_and_eval_of_trav_run_agrees() {
         .iter()
         .map(|r| r["method"].as_str().unwrap())
         .collect();
-    assert_eq!(methods, ["geometric", "hand-crafted", "VAE"]);
+    assert_eq!(methods, ["geometric", "hand-crafted", "VAE", "VAE + veto"]);
     for r in results {
         let cells = r["last"]["scores"]["cells"].as_u64().unwrap();
         assert!(cells > 1000, "{r}");

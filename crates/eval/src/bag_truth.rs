@@ -8,7 +8,7 @@ use trav_gridmap::GridMap;
 use trav_mapping::transform::TfBuffer;
 use trav_rosbag::frames::insert_tf;
 use trav_rosbag::mcap_bag::BagReader;
-use trav_rosbag::msg::{Bool, GridMapMsg, PointCloud2, StringMsg, TfMessage};
+use trav_rosbag::msg::{Bool, GridMapMsg, Joy, PointCloud2, StringMsg, TfMessage};
 use trav_rosbag::BagError;
 
 use crate::truth::{
@@ -33,9 +33,23 @@ pub struct TruthOptions {
     pub footprint: Vec<[f64; 2]>,
     pub map_frame: String,
     pub base_frame: String,
-    /// When set, only ground driven while this `std_msgs/Bool` is true counts (the
-    /// run's learning follows the same signal).
-    pub teleop_topic: Option<String>,
+    /// Which driving counts: the same signal the run's learning follows.
+    pub gate: DrivenGate,
+}
+
+/// When the robot's driving counts as experience (as the learning gate of the run).
+#[derive(Clone, Debug, PartialEq)]
+pub enum DrivenGate {
+    Always,
+    /// While the last `std_msgs/Bool` on this topic was true.
+    Flag(String),
+    /// While this button of the `sensor_msgs/Joy` on this topic is held.
+    Joy {
+        topic: String,
+        button: usize,
+    },
+    /// Within `[start, end)` seconds after the recording's first message.
+    Spans(Vec<[f64; 2]>),
 }
 
 impl Default for TruthOptions {
@@ -47,7 +61,7 @@ impl Default for TruthOptions {
             footprint: trav_mapping::FootprintConfig::default().polygon,
             map_frame: "map".into(),
             base_frame: "base_link".into(),
-            teleop_topic: None,
+            gate: DrivenGate::Always,
         }
     }
 }
@@ -85,7 +99,7 @@ pub fn ground_truth_from_bag(bag: &Path, options: &TruthOptions) -> Result<Groun
         class_map: None,
         pillars: None,
         driven: None,
-        teleop_on: options.teleop_topic.is_none(),
+        gate_on: matches!(options.gate, DrivenGate::Always),
         span: None,
         labelled_points: 0,
     };
@@ -109,9 +123,15 @@ pub fn ground_truth_from_bag(bag: &Path, options: &TruthOptions) -> Result<Groun
                 insert_tf(&mut state.tf, &tf, m.topic == "/tf_static");
                 state.pose_at(m.log_time_ns, &tf);
             }),
-            t if Some(t) == state.options.teleop_topic.as_deref() => {
-                m.decode::<Bool>().map_err(EvalError::from).map(|b| {
-                    state.teleop_on = b.data;
+            t if matches!(&state.options.gate, DrivenGate::Flag(f) if f == t) => m
+                .decode::<Bool>()
+                .map_err(EvalError::from)
+                .map(|b| state.gate_on = b.data),
+            t if matches!(&state.options.gate, DrivenGate::Joy { topic, .. } if topic == t) => {
+                m.decode::<Joy>().map_err(EvalError::from).map(|joy| {
+                    if let DrivenGate::Joy { button, .. } = &state.options.gate {
+                        state.gate_on = joy.buttons.get(*button) == Some(&1);
+                    }
                 })
             }
             t if labelled.iter().any(|l| l == t) => m
@@ -144,7 +164,7 @@ struct State {
     class_map: Option<GridMap>,
     pillars: Option<PillarMap>,
     driven: Option<DrivenTracker>,
-    teleop_on: bool,
+    gate_on: bool,
     span: Option<(u64, u64)>,
     labelled_points: u64,
 }
@@ -195,7 +215,11 @@ impl State {
             .transforms
             .iter()
             .any(|t| t.child_frame_id == self.options.base_frame);
-        if !moved || !self.teleop_on {
+        if let (DrivenGate::Spans(spans), Some((first, _))) = (&self.options.gate, self.span) {
+            let t = stamp_ns.saturating_sub(first) as f64 * 1e-9;
+            self.gate_on = spans.iter().any(|[a, b]| (*a..*b).contains(&t));
+        }
+        if !moved || !self.gate_on {
             return;
         }
         let Some(driven) = &mut self.driven else {

@@ -9,7 +9,7 @@ pub mod metrics;
 pub mod report;
 pub mod truth;
 
-pub use bag_truth::{ground_truth_from_bag, TruthOptions};
+pub use bag_truth::{ground_truth_from_bag, DrivenGate, TruthOptions};
 pub use evaluator::{Adaptation, Checkpoint, Evaluator, MethodResult, Sample};
 pub use metrics::{Confusion, Scores};
 pub use truth::{DrivenTimeline, DrivenTracker, GroundTruth, Legend, PillarMap};

@@ -6,13 +6,15 @@ use serde::{Deserialize, Serialize};
 use trav_birch::Birch;
 use trav_encoder::Encoder;
 use trav_gridmap::GridMap;
+use trav_mapping::elevation::ELEVATION;
 use trav_mapping::{
     CameraIntrinsics, Diagnostics, FootprintConfig, FootprintTracker, Fuser, FusionConfig, Image,
     Isometry, MapSpec, Points,
 };
 
 use crate::config::LayerConfig;
-use crate::layer::{LayerError, TraversabilityLayer, UpdateStats};
+use crate::geometry::{geometric_traversability, GeometricLimits};
+use crate::layer::{LayerError, TraversabilityLayer, UpdateStats, TRAVERSABILITY};
 use crate::learner::{LearnStats, Learner};
 
 /// When the robot learns from the ground under it.
@@ -23,6 +25,18 @@ pub enum LearningGate {
     Always,
     /// Only while the last teleop flag said so (off until the first flag).
     Teleop,
+    /// Only while a joystick's dead-man button is held: the adapter turns each
+    /// `sensor_msgs/Joy` into a [`Frame::Teleop`] (off until the first message).
+    Joy,
+    /// Only within [`PipelineConfig::learning_spans`].
+    Spans,
+}
+
+impl LearningGate {
+    /// Whether learning follows [`Frame::Teleop`] flags.
+    pub fn follows_flags(self) -> bool {
+        matches!(self, LearningGate::Teleop | LearningGate::Joy)
+    }
 }
 
 /// Everything the pipeline is configured with.
@@ -33,8 +47,15 @@ pub struct PipelineConfig {
     pub footprint: FootprintConfig,
     pub layer: LayerConfig,
     pub learning: LearningGate,
+    /// With [`LearningGate::Spans`]: `[start, end)` intervals in seconds after the first
+    /// frame, during which the robot learns.
+    pub learning_spans: Vec<[f64; 2]>,
     /// Clouds between two updates of the traversability layer (1: after every cloud).
     pub update_every: usize,
+    /// A safety veto (off by default, to stay comparable with the paper): cells whose
+    /// geometry exceeds these limits are set to 0 after every layer update, whatever
+    /// the experience says. See [`crate::geometry`].
+    pub veto: Option<GeometricLimits>,
 }
 
 impl Default for PipelineConfig {
@@ -45,7 +66,9 @@ impl Default for PipelineConfig {
             footprint: FootprintConfig::default(),
             layer: LayerConfig::default(),
             learning: LearningGate::Always,
+            learning_spans: Vec::new(),
             update_every: 1,
+            veto: None,
         }
     }
 }
@@ -99,6 +122,8 @@ pub struct PipelineStats {
     pub windows_learned: usize,
     pub windows_not_learned: usize,
     pub layer_updates: usize,
+    /// Layer updates the safety veto was applied to.
+    pub veto_updates: usize,
 }
 
 /// The whole method, fed one frame at a time.
@@ -111,6 +136,8 @@ pub struct Pipeline {
     encoder: Box<dyn Encoder>,
     config: PipelineConfig,
     learning_on: bool,
+    /// Stamp of the first frame: the origin of the learning spans.
+    first_stamp: Option<u64>,
     clouds_since_update: usize,
     stats: PipelineStats,
     /// Clouds held until every camera has an image at least as new, or until the
@@ -145,6 +172,19 @@ impl Pipeline {
                 "[traversability] update_every must be at least 1".into(),
             ));
         }
+        if config.learning == LearningGate::Spans {
+            let valid = |[a, b]: &[f64; 2]| a.is_finite() && b.is_finite() && *a >= 0.0 && a < b;
+            if config.learning_spans.is_empty() || !config.learning_spans.iter().all(valid) {
+                return Err(PipelineError::Config(
+                    "[topics] learning = \"spans\" needs spans = [[start, end], …] in seconds, 0 ≤ start < end".into(),
+                ));
+            }
+        }
+        if let Some(limits) = &config.veto {
+            limits
+                .validate("geometric")
+                .map_err(PipelineError::Config)?;
+        }
         let fuser =
             Fuser::new(config.map.clone(), config.fusion.clone()).map_err(PipelineError::Config)?;
         let tracker = FootprintTracker::new(config.footprint.clone(), config.layer.window)
@@ -154,6 +194,7 @@ impl Pipeline {
             TraversabilityLayer::new(config.layer.clone()).map_err(PipelineError::Config)?;
         Ok(Pipeline {
             learning_on: config.learning == LearningGate::Always,
+            first_stamp: None,
             fuser,
             tracker,
             learner,
@@ -209,6 +250,7 @@ impl Pipeline {
             | Frame::Cloud { stamp_ns, .. }
             | Frame::Teleop { stamp_ns, .. } => *stamp_ns,
         };
+        self.first_stamp.get_or_insert(now);
         let mut updated = self.handle(frame)?;
         if let Some(u) = self.flush(Some(now))? {
             updated = Some(u);
@@ -226,9 +268,38 @@ impl Pipeline {
                 self.layer
                     .update(self.fuser.map_mut(), &self.model, self.encoder.as_ref())?;
             self.stats.layer_updates += 1;
+            self.apply_veto()?;
             updated = Some(stats);
         }
         Ok(updated)
+    }
+
+    /// Zeroes the cells the geometric check rejects (the layer is rewritten whole by
+    /// every update, so a veto never outlives the geometry that caused it).
+    fn apply_veto(&mut self) -> Result<(), PipelineError> {
+        use trav_gridmap::GridMapError;
+        let Some(limits) = &self.config.veto else {
+            return Ok(());
+        };
+        let map = self.fuser.map_mut();
+        let size = map.size();
+        let geometry = geometric_traversability(
+            map.layer(ELEVATION).map_err(LayerError::from)?.data(),
+            size.nx,
+            size.ny,
+            map.resolution(),
+            limits,
+        );
+        let mut layer = map
+            .layer_mut(TRAVERSABILITY)
+            .map_err(|e: GridMapError| LayerError::from(e))?;
+        for (v, ok) in layer.data().iter_mut().zip(&geometry.traversable) {
+            if *ok == 0.0 && !v.is_nan() {
+                *v = 0.0;
+            }
+        }
+        self.stats.veto_updates += 1;
+        Ok(())
     }
 
     /// Fuses the waiting clouds that are ready (all of them with `now = None`).
@@ -291,7 +362,7 @@ impl Pipeline {
                 Ok(None)
             }
             Frame::Teleop { on, .. } => {
-                if self.config.learning == LearningGate::Teleop {
+                if self.config.learning.follows_flags() {
                     self.learning_on = on;
                 }
                 Ok(None)
@@ -341,6 +412,14 @@ impl Pipeline {
             &self.config.fusion.base_frame,
             stamp_ns,
         );
+        if self.config.learning == LearningGate::Spans {
+            let t = stamp_ns.saturating_sub(self.first_stamp.unwrap_or(stamp_ns)) as f64 * 1e-9;
+            self.learning_on = self
+                .config
+                .learning_spans
+                .iter()
+                .any(|[start, end]| (*start..*end).contains(&t));
+        }
         if let Ok(base) = base {
             let windows = self.tracker.update(self.fuser.map_mut(), &base);
             if self.learning_on && !windows.is_empty() {
@@ -363,6 +442,7 @@ impl Pipeline {
             .layer
             .update(self.fuser.map_mut(), &self.model, self.encoder.as_ref())?;
         self.stats.layer_updates += 1;
+        self.apply_veto()?;
         Ok(Some(stats))
     }
 }
