@@ -197,10 +197,16 @@ impl TraversabilityLayer {
                 !self.windows.contains_key(&p) || dirty_in(ix, iy) > 0
             })
             .collect();
+        let unknown = inputs.unknown_table();
+        let max_unknown = self.max_unknown_cells as u32;
         let read: Vec<Option<Vec<f32>>> = todo
             .par_iter()
             .map(|&p| {
                 let (ix, iy) = local(p);
+                // `read` would count the same cells and refuse: skip the copy.
+                if unknown.in_window(ix, iy) > max_unknown {
+                    return None;
+                }
                 let mut patch = vec![0.0f32; PATCH_LEN];
                 inputs
                     .read(ix, iy, self.max_unknown_cells, &mut patch)
