@@ -11,7 +11,9 @@ use trav_rosbag::frames::{camera_intrinsics, image, points, transforms};
 use trav_rosbag::mcap_bag::BagReader;
 use trav_rosbag::msg::{CameraInfo, GridMapMsg, Image, PointCloud2, TfMessage};
 use trav_sim::{record, RecordOptions, WorldSpec};
-use trav_traversability::{Frame, LayerConfig, Pipeline, PipelineConfig, TRAVERSABILITY};
+use trav_traversability::{
+    Frame, LayerConfig, Pipeline, PipelineConfig, TraversabilityLayer, TRAVERSABILITY,
+};
 
 fn world() -> WorldSpec {
     let tex = concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/textures/sim");
@@ -158,6 +160,28 @@ fn the_driven_path_is_traversable_ahead_of_the_robot_and_the_grass_is_not() {
     assert_eq!(stats.clouds, 111);
     assert!(stats.windows_learned >= 50, "{stats:?}");
     assert!(stats.layer_updates >= 11);
+
+    // Incremental = full recompute, bit for bit, over the whole recording: a fresh
+    // layer computed once on the final map and model equals the pipeline's layer,
+    // updated incrementally eleven times as the map grew and the model learned.
+    let mut fresh_map = pipeline.map().clone();
+    let mut fresh = TraversabilityLayer::new(config.layer.clone()).unwrap();
+    fresh
+        .update(
+            &mut fresh_map,
+            pipeline.model(),
+            &VaeEncoder::default_model().unwrap(),
+        )
+        .unwrap();
+    let bits = |m: &GridMap| -> Vec<u32> {
+        m.layer(TRAVERSABILITY)
+            .unwrap()
+            .data()
+            .iter()
+            .map(|v| v.to_bits())
+            .collect()
+    };
+    assert_eq!(bits(&fresh_map), bits(pipeline.map()));
 
     let truth = truth.unwrap();
     let map = pipeline.map();
