@@ -445,7 +445,8 @@ fn run_turns_a_recording_into_maps_and_experience() {
             && yaml.contains("resolution: 0.1")
             && yaml.contains("mode: trinary")
     );
-    // The output bag: an OccupancyGrid per layer update, GridMaps at most once a second.
+    // The output bag: an OccupancyGrid per layer update, GridMaps at most once a second
+    // and always the final map.
     let info = trav(&["bag", "info", "--json", out.join("maps").to_str().unwrap()]);
     let v: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
     let topics = v["topics"].as_array().unwrap();
@@ -455,9 +456,10 @@ fn run_turns_a_recording_into_maps_and_experience() {
             .find(|t| t["name"] == name)
             .map(|t| t["count"].as_u64().unwrap())
     };
-    // 81 clouds: updates after clouds 10, 20, …, 80 and a last one for cloud 81.
+    // 81 clouds: updates after clouds 10, 20, …, 80 (a second apart) and a last one for
+    // cloud 81, 0.1 s after the eighth: written too, as the final map.
     assert_eq!(count("/traversability/occupancy"), Some(9), "{v}");
-    assert_eq!(count("/traversability/grid_map"), Some(8), "{v}");
+    assert_eq!(count("/traversability/grid_map"), Some(9), "{v}");
 
     // Learning continues from a saved experience.
     let more = dir.join("more");
