@@ -2,12 +2,17 @@
 //! set from the footprint over the class map, and clear errors on recordings without
 //! ground truth.
 
-use trav_eval::{ground_truth_from_bag, EvalError, TruthOptions};
+use trav_eval::{ground_truth_from_bag, DrivenGate, EvalError, TruthOptions};
 use trav_rosbag::mcap_bag::{BagWriter, Durability};
 use trav_rosbag::msg::Bool;
 use trav_sim::{record, RecordOptions, WorldSpec};
 
 fn world() -> WorldSpec {
+    world_with("")
+}
+
+/// The tiny world; `trajectory_extra` goes into its `[trajectory]` table.
+fn world_with(trajectory_extra: &str) -> WorldSpec {
     let tex = concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/textures/sim");
     let text = format!(
         r#"
@@ -43,6 +48,7 @@ scale = 2.0
 [trajectory]
 waypoints = [[3.0, 10.0], [9.0, 10.0], [9.0, 15.0]]
 speed = 1.0
+{trajectory_extra}
 [sensors]
 lidar = "vlp_16"
 camera = {{ width = 160, height = 120, hfov = 80.0 }}
@@ -124,4 +130,46 @@ fn a_recording_without_ground_truth_is_refused_naming_what_is_missing() {
         ..TruthOptions::default()
     };
     assert!(ground_truth_from_bag(&dir, &bad).is_err());
+}
+
+#[test]
+fn only_ground_driven_while_learning_is_on_counts() {
+    // Teleoperated for the first 5 s only: the path, not the grass reached at ~7.5 s.
+    let dir = std::env::temp_dir().join(format!("trav-eval-gate-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let options = RecordOptions {
+        duration: Some(10.0),
+        ..RecordOptions::default()
+    };
+    record(
+        &world_with("teleop = [[0.0, 5.0]]"),
+        &dir,
+        &options,
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let driven = |gate: DrivenGate| {
+        let truth = ground_truth_from_bag(
+            &dir,
+            &TruthOptions {
+                gate,
+                ..TruthOptions::default()
+            },
+        )
+        .unwrap();
+        truth
+            .timeline
+            .first_drives()
+            .iter()
+            .map(|d| d.1)
+            .collect::<Vec<u16>>()
+    };
+    let (grass, path) = (0u16, 1u16);
+    assert_eq!(driven(DrivenGate::Always), [path, grass]);
+    assert_eq!(driven(DrivenGate::Flag("/teleop".into())), [path]);
+    assert_eq!(driven(DrivenGate::Spans(vec![[0.0, 5.0]])), [path]);
+    // From 8.5 s the footprint (0.99 m long, heading north from y = 10) is past the
+    // path's edge at y = 11.5.
+    assert_eq!(driven(DrivenGate::Spans(vec![[8.5, 10.0]])), [grass]);
+    std::fs::remove_dir_all(&dir).ok();
 }
