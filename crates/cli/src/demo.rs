@@ -212,7 +212,6 @@ fn run_method(
     };
     let end = replay(
         &reader,
-        bag,
         &config,
         &inputs,
         &mut pipeline,

@@ -3,6 +3,7 @@
 //! geometric baseline computed from the same maps' elevation.
 
 use std::io::Write;
+use std::ops::ControlFlow;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
@@ -119,12 +120,9 @@ pub fn run(o: Options) -> Result<()> {
     // The truth is built at the maps' cell size, known from the first map; then the
     // maps are scored one by one as they are read.
     let mut resolution = None;
-    let _ = reader.for_each(Some(&[TOPIC_GRID_MAP]), None, |m| {
+    let _ = reader.try_for_each::<trav_rosbag::BagError>(Some(&[TOPIC_GRID_MAP]), None, |m| {
         resolution = m.decode::<GridMapMsg>().ok().map(|msg| msg.info.resolution);
-        Err(trav_rosbag::BagError::Format {
-            path: maps.clone(),
-            reason: "first map read".into(),
-        })
+        Ok(ControlFlow::Break(()))
     });
     let Some(resolution) = resolution else {
         bail!(
@@ -137,9 +135,10 @@ pub fn run(o: Options) -> Result<()> {
     let experience = evaluator.add_method("experience");
     let geometric = evaluator.add_method(GEOMETRIC);
     let mut scored = 0usize;
-    let mut failure = None;
-    let read = reader.for_each(Some(&[TOPIC_GRID_MAP]), None, |m| {
-        let step = (|| -> Result<()> {
+    reader.try_for_each(
+        Some(&[TOPIC_GRID_MAP]),
+        None,
+        |m| -> Result<ControlFlow<()>> {
             let msg = m.decode::<GridMapMsg>()?;
             let map = GridMap::from_grid_map_msg(&GridMapMsgData::from(&msg))
                 .with_context(|| format!("{TOPIC_GRID_MAP} at {} ns", m.log_time_ns))?;
@@ -158,21 +157,9 @@ pub fn run(o: Options) -> Result<()> {
             let geo = geometric_layer(&map, &config.geometric)?;
             evaluator.observe(geometric, m.log_time_ns, &map, &geo, Some(coverage))?;
             scored += 1;
-            Ok(())
-        })();
-        if let Err(e) = step {
-            failure = Some(e);
-            return Err(trav_rosbag::BagError::Format {
-                path: maps.clone(),
-                reason: "stopped".into(),
-            });
-        }
-        Ok(())
-    });
-    if let Some(e) = failure {
-        return Err(e);
-    }
-    read?;
+            Ok(ControlFlow::Continue(()))
+        },
+    )?;
     let results = evaluator.results();
     if o.json {
         let out = Output {

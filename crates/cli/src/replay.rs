@@ -3,6 +3,7 @@
 //! decodes each message into frames. `trav run` writes maps from it, `trav demo` scores
 //! them as they come.
 
+use std::ops::ControlFlow;
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
@@ -182,7 +183,6 @@ pub struct ReplayEnd {
 /// (clouds still waiting for images, the last clouds) did.
 pub fn replay(
     reader: &BagReader,
-    bag: &Path,
     config: &TravConfig,
     inputs: &Inputs,
     pipeline: &mut Pipeline,
@@ -192,40 +192,31 @@ pub fn replay(
     let mut seen = 0u64;
     let mut span: Option<(u64, u64)> = None;
     let mut failure: Option<anyhow::Error> = None;
-    reader
-        .for_each(None, None, |m| {
-            seen += 1;
-            if seen.is_multiple_of(64) {
-                bar.set_position(seen * 1000 / inputs.messages.max(1));
+    reader.try_for_each::<trav_rosbag::BagError>(None, None, |m| {
+        seen += 1;
+        if seen.is_multiple_of(64) {
+            bar.set_position(seen * 1000 / inputs.messages.max(1));
+        }
+        span = Some(span.map_or((m.log_time_ns, m.log_time_ns), |(a, _)| (a, m.log_time_ns)));
+        let step = (|| -> Result<()> {
+            let updated = push_message(&m, config, inputs, pipeline)?;
+            if updated {
+                on_update(pipeline, m.log_time_ns)?;
             }
-            span = Some(span.map_or((m.log_time_ns, m.log_time_ns), |(a, _)| (a, m.log_time_ns)));
-            let step = (|| -> Result<()> {
-                let updated = push_message(&m, config, inputs, pipeline)?;
-                if updated {
-                    on_update(pipeline, m.log_time_ns)?;
-                }
-                for line in pipeline.diagnostics_mut().drain_messages() {
-                    bar.suspend(|| eprintln!("warning: {line}"));
-                }
-                Ok(())
-            })();
-            if let Err(e) = step {
-                // Keep what was learned: stop reading and let the caller save it.
-                failure = Some(e.context(format!("at {} on {}", m.log_time_ns, m.topic)));
-                return Err(trav_rosbag::BagError::Format {
-                    path: bag.to_path_buf(),
-                    reason: "stopped".into(),
-                });
+            for line in pipeline.diagnostics_mut().drain_messages() {
+                bar.suspend(|| eprintln!("warning: {line}"));
             }
             Ok(())
-        })
-        .or_else(|e| {
-            if failure.is_some() {
-                Ok(Default::default())
-            } else {
-                Err(e)
+        })();
+        match step {
+            Ok(()) => Ok(ControlFlow::Continue(())),
+            Err(e) => {
+                // Keep what was learned: stop reading and let the caller save it.
+                failure = Some(e.context(format!("at {} on {}", m.log_time_ns, m.topic)));
+                Ok(ControlFlow::Break(()))
             }
-        })?;
+        }
+    })?;
     if failure.is_none() {
         // The recording has ended: clouds still waiting for images are fused, and the
         // layer catches up with the last clouds.

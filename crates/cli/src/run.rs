@@ -142,7 +142,6 @@ pub fn run(o: Options) -> Result<()> {
     let mut last_update: Option<u64> = None;
     let end = replay(
         &reader,
-        &o.bag,
         &config,
         &inputs,
         &mut pipeline,

@@ -1,6 +1,7 @@
 //! The ground truth of a recording that carries it (`trav sim` bags): the class legend,
 //! the class map, labelled LiDAR points (a `label` field) and the robot's poses.
 
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
 use trav_gridmap::convert::GridMapMsgData;
@@ -9,7 +10,6 @@ use trav_mapping::transform::TfBuffer;
 use trav_rosbag::frames::insert_tf;
 use trav_rosbag::mcap_bag::BagReader;
 use trav_rosbag::msg::{Bool, GridMapMsg, Joy, PointCloud2, StringMsg, TfMessage};
-use trav_rosbag::BagError;
 
 use crate::truth::{
     geometry_like, DrivenTracker, GroundTruth, Legend, PillarMap, CLASS_LAYER, ELEVATION_LAYER,
@@ -76,21 +76,6 @@ pub fn ground_truth_from_bag(bag: &Path, options: &TruthOptions) -> Result<Groun
         )));
     }
     let reader = BagReader::open(bag)?;
-    let (topics, _) = reader.topics()?;
-    let has = |name: &str| topics.iter().any(|t| t.name == name);
-    for needed in [TOPIC_GROUND_TRUTH, TOPIC_LEGEND] {
-        if !has(needed) {
-            return Err(EvalError::Truth(format!(
-                "{}: no `{needed}` topic: only recordings with ground truth (from `trav sim`) can be scored",
-                bag.display()
-            )));
-        }
-    }
-    let labelled: Vec<String> = topics
-        .iter()
-        .filter(|t| t.type_name == "sensor_msgs/msg/PointCloud2")
-        .map(|t| t.name.clone())
-        .collect();
     let mut state = State {
         bag: bag.to_path_buf(),
         options: options.clone(),
@@ -103,8 +88,7 @@ pub fn ground_truth_from_bag(bag: &Path, options: &TruthOptions) -> Result<Groun
         span: None,
         labelled_points: 0,
     };
-    let mut failure = None;
-    let read = reader.for_each(None, None, |m| {
+    reader.try_for_each(None, None, |m| {
         state.span = Some(
             state
                 .span
@@ -134,25 +118,14 @@ pub fn ground_truth_from_bag(bag: &Path, options: &TruthOptions) -> Result<Groun
                     }
                 })
             }
-            t if labelled.iter().any(|l| l == t) => m
+            _ if m.type_name == "sensor_msgs/msg/PointCloud2" => m
                 .decode::<PointCloud2>()
                 .map_err(EvalError::from)
                 .and_then(|c| state.add_cloud(&c)),
             _ => Ok(()),
         };
-        if let Err(e) = step {
-            failure = Some(e);
-            return Err(BagError::Format {
-                path: bag.to_path_buf(),
-                reason: "stopped".into(),
-            });
-        }
-        Ok(())
-    });
-    if let Some(e) = failure {
-        return Err(e);
-    }
-    read?;
+        step.map(|()| ControlFlow::Continue(()))
+    })?;
     state.finish()
 }
 
@@ -288,6 +261,16 @@ impl State {
 
     fn finish(self) -> Result<GroundTruth, EvalError> {
         let bag = self.bag.display();
+        for (needed, seen) in [
+            (TOPIC_GROUND_TRUTH, self.class_map.is_some()),
+            (TOPIC_LEGEND, self.legend.is_some()),
+        ] {
+            if !seen {
+                return Err(EvalError::Truth(format!(
+                    "{bag}: no `{needed}` topic: only recordings with ground truth (from `trav sim`) can be scored"
+                )));
+            }
+        }
         let (Some(legend), Some(pillars), Some(driven)) = (self.legend, self.pillars, self.driven)
         else {
             return Err(EvalError::Truth(format!(

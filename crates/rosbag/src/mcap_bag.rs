@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
 use crate::error::BagError;
@@ -345,6 +346,37 @@ impl BagReader {
         }
         all.into_iter().try_for_each(visit)?;
         Ok(report)
+    }
+
+    /// [`for_each`](Self::for_each) for visitors with errors of their own that may also
+    /// stop early: `visit` returns `Break` to stop (the rest of the bag is not read) or
+    /// an error, which ends the read and is returned as it is. Errors reading the bag
+    /// come back converted into `E`.
+    pub fn try_for_each<E: From<BagError>>(
+        &self,
+        topics: Option<&[&str]>,
+        time_range_ns: Option<(u64, u64)>,
+        mut visit: impl FnMut(BagMessage) -> Result<ControlFlow<()>, E>,
+    ) -> Result<ReadReport, E> {
+        // The visitor's outcome, when it ended the read; a private error stops it.
+        let mut ended: Option<Result<(), E>> = None;
+        let read = self.for_each(topics, time_range_ns, |m| {
+            let outcome = match visit(m) {
+                Ok(ControlFlow::Continue(())) => return Ok(()),
+                Ok(ControlFlow::Break(())) => Ok(()),
+                Err(e) => Err(e),
+            };
+            ended = Some(outcome);
+            Err(BagError::Format {
+                path: PathBuf::new(),
+                reason: "stopped by the visitor".into(),
+            })
+        });
+        match ended {
+            Some(Err(e)) => Err(e),
+            Some(Ok(())) => Ok(ReadReport::default()),
+            None => Ok(read?),
+        }
     }
 
     fn for_each_in_file_order(
