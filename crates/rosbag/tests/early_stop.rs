@@ -64,5 +64,17 @@ fn a_visitor_stops_early_or_ends_the_read_with_its_own_error() {
         })
         .unwrap();
     assert_eq!(all, 5);
+
+    // Damage the bag reading reports comes back converted.
+    let junk = dir.join("junk.mcap");
+    std::fs::write(&junk, b"not an MCAP file at all, no magic").unwrap();
+    let err = BagReader::open(&junk)
+        .unwrap()
+        .try_for_each::<Mine>(None, None, |_| Ok(ControlFlow::Continue(())))
+        .unwrap_err();
+    let Mine::Bag(inner) = err else {
+        panic!("{err:?}");
+    };
+    assert!(inner.to_string().contains("junk.mcap"), "{inner}");
     std::fs::remove_dir_all(&dir).ok();
 }
