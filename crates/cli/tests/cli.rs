@@ -7,6 +7,17 @@ fn trav(args: &[&str]) -> std::process::Output {
         .expect("run trav")
 }
 
+/// Runs trav and fails the test, with its stderr, unless it succeeds.
+fn trav_ok(args: &[&str]) -> std::process::Output {
+    let out = trav(args);
+    assert!(
+        out.status.success(),
+        "trav {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 #[test]
 fn help_lists_every_subcommand() {
     let out = trav(&["--help"]);
@@ -35,12 +46,7 @@ fn printed_defaults_pass_the_checker() {
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("defaults.toml");
     std::fs::write(&path, &out.stdout).unwrap();
-    let check = trav(&["config", "--check", path.to_str().unwrap()]);
-    assert!(
-        check.status.success(),
-        "{}",
-        String::from_utf8_lossy(&check.stderr)
-    );
+    trav_ok(&["config", "--check", path.to_str().unwrap()]);
 
     std::fs::write(&path, "[map]\nresolution = 0.0\n").unwrap();
     let bad = trav(&["config", "--check", path.to_str().unwrap()]);
@@ -116,7 +122,7 @@ fn train_encoder_trains_checkpoints_resumes_and_plots() {
         assert!(dir.join(f).exists(), "{f} missing");
     }
     let ckpt = dir.join("m.ckpt.safetensors");
-    let resumed = trav(&[
+    let resumed = trav_ok(&[
         "train-encoder",
         data,
         "--out",
@@ -127,11 +133,6 @@ fn train_encoder_trains_checkpoints_resumes_and_plots() {
         "--resume",
         ckpt.to_str().unwrap(),
     ]);
-    assert!(
-        resumed.status.success(),
-        "{}",
-        String::from_utf8_lossy(&resumed.stderr)
-    );
     let v: serde_json::Value = serde_json::from_slice(&resumed.stdout).unwrap();
     assert_eq!(v["steps"], 5);
     assert_eq!(
@@ -158,12 +159,7 @@ fn image_bytes() -> Vec<u8> {
 
 #[test]
 fn bench_times_the_encoders() {
-    let out = trav(&["bench", "--json", "--only", "encoder", "--repeats", "1"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = trav_ok(&["bench", "--json", "--only", "encoder", "--repeats", "1"]);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let names: Vec<&str> = v
         .as_array()
@@ -180,7 +176,7 @@ fn bench_times_the_encoders() {
 
 #[test]
 fn bench_prints_json_figures() {
-    let out = trav(&[
+    let out = trav_ok(&[
         "bench",
         "--json",
         "--only",
@@ -190,11 +186,6 @@ fn bench_prints_json_figures() {
         "--repeats",
         "1",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let items = v.as_array().unwrap();
     assert_eq!(items.len(), 3);
@@ -203,12 +194,7 @@ fn bench_prints_json_figures() {
         assert!(item["name"].as_str().unwrap().starts_with("gridmap."));
     }
     assert!(!trav(&["bench", "--cells", "4"]).status.success());
-    let out = trav(&["bench", "--json", "--only", "mapping", "--repeats", "1"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = trav_ok(&["bench", "--json", "--only", "mapping", "--repeats", "1"]);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let names: Vec<&str> = v
         .as_array()
@@ -238,12 +224,7 @@ fn bag_info_counts_topics() {
     }
     w.write("/other", 5_000, &Bool { data: true }).unwrap();
     w.finish().unwrap();
-    let out = trav(&["bag", "info", "--json", dir.to_str().unwrap()]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = trav_ok(&["bag", "info", "--json", dir.to_str().unwrap()]);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["messages"], 4);
     assert_eq!(v["start_ns"], 1000);
@@ -265,7 +246,7 @@ fn sim_records_a_scenario_that_independent_readers_decode() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let bag = dir.join("crossing");
-    let out = trav(&[
+    let out = trav_ok(&[
         "sim",
         "--scenario",
         "campus-crossing",
@@ -275,11 +256,6 @@ fn sim_records_a_scenario_that_independent_readers_decode() {
         bag.to_str().unwrap(),
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(summary["scans"], 3);
     assert_eq!(summary["images"], 3);
@@ -365,18 +341,13 @@ fn sim_records_a_scenario_that_independent_readers_decode() {
     assert!(String::from_utf8_lossy(&again.stderr).contains("already exists"));
 
     let png = dir.join("park.png");
-    let shot = trav(&[
+    trav_ok(&[
         "sim",
         "--scenario",
         "park",
         "--preview",
         png.to_str().unwrap(),
     ]);
-    assert!(
-        shot.status.success(),
-        "{}",
-        String::from_utf8_lossy(&shot.stderr)
-    );
     let picture = image::open(&png).unwrap();
     assert_eq!(picture.height(), 360);
     std::fs::remove_dir_all(&dir).ok();
@@ -388,7 +359,7 @@ fn run_turns_a_recording_into_maps_and_experience() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let bag = dir.join("bag");
-    let rec = trav(&[
+    trav_ok(&[
         "sim",
         "--scenario",
         "campus-grass",
@@ -397,24 +368,14 @@ fn run_turns_a_recording_into_maps_and_experience() {
         "--out",
         bag.to_str().unwrap(),
     ]);
-    assert!(
-        rec.status.success(),
-        "{}",
-        String::from_utf8_lossy(&rec.stderr)
-    );
     let out = dir.join("out");
-    let run = trav(&[
+    let run = trav_ok(&[
         "run",
         bag.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
         "--json",
     ]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
     let summary: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
     // (A VLP-16 sees the ground from 3 m ahead on: the first metres are not learned.)
     assert_eq!(summary["clouds"], 81);
@@ -463,7 +424,7 @@ fn run_turns_a_recording_into_maps_and_experience() {
 
     // Learning continues from a saved experience.
     let more = dir.join("more");
-    let again = trav(&[
+    let again = trav_ok(&[
         "run",
         bag.to_str().unwrap(),
         "--out",
@@ -472,11 +433,6 @@ fn run_turns_a_recording_into_maps_and_experience() {
         "--experience-in",
         out.join("experience.birch").to_str().unwrap(),
     ]);
-    assert!(
-        again.status.success(),
-        "{}",
-        String::from_utf8_lossy(&again.stderr)
-    );
     let s2: serde_json::Value = serde_json::from_slice(&again.stdout).unwrap();
     assert!(s2["subclusters"].as_u64() >= summary["subclusters"].as_u64());
 
@@ -530,7 +486,7 @@ fn run_turns_a_recording_into_maps_and_experience() {
 fn demo_scores_every_method_and_eval_of_trav_run_agrees() {
     let dir = std::env::temp_dir().join(format!("trav-cli-demo-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let demo = trav(&[
+    let demo = trav_ok(&[
         "demo",
         "--scenario",
         "campus-grass",
@@ -539,11 +495,6 @@ fn demo_scores_every_method_and_eval_of_trav_run_agrees() {
         "--out",
         dir.to_str().unwrap(),
     ]);
-    assert!(
-        demo.status.success(),
-        "{}",
-        String::from_utf8_lossy(&demo.stderr)
-    );
     let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
     assert!(
         md.contains("## campus-grass") && md.contains("| pathway |"),
@@ -576,7 +527,7 @@ fn demo_scores_every_method_and_eval_of_trav_run_agrees() {
     )
     .unwrap();
     let out = dir.join("run");
-    let run = trav(&[
+    trav_ok(&[
         "run",
         bag.to_str().unwrap(),
         "--config",
@@ -584,12 +535,7 @@ fn demo_scores_every_method_and_eval_of_trav_run_agrees() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    let eval = trav(&[
+    let eval = trav_ok(&[
         "eval",
         bag.to_str().unwrap(),
         "--maps",
@@ -598,11 +544,6 @@ fn demo_scores_every_method_and_eval_of_trav_run_agrees() {
         config.to_str().unwrap(),
         "--json",
     ]);
-    assert!(
-        eval.status.success(),
-        "{}",
-        String::from_utf8_lossy(&eval.stderr)
-    );
     let scored: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
     let experience = &scored["results"][0];
     assert_eq!(experience["method"], "experience");
