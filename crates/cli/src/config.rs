@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use trav_mapping::{FootprintConfig, FusionConfig, MapSpec};
-use trav_traversability::{GeometricLimits, LayerConfig, LearningGate};
+use trav_traversability::{check_learning_spans, GeometricLimits, LayerConfig, LearningGate};
 
 /// Everything `trav` can be configured with. Sections are added by the issues that
 /// build their parts.
@@ -413,12 +413,8 @@ impl TravConfig {
         self.traversability
             .validate()
             .map_err(|e| anyhow::anyhow!("{e}"))?;
-        if self.topics.learning == LearningGate::Spans {
-            let valid = |[a, b]: &[f64; 2]| a.is_finite() && b.is_finite() && *a >= 0.0 && a < b;
-            if self.topics.spans.is_empty() || !self.topics.spans.iter().all(valid) {
-                bail!("[topics] learning = \"spans\" needs spans = [[start, end], …] in seconds, 0 ≤ start < end");
-            }
-        }
+        check_learning_spans(self.topics.learning, &self.topics.spans)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
         self.geometric
             .validate("geometric")
             .map_err(|e| anyhow::anyhow!("{e}"))?;

@@ -17,10 +17,10 @@ use trav_gridmap::GridMap;
 use trav_mapping::elevation::{BLUE, ELEVATION, GREEN, RED};
 use trav_rosbag::mcap_bag::BagReader;
 use trav_sim::{record, scenario, RecordOptions, WorldSpec, SCENARIOS};
-use trav_traversability::TRAVERSABILITY;
+use trav_traversability::{apply_veto, geometric_verdict, TRAVERSABILITY};
 
 use crate::config::{EncoderKind, TravConfig};
-use crate::eval::{coverage, geometric_layer, judged_share, truth_options, GEOMETRIC};
+use crate::eval::{coverage, judged_share, truth_options, GEOMETRIC};
 use crate::figures::scenario_figure;
 use crate::plot::{line_plot, Series};
 use crate::replay::{build_pipeline, replay, resolve_topics};
@@ -48,14 +48,6 @@ pub const HANDCRAFTED: &str = "hand-crafted";
 pub const VAE: &str = "VAE";
 pub const VAE_VETO: &str = "VAE + veto";
 
-/// `values` with the cells the geometric check rejects set to 0 (NaN kept).
-fn vetoed(values: &[f32], geometric: &[f32]) -> Vec<f32> {
-    values
-        .iter()
-        .zip(geometric)
-        .map(|(&v, &g)| if g == 0.0 && !v.is_nan() { 0.0 } else { v })
-        .collect()
-}
 const RESOLUTION: f64 = 0.1;
 /// ε for the hand-crafted features, whose distances are on another scale than the
 /// VAE's: chosen like the default on the held-out world (`ENCODER=handcrafted
@@ -201,11 +193,12 @@ fn run_method(
             Some(cover),
         )?;
         if let Some((g, v)) = baselines {
-            let geo = geometric_layer(map, &limits)?;
+            let geo = geometric_verdict(map, &limits)?;
             evaluator.observe(g, t, map, &geo, Some(cover))?;
             // What `[safety] veto = true` publishes: the layer is rewritten whole at
             // every update, so the veto is this post-processing, exactly.
-            let vetoed = vetoed(map.layer(TRAVERSABILITY)?.data(), &geo);
+            let mut vetoed = map.layer(TRAVERSABILITY)?.data().to_vec();
+            apply_veto(&mut vetoed, &geo);
             evaluator.observe(v, t, map, &vetoed, Some(cover))?;
         }
         Ok(())
@@ -331,7 +324,7 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
     let vae = 2;
 
     // Figure and curves.
-    let geo = geometric_layer(&vae_map, &vae_config.geometric)?;
+    let geo = geometric_verdict(&vae_map, &vae_config.geometric)?;
     scenario_figure(
         &dir.join("maps.png"),
         &vae_map,

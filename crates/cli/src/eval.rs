@@ -11,12 +11,10 @@ use trav_eval::report::{adaptation_table, checkpoint_table, final_table};
 use trav_eval::{ground_truth_from_bag, DrivenGate, Evaluator, TruthOptions};
 use trav_gridmap::convert::GridMapMsgData;
 use trav_gridmap::GridMap;
-use trav_mapping::elevation::{ELEVATION, RED};
+use trav_mapping::elevation::RED;
 use trav_rosbag::mcap_bag::{BagReader, ReadOrder};
 use trav_rosbag::msg::GridMapMsg;
-use trav_traversability::{
-    geometric_traversability, GeometricLimits, LearningGate, TRAVERSABILITY,
-};
+use trav_traversability::{geometric_verdict, LearningGate, TRAVERSABILITY};
 
 use crate::config::TravConfig;
 use crate::run::TOPIC_GRID_MAP;
@@ -58,16 +56,6 @@ pub fn truth_options(config: &TravConfig, resolution: f64) -> TruthOptions {
             LearningGate::Spans => DrivenGate::Spans(config.topics.spans.clone()),
         },
     }
-}
-
-/// The geometric baseline's verdict on `map`'s elevation layer.
-pub fn geometric_layer(map: &GridMap, limits: &GeometricLimits) -> Result<Vec<f32>> {
-    let size = map.size();
-    let elevation = map.layer(ELEVATION)?;
-    Ok(
-        geometric_traversability(elevation.data(), size.nx, size.ny, map.resolution(), limits)
-            .traversable,
-    )
 }
 
 /// The cells every method is scored on: those the experience layer judged — cells
@@ -154,7 +142,7 @@ pub fn run(o: Options) -> Result<()> {
                 layer.data(),
                 Some(coverage),
             )?;
-            let geo = geometric_layer(&map, &config.geometric)?;
+            let geo = geometric_verdict(&map, &config.geometric)?;
             evaluator.observe(geometric, m.log_time_ns, &map, &geo, Some(coverage))?;
             scored += 1;
             Ok(ControlFlow::Continue(()))

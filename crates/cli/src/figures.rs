@@ -8,6 +8,7 @@ use anyhow::{Context, Result};
 use image::{Rgb, RgbImage};
 use trav_eval::GroundTruth;
 use trav_gridmap::GridMap;
+use trav_mapping::elevation::{BLUE, GREEN, RED};
 
 const TRAVERSABLE: [u8; 3] = [46, 160, 67];
 const NOT: [u8; 3] = [200, 48, 40];
@@ -38,14 +39,10 @@ pub fn scenario_figure(
     let pillars = &truth.pillars;
     let truth_of = |i: usize| -> Option<bool> {
         let index = geometry.index_of_linear(i)?;
-        let j = pillars
-            .geometry()
-            .index_of(geometry.cell_center(index))
-            .and_then(|j| pillars.geometry().linear(j))?;
-        pillars.label(j, driven)
+        pillars.label(pillars.cell_at(geometry.cell_center(index))?, driven)
     };
     let mut panels = Vec::new();
-    let rgb = map.layers_data(&["r", "g", "b"])?;
+    let rgb = map.layers_data(&[RED, GREEN, BLUE])?;
     panels.push(panel(map, |i| {
         let c = [rgb[0][i], rgb[1][i], rgb[2][i]];
         if c[0].is_nan() {

@@ -291,7 +291,7 @@ fn push_message(
         && topic == config.topics.joy
         && m.type_name == "sensor_msgs/msg/Joy"
     {
-        let held = m.decode::<Joy>()?.buttons.get(config.topics.joy_button) == Some(&1);
+        let held = m.decode::<Joy>()?.button_held(config.topics.joy_button);
         updated |= pipeline
             .push(Frame::Teleop {
                 stamp_ns: m.log_time_ns,

@@ -114,7 +114,7 @@ pub fn ground_truth_from_bag(bag: &Path, options: &TruthOptions) -> Result<Groun
             t if matches!(&state.options.gate, DrivenGate::Joy { topic, .. } if topic == t) => {
                 m.decode::<Joy>().map_err(EvalError::from).map(|joy| {
                     if let DrivenGate::Joy { button, .. } = &state.options.gate {
-                        state.gate_on = joy.buttons.get(*button) == Some(&1);
+                        state.gate_on = joy.button_held(*button);
                     }
                 })
             }

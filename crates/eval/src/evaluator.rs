@@ -19,6 +19,9 @@ pub const ADAPTED_FRACTION: f64 = 0.8;
 pub struct Sample {
     /// Seconds since the start of the recording.
     pub t: f64,
+    /// The recording's stamp of the scored map.
+    #[serde(skip)]
+    pub stamp_ns: u64,
     /// Index of the driven-set stage, `None` before anything was driven.
     pub stage: Option<usize>,
     pub scores: Scores,
@@ -100,15 +103,11 @@ impl<'a> Evaluator<'a> {
         self.tracks[method]
             .samples
             .last()
-            .is_none_or(|s| stamp_ns >= self.stamp_of(s.t) + self.period_ns)
+            .is_none_or(|s| stamp_ns >= s.stamp_ns + self.period_ns)
     }
 
     fn seconds(&self, stamp_ns: u64) -> f64 {
         stamp_ns.saturating_sub(self.truth.span_ns.0) as f64 * 1e-9
-    }
-
-    fn stamp_of(&self, t: f64) -> u64 {
-        self.truth.span_ns.0 + (t * 1e9).round() as u64
     }
 
     /// Scores `values` (a layer of `map`'s geometry) at `stamp_ns`. The cells scored
@@ -137,7 +136,6 @@ impl<'a> Evaluator<'a> {
         }
         let driven = self.truth.timeline.at(stamp_ns);
         let pillars = &self.truth.pillars;
-        let truth_geometry = pillars.geometry();
         let geometry = map.geometry();
         let mut confusion = Confusion::default();
         let mut class_cells = vec![(0u32, 0u32); MAX_CLASSES];
@@ -149,10 +147,7 @@ impl<'a> Evaluator<'a> {
                     continue;
                 }
                 let centre = geometry.cell_center(Index { ix, iy });
-                let Some(j) = truth_geometry
-                    .index_of(centre)
-                    .and_then(|j| truth_geometry.linear(j))
-                else {
+                let Some(j) = pillars.cell_at(centre) else {
                     continue;
                 };
                 let Some(label) = pillars.label(j, driven) else {
@@ -170,6 +165,7 @@ impl<'a> Evaluator<'a> {
         }
         let sample = Sample {
             t: self.seconds(stamp_ns),
+            stamp_ns,
             stage: self.truth.timeline.stage(stamp_ns),
             scores: confusion.scores(),
             class_cells,

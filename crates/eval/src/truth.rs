@@ -105,13 +105,16 @@ impl PillarMap {
         if class as usize >= MAX_CLASSES {
             return;
         }
-        if let Some(i) = self
-            .geometry
-            .index_of(position)
-            .and_then(|i| self.geometry.linear(i))
-        {
+        if let Some(i) = self.cell_at(position) {
             self.classes[i] |= 1 << class;
         }
+    }
+
+    /// The cell (row-major index) holding a map-frame position, if inside.
+    pub fn cell_at(&self, position: [f64; 2]) -> Option<usize> {
+        self.geometry
+            .index_of(position)
+            .and_then(|i| self.geometry.linear(i))
     }
 
     /// The classes seen in cell `i` (row-major, as the grid map's layers).

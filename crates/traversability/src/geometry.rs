@@ -12,6 +12,8 @@
 //! the cost per cell does not grow with the radius.
 
 use serde::{Deserialize, Serialize};
+use trav_gridmap::{GridMap, GridMapError};
+use trav_mapping::elevation::ELEVATION;
 
 /// The robot's geometric limits (defaults: a Clearpath Husky).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -220,4 +222,27 @@ pub fn geometric_traversability(
         }
     }
     out
+}
+
+/// The verdict (1 / 0 / NaN) on a grid map's `elevation` layer.
+pub fn geometric_verdict(
+    map: &GridMap,
+    limits: &GeometricLimits,
+) -> Result<Vec<f32>, GridMapError> {
+    let size = map.size();
+    let elevation = map.layer(ELEVATION)?;
+    Ok(
+        geometric_traversability(elevation.data(), size.nx, size.ny, map.resolution(), limits)
+            .traversable,
+    )
+}
+
+/// The safety veto: cells the geometric `verdict` rejects (0) are set to 0 in `values`;
+/// unknown values stay unknown. What `[safety] veto` does to the published layer.
+pub fn apply_veto(values: &mut [f32], verdict: &[f32]) {
+    for (v, ok) in values.iter_mut().zip(verdict) {
+        if *ok == 0.0 && !v.is_nan() {
+            *v = 0.0;
+        }
+    }
 }

@@ -16,10 +16,11 @@ use std::collections::{HashMap, HashSet};
 
 use rayon::prelude::*;
 use trav_birch::Birch;
-use trav_encoder::{Encoder, PATCH_LEN, PATCH_SIZE};
+use trav_encoder::{Encoder, PATCH_LEN};
 use trav_gridmap::{GridMap, GridMapError};
 
 use crate::config::LayerConfig;
+use crate::counts::CellCounts;
 use crate::distance::Centres;
 use crate::kernel::{centre_kernel, score};
 use crate::patches::{quantise, InputLayers, INPUTS};
@@ -156,14 +157,7 @@ impl TraversabilityLayer {
         );
         let inputs = InputLayers::of(map)?;
         let current: Vec<&[f32]> = map.layers_data(&INPUTS)?;
-        let dirty = self.dirty_table(&current, offset, nx, ny);
-        let dirty_in = |ix: usize, iy: usize| {
-            let n = PATCH_SIZE;
-            let w = nx + 1;
-            dirty[(iy + n) * w + ix + n] + dirty[iy * w + ix]
-                - dirty[iy * w + ix + n]
-                - dirty[(iy + n) * w + ix]
-        };
+        let dirty = self.dirty_counts(&current, offset, nx, ny);
 
         // The window lattice inside the map.
         let (n, s) = (self.config.window as i64, self.config.step as i64);
@@ -194,10 +188,10 @@ impl TraversabilityLayer {
             .copied()
             .filter(|&p| {
                 let (ix, iy) = local(p);
-                !self.windows.contains_key(&p) || dirty_in(ix, iy) > 0
+                !self.windows.contains_key(&p) || dirty.in_window(ix, iy) > 0
             })
             .collect();
-        let unknown = inputs.unknown_table();
+        let unknown = inputs.unknown_counts();
         let max_unknown = self.max_unknown_cells as u32;
         let read: Vec<Option<Vec<f32>>> = todo
             .par_iter()
@@ -336,44 +330,38 @@ impl TraversabilityLayer {
     /// A summed-area table ((nx+1) × (ny+1)) of cells whose inputs differ from the
     /// previous update's at the same world cell (cells it did not cover count as
     /// changed).
-    fn dirty_table(
+    fn dirty_counts(
         &self,
         current: &[&[f32]],
         offset: (i64, i64),
         nx: usize,
         ny: usize,
-    ) -> Vec<u32> {
-        let w = nx + 1;
-        let mut sat = vec![0u32; w * (ny + 1)];
-        let mut changed = vec![true; nx];
-        for iy in 0..ny {
+    ) -> CellCounts {
+        CellCounts::build(nx, ny, |iy, changed| {
             changed.fill(true);
-            if let Some(p) = &self.previous {
-                let py = iy as i64 + offset.1 - p.offset.1;
-                if (0..p.ny as i64).contains(&py) {
-                    // The columns both placements share, compared channel by channel.
-                    let dx = offset.0 - p.offset.0;
-                    let (lo, hi) = ((-dx).max(0), (p.nx as i64 - dx).min(nx as i64));
-                    if lo < hi {
-                        let (lo, hi) = (lo as usize, hi as usize);
-                        changed[lo..hi].fill(false);
-                        for (c, now) in current.iter().enumerate() {
-                            let row = &now[iy * nx..(iy + 1) * nx];
-                            let before = &p.inputs[c][py as usize * p.nx..(py as usize + 1) * p.nx];
-                            for ix in lo..hi {
-                                let was = before[(ix as i64 + dx) as usize];
-                                changed[ix] |= !same_bits(quantise(c, row[ix]), quantise(c, was));
-                            }
-                        }
-                    }
+            let Some(p) = &self.previous else {
+                return;
+            };
+            let py = iy as i64 + offset.1 - p.offset.1;
+            if !(0..p.ny as i64).contains(&py) {
+                return;
+            }
+            // The columns both placements share, compared channel by channel.
+            let dx = offset.0 - p.offset.0;
+            let (lo, hi) = ((-dx).max(0), (p.nx as i64 - dx).min(nx as i64));
+            if lo >= hi {
+                return;
+            }
+            let (lo, hi) = (lo as usize, hi as usize);
+            changed[lo..hi].fill(false);
+            for (c, now) in current.iter().enumerate() {
+                let row = &now[iy * nx..(iy + 1) * nx];
+                let before = &p.inputs[c][py as usize * p.nx..(py as usize + 1) * p.nx];
+                for ix in lo..hi {
+                    let was = before[(ix as i64 + dx) as usize];
+                    changed[ix] |= !same_bits(quantise(c, row[ix]), quantise(c, was));
                 }
             }
-            let mut row_sum = 0u32;
-            for ix in 0..nx {
-                row_sum += u32::from(changed[ix]);
-                sat[(iy + 1) * w + ix + 1] = sat[iy * w + ix + 1] + row_sum;
-            }
-        }
-        sat
+        })
     }
 }

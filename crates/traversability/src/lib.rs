@@ -10,6 +10,7 @@
 //! the window's mean, channel by channel (learner and layer alike).
 
 pub mod config;
+pub mod counts;
 pub mod distance;
 pub mod geometry;
 pub mod kernel;
@@ -19,7 +20,12 @@ pub mod patches;
 pub mod pipeline;
 
 pub use config::LayerConfig;
-pub use geometry::{geometric_traversability, GeometricLimits, Geometry};
+pub use geometry::{
+    apply_veto, geometric_traversability, geometric_verdict, GeometricLimits, Geometry,
+};
 pub use layer::{LayerError, TraversabilityLayer, UpdateStats, TRAVERSABILITY};
 pub use learner::{LearnStats, Learner};
-pub use pipeline::{Frame, LearningGate, Pipeline, PipelineConfig, PipelineError, PipelineStats};
+pub use pipeline::{
+    check_learning_spans, Frame, LearningGate, Pipeline, PipelineConfig, PipelineError,
+    PipelineStats,
+};

@@ -9,6 +9,8 @@ use trav_encoder::{PATCH_CHANNELS, PATCH_LEN, PATCH_SIZE};
 use trav_gridmap::{GridMap, GridMapError};
 use trav_mapping::elevation::{BLUE, ELEVATION, GREEN, RED};
 
+use crate::counts::CellCounts;
+
 /// The layers the encoders read, in their channel order.
 pub const INPUTS: [&str; PATCH_CHANNELS] = [RED, GREEN, BLUE, ELEVATION];
 
@@ -27,24 +29,18 @@ impl<'a> InputLayers<'a> {
         })
     }
 
-    /// A summed-area table of unknown cells (any input channel NaN), `(nx + 1) ×
-    /// (ny + 1)` with a zero first row and column: how many cells of a window are
-    /// unknown, in O(1), so that windows [`read`](Self::read) would refuse are refused
-    /// without copying them — most of a fixed map's windows, far from the robot.
-    pub fn unknown_table(&self) -> UnknownTable {
+    /// Unknown cells (any input channel NaN) per window, so that windows
+    /// [`read`](Self::read) would refuse are refused without copying them — most of a
+    /// fixed map's windows, far from the robot.
+    pub fn unknown_counts(&self) -> CellCounts {
         let nx = self.nx;
         let ny = self.layers[0].len() / nx.max(1);
-        let w = nx + 1;
-        let mut sums = vec![0u32; w * (ny + 1)];
-        for iy in 0..ny {
-            let mut row = 0u32;
-            for ix in 0..nx {
+        CellCounts::build(nx, ny, |iy, flags| {
+            for (ix, f) in flags.iter_mut().enumerate() {
                 let i = iy * nx + ix;
-                row += u32::from(self.layers.iter().any(|l| l[i].is_nan()));
-                sums[(iy + 1) * w + ix + 1] = sums[iy * w + ix + 1] + row;
+                *f = self.layers.iter().any(|l| l[i].is_nan());
             }
-        }
-        UnknownTable { sums, w }
+        })
     }
 
     /// Copies the window whose min cell is (ix, iy) into `out` (channel-major) and
@@ -107,20 +103,4 @@ pub fn quantise(c: usize, v: f32) -> f32 {
         (1000.0, 1.0 / 1000.0)
     };
     (((v as f64 * scale + MAGIC) - MAGIC) * step) as f32
-}
-
-/// See [`InputLayers::unknown_table`].
-pub struct UnknownTable {
-    sums: Vec<u32>,
-    w: usize,
-}
-
-impl UnknownTable {
-    /// Unknown cells of the window whose min cell is (ix, iy).
-    pub fn in_window(&self, ix: usize, iy: usize) -> u32 {
-        let (n, w) = (PATCH_SIZE, self.w);
-        self.sums[(iy + n) * w + ix + n] + self.sums[iy * w + ix]
-            - self.sums[iy * w + ix + n]
-            - self.sums[(iy + n) * w + ix]
-    }
 }

@@ -6,14 +6,13 @@ use serde::{Deserialize, Serialize};
 use trav_birch::Birch;
 use trav_encoder::Encoder;
 use trav_gridmap::GridMap;
-use trav_mapping::elevation::ELEVATION;
 use trav_mapping::{
     CameraIntrinsics, Diagnostics, FootprintConfig, FootprintTracker, Fuser, FusionConfig, Image,
     Isometry, MapSpec, Points,
 };
 
 use crate::config::LayerConfig;
-use crate::geometry::{geometric_traversability, GeometricLimits};
+use crate::geometry::{apply_veto, geometric_verdict, GeometricLimits};
 use crate::layer::{LayerError, TraversabilityLayer, UpdateStats, TRAVERSABILITY};
 use crate::learner::{LearnStats, Learner};
 
@@ -30,6 +29,19 @@ pub enum LearningGate {
     Joy,
     /// Only within [`PipelineConfig::learning_spans`].
     Spans,
+}
+
+/// With [`LearningGate::Spans`], the spans must be `[start, end)` seconds with
+/// `0 ≤ start < end`, and at least one.
+pub fn check_learning_spans(gate: LearningGate, spans: &[[f64; 2]]) -> Result<(), String> {
+    let valid = |[a, b]: &[f64; 2]| a.is_finite() && b.is_finite() && *a >= 0.0 && a < b;
+    if gate == LearningGate::Spans && (spans.is_empty() || !spans.iter().all(valid)) {
+        return Err(
+            "[topics] learning = \"spans\" needs spans = [[start, end], …] in seconds, 0 ≤ start < end"
+                .into(),
+        );
+    }
+    Ok(())
 }
 
 impl LearningGate {
@@ -172,14 +184,8 @@ impl Pipeline {
                 "[traversability] update_every must be at least 1".into(),
             ));
         }
-        if config.learning == LearningGate::Spans {
-            let valid = |[a, b]: &[f64; 2]| a.is_finite() && b.is_finite() && *a >= 0.0 && a < b;
-            if config.learning_spans.is_empty() || !config.learning_spans.iter().all(valid) {
-                return Err(PipelineError::Config(
-                    "[topics] learning = \"spans\" needs spans = [[start, end], …] in seconds, 0 ≤ start < end".into(),
-                ));
-            }
-        }
+        check_learning_spans(config.learning, &config.learning_spans)
+            .map_err(PipelineError::Config)?;
         if let Some(limits) = &config.veto {
             limits
                 .validate("geometric")
@@ -277,27 +283,17 @@ impl Pipeline {
     /// Zeroes the cells the geometric check rejects (the layer is rewritten whole by
     /// every update, so a veto never outlives the geometry that caused it).
     fn apply_veto(&mut self) -> Result<(), PipelineError> {
-        use trav_gridmap::GridMapError;
         let Some(limits) = &self.config.veto else {
             return Ok(());
         };
         let map = self.fuser.map_mut();
-        let size = map.size();
-        let geometry = geometric_traversability(
-            map.layer(ELEVATION).map_err(LayerError::from)?.data(),
-            size.nx,
-            size.ny,
-            map.resolution(),
-            limits,
+        let verdict = geometric_verdict(map, limits).map_err(LayerError::from)?;
+        apply_veto(
+            map.layer_mut(TRAVERSABILITY)
+                .map_err(LayerError::from)?
+                .data(),
+            &verdict,
         );
-        let mut layer = map
-            .layer_mut(TRAVERSABILITY)
-            .map_err(|e: GridMapError| LayerError::from(e))?;
-        for (v, ok) in layer.data().iter_mut().zip(&geometry.traversable) {
-            if *ok == 0.0 && !v.is_nan() {
-                *v = 0.0;
-            }
-        }
         self.stats.veto_updates += 1;
         Ok(())
     }

@@ -270,6 +270,13 @@ pub struct Joy {
     pub buttons: Vec<i32>,
 }
 
+impl Joy {
+    /// Whether button `index` is pressed (1); a missing button is not.
+    pub fn button_held(&self, index: usize) -> bool {
+        self.buttons.get(index) == Some(&1)
+    }
+}
+
 impl RosMessage for Joy {
     const DEF: &'static TypeDef = &JOY;
 
