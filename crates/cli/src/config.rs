@@ -6,6 +6,7 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use trav_mapping::{FootprintConfig, FusionConfig, MapSpec};
+use trav_node::NodeConfig;
 use trav_traversability::{check_learning_spans, GeometricLimits, LayerConfig, LearningGate};
 
 /// Everything `trav` can be configured with. Sections are added by the issues that
@@ -23,6 +24,7 @@ pub struct TravConfig {
     pub geometric: GeometricLimits,
     pub safety: SafetyConfig,
     pub evaluation: EvaluationConfig,
+    pub node: NodeConfig,
 }
 
 /// The optional geometric safety veto on the learned layer.
@@ -142,6 +144,37 @@ impl Default for OutputConfig {
 
 /// Comments printed above each key by `trav config --print-defaults`.
 const KEY_DOCS: &[(&str, &str, &str)] = &[
+    ("node", "domain_id", "DDS domain (ROS_DOMAIN_ID), 0–232"),
+    (
+        "node",
+        "input_reliability",
+        "sensor subscriptions: \"best_effort\" (ROS 2 sensor-data QoS, matches every publisher) or \"reliable\"",
+    ),
+    ("node", "occupancy_topic", "nav_msgs/OccupancyGrid for Nav2 (transient local), after every layer update"),
+    ("node", "grid_map_topic", "grid_map_msgs/GridMap with every layer (transient local)"),
+    ("node", "grid_map_period", "seconds between two GridMaps (0: every layer update)"),
+    ("node", "diagnostics_topic", "diagnostic_msgs/DiagnosticArray: model size, latency, drops"),
+    ("node", "diagnostics_period", "seconds between two diagnostics messages"),
+    (
+        "node",
+        "control_prefix",
+        "PREFIX/learning (std_msgs/Bool) switches learning; PREFIX/save, PREFIX/load (std_msgs/String, a file or \"\") save and load the experience",
+    ),
+    (
+        "node",
+        "experience",
+        "experience file: loaded at start if it exists, saved atomically on shutdown, every autosave_period and on PREFIX/save",
+    ),
+    ("node", "autosave_period", "seconds between automatic saves (0: on shutdown and on request only)"),
+    (
+        "node",
+        "fleet_topic",
+        "trav_msgs/Experience topic on which robots share what they learn (\"\": no fleet learning)",
+    ),
+    ("node", "fleet_period", "seconds between two fleet messages"),
+    ("node", "robot_id", "this robot's name in fleet messages (\"\": host name and process id)"),
+    ("node", "max_queued_messages", "bound of the receive queue (messages): the oldest are dropped past it"),
+    ("node", "max_queued_mib", "bound of the receive queue (MiB)"),
     ("map", "frame_id", "fixed frame the map lives in and is published in"),
     (
         "map",
@@ -351,6 +384,10 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
 
 const SECTION_DOCS: &[(&str, &str)] = &[
     (
+        "node",
+        "`trav node`: the live ROS 2 node over DDS (no ROS installation needed).",
+    ),
+    (
         "map",
         "The multi-layer grid map the LiDAR and camera are fused into.",
     ),
@@ -415,6 +452,7 @@ impl TravConfig {
             .map_err(|e| anyhow::anyhow!("{e}"))?;
         check_learning_spans(self.topics.learning, &self.topics.spans)
             .map_err(|e| anyhow::anyhow!("{e}"))?;
+        self.node.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
         self.geometric
             .validate("geometric")
             .map_err(|e| anyhow::anyhow!("{e}"))?;

@@ -205,7 +205,6 @@ fn run_method(
     };
     let end = replay(
         &reader,
-        &config,
         &inputs,
         &mut pipeline,
         &ProgressBar::hidden(),

@@ -6,6 +6,7 @@ mod config;
 mod demo;
 mod eval;
 mod figures;
+mod node;
 mod plot;
 mod replay;
 mod run;
@@ -37,6 +38,10 @@ enum Command {
     Run(run::Options),
     /// Score the maps of `trav run` against a bag's ground truth.
     Eval(eval::Options),
+    /// Run as a live ROS 2 node over DDS (no ROS installation needed): sensor topics in, GridMap and Nav2 OccupancyGrid out.
+    Node(node::Options),
+    /// Publish a bag over DDS at its own pace, as `ros2 bag play` does (no ROS needed).
+    Play(node::PlayArgs),
     /// Train the patch VAE on a folder of texture images.
     TrainEncoder(train_encoder::Options),
     /// Measure the performance figures quoted in the READMEs on this machine.
@@ -110,6 +115,14 @@ fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Run(options) => {
             run::run(options)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Node(options) => {
+            node::run(options)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Play(options) => {
+            node::play_bag(options)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Eval(options) => {

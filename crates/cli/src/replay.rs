@@ -11,10 +11,10 @@ use indicatif::ProgressBar;
 use trav_birch::{Birch, BirchParams};
 use trav_encoder::{Encoder, HandcraftedEncoder, VaeEncoder, VaeWeights};
 use trav_mapping::CameraConfig;
-use trav_rosbag::frames::{camera_intrinsics, compressed_image, image, points, transforms};
+use trav_node::{CameraTopics, Message, Routes};
 use trav_rosbag::mcap_bag::BagReader;
-use trav_rosbag::msg::{Bool, CameraInfo, CompressedImage, Image, Joy, PointCloud2, TfMessage};
-use trav_traversability::{Frame, LearningGate, Pipeline, PipelineConfig};
+use trav_rosbag::msg::{Image, RosMessage};
+use trav_traversability::{LearningGate, Pipeline, PipelineConfig};
 
 use crate::config::{EncoderKind, TravConfig};
 
@@ -43,11 +43,31 @@ pub fn encoder(config: &TravConfig) -> Result<Box<dyn Encoder>> {
 
 /// What a bag offers the pipeline.
 pub struct Inputs {
-    pub clouds: Vec<String>,
-    /// (image topic, camera_info topic, camera index in the pipeline).
-    pub cameras: Vec<(String, String, usize)>,
+    /// Which topic feeds what (cameras are filled in by [`build_pipeline`]).
+    pub routes: Routes,
+    /// Image topic → its type (raw or compressed).
+    image_types: Vec<(String, String)>,
     /// Messages in the bag (for progress).
     pub messages: u64,
+}
+
+impl Inputs {
+    /// The inputs of a live node: the configured clouds and learning topics, and the
+    /// types of the topics seen on the network.
+    pub fn live(config: &TravConfig, topics: &[(String, String)]) -> Self {
+        let mut routes = Routes::for_learning(
+            config.topics.learning,
+            &config.topics.teleop,
+            &config.topics.joy,
+            config.topics.joy_button,
+        );
+        routes.clouds = config.topics.clouds.clone();
+        Inputs {
+            routes,
+            image_types: topics.to_vec(),
+            messages: 0,
+        }
+    }
 }
 
 /// Finds the topics to read in `reader`'s bag: the configured clouds, or every
@@ -117,15 +137,25 @@ pub fn resolve_topics(bag: &Path, reader: &BagReader, config: &mut TravConfig) -
             config.topics.joy
         );
     }
+    let mut routes = Routes::for_learning(
+        config.topics.learning,
+        &config.topics.teleop,
+        &config.topics.joy,
+        config.topics.joy_button,
+    );
+    routes.clouds = clouds;
     Ok(Inputs {
-        clouds,
-        cameras: Vec::new(),
+        routes,
+        image_types: topics
+            .iter()
+            .map(|t| (t.name.clone(), t.type_name.clone()))
+            .collect(),
         messages: topics.iter().map(|t| t.message_count).sum(),
     })
 }
 
 /// The pipeline of `config`, starting from a saved experience or an empty model;
-/// `inputs.cameras` gets the pipeline's camera indices.
+/// `inputs.routes` gets the cameras with their indices in the pipeline.
 pub fn build_pipeline(
     config: &TravConfig,
     experience_in: Option<&Path>,
@@ -155,16 +185,22 @@ pub fn build_pipeline(
         veto: config.safety.veto.then(|| config.geometric.clone()),
     };
     let pipeline = Pipeline::new(pipeline_config, encoder, model)?;
-    inputs.cameras = config
+    inputs.routes.cameras = config
         .fusion
         .cameras
         .iter()
         .filter_map(|c| {
-            Some((
-                c.name.clone(),
-                info_topic(&c.name),
-                pipeline.camera_index(&c.name)?,
-            ))
+            let image_type = inputs
+                .image_types
+                .iter()
+                .find(|(name, _)| *name == c.name)
+                .map_or_else(|| Image::type_name(), |(_, ty)| ty.clone());
+            Some(CameraTopics {
+                image: c.name.clone(),
+                image_type,
+                info: info_topic(&c.name),
+                index: pipeline.camera_index(&c.name)?,
+            })
         })
         .collect();
     Ok(pipeline)
@@ -183,7 +219,6 @@ pub struct ReplayEnd {
 /// (clouds still waiting for images, the last clouds) did.
 pub fn replay(
     reader: &BagReader,
-    config: &TravConfig,
     inputs: &Inputs,
     pipeline: &mut Pipeline,
     bar: &ProgressBar,
@@ -199,7 +234,15 @@ pub fn replay(
         }
         span = Some(span.map_or((m.log_time_ns, m.log_time_ns), |(a, _)| (a, m.log_time_ns)));
         let step = (|| -> Result<()> {
-            let updated = push_message(&m, config, inputs, pipeline)?;
+            let updated = inputs.routes.push(
+                Message {
+                    topic: &m.topic,
+                    type_name: &m.type_name,
+                    bytes: &m.data,
+                    time_ns: Some(m.log_time_ns),
+                },
+                pipeline,
+            )?;
             if updated {
                 on_update(pipeline, m.log_time_ns)?;
             }
@@ -231,103 +274,4 @@ pub fn replay(
         }
     }
     Ok(ReplayEnd { span, failure })
-}
-
-/// One message into the pipeline; whether it led to a layer update (a cloud may wait
-/// for its image and be fused when that arrives).
-fn push_message(
-    m: &trav_rosbag::mcap_bag::BagMessage,
-    config: &TravConfig,
-    inputs: &Inputs,
-    pipeline: &mut Pipeline,
-) -> Result<bool> {
-    let mut updated = false;
-    let topic = m.topic.as_str();
-    if topic == "/tf" || topic == "/tf_static" {
-        let msg = m.decode::<TfMessage>()?;
-        for (parent, child, stamp_ns, transform) in transforms(&msg) {
-            updated |= pipeline
-                .push(Frame::Transform {
-                    parent,
-                    child,
-                    stamp_ns,
-                    transform,
-                    is_static: topic == "/tf_static",
-                })?
-                .is_some();
-        }
-    } else if let Some((_, _, camera)) = inputs.cameras.iter().find(|c| c.0 == topic) {
-        let (stamp, frame, decoded) = if m.type_name == "sensor_msgs/msg/CompressedImage" {
-            let msg = m.decode::<CompressedImage>()?;
-            let img = compressed_image(&msg).map_err(|e| e.to_string());
-            (msg.header.stamp.to_nanos(), msg.header.frame_id, img)
-        } else {
-            let msg = m.decode::<Image>()?;
-            let img = image(&msg).map_err(|e| e.to_string());
-            (
-                msg.header.stamp.to_nanos(),
-                msg.header.frame_id.clone(),
-                img,
-            )
-        };
-        updated |= pipeline
-            .push(Frame::Image {
-                camera: *camera,
-                stamp_ns: stamp,
-                frame: &frame,
-                image: decoded,
-            })?
-            .is_some();
-    } else if let Some((_, _, camera)) = inputs.cameras.iter().find(|c| c.1 == topic) {
-        let info = camera_intrinsics(&m.decode::<CameraInfo>()?);
-        updated |= pipeline
-            .push(Frame::CameraInfo {
-                camera: *camera,
-                stamp_ns: m.log_time_ns,
-                info: &info,
-            })?
-            .is_some();
-    } else if config.topics.learning == LearningGate::Joy
-        && topic == config.topics.joy
-        && m.type_name == "sensor_msgs/msg/Joy"
-    {
-        let held = m.decode::<Joy>()?.button_held(config.topics.joy_button);
-        updated |= pipeline
-            .push(Frame::Teleop {
-                stamp_ns: m.log_time_ns,
-                on: held,
-            })?
-            .is_some();
-    } else if config.topics.learning == LearningGate::Teleop
-        && topic == config.topics.teleop
-        && m.type_name == "std_msgs/msg/Bool"
-    {
-        let on = m.decode::<Bool>()?.data;
-        updated |= pipeline
-            .push(Frame::Teleop {
-                stamp_ns: m.log_time_ns,
-                on,
-            })?
-            .is_some();
-    } else if inputs.clouds.iter().any(|c| c == topic) {
-        let cloud = m.decode::<PointCloud2>()?;
-        let pts = match points(&cloud) {
-            Ok(p) => p,
-            Err(e) => {
-                pipeline
-                    .diagnostics_mut()
-                    .warn(topic, "unreadable cloud", m.log_time_ns, || e.to_string());
-                return Ok(false);
-            }
-        };
-        updated |= pipeline
-            .push(Frame::Cloud {
-                source: topic,
-                stamp_ns: cloud.header.stamp.to_nanos(),
-                frame: &cloud.header.frame_id,
-                points: pts.as_points(),
-            })?
-            .is_some();
-    }
-    Ok(updated)
 }

@@ -140,23 +140,16 @@ pub fn run(o: Options) -> Result<()> {
     let tau = config.traversability.tau;
     let mut last_grid_map: Option<u64> = None;
     let mut last_update: Option<u64> = None;
-    let end = replay(
-        &reader,
-        &config,
-        &inputs,
-        &mut pipeline,
-        &bar,
-        &mut |pipeline, t| {
-            last_update = Some(t);
-            publish(
-                &mut writer,
-                pipeline.map(),
-                t,
-                &mut last_grid_map,
-                period_ns,
-            )
-        },
-    )?;
+    let end = replay(&reader, &inputs, &mut pipeline, &bar, &mut |pipeline, t| {
+        last_update = Some(t);
+        publish(
+            &mut writer,
+            pipeline.map(),
+            t,
+            &mut last_grid_map,
+            period_ns,
+        )
+    })?;
     let span = end.span;
     let mut failure = end.failure;
     // The final maps always reach the bag, whatever the GridMap period.

@@ -31,6 +31,7 @@ impl Learner {
         })
     }
 
+    /// Encodes the windows and inserts their latent vectors into `model`.
     pub fn learn(
         &self,
         map: &GridMap,
@@ -44,6 +45,22 @@ impl Learner {
                 model: model.dim(),
             });
         }
+        let (stats, latents) = self.encode(map, windows, encoder)?;
+        model
+            .insert_batch(&latents)
+            .map_err(|e| LayerError::Model(e.to_string()))?;
+        Ok(stats)
+    }
+
+    /// The latent vectors (row-major) of the windows that are complete enough to learn
+    /// from, for callers that insert them into more than one model (a live node keeps a
+    /// copy of what it learned to share with other robots).
+    pub fn encode(
+        &self,
+        map: &GridMap,
+        windows: &[Region],
+        encoder: &dyn Encoder,
+    ) -> Result<(LearnStats, Vec<f32>), LayerError> {
         let inputs = InputLayers::of(map)?;
         let size = map.size();
         let mut stats = LearnStats::default();
@@ -62,9 +79,6 @@ impl Learner {
             }
         }
         let latents = encoder.encode(&batch)?;
-        model
-            .insert_batch(&latents)
-            .map_err(|e| LayerError::Model(e.to_string()))?;
-        Ok(stats)
+        Ok((stats, latents))
     }
 }

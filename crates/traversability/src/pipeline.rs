@@ -123,6 +123,9 @@ struct PendingCloud {
     stamp_ns: u64,
     frame: String,
     xyz: Vec<[f32; 3]>,
+    rgb: Option<Vec<[u8; 3]>>,
+    /// Cameras may colour it (no colour of its own, cameras configured).
+    wait_for_images: bool,
 }
 
 /// What the pipeline has done so far.
@@ -148,13 +151,20 @@ pub struct Pipeline {
     encoder: Box<dyn Encoder>,
     config: PipelineConfig,
     learning_on: bool,
+    /// The operator's switch (a live node's `learning` topic), on top of the gate.
+    learning_enabled: bool,
+    /// A copy of what was learned since the last [`take_learned`](Self::take_learned),
+    /// when recording is on (fleet learning shares it with other robots).
+    learned: Option<Birch>,
     /// Stamp of the first frame: the origin of the learning spans.
     first_stamp: Option<u64>,
     clouds_since_update: usize,
     stats: PipelineStats,
-    /// Clouds held until every camera has an image at least as new, or until the
-    /// input has moved `image_tolerance` past them (images often arrive a little after
-    /// the cloud they belong to). In stamp order.
+    /// Clouds held until their transform into the map is known and every camera has
+    /// an image at least as new, or until the input has moved `image_tolerance` past
+    /// them (images and transforms often arrive a little after the cloud they belong
+    /// to, live more than in a bag: tf2's message filter waits the same way). In
+    /// stamp order.
     pending: std::collections::VecDeque<PendingCloud>,
 }
 
@@ -200,6 +210,8 @@ impl Pipeline {
             TraversabilityLayer::new(config.layer.clone()).map_err(PipelineError::Config)?;
         Ok(Pipeline {
             learning_on: config.learning == LearningGate::Always,
+            learning_enabled: true,
+            learned: None,
             first_stamp: None,
             fuser,
             tracker,
@@ -224,6 +236,60 @@ impl Pipeline {
 
     pub fn into_model(self) -> Birch {
         self.model
+    }
+
+    /// Replaces the experience (an operator loading a saved model); the next layer
+    /// update scores against it. Returns the model it replaces.
+    pub fn replace_model(&mut self, model: Birch) -> Result<Birch, PipelineError> {
+        if model.dim() != self.encoder.dim() {
+            return Err(PipelineError::Layer(LayerError::Dimension {
+                encoder: self.encoder.dim(),
+                model: model.dim(),
+            }));
+        }
+        Ok(std::mem::replace(&mut self.model, model))
+    }
+
+    /// Absorbs another model's subclusters (another robot's experience): CF
+    /// additivity, so every sample counts once. The next update scores against them.
+    pub fn merge_experience(&mut self, other: &Birch) -> Result<(), PipelineError> {
+        self.model
+            .merge(other)
+            .map_err(|e| PipelineError::Layer(LayerError::Model(e.to_string())))
+    }
+
+    /// The operator's switch: with `false` nothing is learned whatever the gate says.
+    pub fn set_learning_enabled(&mut self, on: bool) {
+        self.learning_enabled = on;
+    }
+
+    pub fn learning_enabled(&self) -> bool {
+        self.learning_enabled
+    }
+
+    /// Whether the next cloud would be learned from (gate and switch).
+    pub fn is_learning(&self) -> bool {
+        self.learning_on && self.learning_enabled
+    }
+
+    /// Starts keeping a copy of everything learned from now on, in a model of the same
+    /// parameters, which [`take_learned`](Self::take_learned) hands over.
+    pub fn record_learned(&mut self) -> Result<(), PipelineError> {
+        let fresh = Birch::new(self.model.dim(), *self.model.params())
+            .map_err(|e| PipelineError::Layer(LayerError::Model(e.to_string())))?;
+        self.learned = Some(fresh);
+        Ok(())
+    }
+
+    /// What was learned since the last call (recording must be on); recording goes on
+    /// into a fresh model.
+    pub fn take_learned(&mut self) -> Result<Option<Birch>, PipelineError> {
+        if self.learned.is_none() {
+            return Ok(None);
+        }
+        let taken = self.learned.take();
+        self.record_learned()?;
+        Ok(taken)
     }
 
     pub fn stats(&self) -> PipelineStats {
@@ -303,13 +369,16 @@ impl Pipeline {
         let tolerance = (self.config.fusion.image_tolerance * 1e9) as u64;
         let mut updated = None;
         while let Some(first) = self.pending.front() {
-            let cameras_caught_up = (0..self.fuser.cameras()).all(|c| {
-                self.fuser
-                    .latest_image_ns(c)
-                    .is_some_and(|t| t >= first.stamp_ns)
-            });
+            let cameras_caught_up = !first.wait_for_images
+                || (0..self.fuser.cameras()).all(|c| {
+                    self.fuser
+                        .latest_image_ns(c)
+                        .is_some_and(|t| t >= first.stamp_ns)
+                });
             let waited_enough = now.is_none_or(|t| t >= first.stamp_ns.saturating_add(tolerance));
-            if !(cameras_caught_up || waited_enough) {
+            if !((cameras_caught_up && self.placeable(&first.frame, first.stamp_ns))
+                || waited_enough)
+            {
                 break;
             }
             let Some(cloud) = self.pending.pop_front() else {
@@ -317,7 +386,7 @@ impl Pipeline {
             };
             let points = Points {
                 xyz: &cloud.xyz,
-                rgb: None,
+                rgb: cloud.rgb.as_deref(),
             };
             if let Some(u) = self.cloud(&cloud.source, cloud.stamp_ns, &cloud.frame, points)? {
                 updated = Some(u);
@@ -369,9 +438,12 @@ impl Pipeline {
                 frame,
                 points,
             } => {
-                // No camera to wait for, or colour of its own: fuse now, after the
-                // clouds before it.
-                if self.fuser.cameras() == 0 || points.rgb.is_some() {
+                // No camera to wait for, or colour of its own, and placeable: fuse
+                // now, after the clouds before it.
+                if (self.fuser.cameras() == 0 || points.rgb.is_some())
+                    && self.pending.is_empty()
+                    && self.placeable(frame, stamp_ns)
+                {
                     let mut updated = self.flush(None)?;
                     if let Some(u) = self.cloud(source, stamp_ns, frame, points)? {
                         updated = Some(u);
@@ -383,10 +455,22 @@ impl Pipeline {
                     stamp_ns,
                     frame: frame.to_owned(),
                     xyz: points.xyz.to_vec(),
+                    rgb: points.rgb.map(<[[u8; 3]]>::to_vec),
+                    wait_for_images: self.fuser.cameras() > 0 && points.rgb.is_none(),
                 });
                 Ok(None)
             }
         }
+    }
+
+    /// Whether the transforms a cloud in `frame` at `stamp_ns` needs are buffered.
+    fn placeable(&self, frame: &str, stamp_ns: u64) -> bool {
+        let tf = self.fuser.tf();
+        tf.lookup(&self.config.map.frame_id, frame, stamp_ns)
+            .is_ok()
+            && tf
+                .lookup(&self.config.fusion.base_frame, frame, stamp_ns)
+                .is_ok()
     }
 
     fn cloud(
@@ -418,13 +502,15 @@ impl Pipeline {
         }
         if let Ok(base) = base {
             let windows = self.tracker.update(self.fuser.map_mut(), &base);
-            if self.learning_on && !windows.is_empty() {
-                let LearnStats { inserted, skipped } = self.learner.learn(
-                    self.fuser.map(),
-                    &windows,
-                    &mut self.model,
-                    self.encoder.as_ref(),
-                )?;
+            if self.is_learning() && !windows.is_empty() {
+                let (LearnStats { inserted, skipped }, latents) =
+                    self.learner
+                        .encode(self.fuser.map(), &windows, self.encoder.as_ref())?;
+                for model in std::iter::once(&mut self.model).chain(self.learned.as_mut()) {
+                    model
+                        .insert_batch(&latents)
+                        .map_err(|e| LayerError::Model(e.to_string()))?;
+                }
                 self.stats.windows_learned += inserted;
                 self.stats.windows_not_learned += skipped;
             }

@@ -4,6 +4,7 @@
 //! type names are `pkg/msg/Type` as rosbag2 records them.
 
 mod defs;
+mod diagnostics;
 mod geometry;
 mod grid_map;
 mod nav;
@@ -13,6 +14,7 @@ mod tf;
 mod visualization;
 
 pub use defs::TypeDef;
+pub use diagnostics::{DiagnosticArray, DiagnosticStatus, Experience, KeyValue};
 pub use geometry::{
     Point, Pose, PoseStamped, PoseWithCovariance, PoseWithCovarianceStamped, Quaternion, Transform,
     TransformStamped, Twist, TwistWithCovariance, Vector3,

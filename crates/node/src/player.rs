@@ -1,0 +1,268 @@
+//! `trav play`: a recording published over DDS at its own pace, as `ros2 bag play`
+//! does, without ROS. It feeds `trav node` (and any ROS 2 stack) from a bag; with
+//! `loops` it plays the bag again and again with every header stamp shifted by the
+//! time already played, so that a short bag makes a long, monotonic live stream (a
+//! soak test).
+
+use std::collections::HashMap;
+use std::ops::ControlFlow;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use rustdds::no_key::DataWriter;
+use rustdds::{DataWriterStatus, DomainParticipant, StatusEvented, TopicKind};
+use serde::Serialize;
+use trav_rosbag::mcap_bag::BagReader;
+use trav_rosbag::msg::{
+    CameraInfo, CompressedImage, Header, Image, Joy, Odometry, PointCloud2, RosMessage, TfMessage,
+    Time,
+};
+use trav_rosbag::{BagError, CdrError};
+
+use crate::names::{dds_topic, dds_type};
+use crate::qos;
+use crate::raw::{RawCdr, RawCdrAdapter};
+
+#[derive(Debug, Clone)]
+pub struct PlayOptions {
+    pub domain_id: u16,
+    /// 1.0 = real time.
+    pub rate: f64,
+    /// Times the bag is played (≥ 1).
+    pub loops: u32,
+    /// Longest wait for a subscriber to match before playing starts.
+    pub wait_for_subscribers: Duration,
+    /// Only these topics (empty: all).
+    pub topics: Vec<String>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum PlayError {
+    #[error(transparent)]
+    Bag(#[from] BagError),
+    #[error("DDS: {0}")]
+    Dds(String),
+    #[error("{0}")]
+    Options(String),
+    #[error("cannot restamp a {type_name} message on {topic}: {source}")]
+    Restamp {
+        topic: String,
+        type_name: String,
+        source: CdrError,
+    },
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct PlaySummary {
+    pub messages: u64,
+    pub loops: u32,
+    /// Seconds of recording played.
+    pub recording_seconds: f64,
+    pub seconds: f64,
+    /// Writes that came back as errors (a message too large, a closed transport).
+    pub write_errors: u64,
+    /// How far behind its schedule the latest message was, at worst (ms).
+    pub max_lag_ms: f64,
+}
+
+type Writer = DataWriter<RawCdr, RawCdrAdapter>;
+
+/// Publishes `reader`'s bag; stops early when `stop` is set.
+pub fn play(
+    reader: &BagReader,
+    options: &PlayOptions,
+    stop: &AtomicBool,
+    log: &mut dyn FnMut(String),
+) -> Result<PlaySummary, PlayError> {
+    if !(options.rate.is_finite() && options.rate > 0.0) || options.loops == 0 {
+        return Err(PlayError::Options(
+            "the rate must be positive and loops at least 1".into(),
+        ));
+    }
+    if options.domain_id > 232 {
+        return Err(PlayError::Options(format!(
+            "domain {} is out of range (0–232)",
+            options.domain_id
+        )));
+    }
+    let (topics, _) = reader.topics()?;
+    let participant = DomainParticipant::new(options.domain_id)
+        .map_err(|e| PlayError::Dds(format!("cannot join domain {}: {e}", options.domain_id)))?;
+    let publisher = participant
+        .create_publisher(&qos::default_profile(100))
+        .map_err(|e| PlayError::Dds(e.to_string()))?;
+    let mut writers: HashMap<String, Writer> = HashMap::new();
+    for t in &topics {
+        if !options.topics.is_empty() && !options.topics.contains(&t.name) {
+            continue;
+        }
+        let (Ok(name), Ok(ty)) = (dds_topic(&t.name), dds_type(&t.type_name)) else {
+            log(format!(
+                "{} [{}] is not a ROS 2 topic: skipped",
+                t.name, t.type_name
+            ));
+            continue;
+        };
+        let qos = if t.name == "/tf_static" {
+            qos::latched(100)
+        } else {
+            qos::default_profile(100)
+        };
+        let topic = participant
+            .create_topic(name, ty, &qos, TopicKind::NoKey)
+            .map_err(|e| PlayError::Dds(format!("{}: {e}", t.name)))?;
+        let writer = publisher
+            .create_datawriter_no_key::<RawCdr, RawCdrAdapter>(&topic, Some(qos))
+            .map_err(|e| PlayError::Dds(format!("{}: {e}", t.name)))?;
+        writers.insert(t.name.clone(), writer);
+    }
+    let matched = wait_for_subscribers(&writers, options.wait_for_subscribers, stop);
+    log(format!(
+        "subscribers matched on {}",
+        if matched.is_empty() {
+            "no topic".to_owned()
+        } else {
+            matched.join(", ")
+        }
+    ));
+
+    let started = Instant::now();
+    // The schedule starts with the first message, not before the bag's first chunk
+    // has been read.
+    let mut clock: Option<Instant> = None;
+    let mut summary = PlaySummary {
+        messages: 0,
+        loops: 0,
+        recording_seconds: 0.0,
+        seconds: 0.0,
+        write_errors: 0,
+        max_lag_ms: 0.0,
+    };
+    let mut first_log: Option<u64> = None;
+    let mut last_log = 0u64;
+    let mut offset_ns = 0u64;
+    for pass in 0..options.loops {
+        let mut pass_first: Option<u64> = None;
+        reader.try_for_each::<PlayError>(None, None, |m| {
+            if stop.load(Ordering::Relaxed) {
+                return Ok(ControlFlow::Break(()));
+            }
+            let Some(writer) = writers.get(&m.topic) else {
+                return Ok(ControlFlow::Continue(()));
+            };
+            pass_first.get_or_insert(m.log_time_ns);
+            let t = m.log_time_ns + offset_ns;
+            let t0 = *first_log.get_or_insert(t);
+            last_log = last_log.max(t);
+            let start = *clock.get_or_insert_with(Instant::now);
+            let due = start + Duration::from_secs_f64((t - t0) as f64 * 1e-9 / options.rate);
+            let now = Instant::now();
+            if due > now {
+                std::thread::sleep(due - now);
+            } else {
+                summary.max_lag_ms = summary.max_lag_ms.max((now - due).as_secs_f64() * 1e3);
+            }
+            let bytes = if offset_ns == 0 || m.topic == "/tf_static" {
+                m.data
+            } else {
+                restamp(&m.type_name, &m.data, offset_ns).map_err(|source| PlayError::Restamp {
+                    topic: m.topic.clone(),
+                    type_name: m.type_name.clone(),
+                    source,
+                })?
+            };
+            if writer.write(RawCdr(bytes), None).is_err() {
+                summary.write_errors += 1;
+            }
+            summary.messages += 1;
+            Ok(ControlFlow::Continue(()))
+        })?;
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        summary.loops = pass + 1;
+        // The next pass starts one typical step after this one ended.
+        let span = last_log.saturating_sub(pass_first.map_or(0, |f| f + offset_ns));
+        offset_ns += span + 100_000_000;
+        if options.loops > 1 {
+            log(format!("pass {} of {} played", pass + 1, options.loops));
+        }
+    }
+    for w in writers.values() {
+        let _ = w.wait_for_acknowledgments(Duration::from_secs(2));
+    }
+    summary.recording_seconds = first_log.map_or(0.0, |f| (last_log - f) as f64 * 1e-9);
+    summary.seconds = started.elapsed().as_secs_f64();
+    Ok(summary)
+}
+
+/// Waits until the number of writers with a matched subscriber has not grown for a
+/// second (discovery has settled), or `limit`.
+fn wait_for_subscribers(
+    writers: &HashMap<String, Writer>,
+    limit: Duration,
+    stop: &AtomicBool,
+) -> Vec<String> {
+    let start = Instant::now();
+    let mut current: HashMap<&str, i32> = HashMap::new();
+    let mut matched = 0;
+    let mut settled_since = Instant::now();
+    while start.elapsed() < limit && !stop.load(Ordering::Relaxed) {
+        for (name, w) in writers {
+            while let Some(status) = w.try_recv_status() {
+                if let DataWriterStatus::PublicationMatched { current: c, .. } = status {
+                    current.insert(name.as_str(), c.count());
+                }
+            }
+        }
+        let now_matched = current.values().filter(|&&c| c > 0).count();
+        if now_matched != matched {
+            matched = now_matched;
+            settled_since = Instant::now();
+        } else if matched > 0 && settled_since.elapsed() >= Duration::from_secs(1) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let mut names: Vec<String> = current
+        .iter()
+        .filter(|(_, &c)| c > 0)
+        .map(|(n, _)| n.to_string())
+        .collect();
+    names.sort();
+    names
+}
+
+fn shift(header: &mut Header, offset_ns: u64) {
+    header.stamp = Time::from_nanos(header.stamp.to_nanos() + offset_ns);
+}
+
+/// The message with every header stamp moved `offset_ns` later (types without a
+/// header, or unknown to trav, unchanged).
+pub fn restamp(type_name: &str, bytes: &[u8], offset_ns: u64) -> Result<Vec<u8>, CdrError> {
+    fn with<M: RosMessage>(bytes: &[u8], f: impl FnOnce(&mut M)) -> Result<Vec<u8>, CdrError> {
+        let mut m = M::decode(bytes)?;
+        f(&mut m);
+        Ok(m.encode())
+    }
+    match type_name {
+        "tf2_msgs/msg/TFMessage" => with::<TfMessage>(bytes, |m| {
+            for t in &mut m.transforms {
+                shift(&mut t.header, offset_ns);
+            }
+        }),
+        "sensor_msgs/msg/PointCloud2" => {
+            with::<PointCloud2>(bytes, |m| shift(&mut m.header, offset_ns))
+        }
+        "sensor_msgs/msg/Image" => with::<Image>(bytes, |m| shift(&mut m.header, offset_ns)),
+        "sensor_msgs/msg/CompressedImage" => {
+            with::<CompressedImage>(bytes, |m| shift(&mut m.header, offset_ns))
+        }
+        "sensor_msgs/msg/CameraInfo" => {
+            with::<CameraInfo>(bytes, |m| shift(&mut m.header, offset_ns))
+        }
+        "sensor_msgs/msg/Joy" => with::<Joy>(bytes, |m| shift(&mut m.header, offset_ns)),
+        "nav_msgs/msg/Odometry" => with::<Odometry>(bytes, |m| shift(&mut m.header, offset_ns)),
+        _ => Ok(bytes.to_vec()),
+    }
+}

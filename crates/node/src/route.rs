@@ -1,0 +1,208 @@
+//! Serialized ROS messages into pipeline frames: the one decoder of every input topic,
+//! shared by `trav run` (messages from a bag) and `trav node` (messages from DDS).
+
+use trav_rosbag::frames::{camera_intrinsics, compressed_image, image, points, transforms};
+use trav_rosbag::msg::{
+    Bool, CameraInfo, CompressedImage, Image, Joy, PointCloud2, RosMessage, TfMessage,
+};
+use trav_rosbag::CdrError;
+use trav_traversability::{Frame, LearningGate, Pipeline, PipelineError};
+
+/// A camera: its image topic, its camera_info topic, its index in the pipeline.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CameraTopics {
+    pub image: String,
+    /// `sensor_msgs/msg/Image` or `sensor_msgs/msg/CompressedImage`.
+    pub image_type: String,
+    pub info: String,
+    pub index: usize,
+}
+
+/// Where each input comes from.
+#[derive(Debug, Clone, Default)]
+pub struct Routes {
+    /// The newest header stamp seen (the time of header-less messages when live).
+    last_stamp: std::cell::Cell<u64>,
+    pub clouds: Vec<String>,
+    pub cameras: Vec<CameraTopics>,
+    /// The `std_msgs/Bool` learning flag, when learning follows it.
+    pub teleop: Option<String>,
+    /// The `sensor_msgs/Joy` topic and dead-man button, when learning follows it.
+    pub joy: Option<(String, usize)>,
+}
+
+/// Why a message did not reach the pipeline, or what the pipeline refused.
+#[derive(Debug, thiserror::Error)]
+pub enum RouteError {
+    #[error("cannot decode {type_name} on {topic}: {source}")]
+    Decode {
+        topic: String,
+        type_name: String,
+        source: CdrError,
+    },
+    #[error(transparent)]
+    Pipeline(#[from] PipelineError),
+}
+
+/// One message on its way in.
+#[derive(Debug, Clone, Copy)]
+pub struct Message<'a> {
+    pub topic: &'a str,
+    /// `pkg/msg/Type`.
+    pub type_name: &'a str,
+    /// CDR, encapsulation header included.
+    pub bytes: &'a [u8],
+    /// When it was recorded (a bag's log time). `None` (live): messages with a
+    /// header use its stamp, those without the newest stamp seen so far, so that
+    /// wall-clock and sensor time never mix.
+    pub time_ns: Option<u64>,
+}
+
+impl Routes {
+    /// The topics to subscribe to, with their types, transforms first.
+    pub fn subscriptions(&self) -> Vec<(String, String)> {
+        let mut out = vec![
+            ("/tf_static".to_owned(), TfMessage::type_name()),
+            ("/tf".to_owned(), TfMessage::type_name()),
+        ];
+        for c in &self.cameras {
+            out.push((c.info.clone(), CameraInfo::type_name()));
+        }
+        if let Some(t) = &self.teleop {
+            out.push((t.clone(), Bool::type_name()));
+        }
+        if let Some((t, _)) = &self.joy {
+            out.push((t.clone(), Joy::type_name()));
+        }
+        for c in &self.cameras {
+            out.push((c.image.clone(), c.image_type.clone()));
+        }
+        for c in &self.clouds {
+            out.push((c.clone(), PointCloud2::type_name()));
+        }
+        out
+    }
+
+    pub fn for_learning(gate: LearningGate, teleop: &str, joy: &str, button: usize) -> Self {
+        Routes {
+            teleop: (gate == LearningGate::Teleop).then(|| teleop.to_owned()),
+            joy: (gate == LearningGate::Joy).then(|| (joy.to_owned(), button)),
+            ..Routes::default()
+        }
+    }
+
+    pub fn is_cloud(&self, topic: &str) -> bool {
+        self.clouds.iter().any(|c| c == topic)
+    }
+
+    /// Feeds one message to `pipeline`; whether it led to a layer update (a cloud may
+    /// wait for its image and be fused when that arrives). Messages of topics not
+    /// routed are ignored. An unreadable point cloud is a pipeline warning, not an
+    /// error.
+    pub fn push(&self, m: Message<'_>, pipeline: &mut Pipeline) -> Result<bool, RouteError> {
+        let decode_error = |source| RouteError::Decode {
+            topic: m.topic.to_owned(),
+            type_name: m.type_name.to_owned(),
+            source,
+        };
+        let mut updated = false;
+        let topic = m.topic;
+        let seen = |stamp: u64| {
+            self.last_stamp.set(self.last_stamp.get().max(stamp));
+            stamp
+        };
+        let time_or = |stamp: u64| m.time_ns.unwrap_or(stamp);
+        if topic == "/tf" || topic == "/tf_static" {
+            let msg = TfMessage::decode(m.bytes).map_err(decode_error)?;
+            for (parent, child, stamp_ns, transform) in transforms(&msg) {
+                if topic == "/tf" {
+                    seen(stamp_ns);
+                }
+                updated |= pipeline
+                    .push(Frame::Transform {
+                        parent,
+                        child,
+                        stamp_ns,
+                        transform,
+                        is_static: topic == "/tf_static",
+                    })?
+                    .is_some();
+            }
+        } else if let Some(camera) = self.cameras.iter().find(|c| c.image == topic) {
+            let (stamp, frame, decoded) = if m.type_name == "sensor_msgs/msg/CompressedImage" {
+                let msg = CompressedImage::decode(m.bytes).map_err(decode_error)?;
+                let img = compressed_image(&msg).map_err(|e| e.to_string());
+                (msg.header.stamp.to_nanos(), msg.header.frame_id, img)
+            } else {
+                let msg = Image::decode(m.bytes).map_err(decode_error)?;
+                let img = image(&msg).map_err(|e| e.to_string());
+                (
+                    msg.header.stamp.to_nanos(),
+                    msg.header.frame_id.clone(),
+                    img,
+                )
+            };
+            updated |= pipeline
+                .push(Frame::Image {
+                    camera: camera.index,
+                    stamp_ns: seen(stamp),
+                    frame: &frame,
+                    image: decoded,
+                })?
+                .is_some();
+        } else if let Some(camera) = self.cameras.iter().find(|c| c.info == topic) {
+            let msg = CameraInfo::decode(m.bytes).map_err(decode_error)?;
+            let info = camera_intrinsics(&msg);
+            updated |= pipeline
+                .push(Frame::CameraInfo {
+                    camera: camera.index,
+                    stamp_ns: time_or(msg.header.stamp.to_nanos()),
+                    info: &info,
+                })?
+                .is_some();
+        } else if self.joy.as_ref().is_some_and(|(t, _)| t == topic)
+            && m.type_name == "sensor_msgs/msg/Joy"
+        {
+            let button = self.joy.as_ref().map_or(0, |j| j.1);
+            let msg = Joy::decode(m.bytes).map_err(decode_error)?;
+            let held = msg.button_held(button);
+            updated |= pipeline
+                .push(Frame::Teleop {
+                    stamp_ns: time_or(msg.header.stamp.to_nanos()),
+                    on: held,
+                })?
+                .is_some();
+        } else if self.teleop.as_deref() == Some(topic) && m.type_name == "std_msgs/msg/Bool" {
+            let on = Bool::decode(m.bytes).map_err(decode_error)?.data;
+            updated |= pipeline
+                .push(Frame::Teleop {
+                    stamp_ns: time_or(self.last_stamp.get()),
+                    on,
+                })?
+                .is_some();
+        } else if self.is_cloud(topic) {
+            let cloud = PointCloud2::decode(m.bytes).map_err(decode_error)?;
+            let pts = match points(&cloud) {
+                Ok(p) => p,
+                Err(e) => {
+                    pipeline.diagnostics_mut().warn(
+                        topic,
+                        "unreadable cloud",
+                        time_or(cloud.header.stamp.to_nanos()),
+                        || e.to_string(),
+                    );
+                    return Ok(false);
+                }
+            };
+            updated |= pipeline
+                .push(Frame::Cloud {
+                    source: topic,
+                    stamp_ns: seen(cloud.header.stamp.to_nanos()),
+                    frame: &cloud.header.frame_id,
+                    points: pts.as_points(),
+                })?
+                .is_some();
+        }
+        Ok(updated)
+    }
+}
