@@ -82,6 +82,25 @@ fn stop_on_signals() -> Result<Arc<AtomicBool>> {
     Ok(stop)
 }
 
+/// RustDDS sends 1 KB fragments into sockets with the system's default buffer: a
+/// 1 MB cloud overflows Linux's default 208 KB and is lost.
+fn warn_if_small_socket_buffers(log: &mut dyn FnMut(String)) {
+    const NEED: u64 = 16 << 20;
+    let read = |p| {
+        std::fs::read_to_string(p)
+            .ok()
+            .and_then(|s| s.trim().parse::<u64>().ok())
+    };
+    if let Some(v) = read("/proc/sys/net/core/rmem_default") {
+        if v < NEED {
+            log(format!(
+                "warning: net.core.rmem_default is {v} bytes: large clouds and images will be lost; \
+                 raise it: sudo sysctl -w net.core.rmem_max=67108864 net.core.rmem_default=33554432"
+            ));
+        }
+    }
+}
+
 fn logger(started: Instant) -> impl FnMut(String) {
     move |line| eprintln!("[{:9.3}] {line}", started.elapsed().as_secs_f64())
 }
@@ -156,6 +175,7 @@ pub fn run(o: Options) -> Result<()> {
     }
     config.validate()?;
     let stop = stop_on_signals()?;
+    warn_if_small_socket_buffers(&mut log);
     let participant = trav_node::join(config.node.domain_id)?;
     let topics = discover_inputs(&mut config, &participant, o.discover, &mut log)?;
     let experience = PathBuf::from(&config.node.experience);

@@ -194,7 +194,7 @@ pub fn build_pipeline(
                 .image_types
                 .iter()
                 .find(|(name, _)| *name == c.name)
-                .map_or_else(|| Image::type_name(), |(_, ty)| ty.clone());
+                .map_or_else(Image::type_name, |(_, ty)| ty.clone());
             Some(CameraTopics {
                 image: c.name.clone(),
                 image_type,

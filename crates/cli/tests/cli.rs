@@ -31,6 +31,8 @@ fn help_lists_every_subcommand() {
         "train-encoder",
         "bench",
         "config",
+        "node",
+        "play",
     ] {
         assert!(text.contains(cmd), "--help misses {cmd}:\n{text}");
         let sub = trav(&[cmd, "--help"]);

@@ -176,8 +176,8 @@ pub fn run(
     }
     node.send_fleet(pipeline, log);
     node.save(pipeline, None, log);
-    // Let subscribers acknowledge the last map before the writers go away.
-    if let Some(w) = &node.occupancy {
+    // Let subscribers acknowledge the last map and experience before the writers go.
+    for w in [&node.occupancy, &node.fleet].into_iter().flatten() {
         let _ = w.wait_for_acknowledgments(Duration::from_secs(2));
     }
     if let Some(e) = rx_error {

@@ -266,3 +266,35 @@ pub fn restamp(type_name: &str, bytes: &[u8], offset_ns: u64) -> Result<Vec<u8>,
         _ => Ok(bytes.to_vec()),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use trav_rosbag::msg::{Bool, TransformStamped};
+
+    #[test]
+    fn restamping_moves_every_header_and_leaves_the_rest() {
+        let tf = TfMessage {
+            transforms: vec![
+                TransformStamped {
+                    header: Header {
+                        stamp: Time::from_nanos(5),
+                        frame_id: "odom".into(),
+                    },
+                    child_frame_id: "base_link".into(),
+                    ..TransformStamped::default()
+                };
+                2
+            ],
+        };
+        let moved = restamp("tf2_msgs/msg/TFMessage", &tf.encode(), 1_000_000_000).unwrap();
+        let moved = TfMessage::decode(&moved).unwrap();
+        for t in &moved.transforms {
+            assert_eq!(t.header.stamp.to_nanos(), 1_000_000_005);
+            assert_eq!(t.header.frame_id, "odom");
+        }
+        let flag = Bool { data: true }.encode();
+        assert_eq!(restamp("std_msgs/msg/Bool", &flag, 7).unwrap(), flag);
+        assert!(restamp("sensor_msgs/msg/PointCloud2", &[0, 1, 0, 0, 9], 7).is_err());
+    }
+}

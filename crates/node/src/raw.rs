@@ -87,3 +87,33 @@ impl DefaultDecoder<RawCdr> for RawCdrAdapter {
     type Decoder = RawCdrDecoder;
     const DECODER: RawCdrDecoder = RawCdrDecoder;
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use trav_rosbag::msg::{RosMessage, StringMsg};
+
+    #[test]
+    fn bytes_cross_the_adapter_unchanged_and_foreign_encodings_are_refused() {
+        let msg = StringMsg {
+            data: "trav".into(),
+        }
+        .encode();
+        let payload = RawCdrAdapter::to_bytes(&RawCdr(msg.clone())).unwrap();
+        assert_eq!(&payload[..], &msg[4..]);
+        let back = RawCdrDecoder
+            .decode_bytes(&payload, RepresentationIdentifier::CDR_LE)
+            .unwrap();
+        assert_eq!(back.0, msg);
+        assert_eq!(StringMsg::decode(&back.0).unwrap().data, "trav");
+        let be = RawCdrDecoder
+            .decode_bytes(&payload, RepresentationIdentifier::CDR_BE)
+            .unwrap();
+        assert_eq!(&be.0[..4], &[0, 0, 0, 0]);
+        assert!(RawCdrDecoder
+            .decode_bytes(&payload, RepresentationIdentifier::PL_CDR_LE)
+            .is_err());
+        assert!(RawCdrAdapter::to_bytes(&RawCdr(vec![0, 0, 0, 0, 1])).is_err());
+        assert!(RawCdrAdapter::to_bytes(&RawCdr(vec![0])).is_err());
+    }
+}

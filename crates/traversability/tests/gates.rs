@@ -179,3 +179,99 @@ fn the_safety_veto_zeroes_what_the_geometry_rejects_and_nothing_else() {
         "{changed} cells changed"
     );
 }
+
+#[test]
+fn the_operator_switch_stops_learning_and_a_recorded_copy_teaches_another_pipeline() {
+    let cloud = ground(false);
+    let mut p = pipeline(LearningGate::Always, Vec::new(), false);
+    p.record_learned().unwrap();
+    drive(&mut p, 0, 0.0, &cloud);
+    drive(&mut p, S / 2, 0.5, &cloud);
+    let samples = p.model().samples_seen();
+    assert!(samples > 0);
+    let learned = p.take_learned().unwrap().expect("recording is on");
+    assert_eq!(learned.samples_seen(), samples);
+
+    // Switched off: the gate says "always", the operator says no.
+    p.set_learning_enabled(false);
+    assert!(!p.is_learning());
+    drive(&mut p, S, 1.0, &cloud);
+    assert_eq!(p.model().samples_seen(), samples);
+    assert!(p.take_learned().unwrap().unwrap().is_empty());
+    p.set_learning_enabled(true);
+    drive(&mut p, 3 * S / 2, 1.5, &cloud);
+    assert!(p.model().samples_seen() > samples);
+
+    // Another robot that never drove merges the copy: it holds the same samples and
+    // scores the driven ground as the first one does.
+    let mut other = pipeline(LearningGate::Spans, vec![[100.0, 101.0]], false);
+    other.merge_experience(&learned).unwrap();
+    assert_eq!(other.model().samples_seen(), samples);
+    drive(&mut other, 0, 0.0, &cloud);
+    drive(&mut other, S / 2, 0.5, &cloud);
+    other.finish().unwrap();
+    assert_eq!(
+        other.model().samples_seen(),
+        samples,
+        "it learned nothing itself"
+    );
+    let layer = other.map().layer(TRAVERSABILITY).unwrap().data();
+    assert!(
+        layer.iter().any(|v| *v >= 0.5),
+        "experience from the copy scores"
+    );
+
+    // A model of another dimension is refused and the current one kept.
+    let wrong = Birch::new(3, BirchParams::default()).unwrap();
+    assert!(other.replace_model(wrong).is_err());
+    assert_eq!(other.model().samples_seen(), samples);
+}
+
+#[test]
+fn a_cloud_waits_for_its_transform_and_is_skipped_only_past_the_tolerance() {
+    let (xyz, rgb) = ground(false);
+    let points = Points {
+        xyz: &xyz,
+        rgb: Some(&rgb),
+    };
+    let base_at = |p: &mut Pipeline, t: u64| {
+        p.push(Frame::Transform {
+            parent: "map",
+            child: "base_link",
+            stamp_ns: t,
+            transform: Isometry::new([0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]),
+            is_static: false,
+        })
+        .unwrap();
+    };
+    let mut p = pipeline(LearningGate::Always, Vec::new(), false);
+    base_at(&mut p, 0);
+    // The cloud at 0.1 s arrives before the robot's pose at 0.1 s (live, that happens).
+    p.push(Frame::Cloud {
+        source: "/points",
+        stamp_ns: S / 10,
+        frame: "lidar",
+        points,
+    })
+    .unwrap();
+    assert_eq!(p.stats().clouds + p.stats().clouds_skipped, 0, "it waits");
+    base_at(&mut p, S / 10);
+    assert_eq!(p.stats().clouds, 1);
+    assert_eq!(p.stats().clouds_skipped, 0);
+
+    // A cloud whose pose never comes is given up once the input is past the tolerance
+    // (image_tolerance, 50 ms), not held forever.
+    p.push(Frame::Cloud {
+        source: "/points",
+        stamp_ns: 2 * S / 10,
+        frame: "lidar",
+        points,
+    })
+    .unwrap();
+    p.push(Frame::Teleop {
+        stamp_ns: 3 * S / 10,
+        on: true,
+    })
+    .unwrap();
+    assert_eq!(p.stats().clouds_skipped, 1);
+}

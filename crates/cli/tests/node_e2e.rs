@@ -1,0 +1,336 @@
+//! `trav node` end to end over DDS on this machine's loopback: `trav play` publishes a
+//! simulated bag at real time, the node runs, and an independent subscriber on Eclipse
+//! Cyclone DDS (Python, `scripts/peers/occupancy_listener.py`) receives the Nav2
+//! OccupancyGrid. Its content must equal what `trav run` computes from the same bag.
+//!
+//! Ignored by plain `cargo test`: RustDDS sends 1 KB fragments and leaves socket
+//! buffers at the system default, so a 10 Hz LiDAR + camera needs
+//! `net.core.rmem_default` ≥ 16 MiB (scripts/test.sh raises it when it runs as root and
+//! then runs these tests with `--ignored`).
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use trav_rosbag::mcap_bag::BagReader;
+use trav_rosbag::msg::OccupancyGrid;
+
+const TRAV: &str = env!("CARGO_BIN_EXE_trav");
+const SENSOR_TOPICS: &str = "/tf,/tf_static,/lidar/points,/camera/image_raw,/camera/camera_info";
+
+fn peer(script: &str) -> String {
+    format!(
+        "{}/../../scripts/peers/{script}",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+fn python() -> String {
+    std::env::var("TRAV_PYTHON").unwrap_or_else(|_| "python3".into())
+}
+
+/// A child process killed if the test ends early.
+struct Running(Option<Child>);
+
+impl Running {
+    fn spawn(cmd: &mut Command) -> Self {
+        Running(Some(cmd.spawn().expect("start a process")))
+    }
+
+    fn pid(&self) -> u32 {
+        self.0.as_ref().map_or(0, Child::id)
+    }
+
+    /// SIGINT, then its output (fails the test after `limit`).
+    fn interrupt_and_wait(mut self, limit: Duration) -> Output {
+        let kill = Command::new("kill")
+            .args(["-INT", &self.pid().to_string()])
+            .status()
+            .expect("kill -INT");
+        assert!(kill.success());
+        self.wait(limit)
+    }
+
+    fn wait(&mut self, limit: Duration) -> Output {
+        let mut child = self.0.take().expect("a running child");
+        let start = Instant::now();
+        while child.try_wait().expect("poll a child").is_none() {
+            if start.elapsed() > limit {
+                let _ = child.kill();
+                panic!("a process did not end within {limit:?}");
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        child.wait_with_output().expect("collect output")
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.0.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn trav_ok(args: &[&str]) -> Output {
+    let out = Command::new(TRAV).args(args).output().expect("run trav");
+    assert!(
+        out.status.success(),
+        "trav {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// A DDS domain of its own per test run, so parallel runs do not hear each other.
+fn domain(offset: u32) -> String {
+    (100 + (std::process::id() * 2 + offset) % 130).to_string()
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("trav-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn write_config(dir: &Path, name: &str, node: &str) -> PathBuf {
+    let path = dir.join(name);
+    std::fs::write(
+        &path,
+        format!(
+            "[topics]\nclouds = [\"/lidar/points\"]\n[fusion]\ncameras = [{{ name = \"/camera/image_raw\" }}]\n[node]\ninput_reliability = \"reliable\"\nautosave_period = 0.0\n{node}"
+        ),
+    )
+    .unwrap();
+    path
+}
+
+fn last_occupancy(maps: &Path) -> OccupancyGrid {
+    let reader = BagReader::open(maps).unwrap();
+    let mut last = None;
+    reader
+        .for_each(Some(&["/traversability/occupancy"]), None, |m| {
+            last = Some(m.decode::<OccupancyGrid>()?);
+            Ok(())
+        })
+        .unwrap();
+    last.expect("trav run wrote an OccupancyGrid")
+}
+
+fn node_cmd(config: &Path, domain: &str, experience: &Path) -> Command {
+    let mut cmd = Command::new(TRAV);
+    cmd.args([
+        "node",
+        "--config",
+        config.to_str().unwrap(),
+        "--domain",
+        domain,
+    ])
+    .args(["--experience", experience.to_str().unwrap(), "--json"])
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped());
+    cmd
+}
+
+fn play(bag: &Path, domain: &str) {
+    trav_ok(&[
+        "play",
+        bag.to_str().unwrap(),
+        "--domain",
+        domain,
+        "--topics",
+        SENSOR_TOPICS,
+        "--wait",
+        "15",
+    ]);
+}
+
+fn summary(out: &Output) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "trav node failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "node summary: {e}: {}\n{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
+}
+
+fn topic<'a>(summary: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
+    summary["topics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["topic"] == name)
+        .unwrap_or_else(|| panic!("no {name} in {summary}"))
+}
+
+#[test]
+#[ignore = "needs net.core.rmem_default ≥ 16 MiB: scripts/test.sh runs it"]
+fn node_over_dds_publishes_what_trav_run_computes() {
+    let dir = scratch("node-e2e");
+    let bag = dir.join("bag");
+    trav_ok(&[
+        "sim",
+        "--scenario",
+        "park",
+        "--duration",
+        "12",
+        "--out",
+        bag.to_str().unwrap(),
+    ]);
+    let config = write_config(&dir, "live.toml", "");
+    let run = trav_ok(&[
+        "run",
+        bag.to_str().unwrap(),
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        dir.join("run").to_str().unwrap(),
+        "--json",
+    ]);
+    let run: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    let expected = last_occupancy(&dir.join("run/maps"));
+
+    let d = domain(0);
+    let grid_file = dir.join("occupancy.json");
+    let mut listener = Running::spawn(
+        Command::new(python())
+            .args([
+                &peer("occupancy_listener.py"),
+                &d,
+                "/traversability/occupancy",
+                grid_file.to_str().unwrap(),
+                "180",
+            ])
+            .stderr(Stdio::piped()),
+    );
+    let experience = dir.join("experience.birch");
+    let node = Running::spawn(&mut node_cmd(&config, &d, &experience));
+    play(&bag, &d);
+    std::thread::sleep(Duration::from_secs(1));
+    let out = node.interrupt_and_wait(Duration::from_secs(60));
+    let s = summary(&out);
+
+    // Everything arrived and was processed: no drop, no broken message.
+    for t in s["topics"].as_array().unwrap() {
+        assert_eq!(t["dropped"], 0, "{t}");
+        assert_eq!(t["errors"], 0, "{t}");
+    }
+    assert_eq!(topic(&s, "/lidar/points")["received"], run["clouds"], "{s}");
+    assert_eq!(s["clouds_fused"], run["clouds"], "{s}");
+    assert_eq!(s["subclusters"], run["subclusters"], "{s}");
+    assert!(s["latency"]["count"].as_u64().unwrap() >= 1, "{s}");
+    assert!(s["saves"].as_u64().unwrap() >= 1, "{s}");
+    let saved = trav_birch::Birch::load(&experience).unwrap();
+    assert_eq!(saved.len() as u64, s["subclusters"].as_u64().unwrap());
+
+    // The independent subscriber's newest map is trav run's last one, cell for cell.
+    std::fs::write(dir.join("occupancy.json.stop"), "").unwrap();
+    let heard = listener.wait(Duration::from_secs(30));
+    assert!(
+        heard.status.success(),
+        "the Cyclone DDS listener failed: {}",
+        String::from_utf8_lossy(&heard.stderr)
+    );
+    let got: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&grid_file).expect("the listener got a map"))
+            .unwrap();
+    assert_eq!(got["width"], expected.info.width);
+    assert_eq!(got["height"], expected.info.height);
+    assert_eq!(got["stamp"][0], expected.header.stamp.sec);
+    assert_eq!(got["stamp"][1], expected.header.stamp.nanosec);
+    assert_eq!(got["frame_id"], expected.header.frame_id.as_str());
+    let origin = &expected.info.origin.position;
+    assert_eq!(got["origin"][0].as_f64().unwrap(), origin.x);
+    assert_eq!(got["origin"][1].as_f64().unwrap(), origin.y);
+    let data: Vec<i64> = got["data"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_i64().unwrap())
+        .collect();
+    let want: Vec<i64> = expected.data.iter().map(|&v| i64::from(v)).collect();
+    let differ = data.iter().zip(&want).filter(|(a, b)| a != b).count();
+    assert_eq!(data.len(), want.len());
+    assert_eq!(differ, 0, "{differ} cells differ from trav run's map");
+    // …and a map worth comparing: known cells, some free, some not.
+    assert!(want.iter().any(|&v| (0..20).contains(&v)) && want.iter().any(|&v| v > 80));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+#[ignore = "needs net.core.rmem_default ≥ 16 MiB: scripts/test.sh runs it"]
+fn one_robots_drive_teaches_the_fleet_and_control_topics_work() {
+    let dir = scratch("node-fleet");
+    let bag = dir.join("bag");
+    trav_ok(&[
+        "sim",
+        "--scenario",
+        "park",
+        "--duration",
+        "8",
+        "--out",
+        bag.to_str().unwrap(),
+    ]);
+    // Robot a learns from the drive; robot b hears the same sensors but never learns
+    // itself (a learning span that never comes): all it knows comes from a.
+    let fleet = "fleet_topic = \"/fleet/experience\"\nfleet_period = 1.0\n";
+    let a = write_config(
+        &dir,
+        "a.toml",
+        &format!("{fleet}robot_id = \"a\"\ncontrol_prefix = \"/a\"\n"),
+    );
+    let b_config = format!(
+        "{fleet}robot_id = \"b\"\ncontrol_prefix = \"/b\"\noccupancy_topic = \"/b/occupancy\"\ngrid_map_topic = \"/b/grid_map\"\n"
+    );
+    let b = write_config(&dir, "b.toml", &b_config);
+    let b_text = std::fs::read_to_string(&b).unwrap().replace(
+        "[topics]\n",
+        "[topics]\nlearning = \"spans\"\nspans = [[1000.0, 1001.0]]\n",
+    );
+    std::fs::write(&b, b_text).unwrap();
+
+    let d = domain(1);
+    let node_a = Running::spawn(&mut node_cmd(&a, &d, &dir.join("a.birch")));
+    let node_b = Running::spawn(&mut node_cmd(&b, &d, &dir.join("b.birch")));
+    play(&bag, &d);
+    std::thread::sleep(Duration::from_secs(3)); // a's last fleet message
+                                                // b saves on request, to a file of the requester's choosing.
+    let requested = dir.join("b-requested.birch");
+    let publish = Command::new(python())
+        .args([
+            &peer("ros_publish.py"),
+            &d,
+            "/b/save",
+            "string",
+            requested.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        publish.status.success(),
+        "{}",
+        String::from_utf8_lossy(&publish.stderr)
+    );
+    let sa = summary(&node_a.interrupt_and_wait(Duration::from_secs(60)));
+    let sb = summary(&node_b.interrupt_and_wait(Duration::from_secs(60)));
+    assert!(sa["samples"].as_u64().unwrap() > 0, "{sa}");
+    assert!(sa["fleet_sent"].as_u64().unwrap() >= 1, "{sa}");
+    assert_eq!(sb["fleet_missed"], 0, "{sb}");
+    assert_eq!(sb["fleet_merged"], sa["fleet_sent"], "{sa}\n{sb}");
+    // CF additivity: b holds every sample a learned, and learned none itself.
+    assert_eq!(sb["samples"], sa["samples"], "{sa}\n{sb}");
+    let from_request = trav_birch::Birch::load(&requested).expect("b saved on request");
+    assert!(from_request.samples_seen() > 0);
+    let on_shutdown = trav_birch::Birch::load(dir.join("b.birch")).unwrap();
+    assert_eq!(on_shutdown.samples_seen(), sb["samples"].as_u64().unwrap());
+    let _ = std::fs::remove_dir_all(&dir);
+}
