@@ -173,6 +173,11 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     ),
     ("node", "fleet_period", "seconds between two fleet messages"),
     ("node", "robot_id", "this robot's name in fleet messages (\"\": host name and process id)"),
+    (
+        "node",
+        "sensor_queue",
+        "clouds and images when processing falls behind: \"newest\" (a newer one replaces the waiting one, counted as dropped) or \"all\" (every one waits, up to the bounds: replaying a recording)",
+    ),
     ("node", "max_queued_messages", "bound of the receive queue (messages): the oldest are dropped past it"),
     ("node", "max_queued_mib", "bound of the receive queue (MiB)"),
     ("map", "frame_id", "fixed frame the map lives in and is published in"),

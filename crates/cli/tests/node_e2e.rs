@@ -1,7 +1,11 @@
 //! `trav node` end to end over DDS on this machine's loopback: `trav play` publishes a
 //! simulated bag at real time, the node runs, and an independent subscriber on Eclipse
 //! Cyclone DDS (Python, `scripts/peers/occupancy_listener.py`) receives the Nav2
-//! OccupancyGrid. Its content must equal what `trav run` computes from the same bag.
+//! OccupancyGrid. Its content must equal what `trav run` computes from the same bag:
+//! the node is set to process every scan (`sensor_queue = "all"`, as when replaying a
+//! recording), so equality does not depend on the test machine keeping up; the
+//! default newest-wins dropping is unit-tested in `trav-node`'s inbox and measured by
+//! `scripts/node-soak.sh`.
 //!
 //! Ignored by plain `cargo test`: RustDDS sends 1 KB fragments and leaves socket
 //! buffers at the system default, so a 10 Hz LiDAR + camera needs
@@ -101,7 +105,7 @@ fn write_config(dir: &Path, name: &str, node: &str) -> PathBuf {
     std::fs::write(
         &path,
         format!(
-            "[topics]\nclouds = [\"/lidar/points\"]\n[fusion]\ncameras = [{{ name = \"/camera/image_raw\" }}]\n[node]\ninput_reliability = \"reliable\"\nautosave_period = 0.0\n{node}"
+            "[topics]\nclouds = [\"/lidar/points\"]\n[fusion]\ncameras = [{{ name = \"/camera/image_raw\" }}]\n[node]\ninput_reliability = \"reliable\"\nsensor_queue = \"all\"\nautosave_period = 0.0\n{node}"
         ),
     )
     .unwrap();

@@ -6,6 +6,15 @@ use serde::{Deserialize, Serialize};
 use crate::names::dds_topic;
 use crate::qos::InputReliability;
 
+/// What waits when clouds and images come faster than they are processed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum SensorQueue {
+    #[default]
+    Newest,
+    All,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NodeConfig {
@@ -37,6 +46,11 @@ pub struct NodeConfig {
     pub fleet_period: f64,
     /// This robot's name in fleet messages ("" = host name and process id).
     pub robot_id: String,
+    /// Clouds and images waiting to be processed: "newest" (a newer message of the
+    /// topic replaces a waiting one: live, a stale scan is worth nothing) or "all"
+    /// (every message waits, up to the bounds below: replaying a recording where every
+    /// scan counts).
+    pub sensor_queue: SensorQueue,
     /// Bound of the receive queue, messages.
     pub max_queued_messages: usize,
     /// Bound of the receive queue, MiB.
@@ -59,6 +73,7 @@ impl Default for NodeConfig {
             fleet_topic: String::new(),
             fleet_period: 5.0,
             robot_id: String::new(),
+            sensor_queue: SensorQueue::Newest,
             max_queued_messages: 2000,
             max_queued_mib: 512,
         }

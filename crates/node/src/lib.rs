@@ -15,7 +15,7 @@ pub mod qos;
 pub mod raw;
 pub mod route;
 
-pub use config::NodeConfig;
+pub use config::{NodeConfig, SensorQueue};
 pub use node::{join, run, NodeError, NodeSummary, TopicCounts};
 pub use qos::InputReliability;
 pub use route::{CameraTopics, Message, RouteError, Routes};

@@ -24,7 +24,7 @@ use trav_rosbag::msg::{
 };
 use trav_traversability::{Pipeline, TRAVERSABILITY};
 
-use crate::config::NodeConfig;
+use crate::config::{NodeConfig, SensorQueue};
 use crate::inbox::{Bounds, Inbox, Incoming, Keep};
 use crate::latency::{Latency, LatencySummary};
 use crate::names::{dds_topic, dds_type};
@@ -279,7 +279,11 @@ impl<'a> Node<'a> {
                 "/tf" => qos::sensor(config.input_reliability, 100),
                 _ => qos::sensor(config.input_reliability, 5),
             };
-            let keep = if latest { Keep::Latest } else { Keep::All };
+            let keep = if latest && config.sensor_queue == SensorQueue::Newest {
+                Keep::Latest
+            } else {
+                Keep::All
+            };
             wanted.push((topic, type_name, Role::Sensor, qos, keep));
         }
         let control = |what: &str, ty: String, role| {

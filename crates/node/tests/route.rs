@@ -1,0 +1,59 @@
+//! Broken messages from the wire are errors that name the topic and type, never a
+//! panic, and leave the pipeline as it was.
+
+use trav_birch::{Birch, BirchParams};
+use trav_encoder::{Encoder, HandcraftedEncoder};
+use trav_node::{Message, RouteError, Routes};
+use trav_rosbag::msg::{RosMessage, StringMsg};
+use trav_traversability::{LearningGate, Pipeline, PipelineConfig};
+
+fn pipeline() -> Pipeline {
+    let encoder = HandcraftedEncoder::default();
+    let model = Birch::new(encoder.dim(), BirchParams::default()).unwrap();
+    Pipeline::new(PipelineConfig::default(), Box::new(encoder), model).unwrap()
+}
+
+#[test]
+fn malformed_messages_are_named_errors_and_change_nothing() {
+    let mut routes = Routes::for_learning(LearningGate::Teleop, "/teleop", "/joy", 0);
+    routes.clouds = vec!["/points".into()];
+    let mut p = pipeline();
+    let garbage = StringMsg {
+        data: "not a cloud".into(),
+    }
+    .encode();
+    let cases: [(&str, &str, &[u8]); 4] = [
+        ("/points", "sensor_msgs/msg/PointCloud2", &garbage),
+        (
+            "/tf",
+            "tf2_msgs/msg/TFMessage",
+            &[0, 1, 0, 0, 255, 255, 255, 127],
+        ),
+        ("/teleop", "std_msgs/msg/Bool", &[0, 1]),
+        ("/points", "sensor_msgs/msg/PointCloud2", &[]),
+    ];
+    for (topic, type_name, bytes) in cases {
+        let m = Message {
+            topic,
+            type_name,
+            bytes,
+            time_ns: None,
+        };
+        match routes.push(m, &mut p) {
+            Err(e @ RouteError::Decode { .. }) => {
+                let text = e.to_string();
+                assert!(text.contains(topic) && text.contains(type_name), "{text}");
+            }
+            other => panic!("{topic}: {other:?}"),
+        }
+    }
+    assert_eq!(p.stats().clouds + p.stats().clouds_skipped, 0);
+    // A topic nobody routes is ignored.
+    let m = Message {
+        topic: "/elsewhere",
+        type_name: "std_msgs/msg/String",
+        bytes: &garbage,
+        time_ns: None,
+    };
+    assert!(!routes.push(m, &mut p).unwrap());
+}
