@@ -74,6 +74,9 @@ pub struct TopicsConfig {
     pub joy_button: usize,
     /// `[start, end)` seconds after the recording's first message (`learning = "spans"`).
     pub spans: Vec<[f64; 2]>,
+    /// `nav_msgs/Odometry` topic whose poses become the odom → base transform ("" =
+    /// the robot broadcasts it on /tf).
+    pub odometry: String,
 }
 
 impl Default for TopicsConfig {
@@ -85,6 +88,7 @@ impl Default for TopicsConfig {
             joy: "/joy".into(),
             joy_button: 0,
             spans: Vec::new(),
+            odometry: String::new(),
         }
     }
 }
@@ -278,6 +282,11 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "when the robot learns: \"always\" (the whole recording), \"teleop\" (the Bool), \"joy\" (the dead-man button) or \"spans\"",
     ),
     ("topics", "joy", "sensor_msgs/Joy topic (learning = \"joy\")"),
+    (
+        "topics",
+        "odometry",
+        "nav_msgs/Odometry topic whose poses become the odom → base transform, for robots that do not broadcast it on /tf (\"\" = /tf only)",
+    ),
     (
         "topics",
         "joy_button",

@@ -62,6 +62,8 @@ impl Inputs {
             config.topics.joy_button,
         );
         routes.clouds = config.topics.clouds.clone();
+        routes.odometry =
+            (!config.topics.odometry.is_empty()).then(|| config.topics.odometry.clone());
         Inputs {
             routes,
             image_types: topics.to_vec(),
@@ -144,6 +146,16 @@ pub fn resolve_topics(bag: &Path, reader: &BagReader, config: &mut TravConfig) -
         config.topics.joy_button,
     );
     routes.clouds = clouds;
+    if !config.topics.odometry.is_empty() {
+        if !has(&config.topics.odometry, "nav_msgs/msg/Odometry") {
+            bail!(
+                "{}: [topics] odometry is `{}`, but the bag has no nav_msgs/Odometry topic of that name",
+                bag.display(),
+                config.topics.odometry
+            );
+        }
+        routes.odometry = Some(config.topics.odometry.clone());
+    }
     Ok(Inputs {
         routes,
         image_types: topics

@@ -3,7 +3,9 @@
 //! Cyclone DDS (Python, `scripts/peers/occupancy_listener.py`) receives the Nav2
 //! OccupancyGrid. Its content must equal what `trav run` computes from the same bag:
 //! the node is set to process every scan (`sensor_queue = "all"`, as when replaying a
-//! recording), so equality does not depend on the test machine keeping up; the
+//! recording) and a cloud may wait up to 1 s for its image and transform
+//! (`image_tolerance`; the same file configures `trav run`, whose result it does not
+//! change), so equality does not depend on how fast this machine delivers; the
 //! default newest-wins dropping is unit-tested in `trav-node`'s inbox and measured by
 //! `scripts/node-soak.sh`.
 //!
@@ -100,12 +102,27 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
+/// `seconds` of the simulated park drive, recorded in `dir/bag`.
+fn park_drive(dir: &Path, seconds: &str) -> PathBuf {
+    let bag = dir.join("bag");
+    trav_ok(&[
+        "sim",
+        "--scenario",
+        "park",
+        "--duration",
+        seconds,
+        "--out",
+        bag.to_str().unwrap(),
+    ]);
+    bag
+}
+
 fn write_config(dir: &Path, name: &str, node: &str) -> PathBuf {
     let path = dir.join(name);
     std::fs::write(
         &path,
         format!(
-            "[topics]\nclouds = [\"/lidar/points\"]\n[fusion]\ncameras = [{{ name = \"/camera/image_raw\" }}]\n[node]\ninput_reliability = \"reliable\"\nsensor_queue = \"all\"\nautosave_period = 0.0\n{node}"
+            "[topics]\nclouds = [\"/lidar/points\"]\n[fusion]\ncameras = [{{ name = \"/camera/image_raw\" }}]\nimage_tolerance = 1.0\n[node]\ninput_reliability = \"reliable\"\nsensor_queue = \"all\"\nautosave_period = 0.0\n{node}"
         ),
     )
     .unwrap();
@@ -180,16 +197,7 @@ fn topic<'a>(summary: &'a serde_json::Value, name: &str) -> &'a serde_json::Valu
 #[ignore = "needs net.core.rmem_default ≥ 16 MiB: scripts/test.sh runs it"]
 fn node_over_dds_publishes_what_trav_run_computes() {
     let dir = scratch("node-e2e");
-    let bag = dir.join("bag");
-    trav_ok(&[
-        "sim",
-        "--scenario",
-        "park",
-        "--duration",
-        "12",
-        "--out",
-        bag.to_str().unwrap(),
-    ]);
+    let bag = park_drive(&dir, "12");
     let config = write_config(&dir, "live.toml", "");
     let run = trav_ok(&[
         "run",
@@ -274,16 +282,7 @@ fn node_over_dds_publishes_what_trav_run_computes() {
 #[ignore = "needs net.core.rmem_default ≥ 16 MiB: scripts/test.sh runs it"]
 fn one_robots_drive_teaches_the_fleet_and_control_topics_work() {
     let dir = scratch("node-fleet");
-    let bag = dir.join("bag");
-    trav_ok(&[
-        "sim",
-        "--scenario",
-        "park",
-        "--duration",
-        "8",
-        "--out",
-        bag.to_str().unwrap(),
-    ]);
+    let bag = park_drive(&dir, "8");
     // Robot a learns from the drive; robot b hears the same sensors but never learns
     // itself (a learning span that never comes): all it knows comes from a.
     let fleet = "fleet_topic = \"/fleet/experience\"\nfleet_period = 1.0\n";

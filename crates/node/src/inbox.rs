@@ -153,6 +153,15 @@ mod tests {
         }
     }
 
+    /// The first byte of each waiting message, in order.
+    fn tags(inbox: &Inbox) -> Vec<u8> {
+        inbox
+            .take(Duration::ZERO)
+            .iter()
+            .map(|m| m.bytes[0])
+            .collect()
+    }
+
     fn bounds(max_messages: usize, max_bytes: usize) -> Bounds {
         Bounds {
             max_messages,
@@ -167,11 +176,7 @@ mod tests {
         inbox.push(msg(0, 2, 1)); // tf
         inbox.push(msg(1, 3, 10)); // cloud 2 replaces cloud 1
         inbox.push(msg(0, 4, 1)); // tf
-        let got: Vec<u8> = inbox
-            .take(Duration::ZERO)
-            .iter()
-            .map(|m| m.bytes[0])
-            .collect();
+        let got = tags(&inbox);
         assert_eq!(got, vec![2, 3, 4]);
         assert_eq!(inbox.dropped(), vec![0, 1]);
         assert_eq!(inbox.received(), vec![2, 2]);
@@ -184,11 +189,7 @@ mod tests {
         for i in 0..5 {
             inbox.push(msg(0, i, 1));
         }
-        let got: Vec<u8> = inbox
-            .take(Duration::ZERO)
-            .iter()
-            .map(|m| m.bytes[0])
-            .collect();
+        let got = tags(&inbox);
         assert_eq!(got, vec![2, 3, 4]);
         assert_eq!(inbox.dropped(), vec![2]);
 

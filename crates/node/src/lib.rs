@@ -6,6 +6,7 @@
 
 pub mod config;
 pub mod discovery;
+pub mod grid_map_sender;
 pub mod inbox;
 pub mod latency;
 pub mod names;

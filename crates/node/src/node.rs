@@ -25,6 +25,7 @@ use trav_rosbag::msg::{
 use trav_traversability::{Pipeline, TRAVERSABILITY};
 
 use crate::config::{NodeConfig, SensorQueue};
+use crate::grid_map_sender::GridMapSender;
 use crate::inbox::{Bounds, Inbox, Incoming, Keep};
 use crate::latency::{Latency, LatencySummary};
 use crate::names::{dds_topic, dds_type};
@@ -85,6 +86,11 @@ pub struct NodeSummary {
     pub layer_updates: u64,
     pub maps_published: u64,
     pub latency: Option<LatencySummary>,
+    /// Time the processing loop spends making and handing over a GridMap (its own
+    /// thread encodes and sends it).
+    pub grid_map_publish: Option<LatencySummary>,
+    /// GridMaps skipped because the previous one was still going out.
+    pub grid_maps_skipped: u64,
     pub subclusters: usize,
     pub samples: u64,
     pub learning: bool,
@@ -176,6 +182,9 @@ pub fn run(
     }
     node.send_fleet(pipeline, log);
     node.save(pipeline, None, log);
+    if let Some(sender) = &mut node.grid_map {
+        node.publish_failures += sender.finish();
+    }
     // Let subscribers acknowledge the last map and experience before the writers go.
     for w in [&node.occupancy, &node.fleet].into_iter().flatten() {
         let _ = w.wait_for_acknowledgments(Duration::from_secs(2));
@@ -232,7 +241,7 @@ struct Node<'a> {
     readers: Vec<Reader>,
     inbox: Arc<Inbox>,
     occupancy: Option<Writer>,
-    grid_map: Option<Writer>,
+    grid_map: Option<GridMapSender>,
     diagnostics: Option<Writer>,
     fleet: Option<Writer>,
     robot: String,
@@ -244,6 +253,7 @@ struct Node<'a> {
     last_save: Instant,
     last_fleet: Instant,
     latency: Latency,
+    grid_map_cost: Latency,
     layer_updates: u64,
     maps_published: u64,
     saves: u64,
@@ -392,7 +402,10 @@ impl<'a> Node<'a> {
             readers,
             inbox: Arc::new(Inbox::new(keeps, bounds)),
             occupancy: Some(occupancy),
-            grid_map: Some(grid_map),
+            grid_map: Some(
+                GridMapSender::start(grid_map)
+                    .map_err(|e| NodeError::Dds(format!("cannot start the GridMap sender: {e}")))?,
+            ),
             diagnostics: Some(diagnostics),
             fleet,
             robot,
@@ -404,6 +417,7 @@ impl<'a> Node<'a> {
             last_save: now,
             last_fleet: now,
             latency: Latency::default(),
+            grid_map_cost: Latency::default(),
             layer_updates: 0,
             maps_published: 0,
             saves: 0,
@@ -500,7 +514,6 @@ impl<'a> Node<'a> {
     fn write(&mut self, which: Output, bytes: Vec<u8>) -> bool {
         let writer = match which {
             Output::Occupancy => &self.occupancy,
-            Output::GridMap => &self.grid_map,
             Output::Diagnostics => &self.diagnostics,
             Output::Fleet => &self.fleet,
         };
@@ -533,10 +546,18 @@ impl<'a> Node<'a> {
         let period = Duration::from_secs_f64(self.config.grid_map_period);
         let due = force || self.last_grid_map.is_none_or(|t| t.elapsed() >= period);
         if due {
+            let started = Instant::now();
             match map.to_grid_map_msg(None) {
                 Ok(msg) => {
-                    self.write(Output::GridMap, GridMapMsg::from(&msg).encode());
+                    if let Some(sender) = &mut self.grid_map {
+                        if force {
+                            sender.send(msg);
+                        } else {
+                            sender.offer(msg);
+                        }
+                    }
                     self.last_grid_map = Some(Instant::now());
+                    self.grid_map_cost.record(started.elapsed());
                 }
                 Err(e) => log(format!("cannot make the GridMap: {e}")),
             }
@@ -669,6 +690,8 @@ impl<'a> Node<'a> {
             layer_updates: self.layer_updates,
             maps_published: self.maps_published,
             latency: self.latency.summary(),
+            grid_map_publish: self.grid_map_cost.summary(),
+            grid_maps_skipped: self.grid_map.as_ref().map_or(0, GridMapSender::skipped),
             subclusters: pipeline.model().len(),
             samples: pipeline.model().samples_seen(),
             learning: pipeline.is_learning(),
@@ -738,7 +761,6 @@ impl<'a> Node<'a> {
 #[derive(Clone, Copy)]
 enum Output {
     Occupancy,
-    GridMap,
     Diagnostics,
     Fleet,
 }

@@ -1,9 +1,11 @@
 //! Serialized ROS messages into pipeline frames: the one decoder of every input topic,
 //! shared by `trav run` (messages from a bag) and `trav node` (messages from DDS).
 
-use trav_rosbag::frames::{camera_intrinsics, compressed_image, image, points, transforms};
+use trav_rosbag::frames::{
+    camera_intrinsics, compressed_image, image, odometry_transform, points, transforms,
+};
 use trav_rosbag::msg::{
-    Bool, CameraInfo, CompressedImage, Image, Joy, PointCloud2, RosMessage, TfMessage,
+    Bool, CameraInfo, CompressedImage, Image, Joy, Odometry, PointCloud2, RosMessage, TfMessage,
 };
 use trav_rosbag::CdrError;
 use trav_traversability::{Frame, LearningGate, Pipeline, PipelineError};
@@ -29,6 +31,9 @@ pub struct Routes {
     pub teleop: Option<String>,
     /// The `sensor_msgs/Joy` topic and dead-man button, when learning follows it.
     pub joy: Option<(String, usize)>,
+    /// A `nav_msgs/Odometry` topic whose poses become transforms, for robots that do
+    /// not broadcast their odometry on `/tf`.
+    pub odometry: Option<String>,
 }
 
 /// Why a message did not reach the pipeline, or what the pipeline refused.
@@ -65,6 +70,9 @@ impl Routes {
             ("/tf_static".to_owned(), TfMessage::type_name()),
             ("/tf".to_owned(), TfMessage::type_name()),
         ];
+        if let Some(t) = &self.odometry {
+            out.push((t.clone(), Odometry::type_name()));
+        }
         for c in &self.cameras {
             out.push((c.info.clone(), CameraInfo::type_name()));
         }
@@ -128,6 +136,18 @@ impl Routes {
                     })?
                     .is_some();
             }
+        } else if self.odometry.as_deref() == Some(topic) {
+            let msg = Odometry::decode(m.bytes).map_err(decode_error)?;
+            let (parent, child, stamp_ns, transform) = odometry_transform(&msg);
+            updated |= pipeline
+                .push(Frame::Transform {
+                    parent,
+                    child,
+                    stamp_ns: seen(stamp_ns),
+                    transform,
+                    is_static: false,
+                })?
+                .is_some();
         } else if let Some(camera) = self.cameras.iter().find(|c| c.image == topic) {
             let (stamp, frame, decoded) = if m.type_name == "sensor_msgs/msg/CompressedImage" {
                 let msg = CompressedImage::decode(m.bytes).map_err(decode_error)?;

@@ -57,3 +57,41 @@ fn malformed_messages_are_named_errors_and_change_nothing() {
     };
     assert!(!routes.push(m, &mut p).unwrap());
 }
+
+#[test]
+fn odometry_poses_become_transforms_when_routed() {
+    use trav_rosbag::msg::{Header, Odometry, Time};
+    let odom = Odometry {
+        header: Header {
+            stamp: Time::from_nanos(2_000_000_000),
+            frame_id: "odom".into(),
+        },
+        child_frame_id: "base_link".into(),
+        ..Odometry::default()
+    };
+    let mut with = p_with_odometry(Some("/odom"));
+    let mut without = p_with_odometry(None);
+    for (routes, p) in [&mut with, &mut without] {
+        let m = Message {
+            topic: "/odom",
+            type_name: "nav_msgs/msg/Odometry",
+            bytes: &odom.encode(),
+            time_ns: None,
+        };
+        routes.push(m, p).unwrap();
+    }
+    let looked_up = |p: &Pipeline| {
+        p.fuser()
+            .tf()
+            .lookup("odom", "base_link", 2_000_000_000)
+            .is_ok()
+    };
+    assert!(looked_up(&with.1));
+    assert!(!looked_up(&without.1), "not routed: ignored");
+}
+
+fn p_with_odometry(topic: Option<&str>) -> (Routes, Pipeline) {
+    let mut routes = Routes::for_learning(LearningGate::Always, "/teleop", "/joy", 0);
+    routes.odometry = topic.map(str::to_owned);
+    (routes, pipeline())
+}

@@ -6,7 +6,7 @@ use trav_mapping::camera::{CameraIntrinsics, Roi};
 use trav_mapping::image::{Image as MapImage, ImageError};
 use trav_mapping::transform::{Isometry, TfBuffer};
 
-use crate::msg::{CameraInfo, CompressedImage, Image, PointCloud2, TfMessage};
+use crate::msg::{CameraInfo, CompressedImage, Image, Odometry, PointCloud2, TfMessage};
 use crate::pointcloud::CloudError;
 
 /// One transform of a TF message in plain types: parent, child, stamp (ns) and the
@@ -21,6 +21,18 @@ pub fn transforms(msg: &TfMessage) -> impl Iterator<Item = (&str, &str, u64, Iso
             Isometry::new([v.x, v.y, v.z], [q.x, q.y, q.z, q.w]),
         )
     })
+}
+
+/// The transform an odometry message states: `header.frame_id` → `child_frame_id` at
+/// its stamp (what a robot without an odometry TF broadcaster would have published).
+pub fn odometry_transform(msg: &Odometry) -> (&str, &str, u64, Isometry) {
+    let (p, q) = (&msg.pose.pose.position, &msg.pose.pose.orientation);
+    (
+        msg.header.frame_id.as_str(),
+        msg.child_frame_id.as_str(),
+        msg.header.stamp.to_nanos(),
+        Isometry::new([p.x, p.y, p.z], [q.x, q.y, q.z, q.w]),
+    )
 }
 
 /// Every transform of a `/tf` (or, with `is_static`, `/tf_static`) message.
