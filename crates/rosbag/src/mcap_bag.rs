@@ -263,9 +263,10 @@ impl BagMessage {
 /// In which order [`BagReader::for_each`] delivers messages.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ReadOrder {
-    /// By log time across all files and topics (ties keep file order). Holds the
-    /// selected messages of the bag in memory to sort them, unless they already come
-    /// in order — as rosbag2 records them.
+    /// By log time across all files and topics (ties keep file order). A bag already
+    /// in order — as rosbag2 records them — streams in constant memory (a first pass
+    /// checks the order, once per reader); one that is not is held in memory (its
+    /// selected messages) to be sorted.
     #[default]
     LogTime,
     /// As stored, streaming: constant memory, for very large bags.
@@ -277,6 +278,8 @@ pub enum ReadOrder {
 pub struct BagReader {
     files: Vec<PathBuf>,
     order: ReadOrder,
+    /// Whether the whole bag is in log-time order (found by the first log-time read).
+    in_log_order: std::sync::OnceLock<bool>,
 }
 
 /// What a read found beyond the messages: a file cut short, for instance.
@@ -310,6 +313,7 @@ impl BagReader {
         Ok(Self {
             files,
             order: ReadOrder::default(),
+            in_log_order: std::sync::OnceLock::new(),
         })
     }
 
@@ -333,7 +337,7 @@ impl BagReader {
         time_range_ns: Option<(u64, u64)>,
         visit: impl FnMut(BagMessage) -> Result<(), BagError>,
     ) -> Result<ReadReport, BagError> {
-        if self.order == ReadOrder::File {
+        if self.order == ReadOrder::File || self.is_in_log_order()? {
             return self.for_each_in_file_order(topics, time_range_ns, visit);
         }
         let mut all = Vec::new();
@@ -346,6 +350,35 @@ impl BagReader {
         }
         all.into_iter().try_for_each(visit)?;
         Ok(report)
+    }
+
+    /// Whether every message of the bag comes at or after the one before it, in file
+    /// order: then a log-time read can stream. Read once (it decompresses the bag) and
+    /// remembered.
+    fn is_in_log_order(&self) -> Result<bool, BagError> {
+        if let Some(&known) = self.in_log_order.get() {
+            return Ok(known);
+        }
+        let mut last = 0u64;
+        let mut sorted = true;
+        let check = self.for_each_in_file_order(None, None, |m| {
+            sorted &= m.log_time_ns >= last;
+            last = m.log_time_ns;
+            if sorted {
+                Ok(())
+            } else {
+                Err(BagError::Format {
+                    path: PathBuf::new(),
+                    reason: "out of order".into(),
+                })
+            }
+        });
+        if let Err(e) = check {
+            if sorted {
+                return Err(e); // a real read error
+            }
+        }
+        Ok(*self.in_log_order.get_or_init(|| sorted))
     }
 
     /// [`for_each`](Self::for_each) for visitors with errors of their own that may also
@@ -423,7 +456,13 @@ fn mcap_for_each(
     report: &mut ReadReport,
     visit: &mut impl FnMut(BagMessage) -> Result<(), BagError>,
 ) -> Result<(), BagError> {
-    let bytes = std::fs::read(path).map_err(io("read", path))?;
+    let file = File::open(path).map_err(io("open", path))?;
+    // Mapped, not read: a bag of many gigabytes costs page cache, not heap. (A file
+    // truncated by another process while it is read ends the process with SIGBUS, as
+    // with every memory-mapped reader; rosbag2 does not truncate finished bags.)
+    // SAFETY: the mapping is only read, and lives until the end of this function.
+    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io("map", path))?;
+    let bytes: &[u8] = &map;
     if !bytes.starts_with(mcap::MAGIC) {
         return Err(format_err(
             path,
@@ -432,7 +471,7 @@ fn mcap_for_each(
     }
     // Hand the decoder only whole top-level records: mcap 0.26 panics on a record
     // length near u64::MAX (found by our fuzz target), and a cut-off file ends mid-record.
-    let whole = whole_records(&bytes);
+    let whole = whole_records(bytes);
     if whole + mcap::MAGIC.len() < bytes.len() {
         report.warnings.push(format!(
             "{}: damaged or cut off at byte {whole} of {}; reading the records before it",
