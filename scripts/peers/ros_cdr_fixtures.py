@@ -23,6 +23,8 @@ GRID_MAP_MSGS = {
         "std_msgs/Header header\ngrid_map_msgs/GridMapInfo info\nstring[] layers\nstring[] basic_layers\n"
         "std_msgs/Float32MultiArray[] data\nuint16 outer_start_index\nuint16 inner_start_index\n"
     ),
+    # trav's own fleet-learning message (crates/rosbag/src/msg/diagnostics.rs).
+    "trav_msgs/msg/Experience": "std_msgs/Header header\nstring robot\nuint64 sequence\nuint8[] model\n",
 }
 
 
@@ -122,6 +124,16 @@ def main():
                         data=np.array([0.0, 0.25, 0.5, 0.75, 1.0, np.nan], dtype=np.float32))],
             outer_start_index=1, inner_start_index=0),
     }
+    KV = T["diagnostic_msgs/msg/KeyValue"]
+    Status = T["diagnostic_msgs/msg/DiagnosticStatus"]
+    msgs["diagnostic_msgs/msg/DiagnosticArray"] = T["diagnostic_msgs/msg/DiagnosticArray"](
+        header=hdr("", 1700000014),
+        status=[Status(level=1, name="trav: traversability", message="3 messages dropped", hardware_id="husky-7",
+                       values=[KV(key="subclusters", value="128"), KV(key="latency_p99_ms", value="103.1")]),
+                Status(level=0, name="other ✓", message="", hardware_id="", values=[])])
+    msgs["trav_msgs/msg/Experience"] = T["trav_msgs/msg/Experience"](
+        header=hdr("", 1700000015), robot="husky-7", sequence=2**40 + 3,
+        model=np.array([84, 82, 65, 86, 0, 255, 1], dtype=np.uint8))
     Marker = T["visualization_msgs/msg/Marker"]
     RGBA = T["std_msgs/msg/ColorRGBA"]
     Duration = T["builtin_interfaces/msg/Duration"]

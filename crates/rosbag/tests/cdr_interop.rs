@@ -65,9 +65,11 @@ fn every_type_matches_rosbags() {
             "nav_msgs/msg/OccupancyGrid" => check::<OccupancyGrid>(&doc),
             "grid_map_msgs/msg/GridMap" => check::<GridMapMsg>(&doc),
             "visualization_msgs/msg/MarkerArray" => check::<MarkerArray>(&doc),
+            "diagnostic_msgs/msg/DiagnosticArray" => check::<DiagnosticArray>(&doc),
+            "trav_msgs/msg/Experience" => check::<Experience>(&doc),
             other => panic!("fixture for unknown type {other}"),
         }
         seen += 1;
     }
-    assert_eq!(seen, 16, "expected one fixture per message type");
+    assert_eq!(seen, 18, "expected one fixture per message type");
 }

@@ -107,7 +107,6 @@ pub struct Experience {
     /// Consecutive per robot from 0, so a receiver can count what it missed.
     pub sequence: u64,
     /// The model's file bytes (`trav_birch` format: versioned, checksummed).
-    #[serde(skip)]
     pub model: Vec<u8>,
 }
 
