@@ -131,6 +131,10 @@ fn rosbags_and_mcap_ros2_read_what_we_write() {
             "nav_msgs/msg/OccupancyGrid" => reencode::<OccupancyGrid>(&mut w, &topic, t, &b),
             "grid_map_msgs/msg/GridMap" => reencode::<GridMapMsg>(&mut w, &topic, t, &b),
             "visualization_msgs/msg/MarkerArray" => reencode::<MarkerArray>(&mut w, &topic, t, &b),
+            "diagnostic_msgs/msg/DiagnosticArray" => {
+                reencode::<DiagnosticArray>(&mut w, &topic, t, &b)
+            }
+            "trav_msgs/msg/Experience" => reencode::<Experience>(&mut w, &topic, t, &b),
             other => panic!("unknown {other}"),
         }
     }

@@ -93,6 +93,8 @@ pub fn decode_json(type_name: &str, data: &[u8]) -> Result<Value, String> {
         "nav_msgs/msg/OccupancyGrid" => json_of::<OccupancyGrid>(data),
         "grid_map_msgs/msg/GridMap" => json_of::<GridMapMsg>(data),
         "visualization_msgs/msg/MarkerArray" => json_of::<MarkerArray>(data),
+        "diagnostic_msgs/msg/DiagnosticArray" => json_of::<DiagnosticArray>(data),
+        "trav_msgs/msg/Experience" => json_of::<Experience>(data),
         other => Err(format!("unknown type {other}")),
     }
 }
