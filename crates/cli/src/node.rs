@@ -7,12 +7,11 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use trav_mapping::CameraConfig;
 use trav_node::player::{play, PlayOptions};
 use trav_rosbag::mcap_bag::BagReader;
 
 use crate::config::TravConfig;
-use crate::replay::{build_pipeline, info_topic, Inputs};
+use crate::replay::{build_pipeline, fill_open_inputs, Inputs};
 
 #[derive(clap::Args)]
 pub struct Options {
@@ -120,14 +119,7 @@ fn discover_inputs(
     } else {
         Vec::new()
     };
-    let has = |name: &str, ty: &str| topics.iter().any(|(n, t)| n == name && t == ty);
-    if config.topics.clouds.is_empty() {
-        config.topics.clouds = topics
-            .iter()
-            .filter(|(_, t)| t == "sensor_msgs/msg/PointCloud2")
-            .map(|(n, _)| n.clone())
-            .collect();
-    }
+    fill_open_inputs(config, &topics);
     if config.topics.clouds.is_empty() {
         bail!(
             "no PointCloud2 topic on DDS domain {} within {wait} s: set [topics] clouds (seen: {})",
@@ -142,20 +134,6 @@ fn discover_inputs(
                     .join(", ")
             }
         );
-    }
-    if config.fusion.cameras.is_empty() {
-        config.fusion.cameras = topics
-            .iter()
-            .filter(|(n, t)| {
-                (t == "sensor_msgs/msg/Image" || t == "sensor_msgs/msg/CompressedImage")
-                    && has(&info_topic(n), "sensor_msgs/msg/CameraInfo")
-            })
-            .map(|(n, _)| CameraConfig {
-                name: n.clone(),
-                frame: None,
-                time_offset: 0.0,
-            })
-            .collect();
     }
     Ok(topics)
 }

@@ -72,21 +72,46 @@ impl Inputs {
     }
 }
 
+/// Fills what the configuration leaves open from the topics on offer (a bag's, or the
+/// network's), as `(name, type)`: no clouds configured → every PointCloud2; no cameras
+/// → every image topic with a sibling CameraInfo.
+pub fn fill_open_inputs(config: &mut TravConfig, topics: &[(String, String)]) {
+    let has = |name: &str, ty: &str| topics.iter().any(|(n, t)| n == name && t == ty);
+    if config.topics.clouds.is_empty() {
+        config.topics.clouds = topics
+            .iter()
+            .filter(|(_, t)| t == "sensor_msgs/msg/PointCloud2")
+            .map(|(n, _)| n.clone())
+            .collect();
+    }
+    if config.fusion.cameras.is_empty() {
+        config.fusion.cameras = topics
+            .iter()
+            .filter(|(n, t)| {
+                (t == "sensor_msgs/msg/Image" || t == "sensor_msgs/msg/CompressedImage")
+                    && has(&info_topic(n), "sensor_msgs/msg/CameraInfo")
+            })
+            .map(|(n, _)| CameraConfig {
+                name: n.clone(),
+                frame: None,
+                time_offset: 0.0,
+            })
+            .collect();
+    }
+}
+
 /// Finds the topics to read in `reader`'s bag: the configured clouds, or every
 /// PointCloud2; the configured cameras, or every image topic with a sibling
-/// CameraInfo (written into `config.fusion.cameras`). Fails naming what is missing.
+/// CameraInfo (both written into `config`). Fails naming what is missing.
 pub fn resolve_topics(bag: &Path, reader: &BagReader, config: &mut TravConfig) -> Result<Inputs> {
     let (topics, _) = reader.topics()?;
     let has = |name: &str, ty: &str| topics.iter().any(|t| t.name == name && t.type_name == ty);
-    let clouds: Vec<String> = if config.topics.clouds.is_empty() {
-        topics
-            .iter()
-            .filter(|t| t.type_name == "sensor_msgs/msg/PointCloud2")
-            .map(|t| t.name.clone())
-            .collect()
-    } else {
-        config.topics.clouds.clone()
-    };
+    let pairs: Vec<(String, String)> = topics
+        .iter()
+        .map(|t| (t.name.clone(), t.type_name.clone()))
+        .collect();
+    fill_open_inputs(config, &pairs);
+    let clouds = config.topics.clouds.clone();
     for c in &clouds {
         if !has(c, "sensor_msgs/msg/PointCloud2") {
             bail!(
@@ -105,21 +130,6 @@ pub fn resolve_topics(bag: &Path, reader: &BagReader, config: &mut TravConfig) -
             "{}: the bag has no PointCloud2 topic to fuse",
             bag.display()
         );
-    }
-    if config.fusion.cameras.is_empty() {
-        config.fusion.cameras = topics
-            .iter()
-            .filter(|t| {
-                (t.type_name == "sensor_msgs/msg/Image"
-                    || t.type_name == "sensor_msgs/msg/CompressedImage")
-                    && has(&info_topic(&t.name), "sensor_msgs/msg/CameraInfo")
-            })
-            .map(|t| CameraConfig {
-                name: t.name.clone(),
-                frame: None,
-                time_offset: 0.0,
-            })
-            .collect();
     }
     if config.topics.learning == LearningGate::Teleop
         && !has(&config.topics.teleop, "std_msgs/msg/Bool")
@@ -158,10 +168,7 @@ pub fn resolve_topics(bag: &Path, reader: &BagReader, config: &mut TravConfig) -
     }
     Ok(Inputs {
         routes,
-        image_types: topics
-            .iter()
-            .map(|t| (t.name.clone(), t.type_name.clone()))
-            .collect(),
+        image_types: pairs,
         messages: topics.iter().map(|t| t.message_count).sum(),
     })
 }

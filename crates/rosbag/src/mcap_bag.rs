@@ -359,25 +359,12 @@ impl BagReader {
         if let Some(&known) = self.in_log_order.get() {
             return Ok(known);
         }
-        let mut last = 0u64;
-        let mut sorted = true;
-        let check = self.for_each_in_file_order(None, None, |m| {
+        let (mut last, mut sorted) = (0u64, true);
+        self.for_each_in_file_order(None, None, |m| {
             sorted &= m.log_time_ns >= last;
             last = m.log_time_ns;
-            if sorted {
-                Ok(())
-            } else {
-                Err(BagError::Format {
-                    path: PathBuf::new(),
-                    reason: "out of order".into(),
-                })
-            }
-        });
-        if let Err(e) = check {
-            if sorted {
-                return Err(e); // a real read error
-            }
-        }
+            Ok(())
+        })?;
         Ok(*self.in_log_order.get_or_init(|| sorted))
     }
 
