@@ -345,7 +345,7 @@ pub fn mapping(repeats: usize) -> Result<Vec<BenchResult>> {
 /// after what one scan does while driving (the map follows the robot by one cell, a
 /// new column of cells appears, a 2 m disc around the robot changes).
 pub fn traversability(repeats: usize) -> Result<Vec<BenchResult>> {
-    use trav_encoder::{Encoder, HandcraftedEncoder, VaeEncoder};
+    use trav_encoder::{Encoder, HandcraftedEncoder, QuantisedVae, VaeEncoder};
     use trav_mapping::elevation::{new_map, BLUE, ELEVATION, GREEN, RED};
     use trav_traversability::{LayerConfig, Learner, TraversabilityLayer};
     let cells = 500usize;
@@ -377,6 +377,7 @@ pub fn traversability(repeats: usize) -> Result<Vec<BenchResult>> {
     let config = LayerConfig::default();
     let learner = Learner::new(&config).map_err(anyhow::Error::msg)?;
     let encoders: Vec<Box<dyn Encoder>> = vec![
+        Box::new(QuantisedVae::default_model()?),
         Box::new(VaeEncoder::default_model()?),
         Box::new(HandcraftedEncoder::default()),
     ];

@@ -101,6 +101,8 @@ pub struct ExperienceConfig {
     pub encoder: EncoderKind,
     /// VAE weights file; empty: the shipped model.
     pub weights: String,
+    /// "int8" (default: the quantised engine, AMX where the CPU has it) or "f32".
+    pub precision: Precision,
     /// BIRCH threshold (radius of a subcluster in latent space).
     pub threshold: f64,
     /// BIRCH branching factor.
@@ -114,11 +116,23 @@ pub enum EncoderKind {
     Handcrafted,
 }
 
+/// The arithmetic the VAE runs in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// `u8` activations × `i8` weights (`trav_encoder::QuantisedVae`): the same bits on
+    /// every machine, ≈ 7× faster with Intel AMX.
+    Int8,
+    /// The reference `f32` engine (`trav_encoder::VaeEncoder`).
+    F32,
+}
+
 impl Default for ExperienceConfig {
     fn default() -> Self {
         ExperienceConfig {
             encoder: EncoderKind::Vae,
             weights: String::new(),
+            precision: Precision::Int8,
             threshold: 0.3,
             branching_factor: 50,
         }
@@ -311,6 +325,11 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "experience",
         "weights",
         "VAE weights file (trav train-encoder); \"\" = the shipped model",
+    ),
+    (
+        "experience",
+        "precision",
+        "VAE arithmetic: \"int8\" (quantised, the same on every CPU, Intel AMX when present) or \"f32\" (the reference engine)",
     ),
     (
         "experience",

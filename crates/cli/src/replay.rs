@@ -9,14 +9,14 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 use indicatif::ProgressBar;
 use trav_birch::{Birch, BirchParams};
-use trav_encoder::{Encoder, HandcraftedEncoder, VaeEncoder, VaeWeights};
+use trav_encoder::{Encoder, HandcraftedEncoder, QuantisedVae, VaeEncoder, VaeWeights};
 use trav_mapping::CameraConfig;
 use trav_node::{CameraTopics, Message, Routes};
 use trav_rosbag::mcap_bag::BagReader;
 use trav_rosbag::msg::{Image, RosMessage};
 use trav_traversability::{LearningGate, Pipeline, PipelineConfig};
 
-use crate::config::{EncoderKind, TravConfig};
+use crate::config::{EncoderKind, Precision, TravConfig};
 
 /// The sibling `camera_info` topic of an image topic (`/ns/image_raw` → `/ns/camera_info`).
 pub fn info_topic(image: &str) -> String {
@@ -27,17 +27,23 @@ pub fn info_topic(image: &str) -> String {
 }
 
 pub fn encoder(config: &TravConfig) -> Result<Box<dyn Encoder>> {
-    Ok(match config.experience.encoder {
-        EncoderKind::Handcrafted => Box::new(HandcraftedEncoder::default()),
-        EncoderKind::Vae if config.experience.weights.is_empty() => {
-            Box::new(VaeEncoder::default_model()?)
-        }
-        EncoderKind::Vae => {
-            let path = Path::new(&config.experience.weights);
-            let weights = VaeWeights::load(path)
-                .with_context(|| format!("[experience] weights {}", path.display()))?;
-            Box::new(VaeEncoder::from_weights(&weights)?)
-        }
+    let exp = &config.experience;
+    if exp.encoder == EncoderKind::Handcrafted {
+        return Ok(Box::new(HandcraftedEncoder::default()));
+    }
+    if exp.weights.is_empty() {
+        return Ok(match exp.precision {
+            Precision::Int8 => Box::new(QuantisedVae::default_model()?),
+            Precision::F32 => Box::new(VaeEncoder::default_model()?),
+        });
+    }
+    let path = Path::new(&exp.weights);
+    let weights = VaeWeights::load(path)
+        .with_context(|| format!("[experience] weights {}", path.display()))?;
+    let vae = VaeEncoder::from_weights(&weights)?;
+    Ok(match exp.precision {
+        Precision::Int8 => Box::new(QuantisedVae::new(&vae)),
+        Precision::F32 => Box::new(vae),
     })
 }
 

@@ -1,12 +1,15 @@
 //! Encoder throughput on 8192 patches: the shipped VAE through trav's folded-BN
 //! im2col + GEMM engine, the same weights through candle's forward pass (the crate we
-//! train with, as a Rust peer), and the hand-crafted features.
+//! train with, as a Rust peer), the int8 engine on each kernel this machine has, and the
+//! hand-crafted features.
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use trav_encoder::train::{draw_patch, Augment, TextureSet, VaeModel};
-use trav_encoder::{normalise_patch, Encoder, HandcraftedEncoder, VaeEncoder, PATCH_LEN};
+use trav_encoder::{
+    normalise_patch, Encoder, HandcraftedEncoder, Kernel, QuantisedVae, VaeEncoder, PATCH_LEN,
+};
 
 const N: usize = 8192;
 const WEIGHTS: &str = concat!(
@@ -34,6 +37,17 @@ fn bench(c: &mut Criterion) {
     g.bench_function(BenchmarkId::new("trav_vae", N), |b| {
         b.iter(|| vae.encode_into(&raw, &mut out).unwrap())
     });
+    let int8 = QuantisedVae::new(&vae);
+    for kernel in Kernel::available() {
+        let q = int8
+            .clone()
+            .with_kernel(kernel)
+            .expect("an available kernel");
+        g.bench_function(
+            BenchmarkId::new(format!("trav_vae_int8_{}", kernel.name()), N),
+            |b| b.iter(|| q.encode_into(&raw, &mut out).unwrap()),
+        );
+    }
     let mut out_h = vec![0.0; N * hand.dim()];
     g.bench_function(BenchmarkId::new("trav_handcrafted", N), |b| {
         b.iter(|| hand.encode_into(&raw, &mut out_h).unwrap())

@@ -27,6 +27,7 @@
 mod arch;
 mod error;
 mod handcrafted;
+mod int8;
 mod patch;
 pub mod train;
 mod vae;
@@ -35,6 +36,7 @@ mod weights;
 pub use arch::{VaeArch, HEIGHT_SCALE_M, RGB_MEAN, RGB_SCALE};
 pub use error::{EncodeError, WeightsError};
 pub use handcrafted::{HandcraftedEncoder, HANDCRAFTED_FEATURES};
+pub use int8::{Kernel, QuantisedVae, CALIBRATION_PATCHES, HEIGHT_STEP_M};
 pub use patch::{
     normalise_patch, patch_is_finite, relative_height, PATCH_CHANNELS, PATCH_LEN, PATCH_SIZE,
 };

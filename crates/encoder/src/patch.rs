@@ -10,11 +10,19 @@ pub const PATCH_LEN: usize = PATCH_CHANNELS * PATCH_SIZE * PATCH_SIZE;
 pub(crate) const PLANE: usize = PATCH_SIZE * PATCH_SIZE;
 
 /// Whether every value of a patch is finite (encoders map other patches to NaN rows).
+#[inline]
 pub fn patch_is_finite(patch: &[f32]) -> bool {
-    patch.iter().all(|v| v.is_finite())
+    // On the bits: a value is finite when its magnitude's bits are below infinity's;
+    // one integer max over the patch, which vectorises (no early exit: patches are
+    // small and almost always finite).
+    let largest = patch
+        .iter()
+        .fold(0u32, |m, v| m.max(v.to_bits() & 0x7fff_ffff));
+    largest < f32::INFINITY.to_bits()
 }
 
 /// The mean elevation of a patch: encoders see `elevation − relative_height(patch)`.
+#[inline]
 pub fn relative_height(patch: &[f32]) -> f32 {
     let h = &patch[3 * PLANE..4 * PLANE];
     // f64 sum: heights are absolute (hundreds of metres) and 256 f32 additions would

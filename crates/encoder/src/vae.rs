@@ -27,17 +27,17 @@ const TAPS: usize = KERNEL * KERNEL;
 
 /// One convolution with its batch norm folded in.
 #[derive(Clone, Debug)]
-struct FoldedConv {
-    cin: usize,
-    cout: usize,
-    in_side: usize,
+pub(crate) struct FoldedConv {
+    pub(crate) cin: usize,
+    pub(crate) cout: usize,
+    pub(crate) in_side: usize,
     /// `[(ky·4 + kx)·cin + ci][co]`: the im2col column order × output channels.
-    weight: Vec<f32>,
-    bias: Vec<f32>,
+    pub(crate) weight: Vec<f32>,
+    pub(crate) bias: Vec<f32>,
 }
 
 impl FoldedConv {
-    fn out_side(&self) -> usize {
+    pub(crate) fn out_side(&self) -> usize {
         self.in_side / 2
     }
 }
@@ -46,10 +46,10 @@ impl FoldedConv {
 #[derive(Clone, Debug)]
 pub struct VaeEncoder {
     arch: VaeArch,
-    convs: [FoldedConv; 3],
+    pub(crate) convs: [FoldedConv; 3],
     /// `[flat][latent]` with `flat` in NHWC order `(y·2 + x)·c₂ + c`.
-    head_weight: Vec<f32>,
-    head_bias: Vec<f32>,
+    pub(crate) head_weight: Vec<f32>,
+    pub(crate) head_bias: Vec<f32>,
 }
 
 /// The shipped default model (see `weights/MODEL_CARD.md`).
@@ -119,6 +119,26 @@ impl VaeEncoder {
 
     pub fn arch(&self) -> VaeArch {
         self.arch
+    }
+
+    /// Every activation of the three convolutions (after ReLU, NHWC per patch), for
+    /// each chunk of `patches`: what the int8 engine calibrates its scales on.
+    pub(crate) fn for_each_activation(
+        &self,
+        patches: &[f32],
+        mut visit: impl FnMut(usize, &[f32], usize),
+    ) {
+        let mut s = Scratch::new(self);
+        let mut out = vec![0.0; CHUNK_PATCHES * self.arch.latent];
+        for chunk in patches.chunks(CHUNK_PATCHES * PATCH_LEN) {
+            let n = chunk.len() / PATCH_LEN;
+            self.encode_chunk(chunk, &mut out[..n * self.arch.latent], &mut s);
+            for (layer, act) in [&s.act0, &s.act1, &s.act2].into_iter().enumerate() {
+                let side = VaeArch::conv_out_side(layer);
+                let len = n * side * side * self.arch.channels[layer];
+                visit(layer, &act[..len], self.arch.channels[layer]);
+            }
+        }
     }
 
     /// Encodes one chunk (≤ CHUNK_PATCHES patches) with caller-owned scratch.

@@ -6,7 +6,7 @@
 //! the commit.
 
 use trav_encoder::train::{draw_patch, Augment, TextureSet};
-use trav_encoder::{Encoder, HandcraftedEncoder, VaeEncoder, PATCH_LEN};
+use trav_encoder::{Encoder, HandcraftedEncoder, Kernel, QuantisedVae, VaeEncoder, PATCH_LEN};
 
 const FIXTURE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/golden.json");
 
@@ -68,5 +68,59 @@ fn shipped_weights_encode_committed_patches_to_committed_values() {
                 "{name}[{i}]: {g} vs {w}"
             );
         }
+    }
+}
+
+/// The int8 engine is integer arithmetic plus one fixed `f32` epilogue: its latents are
+/// the same bits on every machine and kernel, so the fixture is matched exactly.
+/// (Regenerate with `TRAV_REGENERATE_GOLDEN_INT8=1` after a deliberate change.)
+#[test]
+fn int8_engine_encodes_committed_patches_to_committed_bits_on_every_kernel() {
+    const INT8: &str = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/golden-int8.json"
+    );
+    let fixture: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(FIXTURE).expect("golden fixture")).unwrap();
+    let patches: Vec<f32> = fixture["patches"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap() as f32)
+        .collect();
+    let q = QuantisedVae::default_model().expect("the shipped weights load");
+    if std::env::var_os("TRAV_REGENERATE_GOLDEN_INT8").is_some() {
+        let bits: Vec<u32> = q
+            .encode(&patches)
+            .unwrap()
+            .iter()
+            .map(|v| v.to_bits())
+            .collect();
+        std::fs::write(
+            INT8,
+            serde_json::to_string(&serde_json::json!({ "vae_int8_bits": bits })).unwrap(),
+        )
+        .unwrap();
+    }
+    let want: Vec<u32> = serde_json::from_str::<serde_json::Value>(
+        &std::fs::read_to_string(INT8).expect("int8 golden fixture"),
+    )
+    .unwrap()["vae_int8_bits"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap() as u32)
+        .collect();
+    for kernel in Kernel::available() {
+        let got: Vec<u32> = q
+            .clone()
+            .with_kernel(kernel)
+            .unwrap()
+            .encode(&patches)
+            .unwrap()
+            .iter()
+            .map(|v| v.to_bits())
+            .collect();
+        assert_eq!(got, want, "{kernel:?}");
     }
 }

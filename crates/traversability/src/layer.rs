@@ -16,14 +16,15 @@ use std::collections::{HashMap, HashSet};
 
 use rayon::prelude::*;
 use trav_birch::Birch;
-use trav_encoder::{Encoder, PATCH_LEN};
+use trav_encoder::{Encoder, PATCH_CHANNELS, PATCH_LEN};
 use trav_gridmap::{GridMap, GridMapError};
 
 use crate::config::LayerConfig;
 use crate::counts::CellCounts;
 use crate::distance::Centres;
 use crate::kernel::{centre_kernel, score};
-use crate::patches::{quantise, InputLayers, INPUTS};
+use crate::lattice::{Lattice, State, Window};
+use crate::patches::InputLayers;
 
 /// Name of the output layer: scores in [0, 1], NaN where the map is unknown or no
 /// window could be scored.
@@ -57,19 +58,7 @@ pub struct UpdateStats {
     pub changed_subclusters: usize,
 }
 
-#[derive(Clone, Debug)]
-struct Entry {
-    /// None: too many unknown cells.
-    latent: Option<Box<[f32]>>,
-    /// Squared distance to the nearest subcluster (∞ with no model) and its index in
-    /// the layer's `centres`.
-    dist2: f32,
-    nearest: Option<usize>,
-    /// Encoded this update: search every subcluster.
-    fresh: bool,
-}
-
-/// The inputs as they were at the last update, to find changed cells.
+/// The quantised inputs as they were at the last update, to find changed cells.
 #[derive(Clone, Debug)]
 struct Snapshot {
     /// Global index of the map's min cell.
@@ -77,7 +66,15 @@ struct Snapshot {
     nx: usize,
     ny: usize,
     resolution: f64,
-    inputs: Vec<Vec<f32>>,
+    inputs: [Vec<f32>; PATCH_CHANNELS],
+}
+
+/// Windows read and encoded per task: each task reads its windows into a buffer of its
+/// thread (256 KiB, warm in L2) and encodes them at once.
+const TASK: usize = 64;
+
+thread_local! {
+    static PATCHES: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// Algorithm 1 with its caches.
@@ -86,8 +83,10 @@ pub struct TraversabilityLayer {
     kernel: Vec<f32>,
     max_unknown_cells: usize,
     previous: Option<Snapshot>,
-    windows: HashMap<(i64, i64), Entry>,
+    windows: Lattice,
     centres: Centres,
+    /// The previous snapshot's buffers, reused (no page faults on every update).
+    spare: Option<[Vec<f32>; PATCH_CHANNELS]>,
 }
 
 fn same_bits(a: f32, b: f32) -> bool {
@@ -102,8 +101,9 @@ impl TraversabilityLayer {
             max_unknown_cells: config.max_unknown_cells(),
             config,
             previous: None,
-            windows: HashMap::new(),
+            windows: Lattice::default(),
             centres: Centres::default(),
+            spare: None,
         })
     }
 
@@ -114,7 +114,7 @@ impl TraversabilityLayer {
     /// Forgets every cache (the next update is a full recompute).
     pub fn reset(&mut self) {
         self.previous = None;
-        self.windows.clear();
+        self.windows = Lattice::default();
         self.centres = Centres::default();
     }
 
@@ -155,9 +155,8 @@ impl TraversabilityLayer {
             (g.origin()[0] / res).round() as i64,
             (g.origin()[1] / res).round() as i64,
         );
-        let inputs = InputLayers::of(map)?;
-        let current: Vec<&[f32]> = map.layers_data(&INPUTS)?;
-        let dirty = self.dirty_counts(&current, offset, nx, ny);
+        let inputs = InputLayers::quantised(map, self.spare.take())?;
+        let dirty = self.dirty_counts(&inputs, offset, nx, ny);
 
         // The window lattice inside the map.
         let (n, s) = (self.config.window as i64, self.config.step as i64);
@@ -167,68 +166,71 @@ impl TraversabilityLayer {
             (offset.0 + nx as i64 - n).div_euclid(s),
             (offset.1 + ny as i64 - n).div_euclid(s),
         );
-        let mut positions = Vec::new();
-        for wy in wy0..=wy1 {
-            for wx in wx0..=wx1 {
-                positions.push((wx, wy));
-            }
-        }
-        self.windows
-            .retain(|&(wx, wy), _| (wx0..=wx1).contains(&wx) && (wy0..=wy1).contains(&wy));
+        let dim = encoder.dim();
+        let lattice = std::mem::take(&mut self.windows).moved_to(wx0, wy0, wx1, wy1, dim);
+        self.windows = lattice;
+        let lat = &mut self.windows;
 
         // Windows to (re-)encode: new ones and ones with a changed cell.
         let local =
             |(wx, wy): (i64, i64)| ((wx * s - offset.0) as usize, (wy * s - offset.1) as usize);
         let mut stats = UpdateStats {
-            windows: positions.len(),
+            windows: lat.len(),
             ..UpdateStats::default()
         };
-        let todo: Vec<(i64, i64)> = positions
-            .iter()
-            .copied()
-            .filter(|&p| {
-                let (ix, iy) = local(p);
-                !self.windows.contains_key(&p) || dirty.in_window(ix, iy) > 0
-            })
-            .collect();
         let unknown = inputs.unknown_counts();
         let max_unknown = self.max_unknown_cells as u32;
-        let read: Vec<Option<Vec<f32>>> = todo
-            .par_iter()
-            .map(|&p| {
-                let (ix, iy) = local(p);
-                // `read` would count the same cells and refuse: skip the copy.
+        let mut todo = Vec::new();
+        for i in 0..lat.len() {
+            let (ix, iy) = local(lat.position(i));
+            if lat.windows[i].state == State::New || dirty.in_window(ix, iy) > 0 {
+                lat.windows[i] = Window::NEW;
+                // `read` would count the same cells and refuse: not copied.
                 if unknown.in_window(ix, iy) > max_unknown {
-                    return None;
+                    lat.windows[i].state = State::Refused;
+                } else {
+                    todo.push(i);
                 }
-                let mut patch = vec![0.0f32; PATCH_LEN];
-                inputs
-                    .read(ix, iy, self.max_unknown_cells, &mut patch)
-                    .then_some(patch)
+            }
+        }
+        // Read and encode, a task of windows at a time, into a scratch of its own.
+        let max_unknown_cells = self.max_unknown_cells;
+        let lat_ref = &*lat;
+        // Per task: which windows could be read, and their latents.
+        type Encoded = Result<(Vec<bool>, Vec<f32>), trav_encoder::EncodeError>;
+        let encoded: Vec<Encoded> = todo
+            .par_chunks(TASK)
+            .map(|task| {
+                PATCHES.with_borrow_mut(|patches| {
+                    patches.resize(task.len() * PATCH_LEN, 0.0);
+                    let mut ok = Vec::with_capacity(task.len());
+                    for (&i, patch) in task.iter().zip(patches.chunks_exact_mut(PATCH_LEN)) {
+                        let (ix, iy) = local(lat_ref.position(i));
+                        let read = inputs.read(ix, iy, max_unknown_cells, patch);
+                        if !read {
+                            patch.fill(f32::NAN);
+                        }
+                        ok.push(read);
+                    }
+                    let mut latents = vec![0.0f32; task.len() * dim];
+                    encoder.encode_into(patches, &mut latents)?;
+                    Ok((ok, latents))
+                })
             })
             .collect();
-        let mut batch = Vec::new();
-        for p in read.iter().flatten() {
-            batch.extend_from_slice(p);
+        for (task, result) in todo.chunks(TASK).zip(encoded) {
+            let (ok, latents) = result?;
+            for ((&i, ok), latent) in task.iter().zip(ok).zip(latents.chunks_exact(dim)) {
+                if ok {
+                    lat.windows[i].state = State::Fresh;
+                    lat.latents[i * dim..(i + 1) * dim].copy_from_slice(latent);
+                    stats.encoded += 1;
+                } else {
+                    lat.windows[i].state = State::Refused;
+                }
+            }
         }
-        let dim = encoder.dim();
-        let mut latents = vec![0.0f32; batch.len() / PATCH_LEN * dim];
-        encoder.encode_into(&batch, &mut latents)?;
-        let mut next = latents.chunks_exact(dim);
-        for (p, patch) in todo.iter().zip(&read) {
-            let latent = patch.as_ref().and_then(|_| next.next()).map(Box::from);
-            stats.encoded += usize::from(latent.is_some());
-            self.windows.insert(
-                *p,
-                Entry {
-                    latent,
-                    dist2: f32::INFINITY,
-                    nearest: None,
-                    fresh: true,
-                },
-            );
-        }
-        stats.skipped = self.windows.values().filter(|e| e.latent.is_none()).count();
+        stats.skipped = lat.windows.iter().filter(|w| !w.has_latent()).count();
 
         // The model: which subclusters are new or moved since the last update.
         let centres = Centres::from_f64(model.dim(), &model.centers());
@@ -246,29 +248,32 @@ impl TraversabilityLayer {
             .filter(|&i| !old_set.contains(&bits(centres.get(i))))
             .collect();
         stats.changed_subclusters = changed.len();
-        let (all, partial) = self
+        let (all, partial) = lat
             .windows
             .par_iter_mut()
-            .map(|(_, e)| {
-                let Some(v) = &e.latent else {
+            .zip(lat.latents.par_chunks(dim.max(1)))
+            .map(|(e, v)| {
+                if !e.has_latent() {
                     return (0, 0);
-                };
-                let kept = e.nearest.and_then(|i| old_to_new.get(i).copied().flatten());
-                if e.fresh || (e.nearest.is_some() && kept.is_none()) {
-                    let best = centres.nearest_among(v, 0..centres.len());
+                }
+                let kept = e
+                    .nearest
+                    .and_then(|i| old_to_new.get(i as usize).copied().flatten());
+                if e.state == State::Fresh || (e.nearest.is_some() && kept.is_none()) {
+                    let best = centres.nearest(v);
                     e.dist2 = best.map_or(f32::INFINITY, |b| b.0);
-                    e.nearest = best.map(|b| b.1);
-                    e.fresh = false;
+                    e.nearest = best.map(|b| b.1 as u32);
+                    e.state = State::Searched;
                     return (1, 0);
                 }
-                e.nearest = kept;
+                e.nearest = kept.map(|k| k as u32);
                 if changed.is_empty() {
                     return (0, 0);
                 }
                 if let Some((d, i)) = centres.nearest_among(v, changed.iter().copied()) {
                     if e.nearest.is_none() || d < e.dist2 {
                         e.dist2 = d;
-                        e.nearest = Some(i);
+                        e.nearest = Some(i as u32);
                     }
                 }
                 (0, 1)
@@ -279,19 +284,10 @@ impl TraversabilityLayer {
         self.centres = centres;
 
         // Spread each window's score with the kernel and max-merge (order-free), in
-        // bands of rows on all cores: a band takes the windows that overlap it.
+        // bands of rows on all cores: a band takes the lattice rows that overlap it.
         let eps = self.config.epsilon;
         let w = self.config.window;
-        let mut scored: Vec<(usize, usize, f32)> = self
-            .windows
-            .iter()
-            .filter(|(_, e)| e.latent.is_some())
-            .map(|(&p, e)| {
-                let (ix, iy) = local(p);
-                (iy, ix, score(e.dist2.sqrt(), eps))
-            })
-            .collect();
-        scored.sort_unstable_by_key(|&(iy, ix, _)| (iy, ix));
+        let lat = &self.windows;
         let mut layer = vec![f32::NEG_INFINITY; nx * ny];
         const BAND: usize = 32;
         let kernel = &self.kernel;
@@ -300,39 +296,52 @@ impl TraversabilityLayer {
             .enumerate()
             .for_each(|(b, band)| {
                 let (y0, y1) = (b * BAND, (b * BAND + band.len() / nx).min(ny));
-                let first = scored.partition_point(|&(iy, _, _)| iy + w <= y0);
-                for &(iy, ix, sc) in scored[first..].iter().take_while(|&&(iy, _, _)| iy < y1) {
-                    for row in iy.max(y0)..(iy + w).min(y1) {
-                        let k = &kernel[(row - iy) * w..(row - iy + 1) * w];
-                        let dst = &mut band[(row - y0) * nx + ix..(row - y0) * nx + ix + w];
-                        for (d, k) in dst.iter_mut().zip(k) {
-                            *d = d.max(sc * k);
+                for row_w in 0..lat.h {
+                    let wy = lat.y0 + row_w as i64;
+                    let iy = (wy * s - offset.1) as usize;
+                    if iy + w <= y0 || iy >= y1 {
+                        continue;
+                    }
+                    for col in 0..lat.w {
+                        let e = &lat.windows[row_w * lat.w + col];
+                        if !e.has_latent() {
+                            continue;
+                        }
+                        let sc = score(e.dist2.sqrt(), eps);
+                        let ix = ((lat.x0 + col as i64) * s - offset.0) as usize;
+                        for row in iy.max(y0)..(iy + w).min(y1) {
+                            let k = &kernel[(row - iy) * w..(row - iy + 1) * w];
+                            let dst = &mut band[(row - y0) * nx + ix..(row - y0) * nx + ix + w];
+                            for (d, k) in dst.iter_mut().zip(k) {
+                                *d = d.max(sc * k);
+                            }
                         }
                     }
                 }
             });
-        let elevation = current[3]; // INPUTS: r, g, b, elevation
+        let elevation = inputs.layer(3); // INPUTS: r, g, b, elevation
         for (v, h) in layer.iter_mut().zip(elevation) {
             if *v == f32::NEG_INFINITY || h.is_nan() {
                 *v = f32::NAN;
             }
         }
-        self.previous = Some(Snapshot {
+        let previous = self.previous.replace(Snapshot {
             offset,
             nx,
             ny,
             resolution: res,
-            inputs: current.iter().map(|l| l.to_vec()).collect(),
+            inputs: inputs.into_buffers(),
         });
+        self.spare = previous.map(|p| p.inputs);
         Ok((stats, layer))
     }
 
-    /// A summed-area table ((nx+1) × (ny+1)) of cells whose inputs differ from the
-    /// previous update's at the same world cell (cells it did not cover count as
+    /// A summed-area table ((nx+1) × (ny+1)) of cells whose quantised inputs differ
+    /// from the previous update's at the same world cell (cells it did not cover count as
     /// changed).
     fn dirty_counts(
         &self,
-        current: &[&[f32]],
+        current: &InputLayers,
         offset: (i64, i64),
         nx: usize,
         ny: usize,
@@ -354,12 +363,12 @@ impl TraversabilityLayer {
             }
             let (lo, hi) = (lo as usize, hi as usize);
             changed[lo..hi].fill(false);
-            for (c, now) in current.iter().enumerate() {
-                let row = &now[iy * nx..(iy + 1) * nx];
-                let before = &p.inputs[c][py as usize * p.nx..(py as usize + 1) * p.nx];
+            for (c, before) in p.inputs.iter().enumerate() {
+                let row = &current.layer(c)[iy * nx..(iy + 1) * nx];
+                let before = &before[py as usize * p.nx..(py as usize + 1) * p.nx];
                 for ix in lo..hi {
                     let was = before[(ix as i64 + dx) as usize];
-                    changed[ix] |= !same_bits(quantise(c, row[ix]), quantise(c, was));
+                    changed[ix] |= !same_bits(row[ix], was);
                 }
             }
         })

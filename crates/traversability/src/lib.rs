@@ -14,6 +14,7 @@ pub mod counts;
 pub mod distance;
 pub mod geometry;
 pub mod kernel;
+pub mod lattice;
 pub mod layer;
 pub mod learner;
 pub mod patches;

@@ -5,6 +5,9 @@
 //! does not make a window "changed": incremental updates re-encode only windows whose
 //! quantised inputs changed, and a full recompute sees the very same inputs.
 
+use std::borrow::Cow;
+
+use rayon::prelude::*;
 use trav_encoder::{PATCH_CHANNELS, PATCH_LEN, PATCH_SIZE};
 use trav_gridmap::{GridMap, GridMapError};
 use trav_mapping::elevation::{BLUE, ELEVATION, GREEN, RED};
@@ -14,19 +17,60 @@ use crate::counts::CellCounts;
 /// The layers the encoders read, in their channel order.
 pub const INPUTS: [&str; PATCH_CHANNELS] = [RED, GREEN, BLUE, ELEVATION];
 
-/// The map's input layers, in the encoders' channel order (r, g, b, elevation).
+/// The map's input layers, in the encoders' channel order (r, g, b, elevation):
+/// borrowed and quantised cell by cell as windows are read (a few windows), or
+/// quantised whole once (every window of the map).
 pub struct InputLayers<'a> {
-    layers: [&'a [f32]; PATCH_CHANNELS],
+    layers: [Cow<'a, [f32]>; PATCH_CHANNELS],
     nx: usize,
+    quantised: bool,
 }
 
 impl<'a> InputLayers<'a> {
+    /// The map's layers as they are; [`read`](Self::read) quantises what it copies.
     pub fn of(map: &'a GridMap) -> Result<Self, GridMapError> {
         let l = map.layers_data(&INPUTS)?;
         Ok(InputLayers {
-            layers: [l[0], l[1], l[2], l[3]],
+            layers: [l[0], l[1], l[2], l[3]].map(Cow::Borrowed),
             nx: map.size().nx,
+            quantised: false,
         })
+    }
+
+    /// Quantised copies of the map's layers (written into `reuse`'s buffers when it
+    /// has them): one pass over the map instead of one per window that covers a cell.
+    pub fn quantised(
+        map: &GridMap,
+        reuse: Option<[Vec<f32>; PATCH_CHANNELS]>,
+    ) -> Result<InputLayers<'static>, GridMapError> {
+        let src = map.layers_data(&INPUTS)?;
+        let mut out = reuse.unwrap_or_default();
+        for (c, (dst, layer)) in out.iter_mut().zip(&src).enumerate() {
+            dst.clear();
+            dst.resize(layer.len(), 0.0);
+            dst.par_chunks_mut(4096)
+                .zip(layer.par_chunks(4096))
+                .for_each(|(d, s)| {
+                    for (d, &v) in d.iter_mut().zip(s) {
+                        *d = quantise(c, v);
+                    }
+                });
+        }
+        Ok(InputLayers {
+            layers: out.map(Cow::Owned),
+            nx: map.size().nx,
+            quantised: true,
+        })
+    }
+
+    /// Channel `c`'s values (quantised if built by [`quantised`](Self::quantised)).
+    pub fn layer(&self, c: usize) -> &[f32] {
+        &self.layers[c]
+    }
+
+    /// The quantised buffers, to keep as the next update's reference.
+    pub fn into_buffers(self) -> [Vec<f32>; PATCH_CHANNELS] {
+        self.layers.map(Cow::into_owned)
     }
 
     /// Unknown cells (any input channel NaN) per window, so that windows
@@ -55,14 +99,19 @@ impl<'a> InputLayers<'a> {
             for row in 0..n {
                 let src = (iy + row) * self.nx + ix;
                 let dst = &mut out[c * n * n + row * n..c * n * n + (row + 1) * n];
-                for (d, v) in dst.iter_mut().zip(&layer[src..src + n]) {
-                    *d = quantise(c, *v);
+                if self.quantised {
+                    dst.copy_from_slice(&layer[src..src + n]);
+                } else {
+                    for (d, v) in dst.iter_mut().zip(&layer[src..src + n]) {
+                        *d = quantise(c, *v);
+                    }
                 }
             }
         }
         let unknown = |k: usize| (0..PATCH_CHANNELS).any(|c| out[c * n * n + k].is_nan());
-        // Fast path: NaN survives the sums, so a finite total means no unknown cell.
-        if out.iter().sum::<f32>().is_finite() {
+        // Fast path: no unknown cell (a check on the bits that vectorises; a sum in
+        // order would wait on 1 024 dependent additions).
+        if trav_encoder::patch_is_finite(out) {
             return true;
         }
         let missing = (0..n * n).filter(|&k| unknown(k)).count();

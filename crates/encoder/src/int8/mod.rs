@@ -1,0 +1,711 @@
+//! The VAE encoder in 8-bit integers: the default engine of the traversability layer.
+//!
+//! Why: the encoder runs on every window of every map update (≈ 58 000 windows for a
+//! 50 m map), 1.2 M multiply–adds each. In `f32` that is ≈ 1 s on two cores; as `u8`
+//! activations × `i8` weights with `i32` accumulation it runs on Intel AMX tiles at
+//! ≈ 30× the rate, and on any other CPU through a portable loop that gives the *same
+//! integers* (integer sums are exact), so a model's latents do not depend on the
+//! machine.
+//!
+//! # Quantisation (post-training, no retraining)
+//! - Input: colour as its 8-bit code `k` (the map stores colour in 1/255 steps, so this
+//!   is exact); relative height in 1 cm steps, clipped to ±1.27 m (the training relief
+//!   spans about ±1 m). Padding is code 0 and its effect on the zero points is a
+//!   per-position constant, so the products stay exact.
+//! - Weights: per output channel, symmetric, 127 levels, after folding batch norm and
+//!   the scale of each *input channel* into them.
+//! - Activations (after ReLU): per channel, `u8`, the scale set so that the largest
+//!   value met on a calibration set maps to 255 (larger values saturate). The
+//!   calibration set is [`CALIBRATION_PATCHES`] procedural patches of the training
+//!   generator (stripes, dots, grids, noise with synthesised relief): generic, never a
+//!   deployment scene, and the same on every machine.
+//! - Between layers: `q = round(acc · mul + add)` clamped to 0–255, one `f32` formula
+//!   written once for both kernels.
+//!
+//! The error against the `f32` encoder is measured in the crate README.
+
+mod amx;
+mod gemm;
+mod vnni;
+
+use rayon::prelude::*;
+
+pub use gemm::Kernel;
+use gemm::{PackedB, Session};
+
+use crate::patch::PLANE;
+use crate::train::{draw_patch, Augment, TextureSet};
+use crate::vae::FoldedConv;
+use crate::{
+    check_batch, patch_is_finite, EncodeError, Encoder, VaeArch, VaeEncoder, HEIGHT_SCALE_M,
+    PATCH_CHANNELS, PATCH_LEN, RGB_SCALE,
+};
+
+/// Patches per chunk (as the `f32` engine: fixed shapes make results batch-invariant).
+const CHUNK: usize = 64;
+const TAPS: usize = 16;
+/// Procedural patches the activation scales are calibrated on.
+pub const CALIBRATION_PATCHES: usize = 4096;
+/// Metres of relative height per input step.
+pub const HEIGHT_STEP_M: f32 = 0.01;
+
+/// Input zero points: colour code 127.5 is the normalised value 0 (`(k/255 − 0.5)/0.25`),
+/// height code 128 is the patch's mean.
+const INPUT_ZERO: [f32; PATCH_CHANNELS] = [127.5, 127.5, 127.5, 128.0];
+
+/// One quantised convolution (kernel 4, stride 2, padding 1) with its requantisation.
+#[derive(Clone, Debug)]
+struct QuantisedConv {
+    cin: usize,
+    cout: usize,
+    in_side: usize,
+    weight: PackedB,
+    /// `q_out = round((acc − offset[pos][co]) · mul[co] + add[co])`.
+    mul: Vec<f32>,
+    add: Vec<f32>,
+    /// Per output position × channel: the zero points' share of the sum (the first
+    /// layer only; empty where every zero point is 0).
+    offset: Vec<f32>,
+}
+
+impl QuantisedConv {
+    fn out_side(&self) -> usize {
+        self.in_side / 2
+    }
+}
+
+/// The VAE encoder quantised to `u8` × `i8` (see the module docs).
+#[derive(Debug)]
+pub struct QuantisedVae {
+    arch: VaeArch,
+    kernel: Kernel,
+    convs: [QuantisedConv; 3],
+    head: PackedB,
+    head_mul: Vec<f32>,
+    head_bias: Vec<f32>,
+    /// Scratch buffers (≈ 1.3 MiB each) kept between calls: rayon starts a job per
+    /// split, and fresh zeroed buffers for each cost more than the encoding.
+    pool: std::sync::Mutex<Vec<Scratch>>,
+}
+
+impl Clone for QuantisedVae {
+    fn clone(&self) -> Self {
+        QuantisedVae {
+            arch: self.arch,
+            kernel: self.kernel,
+            convs: self.convs.clone(),
+            head: self.head.clone(),
+            head_mul: self.head_mul.clone(),
+            head_bias: self.head_bias.clone(),
+            pool: std::sync::Mutex::new(Vec::new()),
+        }
+    }
+}
+
+/// A scratch buffer on loan from the pool, returned when dropped.
+struct Loan<'a> {
+    scratch: Option<Scratch>,
+    pool: &'a std::sync::Mutex<Vec<Scratch>>,
+}
+
+impl Drop for Loan<'_> {
+    fn drop(&mut self) {
+        if let (Some(s), Ok(mut pool)) = (self.scratch.take(), self.pool.lock()) {
+            pool.push(s);
+        }
+    }
+}
+
+impl QuantisedVae {
+    /// Quantises `f32`'s weights, calibrating the activation scales on the procedural
+    /// calibration set; runs on the fastest kernel of this machine.
+    pub fn new(f32_encoder: &VaeEncoder) -> Self {
+        let patches = calibration_patches();
+        let mut maxima: [Vec<f32>; 3] =
+            std::array::from_fn(|i| vec![0.0; f32_encoder.arch().channels[i]]);
+        f32_encoder.for_each_activation(&patches, |layer, act, channels| {
+            let m = &mut maxima[layer];
+            for px in act.chunks_exact(channels) {
+                for (m, &v) in m.iter_mut().zip(px) {
+                    *m = m.max(v);
+                }
+            }
+        });
+        let act_scale: Vec<Vec<f32>> = maxima
+            .iter()
+            .map(|m| {
+                m.iter()
+                    .map(|&v| if v > 0.0 { v / 255.0 } else { 1.0 })
+                    .collect()
+            })
+            .collect();
+        let input_scale = vec![
+            1.0 / (255.0 * RGB_SCALE),
+            1.0 / (255.0 * RGB_SCALE),
+            1.0 / (255.0 * RGB_SCALE),
+            HEIGHT_STEP_M / HEIGHT_SCALE_M,
+        ];
+        let convs: [QuantisedConv; 3] = std::array::from_fn(|i| {
+            let in_scale = if i == 0 {
+                &input_scale
+            } else {
+                &act_scale[i - 1]
+            };
+            let zero = if i == 0 { &INPUT_ZERO[..] } else { &[][..] };
+            quantise_conv(&f32_encoder.convs[i], in_scale, zero, &act_scale[i])
+        });
+        let arch = f32_encoder.arch();
+        let (flat, latent, c2) = (arch.flat(), arch.latent, arch.channels[2]);
+        let scaled: Vec<f32> = (0..flat * latent)
+            .map(|i| f32_encoder.head_weight[i] * act_scale[2][(i / latent) % c2])
+            .collect();
+        let (q, head_mul) = quantise_columns(&scaled, flat, latent);
+        QuantisedVae {
+            arch,
+            kernel: Kernel::detect(),
+            convs,
+            head: PackedB::new(&q, flat, latent),
+            head_mul,
+            head_bias: f32_encoder.head_bias.clone(),
+            pool: std::sync::Mutex::new(Vec::new()),
+        }
+    }
+
+    fn loan(&self) -> Loan<'_> {
+        let pooled = self.pool.lock().ok().and_then(|mut p| p.pop());
+        Loan {
+            scratch: Some(pooled.unwrap_or_else(|| Scratch::new(self))),
+            pool: &self.pool,
+        }
+    }
+
+    /// The shipped model, quantised (once per process).
+    pub fn default_model() -> Result<Self, crate::WeightsError> {
+        static DEFAULT: std::sync::OnceLock<QuantisedVae> = std::sync::OnceLock::new();
+        if let Some(m) = DEFAULT.get() {
+            return Ok(m.clone());
+        }
+        let model = QuantisedVae::new(&VaeEncoder::default_model()?);
+        Ok(DEFAULT.get_or_init(|| model).clone())
+    }
+
+    /// The same model on another kernel (tests compare them; benchmarks time them);
+    /// `None` when this machine cannot run that kernel.
+    pub fn with_kernel(mut self, kernel: Kernel) -> Option<Self> {
+        Kernel::available().contains(&kernel).then(|| {
+            self.kernel = kernel;
+            self
+        })
+    }
+
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+
+    pub fn arch(&self) -> VaeArch {
+        self.arch
+    }
+
+    /// Encodes one chunk, compiled for the widest vector unit this CPU has: the
+    /// requantisation and im2col loops are most of the work once AMX does the products,
+    /// and the same scalar code vectorises 16 lanes wide under AVX-512. (Same IEEE
+    /// operations in the same order at every width: the bits do not change.)
+    fn encode_chunk(&self, patches: &[f32], out: &mut [f32], s: &mut Scratch) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if simd::avx512() {
+                // SAFETY: the CPU reported AVX-512 F/BW/VL/DQ.
+                return unsafe { self.encode_chunk_avx512(patches, out, s) };
+            }
+            if simd::avx2() {
+                // SAFETY: the CPU reported AVX2.
+                return unsafe { self.encode_chunk_avx2(patches, out, s) };
+            }
+        }
+        self.encode_chunk_body(patches, out, s)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq,avx2")]
+    unsafe fn encode_chunk_avx512(&self, patches: &[f32], out: &mut [f32], s: &mut Scratch) {
+        self.encode_chunk_body(patches, out, s)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn encode_chunk_avx2(&self, patches: &[f32], out: &mut [f32], s: &mut Scratch) {
+        self.encode_chunk_body(patches, out, s)
+    }
+
+    #[inline(always)]
+    fn encode_chunk_body(&self, patches: &[f32], out: &mut [f32], s: &mut Scratch) {
+        let n = patches.len() / PATCH_LEN;
+        let latent = self.arch.latent;
+        let mut finite = [true; CHUNK];
+        for (p, dst) in s.input.chunks_exact_mut(PATCH_LEN).enumerate() {
+            match patches.get(p * PATCH_LEN..(p + 1) * PATCH_LEN) {
+                Some(patch) if patch_is_finite(patch) => quantise_input(patch, dst),
+                Some(_) => {
+                    finite[p] = false;
+                    dst.fill(0);
+                }
+                None => dst.fill(0),
+            }
+        }
+        let session = Session::begin(self.kernel);
+        let [c0, c1, c2] = &self.convs;
+        conv(&session, c0, &s.input, &mut s.cols, &mut s.acc, &mut s.act0);
+        conv(&session, c1, &s.act0, &mut s.cols, &mut s.acc, &mut s.act1);
+        conv(&session, c2, &s.act1, &mut s.cols, &mut s.acc, &mut s.act2);
+        let flat = self.arch.flat();
+        let a = if self.head.k_pad == flat {
+            &s.act2[..]
+        } else {
+            for p in 0..CHUNK {
+                let row = &mut s.cols[p * self.head.k_pad..(p + 1) * self.head.k_pad];
+                row[..flat].copy_from_slice(&s.act2[p * flat..(p + 1) * flat]);
+                row[flat..].fill(0);
+            }
+            &s.cols[..]
+        };
+        session.gemm(CHUNK, a, &self.head, &mut s.acc);
+        let n_pad = self.head.n_pad;
+        for p in 0..n {
+            let dst = &mut out[p * latent..(p + 1) * latent];
+            if finite[p] {
+                let acc = &s.acc[p * n_pad..p * n_pad + latent];
+                for (((d, &a), &m), &b) in dst
+                    .iter_mut()
+                    .zip(acc)
+                    .zip(&self.head_mul)
+                    .zip(&self.head_bias)
+                {
+                    *d = a as f32 * m + b;
+                }
+            } else {
+                dst.fill(f32::NAN);
+            }
+        }
+    }
+}
+
+/// One convolution over a chunk: im2col of every output row, one GEMM, requantisation.
+/// (Interleaving the three per block of rows keeps data in L1 but measured slower:
+/// the tile unit then waits on each short GEMM's accumulators.)
+#[inline(always)]
+fn conv(
+    session: &Session,
+    conv: &QuantisedConv,
+    input: &[u8],
+    cols: &mut [u8],
+    acc: &mut [i32],
+    out: &mut [u8],
+) {
+    let (cin, side, oside) = (conv.cin, conv.in_side, conv.out_side());
+    let (k, k_pad) = (TAPS * cin, conv.weight.k_pad);
+    let (cout, n_pad) = (conv.cout, conv.weight.n_pad);
+    let positions = oside * oside;
+    let rows = CHUNK * positions;
+    let span = 4 * cin;
+    let mut rows_out = cols.chunks_exact_mut(k_pad);
+    for img in input.chunks_exact(side * side * cin).take(CHUNK) {
+        for oy in 0..oside {
+            for ox in 0..oside {
+                let Some(row) = rows_out.next() else {
+                    return;
+                };
+                // The four taps of a kernel row are four neighbouring pixels: one copy
+                // per kernel row, less the columns that fall in the padding.
+                let ix0 = 2 * ox as isize - 1;
+                let kx0 = usize::from(ix0 < 0);
+                let kx1 = if ix0 + 4 > side as isize { 3 } else { 4 };
+                for ky in 0..4 {
+                    let iy = (2 * oy + ky) as isize - 1;
+                    let dst = &mut row[ky * span..(ky + 1) * span];
+                    if iy < 0 || iy >= side as isize {
+                        dst.fill(0);
+                        continue;
+                    }
+                    // First and one-past-last pixel of the row's taps inside the image.
+                    let at = (iy as usize * side) as isize + ix0;
+                    let (from, to) = ((at + kx0 as isize) as usize, (at + kx1 as isize) as usize);
+                    let src = &img[from * cin..to * cin];
+                    if kx0 == 0 && kx1 == 4 {
+                        copy_span(dst, src);
+                    } else {
+                        dst[..kx0 * cin].fill(0);
+                        dst[kx0 * cin..kx1 * cin].copy_from_slice(src);
+                        dst[kx1 * cin..].fill(0);
+                    }
+                }
+                if k < k_pad {
+                    row[k..].fill(0);
+                }
+            }
+        }
+    }
+    session.gemm(rows, cols, &conv.weight, acc);
+    let rows = acc
+        .chunks_exact(n_pad)
+        .zip(out.chunks_exact_mut(cout))
+        .take(rows);
+    if conv.offset.is_empty() {
+        for (a, o) in rows {
+            requantise(&a[..cout], None, &conv.mul, &conv.add, o);
+        }
+    } else {
+        for ((a, o), off) in rows.zip(conv.offset.chunks_exact(cout).cycle()) {
+            requantise(&a[..cout], Some(off), &conv.mul, &conv.add, o);
+        }
+    }
+}
+
+/// A kernel row's bytes; the first layer's 16-byte rows as one fixed-size move.
+#[inline(always)]
+fn copy_span(dst: &mut [u8], src: &[u8]) {
+    if let (Ok(d), Ok(s)) = (
+        <&mut [u8; 16]>::try_from(&mut *dst),
+        <&[u8; 16]>::try_from(src),
+    ) {
+        *d = *s;
+    } else {
+        dst.copy_from_slice(src);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    pub fn avx512() -> bool {
+        static YES: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+        *YES.get_or_init(|| {
+            std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("avx512bw")
+                && std::arch::is_x86_feature_detected!("avx512vl")
+                && std::arch::is_x86_feature_detected!("avx512dq")
+        })
+    }
+
+    pub fn avx2() -> bool {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+}
+
+/// `round((acc − offset) · mul + add)` clamped to 0–255 (halves round up).
+#[inline(always)]
+fn requantise(acc: &[i32], offset: Option<&[f32]>, mul: &[f32], add: &[f32], out: &mut [u8]) {
+    match offset {
+        None => {
+            for (((o, &a), &m), &b) in out.iter_mut().zip(acc).zip(mul).zip(add) {
+                *o = to_code(a as f32 * m + b);
+            }
+        }
+        Some(off) => {
+            for ((((o, &a), &z), &m), &b) in out.iter_mut().zip(acc).zip(off).zip(mul).zip(add) {
+                *o = to_code((a as f32 - z) * m + b);
+            }
+        }
+    }
+}
+
+/// Nearest code in 0–255 (halves round up; NaN would give 0).
+#[inline(always)]
+fn to_code(v: f32) -> u8 {
+    // `max` and `min` return the other operand for NaN, so `w` is finite and in
+    // [0.5, 255.5]: the truncating conversion is in range (and, unlike `as`, free of
+    // the saturation checks that keep the compiler from vectorising it).
+    #[allow(clippy::manual_clamp)] // `clamp` keeps NaN, which the cast below must not see
+    let w = v.max(0.0).min(255.0) + 0.5;
+    // SAFETY: `w` is finite and within i32's range (see above).
+    unsafe { w.to_int_unchecked::<i32>() as u8 }
+}
+
+/// One patch (channel-major `f32`) → NHWC input codes: colour `round(255 v)`, height
+/// `128 + round((h − mean) / 1 cm)` clipped to 1–255 (halves round up).
+#[inline(always)]
+fn quantise_input(patch: &[f32], dst: &mut [u8]) {
+    let h0 = mean_height(patch);
+    let (rgb, h) = patch.split_at(3 * PLANE);
+    let (r, gb) = rgb.split_at(PLANE);
+    let (g, b) = gb.split_at(PLANE);
+    for ((((px, &r), &g), &b), &h) in dst
+        .chunks_exact_mut(PATCH_CHANNELS)
+        .zip(r)
+        .zip(g)
+        .zip(b)
+        .zip(h)
+    {
+        px[0] = to_code(r * 255.0);
+        px[1] = to_code(g * 255.0);
+        px[2] = to_code(b * 255.0);
+        px[3] = to_code(((h - h0) / HEIGHT_STEP_M).clamp(-127.0, 127.0) + 128.0);
+    }
+}
+
+/// The patch's mean height, in f64 (absolute heights are hundreds of metres) with
+/// eight running sums, so that it vectorises; at 1 cm steps its last bits never
+/// matter (the `f32` engine's [`crate::relative_height`] sums in one sequence).
+#[inline(always)]
+fn mean_height(patch: &[f32]) -> f32 {
+    let mut acc = [0.0f64; 8];
+    for h in patch[3 * PLANE..].chunks_exact(8) {
+        for (a, &v) in acc.iter_mut().zip(h) {
+            *a += v as f64;
+        }
+    }
+    let sum = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+    (sum / PLANE as f64) as f32
+}
+
+/// Per-column symmetric int8 quantisation of a row-major `rows × cols` matrix:
+/// the codes and each column's scale.
+fn quantise_columns(w: &[f32], rows: usize, cols: usize) -> (Vec<i8>, Vec<f32>) {
+    let mut scale = vec![0.0f32; cols];
+    for r in 0..rows {
+        for c in 0..cols {
+            scale[c] = scale[c].max(w[r * cols + c].abs());
+        }
+    }
+    for s in &mut scale {
+        *s = if *s > 0.0 { *s / 127.0 } else { 1.0 };
+    }
+    let q = w
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| (v / scale[i % cols]).round().clamp(-127.0, 127.0) as i8)
+        .collect();
+    (q, scale)
+}
+
+fn quantise_conv(
+    conv: &FoldedConv,
+    in_scale: &[f32],
+    zero: &[f32],
+    out_scale: &[f32],
+) -> QuantisedConv {
+    let (cin, cout) = (conv.cin, conv.cout);
+    let k = TAPS * cin;
+    let scaled: Vec<f32> = (0..k * cout)
+        .map(|i| conv.weight[i] * in_scale[(i / cout) % cin])
+        .collect();
+    let (q, w_scale) = quantise_columns(&scaled, k, cout);
+    let mul = (0..cout).map(|c| w_scale[c] / out_scale[c]).collect();
+    let add = (0..cout).map(|c| conv.bias[c] / out_scale[c]).collect();
+    let oside = conv.out_side();
+    let mut offset = Vec::new();
+    if zero.iter().any(|&z| z != 0.0) {
+        offset = vec![0.0f32; oside * oside * cout];
+        for oy in 0..oside {
+            for ox in 0..oside {
+                let pos = oy * oside + ox;
+                for ky in 0..4 {
+                    for kx in 0..4 {
+                        let (iy, ix) = ((2 * oy + ky) as isize - 1, (2 * ox + kx) as isize - 1);
+                        let side = conv.in_side as isize;
+                        if iy < 0 || ix < 0 || iy >= side || ix >= side {
+                            continue;
+                        }
+                        for ci in 0..cin {
+                            for co in 0..cout {
+                                let w = q[((ky * 4 + kx) * cin + ci) * cout + co] as f32;
+                                offset[pos * cout + co] += w * zero[ci];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    QuantisedConv {
+        cin,
+        cout,
+        in_side: conv.in_side,
+        weight: PackedB::new(&q, k, cout),
+        mul,
+        add,
+        offset,
+    }
+}
+
+/// The calibration set: procedural patches with relief, seeded, machine-independent.
+fn calibration_patches() -> Vec<f32> {
+    let none = TextureSet::default();
+    let aug = Augment {
+        procedural_fraction: 1.0,
+        ..Augment::default()
+    };
+    let mut patches = vec![0.0; CALIBRATION_PATCHES * PATCH_LEN];
+    patches
+        .par_chunks_mut(PATCH_LEN)
+        .enumerate()
+        .for_each(|(i, p)| draw_patch(&none, &aug, 0x7ca1_1b7a_7e00 + i as u64, p));
+    patches
+}
+
+/// Per-worker buffers.
+#[derive(Debug)]
+struct Scratch {
+    input: Vec<u8>,
+    cols: Vec<u8>,
+    acc: Vec<i32>,
+    act0: Vec<u8>,
+    act1: Vec<u8>,
+    act2: Vec<u8>,
+}
+
+impl Scratch {
+    fn new(enc: &QuantisedVae) -> Self {
+        let rows = |c: &QuantisedConv| CHUNK * c.out_side() * c.out_side();
+        let cols = enc
+            .convs
+            .iter()
+            .map(|c| rows(c) * c.weight.k_pad)
+            .chain([CHUNK * enc.head.k_pad])
+            .max()
+            .unwrap_or(0);
+        let acc = enc
+            .convs
+            .iter()
+            .map(|c| rows(c) * c.weight.n_pad)
+            .chain([CHUNK * enc.head.n_pad])
+            .max()
+            .unwrap_or(0);
+        let act = |c: &QuantisedConv| CHUNK * c.out_side() * c.out_side() * c.cout;
+        Scratch {
+            input: vec![0; CHUNK * PATCH_LEN],
+            cols: vec![0; cols],
+            acc: vec![0; acc],
+            act0: vec![0; act(&enc.convs[0])],
+            act1: vec![0; act(&enc.convs[1])],
+            act2: vec![0; act(&enc.convs[2])],
+        }
+    }
+}
+
+impl Encoder for QuantisedVae {
+    fn dim(&self) -> usize {
+        self.arch.latent
+    }
+
+    fn name(&self) -> &str {
+        "vae-int8"
+    }
+
+    fn encode_into(&self, patches: &[f32], out: &mut [f32]) -> Result<(), EncodeError> {
+        let latent = self.arch.latent;
+        check_batch(patches, out, latent)?;
+        patches
+            .par_chunks(CHUNK * PATCH_LEN)
+            .zip(out.par_chunks_mut(CHUNK * latent))
+            .for_each_init(
+                || self.loan(),
+                |loan, (p, o)| {
+                    if let Some(s) = loan.scratch.as_mut() {
+                        self.encode_chunk(p, o, s);
+                    }
+                },
+            );
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn int8_latents_are_close_to_f32_and_identical_on_both_kernels() {
+        let f = VaeEncoder::default_model().unwrap();
+        let q = QuantisedVae::new(&f);
+        let set = TextureSet::load_dir(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../data/textures/sim"
+        )))
+        .unwrap();
+        let aug = Augment {
+            procedural_fraction: 0.0,
+            ..Augment::default()
+        };
+        let mut patches = vec![0.0; 1000 * PATCH_LEN];
+        for (i, p) in patches.chunks_exact_mut(PATCH_LEN).enumerate() {
+            draw_patch(&set, &aug, 99 + i as u64, p);
+            for v in &mut p[..3 * PLANE] {
+                *v = (*v * 255.0).round() / 255.0;
+            }
+        }
+        let want = f.encode(&patches).unwrap();
+        let on = |kernel| {
+            q.clone()
+                .with_kernel(kernel)
+                .unwrap()
+                .encode(&patches)
+                .unwrap()
+        };
+        let got = on(Kernel::Portable);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for kernel in Kernel::available() {
+            assert_eq!(
+                bits(&on(kernel)),
+                bits(&got),
+                "{kernel:?} = portable, bit for bit"
+            );
+        }
+        let (mut err, mut norm) = (0.0f64, 0.0f64);
+        for (w, g) in want.chunks_exact(32).zip(got.chunks_exact(32)) {
+            err += w
+                .iter()
+                .zip(g)
+                .map(|(a, b)| ((a - b) as f64).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            norm += w.iter().map(|a| (*a as f64).powi(2)).sum::<f64>().sqrt();
+        }
+        eprintln!(
+            "mean |Δ| / mean |z| = {:.4} ({:.4} / {:.4})",
+            err / norm,
+            err / 1000.0,
+            norm / 1000.0
+        );
+        assert!(err / norm < 0.05);
+    }
+
+    /// The chunk code compiled for AVX-512, AVX2 and the baseline gives the same bits
+    /// (same IEEE operations in the same order at every vector width), with NaN
+    /// patches and a short last chunk.
+    #[test]
+    fn every_vector_width_gives_the_same_bits() {
+        let q = QuantisedVae::default_model().unwrap();
+        let mut patches = calibration_patches();
+        patches.truncate(50 * PATCH_LEN);
+        patches[7 * PATCH_LEN + 5] = f32::NAN;
+        let run = |path: u8| {
+            let mut out = vec![0.0f32; 50 * 32];
+            let mut s = Scratch::new(&q);
+            match path {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: only called after the matching feature check below.
+                1 => unsafe { q.encode_chunk_avx2(&patches, &mut out, &mut s) },
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: as above.
+                2 => unsafe { q.encode_chunk_avx512(&patches, &mut out, &mut s) },
+                _ => q.encode_chunk_body(&patches, &mut out, &mut s),
+            }
+            out.iter().map(|v| v.to_bits()).collect::<Vec<u32>>()
+        };
+        let base = run(0);
+        assert!(base[7 * 32..8 * 32]
+            .iter()
+            .all(|&b| f32::from_bits(b).is_nan()));
+        assert!(base[..7 * 32]
+            .iter()
+            .all(|&b| f32::from_bits(b).is_finite()));
+        #[cfg(target_arch = "x86_64")]
+        {
+            if simd::avx2() {
+                assert_eq!(run(1), base, "AVX2");
+            }
+            if simd::avx512() {
+                assert_eq!(run(2), base, "AVX-512");
+            }
+        }
+    }
+}
