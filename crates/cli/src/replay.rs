@@ -12,7 +12,7 @@ use trav_birch::{Birch, BirchParams};
 use trav_encoder::{Encoder, HandcraftedEncoder, QuantisedVae, VaeEncoder, VaeWeights};
 use trav_mapping::CameraConfig;
 use trav_node::{CameraTopics, Message, Routes};
-use trav_rosbag::mcap_bag::BagReader;
+use trav_rosbag::mcap_bag::{BagMessage, BagReader};
 use trav_rosbag::msg::{Image, RosMessage};
 use trav_traversability::{LearningGate, Pipeline, PipelineConfig};
 
@@ -242,6 +242,9 @@ pub struct ReplayEnd {
 /// Plays the bag through `pipeline`, calling `on_update(pipeline, log_time)` after every
 /// message that led to a layer update, and once more if the end of the recording
 /// (clouds still waiting for images, the last clouds) did.
+/// Messages read ahead of processing (a cloud or an image is ≈ 1 MB).
+const READ_AHEAD: usize = 16;
+
 pub fn replay(
     reader: &BagReader,
     inputs: &Inputs,
@@ -252,39 +255,58 @@ pub fn replay(
     let mut seen = 0u64;
     let mut span: Option<(u64, u64)> = None;
     let mut failure: Option<anyhow::Error> = None;
-    reader.try_for_each::<trav_rosbag::BagError>(None, None, |m| {
-        seen += 1;
-        if seen.is_multiple_of(64) {
-            bar.set_position(seen * 1000 / inputs.messages.max(1));
-        }
-        span = Some(span.map_or((m.log_time_ns, m.log_time_ns), |(a, _)| (a, m.log_time_ns)));
-        let step = (|| -> Result<()> {
-            let updated = inputs.routes.push(
-                Message {
-                    topic: &m.topic,
-                    type_name: &m.type_name,
-                    bytes: &m.data,
-                    time_ns: Some(m.log_time_ns),
-                },
-                pipeline,
-            )?;
-            if updated {
-                on_update(pipeline, m.log_time_ns)?;
+    // A thread of its own reads and decompresses the bag a few messages ahead, while
+    // this one fuses and updates: the same messages in the same order, on both cores.
+    let (tx, rx) = std::sync::mpsc::sync_channel::<BagMessage>(READ_AHEAD);
+    let read = std::thread::scope(|scope| {
+        let reading = scope.spawn(move || {
+            reader.try_for_each::<trav_rosbag::BagError>(None, None, |m| {
+                // A closed channel: processing stopped (an error); stop reading too.
+                Ok(match tx.send(m) {
+                    Ok(()) => ControlFlow::Continue(()),
+                    Err(_) => ControlFlow::Break(()),
+                })
+            })
+        });
+        for m in rx.iter() {
+            seen += 1;
+            if seen.is_multiple_of(64) {
+                bar.set_position(seen * 1000 / inputs.messages.max(1));
             }
-            for line in pipeline.diagnostics_mut().drain_messages() {
-                bar.suspend(|| eprintln!("warning: {line}"));
-            }
-            Ok(())
-        })();
-        match step {
-            Ok(()) => Ok(ControlFlow::Continue(())),
-            Err(e) => {
+            span = Some(span.map_or((m.log_time_ns, m.log_time_ns), |(a, _)| (a, m.log_time_ns)));
+            let step = (|| -> Result<()> {
+                let updated = inputs.routes.push(
+                    Message {
+                        topic: &m.topic,
+                        type_name: &m.type_name,
+                        bytes: &m.data,
+                        time_ns: Some(m.log_time_ns),
+                    },
+                    pipeline,
+                )?;
+                if updated {
+                    on_update(pipeline, m.log_time_ns)?;
+                }
+                for line in pipeline.diagnostics_mut().drain_messages() {
+                    bar.suspend(|| eprintln!("warning: {line}"));
+                }
+                Ok(())
+            })();
+            if let Err(e) = step {
                 // Keep what was learned: stop reading and let the caller save it.
                 failure = Some(e.context(format!("at {} on {}", m.log_time_ns, m.topic)));
-                Ok(ControlFlow::Break(()))
+                break;
             }
         }
-    })?;
+        drop(rx);
+        reading.join()
+    });
+    match read {
+        Ok(result) => {
+            result?;
+        }
+        Err(_) => bail!("the bag reader thread panicked"),
+    }
     if failure.is_none() {
         // The recording has ended: clouds still waiting for images are fused, and the
         // layer catches up with the last clouds.

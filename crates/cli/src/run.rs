@@ -123,7 +123,8 @@ pub fn run(o: Options) -> Result<()> {
         std::fs::remove_dir_all(&bag_out)
             .with_context(|| format!("cannot replace {}", bag_out.display()))?;
     }
-    let mut writer = BagWriter::create(&bag_out)?;
+    // zstd's fastest level: the maps are written while the recording is processed.
+    let mut writer = BagWriter::create_with_level(&bag_out, 1)?;
     writer.add_topic::<GridMapMsg>(TOPIC_GRID_MAP, Durability::Volatile)?;
     writer.add_topic::<OccupancyGrid>(TOPIC_OCCUPANCY, Durability::Volatile)?;
     let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) && !o.json {

@@ -67,8 +67,15 @@ pub struct BagWriter {
 }
 
 impl BagWriter {
-    /// Creates the bag folder (it must not exist yet, as with `ros2 bag record -o`).
+    /// Creates the bag folder (it must not exist yet, as with `ros2 bag record -o`),
+    /// chunks compressed with zstd at its default level (3).
     pub fn create(dir: impl AsRef<Path>) -> Result<Self, BagError> {
+        Self::create_with_level(dir, 0)
+    }
+
+    /// [`create`](Self::create) with zstd at `level` (0: zstd's default; 1: the
+    /// fastest, for outputs written while processing: ≈ 2× faster, a little larger).
+    pub fn create_with_level(dir: impl AsRef<Path>, level: u32) -> Result<Self, BagError> {
         let dir = dir.as_ref().to_path_buf();
         if dir.exists() {
             return Err(format_err(
@@ -88,6 +95,7 @@ impl BagWriter {
             .profile("ros2")
             .library(concat!("trav-rosbag ", env!("CARGO_PKG_VERSION")))
             .compression(Some(mcap::Compression::Zstd))
+            .compression_level(level)
             .chunk_size(Some(4 << 20));
         let mcap = options
             .create(BufWriter::new(file))

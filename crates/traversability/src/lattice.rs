@@ -23,7 +23,7 @@ pub enum State {
     New,
     /// Too many unknown cells to be scored.
     Refused,
-    /// Encoded this update: to be searched against every subcluster.
+    /// Encoded (and searched against every subcluster) this update.
     Fresh,
     /// Encoded before; its nearest subcluster is known.
     Searched,

@@ -193,45 +193,6 @@ impl TraversabilityLayer {
                 }
             }
         }
-        // Read and encode, a task of windows at a time, into a scratch of its own.
-        let max_unknown_cells = self.max_unknown_cells;
-        let lat_ref = &*lat;
-        // Per task: which windows could be read, and their latents.
-        type Encoded = Result<(Vec<bool>, Vec<f32>), trav_encoder::EncodeError>;
-        let encoded: Vec<Encoded> = todo
-            .par_chunks(TASK)
-            .map(|task| {
-                PATCHES.with_borrow_mut(|patches| {
-                    patches.resize(task.len() * PATCH_LEN, 0.0);
-                    let mut ok = Vec::with_capacity(task.len());
-                    for (&i, patch) in task.iter().zip(patches.chunks_exact_mut(PATCH_LEN)) {
-                        let (ix, iy) = local(lat_ref.position(i));
-                        let read = inputs.read(ix, iy, max_unknown_cells, patch);
-                        if !read {
-                            patch.fill(f32::NAN);
-                        }
-                        ok.push(read);
-                    }
-                    let mut latents = vec![0.0f32; task.len() * dim];
-                    encoder.encode_into(patches, &mut latents)?;
-                    Ok((ok, latents))
-                })
-            })
-            .collect();
-        for (task, result) in todo.chunks(TASK).zip(encoded) {
-            let (ok, latents) = result?;
-            for ((&i, ok), latent) in task.iter().zip(ok).zip(latents.chunks_exact(dim)) {
-                if ok {
-                    lat.windows[i].state = State::Fresh;
-                    lat.latents[i * dim..(i + 1) * dim].copy_from_slice(latent);
-                    stats.encoded += 1;
-                } else {
-                    lat.windows[i].state = State::Refused;
-                }
-            }
-        }
-        stats.skipped = lat.windows.iter().filter(|w| !w.has_latent()).count();
-
         // The model: which subclusters are new or moved since the last update.
         let centres = Centres::from_f64(model.dim(), &model.centers());
         let bits = |c: &[f32]| c.iter().map(|v| v.to_bits()).collect::<Vec<u32>>();
@@ -248,6 +209,57 @@ impl TraversabilityLayer {
             .filter(|&i| !old_set.contains(&bits(centres.get(i))))
             .collect();
         stats.changed_subclusters = changed.len();
+        // Read, encode and search, a task of windows at a time, in a scratch of its own
+        // (the latents are searched while they are in cache).
+        let max_unknown_cells = self.max_unknown_cells;
+        let lat_ref = &*lat;
+        // Per task: the windows read (with their nearest subcluster), their latents.
+        type Nearest = Option<Option<(f32, usize)>>;
+        type Encoded = Result<(Vec<Nearest>, Vec<f32>), trav_encoder::EncodeError>;
+        let centres_ref = &centres;
+        let encoded: Vec<Encoded> = todo
+            .par_chunks(TASK)
+            .map(|task| {
+                PATCHES.with_borrow_mut(|patches| {
+                    patches.resize(task.len() * PATCH_LEN, 0.0);
+                    let mut ok = Vec::with_capacity(task.len());
+                    for (&i, patch) in task.iter().zip(patches.chunks_exact_mut(PATCH_LEN)) {
+                        let (ix, iy) = local(lat_ref.position(i));
+                        let read = inputs.read(ix, iy, max_unknown_cells, patch);
+                        if !read {
+                            patch.fill(f32::NAN);
+                        }
+                        ok.push(read);
+                    }
+                    let mut latents = vec![0.0f32; task.len() * dim];
+                    encoder.encode_into(patches, &mut latents)?;
+                    let found = ok
+                        .iter()
+                        .zip(latents.chunks_exact(dim))
+                        .map(|(&ok, v)| ok.then(|| centres_ref.nearest(v)))
+                        .collect();
+                    Ok((found, latents))
+                })
+            })
+            .collect();
+        for (task, result) in todo.chunks(TASK).zip(encoded) {
+            let (found, latents) = result?;
+            for ((&i, found), latent) in task.iter().zip(found).zip(latents.chunks_exact(dim)) {
+                let e = &mut lat.windows[i];
+                match found {
+                    Some(best) => {
+                        e.state = State::Fresh;
+                        e.dist2 = best.map_or(f32::INFINITY, |b| b.0);
+                        e.nearest = best.map(|b| b.1 as u32);
+                        lat.latents[i * dim..(i + 1) * dim].copy_from_slice(latent);
+                        stats.encoded += 1;
+                    }
+                    None => e.state = State::Refused,
+                }
+            }
+        }
+        stats.skipped = lat.windows.iter().filter(|w| !w.has_latent()).count();
+
         let (all, partial) = lat
             .windows
             .par_iter_mut()
@@ -256,10 +268,15 @@ impl TraversabilityLayer {
                 if !e.has_latent() {
                     return (0, 0);
                 }
+                if e.state == State::Fresh {
+                    // Encoded and searched against every subcluster above.
+                    e.state = State::Searched;
+                    return (1, 0);
+                }
                 let kept = e
                     .nearest
                     .and_then(|i| old_to_new.get(i as usize).copied().flatten());
-                if e.state == State::Fresh || (e.nearest.is_some() && kept.is_none()) {
+                if e.nearest.is_some() && kept.is_none() {
                     let best = centres.nearest(v);
                     e.dist2 = best.map_or(f32::INFINITY, |b| b.0);
                     e.nearest = best.map(|b| b.1 as u32);
@@ -281,12 +298,12 @@ impl TraversabilityLayer {
             .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
         stats.searched_all = all;
         stats.searched_changed = partial;
-        self.centres = centres;
 
         // Spread each window's score with the kernel and max-merge (order-free), in
         // bands of rows on all cores: a band takes the lattice rows that overlap it.
         let eps = self.config.epsilon;
         let w = self.config.window;
+        self.centres = centres;
         let lat = &self.windows;
         let mut layer = vec![f32::NEG_INFINITY; nx * ny];
         const BAND: usize = 32;

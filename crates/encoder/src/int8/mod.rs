@@ -289,9 +289,19 @@ impl QuantisedVae {
     }
 }
 
-/// One convolution over a chunk: im2col of every output row, one GEMM, requantisation.
-/// (Interleaving the three per block of rows keeps data in L1 but measured slower:
-/// the tile unit then waits on each short GEMM's accumulators.)
+/// Output rows per GEMM: im2col, multiply and requantise this many rows at a time, so
+/// the im2col block stays in L1/L2 while the tile unit still gets GEMMs long enough to
+/// overlap its accumulators (one block per 32 rows measured slower).
+const ROWS_PER_GEMM: usize = 256;
+
+/// Rows of one GEMM for a layer of `positions` outputs per patch: whole patches (a
+/// power of two of them, dividing CHUNK: `positions` is a power of two too).
+fn group_rows(positions: usize) -> usize {
+    (ROWS_PER_GEMM / positions).clamp(1, CHUNK) * positions
+}
+
+/// One convolution over a chunk, a group of patches at a time: im2col of the group's
+/// output rows, one GEMM, requantisation.
 #[inline(always)]
 fn conv(
     session: &Session,
@@ -305,71 +315,102 @@ fn conv(
     let (k, k_pad) = (TAPS * cin, conv.weight.k_pad);
     let (cout, n_pad) = (conv.cout, conv.weight.n_pad);
     let positions = oside * oside;
-    let rows = CHUNK * positions;
+    let rows = group_rows(positions);
+    let group = rows / positions;
+    let image = side * side * cin;
     let span = 4 * cin;
-    let mut rows_out = cols.chunks_exact_mut(k_pad);
-    for img in input.chunks_exact(side * side * cin).take(CHUNK) {
-        for oy in 0..oside {
-            for ox in 0..oside {
-                let Some(row) = rows_out.next() else {
-                    return;
-                };
-                // The four taps of a kernel row are four neighbouring pixels: one copy
-                // per kernel row, less the columns that fall in the padding.
-                let ix0 = 2 * ox as isize - 1;
-                let kx0 = usize::from(ix0 < 0);
-                let kx1 = if ix0 + 4 > side as isize { 3 } else { 4 };
-                for ky in 0..4 {
-                    let iy = (2 * oy + ky) as isize - 1;
-                    let dst = &mut row[ky * span..(ky + 1) * span];
-                    if iy < 0 || iy >= side as isize {
-                        dst.fill(0);
-                        continue;
+    for (g, images) in input[..CHUNK * image]
+        .chunks_exact(group * image)
+        .enumerate()
+    {
+        let mut rows_out = cols.chunks_exact_mut(k_pad);
+        for img in images.chunks_exact(image) {
+            for oy in 0..oside {
+                for ox in 0..oside {
+                    let Some(row) = rows_out.next() else {
+                        return;
+                    };
+                    // The four taps of a kernel row are four neighbouring pixels: one
+                    // copy per kernel row, less the columns that fall in the padding.
+                    let ix0 = 2 * ox as isize - 1;
+                    let kx0 = usize::from(ix0 < 0);
+                    let kx1 = if ix0 + 4 > side as isize { 3 } else { 4 };
+                    for ky in 0..4 {
+                        let iy = (2 * oy + ky) as isize - 1;
+                        let dst = &mut row[ky * span..(ky + 1) * span];
+                        if iy < 0 || iy >= side as isize {
+                            if let Ok(d) = <&mut [u8; 16]>::try_from(&mut *dst) {
+                                *d = [0; 16];
+                            } else {
+                                dst.fill(0);
+                            }
+                            continue;
+                        }
+                        // First and one-past-last pixel of the taps inside the image.
+                        let at = (iy as usize * side) as isize + ix0;
+                        let (from, to) =
+                            ((at + kx0 as isize) as usize, (at + kx1 as isize) as usize);
+                        let src = &img[from * cin..to * cin];
+                        if kx0 == 0 && kx1 == 4 {
+                            copy_span(dst, src);
+                        } else {
+                            copy_partial(dst, src, kx0 * cin);
+                        }
                     }
-                    // First and one-past-last pixel of the row's taps inside the image.
-                    let at = (iy as usize * side) as isize + ix0;
-                    let (from, to) = ((at + kx0 as isize) as usize, (at + kx1 as isize) as usize);
-                    let src = &img[from * cin..to * cin];
-                    if kx0 == 0 && kx1 == 4 {
-                        copy_span(dst, src);
-                    } else {
-                        dst[..kx0 * cin].fill(0);
-                        dst[kx0 * cin..kx1 * cin].copy_from_slice(src);
-                        dst[kx1 * cin..].fill(0);
+                    if k < k_pad {
+                        row[k..].fill(0);
                     }
-                }
-                if k < k_pad {
-                    row[k..].fill(0);
                 }
             }
         }
-    }
-    session.gemm(rows, cols, &conv.weight, acc);
-    let rows = acc
-        .chunks_exact(n_pad)
-        .zip(out.chunks_exact_mut(cout))
-        .take(rows);
-    if conv.offset.is_empty() {
-        for (a, o) in rows {
-            requantise(&a[..cout], None, &conv.mul, &conv.add, o);
-        }
-    } else {
-        for ((a, o), off) in rows.zip(conv.offset.chunks_exact(cout).cycle()) {
-            requantise(&a[..cout], Some(off), &conv.mul, &conv.add, o);
+        session.gemm(rows, cols, &conv.weight, acc);
+        let out = &mut out[g * rows * cout..(g + 1) * rows * cout];
+        let rows = acc
+            .chunks_exact(n_pad)
+            .zip(out.chunks_exact_mut(cout))
+            .take(rows);
+        if conv.offset.is_empty() {
+            for (a, o) in rows {
+                requantise(&a[..cout], None, &conv.mul, &conv.add, o);
+            }
+        } else {
+            for ((a, o), off) in rows.zip(conv.offset.chunks_exact(cout).cycle()) {
+                requantise(&a[..cout], Some(off), &conv.mul, &conv.add, o);
+            }
         }
     }
 }
 
-/// A kernel row's bytes; the first layer's 16-byte rows as one fixed-size move.
+/// A kernel row's bytes, as one fixed-size move for the default widths' rows (16, 128
+/// and 256 bytes: a `memcpy` call per row costs as much as the copy).
 #[inline(always)]
 fn copy_span(dst: &mut [u8], src: &[u8]) {
-    if let (Ok(d), Ok(s)) = (
-        <&mut [u8; 16]>::try_from(&mut *dst),
-        <&[u8; 16]>::try_from(src),
-    ) {
-        *d = *s;
-    } else {
+    fn fixed<const N: usize>(dst: &mut [u8], src: &[u8]) -> bool {
+        match (<&mut [u8; N]>::try_from(dst), <&[u8; N]>::try_from(src)) {
+            (Ok(d), Ok(s)) => {
+                *d = *s;
+                true
+            }
+            _ => false,
+        }
+    }
+    if !(fixed::<16>(dst, src) || fixed::<128>(dst, src) || fixed::<256>(dst, src)) {
         dst.copy_from_slice(src);
+    }
+}
+
+/// A kernel row that runs into the padding: the pixels inside, zeros around them.
+#[inline(always)]
+fn copy_partial(dst: &mut [u8], src: &[u8], before: usize) {
+    if let Ok(d) = <&mut [u8; 16]>::try_from(&mut *dst) {
+        // The first layer (4 channels): 16 bytes, built whole.
+        let mut row = [0u8; 16];
+        row[before..before + src.len()].copy_from_slice(src);
+        *d = row;
+    } else {
+        dst[..before].fill(0);
+        dst[before..before + src.len()].copy_from_slice(src);
+        dst[before + src.len()..].fill(0);
     }
 }
 
@@ -554,7 +595,7 @@ struct Scratch {
 
 impl Scratch {
     fn new(enc: &QuantisedVae) -> Self {
-        let rows = |c: &QuantisedConv| CHUNK * c.out_side() * c.out_side();
+        let rows = |c: &QuantisedConv| group_rows(c.out_side() * c.out_side());
         let cols = enc
             .convs
             .iter()
