@@ -257,7 +257,7 @@ fn encoder_patches(data: Option<&Path>, count: usize) -> Result<Vec<f32>> {
 /// With `data`, the VAE's latents are written to `DIR/trav_latents.f32` so the bench
 /// script can check them against PyTorch's on the same weights.
 pub fn encoder(data: Option<&Path>, repeats: usize) -> Result<Vec<BenchResult>> {
-    use trav_encoder::{Encoder, HandcraftedEncoder, VaeEncoder, VaeWeights};
+    use trav_encoder::{Encoder, HandcraftedEncoder, QuantisedVae, VaeEncoder, VaeWeights};
     let patches = encoder_patches(data, 8192)?;
     let n = patches.len() / trav_encoder::PATCH_LEN;
     let vae = match data
@@ -268,7 +268,9 @@ pub fn encoder(data: Option<&Path>, repeats: usize) -> Result<Vec<BenchResult>> 
         None => VaeEncoder::default_model()?,
     };
     let hand = HandcraftedEncoder::default();
+    let int8 = QuantisedVae::new(&vae);
     let mut out_vae = vec![0.0f32; n * vae.dim()];
+    let mut out_int8 = vec![0.0f32; n * vae.dim()];
     let mut out_hand = vec![0.0f32; n * hand.dim()];
     let a = vae.arch();
     let results = vec![
@@ -286,6 +288,23 @@ pub fn encoder(data: Option<&Path>, repeats: usize) -> Result<Vec<BenchResult>> 
             },
         ),
         measure(
+            &format!(
+                "encoder.vae_int8_{}_{}_{}_{}_z{}_{n}",
+                int8.kernel().name(),
+                a.channels[0],
+                a.channels[1],
+                a.channels[2],
+                a.latent
+            ),
+            "patches",
+            n as f64,
+            repeats,
+            || {
+                int8.encode_into(black_box(&patches), &mut out_int8)
+                    .expect("sizes match")
+            },
+        ),
+        measure(
             &format!("encoder.handcrafted_{n}"),
             "patches",
             n as f64,
@@ -297,9 +316,14 @@ pub fn encoder(data: Option<&Path>, repeats: usize) -> Result<Vec<BenchResult>> 
         ),
     ];
     if let Some(dir) = data {
-        let bytes: Vec<u8> = out_vae.iter().flat_map(|v| v.to_le_bytes()).collect();
-        let path = dir.join("trav_latents.f32");
-        std::fs::write(&path, bytes).with_context(|| format!("writing {}", path.display()))?;
+        for (name, latents) in [
+            ("trav_latents.f32", &out_vae),
+            ("trav_int8_latents.f32", &out_int8),
+        ] {
+            let bytes: Vec<u8> = latents.iter().flat_map(|v| v.to_le_bytes()).collect();
+            let path = dir.join(name);
+            std::fs::write(&path, bytes).with_context(|| format!("writing {}", path.display()))?;
+        }
     }
     Ok(results)
 }

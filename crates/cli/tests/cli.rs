@@ -173,7 +173,8 @@ fn bench_times_the_encoders() {
         names[0].starts_with("encoder.vae_32_64_128_z32"),
         "{names:?}"
     );
-    assert!(names[1].starts_with("encoder.handcrafted"), "{names:?}");
+    assert!(names[1].starts_with("encoder.vae_int8_"), "{names:?}");
+    assert!(names[2].starts_with("encoder.handcrafted"), "{names:?}");
 }
 
 #[test]
@@ -355,6 +356,47 @@ fn sim_records_a_scenario_that_independent_readers_decode() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Copies an MCAP bag into rosbag2's sqlite3 layout (`topics`, `messages`), as
+/// `ros2 bag convert` would.
+fn mcap_to_db3(mcap: &std::path::Path, out: &std::path::Path) {
+    use trav_rosbag::mcap_bag::BagReader;
+    std::fs::create_dir_all(out).unwrap();
+    let db = rusqlite::Connection::open(out.join("bag_0.db3")).unwrap();
+    db.execute_batch(
+        "CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL,
+           serialization_format TEXT NOT NULL, offered_qos_profiles TEXT NOT NULL);
+         CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL,
+           timestamp INTEGER NOT NULL, data BLOB NOT NULL);
+         BEGIN;",
+    )
+    .unwrap();
+    let mut ids: Vec<String> = Vec::new();
+    BagReader::open(mcap)
+        .unwrap()
+        .for_each(None, None, |m| {
+            let id = match ids.iter().position(|t| *t == m.topic) {
+                Some(i) => i,
+                None => {
+                    ids.push(m.topic.clone());
+                    db.execute(
+                        "INSERT INTO topics VALUES (?1, ?2, ?3, 'cdr', '')",
+                        rusqlite::params![ids.len() as i64, m.topic, m.type_name],
+                    )
+                    .unwrap();
+                    ids.len() - 1
+                }
+            };
+            db.execute(
+                "INSERT INTO messages (topic_id, timestamp, data) VALUES (?1, ?2, ?3)",
+                rusqlite::params![id as i64 + 1, m.log_time_ns as i64, m.data],
+            )
+            .unwrap();
+            Ok(())
+        })
+        .unwrap();
+    db.execute_batch("COMMIT;").unwrap();
+}
+
 #[test]
 fn run_turns_a_recording_into_maps_and_experience() {
     let dir = std::env::temp_dir().join(format!("trav-cli-run-{}", std::process::id()));
@@ -423,6 +465,39 @@ fn run_turns_a_recording_into_maps_and_experience() {
     // cloud 81, 0.1 s after the eighth: written too, as the final map.
     assert_eq!(count("/traversability/occupancy"), Some(9), "{v}");
     assert_eq!(count("/traversability/grid_map"), Some(9), "{v}");
+
+    // The same recording in rosbag2's sqlite3 storage (the default before Iron) gives
+    // the same maps and the same summary.
+    let db3 = dir.join("bag-db3");
+    mcap_to_db3(&bag, &db3);
+    let out_db3 = dir.join("out-db3");
+    let run_db3 = trav_ok(&[
+        "run",
+        db3.to_str().unwrap(),
+        "--out",
+        out_db3.to_str().unwrap(),
+        "--json",
+    ]);
+    let summary_db3: serde_json::Value = serde_json::from_slice(&run_db3.stdout).unwrap();
+    for key in [
+        "clouds",
+        "windows_learned",
+        "subclusters",
+        "traversable_cells",
+        "known_cells",
+    ] {
+        assert_eq!(
+            summary_db3[key], summary[key],
+            "{key}: {summary_db3} vs {summary}"
+        );
+    }
+    for f in ["map.pgm", "traversability.png"] {
+        assert_eq!(
+            std::fs::read(out_db3.join(f)).unwrap(),
+            std::fs::read(out.join(f)).unwrap(),
+            "{f} from the sqlite3 bag"
+        );
+    }
 
     // Learning continues from a saved experience.
     let more = dir.join("more");
