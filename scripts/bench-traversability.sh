@@ -23,12 +23,13 @@ import json, sys
 d = sys.argv[1]
 peer = json.load(open(f"{d}/peer.json"))
 trav = {r["name"]: r for r in json.load(open(f"{d}/trav.json"))}
-full = trav["traversability.full_500x500_vae"]
-print(f"trav full update (VAE): {full['per_s']:.3e} windows/s, median {full['median_s']:.3f} s")
-for name in ["paper_l3_d32_z32", "reference_l2_d128_z128"]:
-    p = peer[name]
-    print(f"PyTorch {name}, encoding only: {p['windows_per_s']:.3e} windows/s "
-          f"({p['encode_s']:.3f} s) -> trav {full['per_s'] / p['windows_per_s']:.1f}x")
-inc = trav["traversability.incremental_after_scan_500x500_vae"]
-print(f"trav incremental update after a scan (VAE): median {inc['median_s'] * 1e3:.1f} ms")
+for engine, key in [("VAE int8, the default", "vae-int8"), ("VAE f32", "vae")]:
+    full = trav[f"traversability.full_500x500_{key}"]
+    inc = trav[f"traversability.incremental_after_scan_500x500_{key}"]
+    print(f"trav full update ({engine}): {full['per_s']:.3e} windows/s, median {full['median_s']:.3f} s;"
+          f" incremental after a scan: median {inc['median_s'] * 1e3:.1f} ms")
+    for name in ["paper_l3_d32_z32", "reference_l2_d128_z128"]:
+        p = peer[name]
+        print(f"  vs PyTorch {name}, encoding only: {p['windows_per_s']:.3e} windows/s "
+              f"({p['encode_s']:.3f} s) -> trav {full['per_s'] / p['windows_per_s']:.1f}x")
 PY
