@@ -595,21 +595,17 @@ struct Scratch {
 
 impl Scratch {
     fn new(enc: &QuantisedVae) -> Self {
-        let rows = |c: &QuantisedConv| group_rows(c.out_side() * c.out_side());
-        let cols = enc
-            .convs
-            .iter()
-            .map(|c| rows(c) * c.weight.k_pad)
-            .chain([CHUNK * enc.head.k_pad])
-            .max()
-            .unwrap_or(0);
-        let acc = enc
-            .convs
-            .iter()
-            .map(|c| rows(c) * c.weight.n_pad)
-            .chain([CHUNK * enc.head.n_pad])
-            .max()
-            .unwrap_or(0);
+        // The largest GEMM operand of any layer: its rows × the padded `k` or `n`.
+        let largest = |width: fn(&PackedB) -> usize| {
+            let rows = |c: &QuantisedConv| group_rows(c.out_side() * c.out_side());
+            enc.convs
+                .iter()
+                .map(|c| rows(c) * width(&c.weight))
+                .chain([CHUNK * width(&enc.head)])
+                .max()
+                .unwrap_or(0)
+        };
+        let (cols, acc) = (largest(|b| b.k_pad), largest(|b| b.n_pad));
         let act = |c: &QuantisedConv| CHUNK * c.out_side() * c.out_side() * c.cout;
         Scratch {
             input: vec![0; CHUNK * PATCH_LEN],
