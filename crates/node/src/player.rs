@@ -196,8 +196,12 @@ pub fn play(
     Ok(summary)
 }
 
-/// Waits until the number of writers with a matched subscriber has not grown for a
-/// second (discovery has settled), or `limit`.
+/// Waits until every writer has had a matched subscriber for a second; failing that,
+/// until the number of writers with one has not grown for two seconds (discovery has
+/// settled: some topics may have no subscriber at all), or `limit`. (One second for
+/// all was not enough on a loaded machine: a node's cloud and image readers matched
+/// later than its other readers, and the first clouds, published to no one, were
+/// lost.)
 fn wait_for_subscribers(
     writers: &HashMap<String, Writer>,
     limit: Duration,
@@ -219,7 +223,12 @@ fn wait_for_subscribers(
         if now_matched != matched {
             matched = now_matched;
             settled_since = Instant::now();
-        } else if matched > 0 && settled_since.elapsed() >= Duration::from_secs(1) {
+        }
+        // A writer learns of a reader before that reader has learnt of the writer (and
+        // it drops samples from writers it does not know yet): one more second after
+        // the last match either way.
+        let settle = if matched == writers.len() { 1 } else { 2 };
+        if matched > 0 && settled_since.elapsed() >= Duration::from_secs(settle) {
             break;
         }
         std::thread::sleep(Duration::from_millis(50));
