@@ -188,8 +188,13 @@ pub fn play(
             log(format!("pass {} of {} played", pass + 1, options.loops));
         }
     }
+    // The last messages may still be in flight (a cloud is a thousand fragments): wait
+    // for every subscriber's acknowledgement, up to ten seconds in all, before the
+    // writers go.
+    let deadline = Instant::now() + Duration::from_secs(10);
     for w in writers.values() {
-        let _ = w.wait_for_acknowledgments(Duration::from_secs(2));
+        let left = deadline.saturating_duration_since(Instant::now());
+        let _ = w.wait_for_acknowledgments(left.max(Duration::from_millis(100)));
     }
     summary.recording_seconds = first_log.map_or(0.0, |f| (last_log - f) as f64 * 1e-9);
     summary.seconds = started.elapsed().as_secs_f64();
