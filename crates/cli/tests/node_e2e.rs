@@ -236,8 +236,17 @@ fn node_over_dds_publishes_what_trav_run_computes() {
         assert_eq!(t["dropped"], 0, "{t}");
         assert_eq!(t["errors"], 0, "{t}");
     }
-    assert_eq!(topic(&s, "/lidar/points")["received"], run["clouds"], "{s}");
-    assert_eq!(s["clouds_fused"], run["clouds"], "{s}");
+    // The node's last 40 lines of warnings go with a failure: they say why a cloud was
+    // not fused.
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let lines: Vec<&str> = stderr.lines().collect();
+    let warnings = lines[lines.len().saturating_sub(40)..].join("\n");
+    assert_eq!(
+        topic(&s, "/lidar/points")["received"],
+        run["clouds"],
+        "{s}\n{warnings}"
+    );
+    assert_eq!(s["clouds_fused"], run["clouds"], "{s}\n{warnings}");
     assert_eq!(s["subclusters"], run["subclusters"], "{s}");
     assert!(s["latency"]["count"].as_u64().unwrap() >= 1, "{s}");
     assert!(s["saves"].as_u64().unwrap() >= 1, "{s}");
