@@ -57,7 +57,7 @@ pub struct Lattice {
 impl Lattice {
     /// The cache for the windows of `x0 ..= x1` × `y0 ..= y1`, keeping what `self`
     /// knew of the windows in both.
-    pub fn moved_to(mut self, x0: i64, y0: i64, x1: i64, y1: i64, dim: usize) -> Lattice {
+    pub fn moved_to(self, x0: i64, y0: i64, x1: i64, y1: i64, dim: usize) -> Lattice {
         let (w, h) = ((x1 - x0 + 1).max(0) as usize, (y1 - y0 + 1).max(0) as usize);
         if (self.x0, self.y0, self.w, self.h, self.dim) == (x0, y0, w, h, dim) {
             return self;
@@ -93,7 +93,6 @@ impl Lattice {
             next.latents[to * dim..(to + len) * dim]
                 .copy_from_slice(&self.latents[from * dim..(from + len) * dim]);
         }
-        self.windows.clear();
         next
     }
 

@@ -38,18 +38,20 @@ impl Kernel {
         static DETECTED: std::sync::OnceLock<Kernel> = std::sync::OnceLock::new();
         *DETECTED.get_or_init(|| {
             let cap = std::env::var("TRAV_INT8_KERNEL").unwrap_or_default();
-            if cap != "portable" && cap != "vnni" && amx::available() {
-                Kernel::Amx
-            } else if cap != "portable" && vnni::available() {
-                Kernel::Vnni
-            } else {
-                Kernel::Portable
-            }
+            let allowed = |k: &Kernel| match cap.as_str() {
+                "portable" => *k == Kernel::Portable,
+                "vnni" => *k != Kernel::Amx,
+                _ => true,
+            };
+            Kernel::available()
+                .into_iter()
+                .find(allowed)
+                .unwrap_or(Kernel::Portable)
         })
     }
 
     /// Every kernel this machine runs, fastest first (whatever `TRAV_INT8_KERNEL`
-    /// says).
+    /// says). The tile permission is asked of the OS once.
     pub fn available() -> Vec<Kernel> {
         static AMX: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
         let amx = *AMX.get_or_init(amx::available);
