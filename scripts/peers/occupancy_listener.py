@@ -1,7 +1,9 @@
 """An independent ROS 2 subscriber on Eclipse Cyclone DDS: receives
 nav_msgs/OccupancyGrid (transient local, as Nav2's map subscribers ask) and writes the
 newest one, and how many came, to a JSON file. Used by the `trav node` end-to-end test
-to check the node's wire format and content without any trav code on this side.
+to check the node's wire format and content without any trav code on this side. On
+stderr it says when publishers match or go, samples lost or rejected, and at the end
+how many maps came: what a failing test needs to tell discovery from delivery.
 
 usage: occupancy_listener.py DOMAIN TOPIC OUT.json SECONDS
 """
@@ -80,8 +82,26 @@ def main():
     )
     reader = DataReader(dp, tp, qos=qos)
     received = 0
-    end = time.time() + seconds
+    start = time.time()
+    end = start + seconds
+    matched = lost = rejected = 0
+
+    def say(text):
+        print(f"[{time.time() - start:8.3f}] {text}", file=sys.stderr, flush=True)
+
     while time.time() < end:
+        m_status = reader.get_subscription_matched_status()
+        if m_status.current_count != matched:
+            matched = m_status.current_count
+            say(f"matched publishers: {matched} (ever {m_status.total_count})")
+        l_status = reader.get_sample_lost_status()
+        if l_status.total_count != lost:
+            lost = l_status.total_count
+            say(f"samples lost: {lost}")
+        r_status = reader.get_sample_rejected_status()
+        if r_status.total_count != rejected:
+            rejected = r_status.total_count
+            say(f"samples rejected: {rejected} ({r_status.last_reason})")
         samples = reader.take(N=100)
         for m in samples:
             if not isinstance(m, OccupancyGrid_):
@@ -101,9 +121,12 @@ def main():
             with open(tmp, "w") as f:
                 json.dump(record, f)
             os.replace(tmp, out)
+            if received == 1:
+                say("first map")
         if os.path.exists(out + ".stop"):
             break
         time.sleep(0.02)
+    say(f"{received} maps received")
 
 
 if __name__ == "__main__":

@@ -203,7 +203,47 @@ fn run(cli: Cli) -> Result<ExitCode> {
     }
 }
 
+/// RustDDS's log on stderr when `TRAV_DDS_LOG` names a level (`error` … `trace`):
+/// discovery and matching problems with other DDS implementations show there first.
+struct DdsLog;
+
+impl log::Log for DdsLog {
+    fn enabled(&self, metadata: &log::Metadata) -> bool {
+        metadata.target().starts_with("rustdds")
+    }
+
+    fn log(&self, record: &log::Record) {
+        if self.enabled(record.metadata()) {
+            eprintln!(
+                "[dds {} {}] {}",
+                record.level(),
+                record.target(),
+                record.args()
+            );
+        }
+    }
+
+    fn flush(&self) {}
+}
+
+fn init_dds_log() {
+    let Ok(level) = std::env::var("TRAV_DDS_LOG") else {
+        return;
+    };
+    match level.parse::<log::LevelFilter>() {
+        Ok(filter) => {
+            if log::set_logger(&DdsLog).is_ok() {
+                log::set_max_level(filter);
+            }
+        }
+        Err(_) => eprintln!(
+            "warning: TRAV_DDS_LOG={level:?} is not a log level (error, warn, info, debug, trace): ignored"
+        ),
+    }
+}
+
 fn main() -> ExitCode {
+    init_dds_log();
     let cli = Cli::parse();
     match run(cli) {
         Ok(code) => code,

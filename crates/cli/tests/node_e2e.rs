@@ -261,9 +261,14 @@ fn node_over_dds_publishes_what_trav_run_computes() {
         "the Cyclone DDS listener failed: {}",
         String::from_utf8_lossy(&heard.stderr)
     );
-    let got: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(&grid_file).expect("the listener got a map"))
-            .unwrap();
+    let got = std::fs::read(&grid_file).unwrap_or_else(|e| {
+        panic!(
+            "the listener got no map ({e}); it said:\n{}\nthe node:\n{}",
+            String::from_utf8_lossy(&heard.stderr),
+            warnings
+        )
+    });
+    let got: serde_json::Value = serde_json::from_slice(&got).unwrap();
     assert_eq!(got["width"], expected.info.width);
     assert_eq!(got["height"], expected.info.height);
     assert_eq!(got["stamp"][0], expected.header.stamp.sec);

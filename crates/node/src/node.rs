@@ -15,7 +15,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime};
 
 use rustdds::no_key::{DataReader, DataWriter};
-use rustdds::{DomainParticipant, QosPolicies, TopicKind};
+use rustdds::{DataWriterStatus, DomainParticipant, QosPolicies, StatusEvented, TopicKind};
 use serde::Serialize;
 use trav_birch::Birch;
 use trav_rosbag::msg::{
@@ -266,6 +266,8 @@ struct Node<'a> {
     /// Errors reported so far (a flood of broken messages is logged once a second).
     last_error_log: Option<Instant>,
     publish_failures: u64,
+    /// Subscribers of the OccupancyGrid now (Nav2's map and costmap, a viewer).
+    occupancy_subscribers: i32,
 }
 
 fn now_stamp() -> Time {
@@ -429,6 +431,7 @@ impl<'a> Node<'a> {
             fleet_last: HashMap::new(),
             last_error_log: None,
             publish_failures: 0,
+            occupancy_subscribers: 0,
         })
     }
 
@@ -564,7 +567,32 @@ impl<'a> Node<'a> {
         }
     }
 
+    /// Says when a subscriber of the OccupancyGrid comes or goes, or asks for a QoS the
+    /// map does not offer: what a Nav2 user checks first when the costmap stays empty.
+    fn watch_occupancy_subscribers(&mut self, log: &mut dyn FnMut(String)) {
+        let Some(writer) = &self.occupancy else {
+            return;
+        };
+        while let Some(status) = writer.try_recv_status() {
+            match status {
+                DataWriterStatus::PublicationMatched { current, .. } => {
+                    self.occupancy_subscribers = current.count();
+                    log(format!(
+                        "{}: {} subscriber(s)",
+                        self.config.occupancy_topic, self.occupancy_subscribers
+                    ));
+                }
+                DataWriterStatus::OfferedIncompatibleQos { last_policy_id, .. } => log(format!(
+                    "warning: {}: a subscriber asks for a QoS this map does not offer ({last_policy_id:?}); it is published reliable and transient local",
+                    self.config.occupancy_topic
+                )),
+                _ => {}
+            }
+        }
+    }
+
     fn periodic(&mut self, pipeline: &mut Pipeline, log: &mut dyn FnMut(String)) {
+        self.watch_occupancy_subscribers(log);
         if self.last_diagnostics.elapsed().as_secs_f64() >= self.config.diagnostics_period {
             self.last_diagnostics = Instant::now();
             let bytes = self.diagnostics_message(pipeline).encode();

@@ -116,15 +116,21 @@ pub fn play(
             .map_err(|e| PlayError::Dds(format!("{}: {e}", t.name)))?;
         writers.insert(t.name.clone(), writer);
     }
-    let matched = wait_for_subscribers(&writers, options.wait_for_subscribers, stop);
+    let subscribers = wait_for_subscribers(&writers, options.wait_for_subscribers, stop);
     log(format!(
         "subscribers matched on {}",
-        if matched.is_empty() {
+        if subscribers.matched.is_empty() {
             "no topic".to_owned()
         } else {
-            matched.join(", ")
+            subscribers.matched.join(", ")
         }
     ));
+    if !subscribers.unconfirmed.is_empty() {
+        log(format!(
+            "warning: subscribers on {} had not acknowledged within the wait: their first messages may be lost",
+            subscribers.unconfirmed.join(", ")
+        ));
+    }
 
     let started = Instant::now();
     // The schedule starts with the first message, not before the bag's first chunk
@@ -201,42 +207,64 @@ pub fn play(
     Ok(summary)
 }
 
-/// Waits until every writer has had a matched subscriber for a second; failing that,
-/// until the number of writers with one has not grown for two seconds (discovery has
-/// settled: some topics may have no subscriber at all), or `limit`. (One second for
-/// all was not enough on a loaded machine: a node's cloud and image readers matched
-/// later than its other readers, and the first clouds, published to no one, were
-/// lost.)
+/// Waits until discovery has settled — every writer has a matched subscriber, or the
+/// number of writers with one has not grown for two seconds (some topics may have no
+/// subscriber at all) — and then until each matched reliable subscriber has
+/// acknowledged its writer, all within `limit`.
+///
+/// The acknowledgement is what proves a subscriber ready: a writer learns of a reader
+/// before that reader has learnt of the writer, and until it has, the reader drops the
+/// writer's samples and ignores its heartbeats. Under load that took seconds (a node's
+/// cloud, `/tf` and `/tf_static` readers matched up to four seconds after their
+/// writers had: the first clouds were lost, the others waited for a transform), so a
+/// fixed settling time was not enough. Before anything is written a RustDDS writer
+/// still sends heartbeats to a reader that has not acknowledged it, and a reader that
+/// knows the writer answers one: the wait ends one heartbeat (a second) after the last
+/// reader has matched.
 fn wait_for_subscribers(
     writers: &HashMap<String, Writer>,
     limit: Duration,
     stop: &AtomicBool,
-) -> Vec<String> {
+) -> Subscribers {
     let start = Instant::now();
     let mut current: HashMap<&str, i32> = HashMap::new();
     let mut matched = 0;
     let mut settled_since = Instant::now();
     while start.elapsed() < limit && !stop.load(Ordering::Relaxed) {
-        for (name, w) in writers {
-            while let Some(status) = w.try_recv_status() {
-                if let DataWriterStatus::PublicationMatched { current: c, .. } = status {
-                    current.insert(name.as_str(), c.count());
-                }
-            }
-        }
-        let now_matched = current.values().filter(|&&c| c > 0).count();
+        let now_matched = poll_matches(writers, &mut current);
         if now_matched != matched {
             matched = now_matched;
             settled_since = Instant::now();
         }
-        // A writer learns of a reader before that reader has learnt of the writer (and
-        // it drops samples from writers it does not know yet): one more second after
-        // the last match either way.
-        let settle = if matched == writers.len() { 1 } else { 2 };
-        if matched > 0 && settled_since.elapsed() >= Duration::from_secs(settle) {
+        let all = matched == writers.len();
+        if matched > 0 && (all || settled_since.elapsed() >= Duration::from_secs(2)) {
             break;
         }
         std::thread::sleep(Duration::from_millis(50));
+    }
+    // Acknowledged by every reader it knows of, writer by writer; a reader matched while
+    // waiting joins the wait of its writer (the loop goes round until none is new).
+    let mut unconfirmed = Vec::new();
+    loop {
+        unconfirmed.clear();
+        let before: i32 = current.values().sum();
+        for (name, w) in writers {
+            if current.get(name.as_str()).copied().unwrap_or(0) == 0 {
+                continue;
+            }
+            let left = limit.saturating_sub(start.elapsed());
+            if left.is_zero() || stop.load(Ordering::Relaxed) {
+                break;
+            }
+            if !left.is_zero() && !matches!(w.wait_for_acknowledgments(left), Ok(true)) {
+                unconfirmed.push(name.clone());
+            }
+        }
+        poll_matches(writers, &mut current);
+        let after: i32 = current.values().sum();
+        if after <= before || start.elapsed() >= limit || stop.load(Ordering::Relaxed) {
+            break;
+        }
     }
     let mut names: Vec<String> = current
         .iter()
@@ -244,7 +272,35 @@ fn wait_for_subscribers(
         .map(|(n, _)| n.to_string())
         .collect();
     names.sort();
-    names
+    unconfirmed.sort();
+    Subscribers {
+        matched: names,
+        unconfirmed,
+    }
+}
+
+/// Brings `current` (subscribers per topic) up to date; returns how many topics have one.
+fn poll_matches<'a>(
+    writers: &'a HashMap<String, Writer>,
+    current: &mut HashMap<&'a str, i32>,
+) -> usize {
+    for (name, w) in writers {
+        while let Some(status) = w.try_recv_status() {
+            if let DataWriterStatus::PublicationMatched { current: c, .. } = status {
+                current.insert(name.as_str(), c.count());
+            }
+        }
+    }
+    current.values().filter(|&&c| c > 0).count()
+}
+
+/// Who was listening when playing started.
+struct Subscribers {
+    /// Topics with a matched subscriber.
+    matched: Vec<String>,
+    /// Topics with a reliable subscriber that had not acknowledged its writer when the
+    /// wait ran out: their first messages may be lost.
+    unconfirmed: Vec<String>,
 }
 
 fn shift(header: &mut Header, offset_ns: u64) {

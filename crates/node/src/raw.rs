@@ -43,7 +43,7 @@ impl SerializerAdapter<RawCdr> for RawCdrAdapter {
 #[derive(Clone)]
 pub struct RawCdrDecoder;
 
-impl Decode<RawCdr> for RawCdrDecoder {
+impl Decode<'_, RawCdr> for RawCdrDecoder {
     type Error = RawCdrError;
 
     fn decode_bytes(
