@@ -4,13 +4,13 @@
 # node's resident memory is sampled every 10 s, and its own latency figures (arrival
 # of the last scan a map includes → map handed to DDS) are read from its summary.
 #   usage: scripts/node-soak.sh [MINUTES] [OUT_DIR]     (UPDATE_EVERY=1: a map per scan)
-# Needs net.core.rmem_default ≥ 16 MiB (raised when run as root).
+# Needs net.core.rmem_max ≥ 4 MiB: RustDDS's receive buffers are capped by it (raised when run as root).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 minutes=${1:-10}
 out=${2:-target/node-soak}
 every=${UPDATE_EVERY:-10}
-if [ "$(cat /proc/sys/net/core/rmem_default)" -lt $((16 << 20)) ] && [ "$(id -u)" = 0 ]; then
+if [ "$(cat /proc/sys/net/core/rmem_max)" -lt $((4 << 20)) ] && [ "$(id -u)" = 0 ]; then
   sysctl -q -w net.core.rmem_max=67108864 net.core.rmem_default=33554432
 fi
 cargo build --release --locked -p trav-cli

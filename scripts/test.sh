@@ -16,15 +16,16 @@ trap 'rm -rf "$live"' EXIT
 "$TRAV_PYTHON" scripts/peers/ros_cdr_fixtures.py "$live/cdr" > /dev/null
 TRAV_BIRCH_FIXTURES="$live/birch" cargo test --workspace --locked --test sklearn_equivalence
 TRAV_CDR_FIXTURES="$live/cdr" cargo test --workspace --locked --test cdr_interop --test bag_interop
-# The live node over DDS (ignored by plain `cargo test`): RustDDS sends 1 KB fragments
-# and leaves socket buffers at the system default, too small for 10 Hz clouds + images.
-need=$((16 << 20))
-if [ "$(cat /proc/sys/net/core/rmem_default)" -lt "$need" ] && [ "$(id -u)" = 0 ]; then
-  [ "$(cat /proc/sys/net/core/rmem_max)" -ge $((64 << 20)) ] || sysctl -q -w net.core.rmem_max=$((64 << 20)) || true
-  sysctl -q -w net.core.rmem_default=$((32 << 20)) || true
+# The live node over DDS (ignored by plain `cargo test`): RustDDS asks for 8 MiB socket
+# receive buffers, which Linux caps at net.core.rmem_max; a stock kernel's 208 KB loses
+# most 1 MB clouds (seen: 15 of 121 arrived), 4 MiB lost none.
+need=$((4 << 20))
+if [ "$(cat /proc/sys/net/core/rmem_max)" -lt "$need" ] && [ "$(id -u)" = 0 ]; then
+  sysctl -q -w net.core.rmem_max=$((64 << 20)) || true
+  [ "$(cat /proc/sys/net/core/rmem_default)" -ge $((32 << 20)) ] || sysctl -q -w net.core.rmem_default=$((32 << 20)) || true
 fi
-if [ "$(cat /proc/sys/net/core/rmem_default)" -ge "$need" ]; then
+if [ "$(cat /proc/sys/net/core/rmem_max)" -ge "$need" ]; then
   cargo test -p trav-cli --locked --test node_e2e -- --ignored --test-threads 1
 else
-  echo "NOT RUN: the trav node tests over DDS need net.core.rmem_default >= $need (run as root, or: sudo sysctl -w net.core.rmem_default=$((32 << 20)))" >&2
+  echo "NOT RUN: the trav node tests over DDS need net.core.rmem_max >= $need (run as root, or: sudo sysctl -w net.core.rmem_max=$((64 << 20)))" >&2
 fi

@@ -81,19 +81,21 @@ fn stop_on_signals() -> Result<Arc<AtomicBool>> {
     Ok(stop)
 }
 
-/// RustDDS sends 1 KB fragments into sockets with the system's default buffer: a
-/// 1 MB cloud overflows Linux's default 208 KB and is lost.
+/// RustDDS asks for 8 MiB socket receive buffers and Linux silently clamps the request
+/// to `net.core.rmem_max`: with a stock kernel's 208 KB a 1 MB cloud (about 700
+/// datagrams) overflows the buffer and is lost (seen: 15 of 121 clouds arrived; with
+/// 4 MiB every one did).
 fn warn_if_small_socket_buffers(log: &mut dyn FnMut(String)) {
-    const NEED: u64 = 16 << 20;
+    const NEED: u64 = 4 << 20;
     let read = |p| {
         std::fs::read_to_string(p)
             .ok()
             .and_then(|s| s.trim().parse::<u64>().ok())
     };
-    if let Some(v) = read("/proc/sys/net/core/rmem_default") {
+    if let Some(v) = read("/proc/sys/net/core/rmem_max") {
         if v < NEED {
             log(format!(
-                "warning: net.core.rmem_default is {v} bytes: large clouds and images will be lost; \
+                "warning: net.core.rmem_max is {v} bytes, which caps DDS receive buffers: large clouds and images will be lost; \
                  raise it: sudo sysctl -w net.core.rmem_max=67108864 net.core.rmem_default=33554432"
             ));
         }

@@ -9,10 +9,10 @@
 //! default newest-wins dropping is unit-tested in `trav-node`'s inbox and measured by
 //! `scripts/node-soak.sh`.
 //!
-//! Ignored by plain `cargo test`: RustDDS sends 1 KB fragments and leaves socket
-//! buffers at the system default, so a 10 Hz LiDAR + camera needs
-//! `net.core.rmem_default` ≥ 16 MiB (scripts/test.sh raises it when it runs as root and
-//! then runs these tests with `--ignored`).
+//! Ignored by plain `cargo test`: RustDDS's socket receive buffers are capped by
+//! `net.core.rmem_max`, and a 10 Hz LiDAR + camera needs ≥ 4 MiB (a stock kernel's
+//! 208 KB lost 106 of 121 clouds); scripts/test.sh raises it when it runs as root and
+//! then runs these tests with `--ignored`.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -194,7 +194,7 @@ fn topic<'a>(summary: &'a serde_json::Value, name: &str) -> &'a serde_json::Valu
 }
 
 #[test]
-#[ignore = "needs net.core.rmem_default ≥ 16 MiB: scripts/test.sh runs it"]
+#[ignore = "needs net.core.rmem_max ≥ 4 MiB: scripts/test.sh runs it"]
 fn node_over_dds_publishes_what_trav_run_computes() {
     let dir = scratch("node-e2e");
     let bag = park_drive(&dir, "12");
@@ -293,7 +293,7 @@ fn node_over_dds_publishes_what_trav_run_computes() {
 }
 
 #[test]
-#[ignore = "needs net.core.rmem_default ≥ 16 MiB: scripts/test.sh runs it"]
+#[ignore = "needs net.core.rmem_max ≥ 4 MiB: scripts/test.sh runs it"]
 fn one_robots_drive_teaches_the_fleet_and_control_topics_work() {
     let dir = scratch("node-fleet");
     let bag = park_drive(&dir, "8");
