@@ -61,6 +61,7 @@ r = {
     "maps_published": s["maps_published"],
     "dropped": drops,
     "errors": errors,
+    "publish_failures": s.get("publish_failures"),
     "latency_ms": s["latency"],
     "rss_mib_after_1_min": round(warm[0] / 1024, 1),
     "rss_mib_end": round(warm[-1] / 1024, 1),

@@ -249,6 +249,7 @@ fn node_over_dds_publishes_what_trav_run_computes() {
     assert_eq!(s["clouds_fused"], run["clouds"], "{s}\n{warnings}");
     assert_eq!(s["subclusters"], run["subclusters"], "{s}");
     assert!(s["latency"]["count"].as_u64().unwrap() >= 1, "{s}");
+    assert_eq!(s["publish_failures"], 0, "{s}");
     assert!(s["saves"].as_u64().unwrap() >= 1, "{s}");
     let saved = trav_birch::Birch::load(&experience).unwrap();
     assert_eq!(saved.len() as u64, s["subclusters"].as_u64().unwrap());

@@ -91,6 +91,9 @@ pub struct NodeSummary {
     pub grid_map_publish: Option<LatencySummary>,
     /// GridMaps skipped because the previous one was still going out.
     pub grid_maps_skipped: u64,
+    /// Writes DDS refused (a subscriber so far behind that the writer's window of
+    /// unacknowledged maps stayed full past its blocking time, a closed transport).
+    pub publish_failures: u64,
     pub subclusters: usize,
     pub samples: u64,
     pub learning: bool,
@@ -720,6 +723,7 @@ impl<'a> Node<'a> {
             latency: self.latency.summary(),
             grid_map_publish: self.grid_map_cost.summary(),
             grid_maps_skipped: self.grid_map.as_ref().map_or(0, GridMapSender::skipped),
+            publish_failures: self.publish_failures,
             subclusters: pipeline.model().len(),
             samples: pipeline.model().samples_seen(),
             learning: pipeline.is_learning(),
