@@ -269,8 +269,6 @@ struct Node<'a> {
     /// Errors reported so far (a flood of broken messages is logged once a second).
     last_error_log: Option<Instant>,
     publish_failures: u64,
-    /// Subscribers of the OccupancyGrid now (Nav2's map and costmap, a viewer).
-    occupancy_subscribers: i32,
 }
 
 fn now_stamp() -> Time {
@@ -434,7 +432,6 @@ impl<'a> Node<'a> {
             fleet_last: HashMap::new(),
             last_error_log: None,
             publish_failures: 0,
-            occupancy_subscribers: 0,
         })
     }
 
@@ -572,19 +569,17 @@ impl<'a> Node<'a> {
 
     /// Says when a subscriber of the OccupancyGrid comes or goes, or asks for a QoS the
     /// map does not offer: what a Nav2 user checks first when the costmap stays empty.
-    fn watch_occupancy_subscribers(&mut self, log: &mut dyn FnMut(String)) {
+    fn watch_occupancy_subscribers(&self, log: &mut dyn FnMut(String)) {
         let Some(writer) = &self.occupancy else {
             return;
         };
         while let Some(status) = writer.try_recv_status() {
             match status {
-                DataWriterStatus::PublicationMatched { current, .. } => {
-                    self.occupancy_subscribers = current.count();
-                    log(format!(
-                        "{}: {} subscriber(s)",
-                        self.config.occupancy_topic, self.occupancy_subscribers
-                    ));
-                }
+                DataWriterStatus::PublicationMatched { current, .. } => log(format!(
+                    "{}: {} subscriber(s)",
+                    self.config.occupancy_topic,
+                    current.count()
+                )),
                 DataWriterStatus::OfferedIncompatibleQos { last_policy_id, .. } => log(format!(
                     "warning: {}: a subscriber asks for a QoS this map does not offer ({last_policy_id:?}); it is published reliable and transient local",
                     self.config.occupancy_topic

@@ -252,11 +252,12 @@ fn wait_for_subscribers(
             if current.get(name.as_str()).copied().unwrap_or(0) == 0 {
                 continue;
             }
-            let left = limit.saturating_sub(start.elapsed());
-            if left.is_zero() || stop.load(Ordering::Relaxed) {
+            if stop.load(Ordering::Relaxed) {
                 break;
             }
-            if !left.is_zero() && !matches!(w.wait_for_acknowledgments(left), Ok(true)) {
+            // Past the limit a writer is not waited for, and so not confirmed either.
+            let left = limit.saturating_sub(start.elapsed());
+            if left.is_zero() || !matches!(w.wait_for_acknowledgments(left), Ok(true)) {
                 unconfirmed.push(name.clone());
             }
         }
