@@ -96,25 +96,55 @@ struct Texture {
 
 impl Texture {
     fn sample(&self, x: f64, y: f64) -> [f64; 3] {
-        let u = (x / self.tile).rem_euclid(1.0) * self.width as f64 - 0.5;
-        let v = (1.0 - (y / self.tile).rem_euclid(1.0)) * self.height as f64 - 0.5;
-        let (i0, j0) = (u.floor(), v.floor());
+        let u = fract(x / self.tile) * self.width as f64 - 0.5;
+        let v = (1.0 - fract(y / self.tile)) * self.height as f64 - 0.5;
+        let (i0, j0) = (floor(u), floor(v));
         let (fu, fv) = (u - i0, v - j0);
-        let wrap = |a: f64, n: usize| (a as i64).rem_euclid(n as i64) as usize;
+        // u ∈ [−0.5, width − 0.5]: the texel columns are i0 and i0 + 1, wrapped.
+        let wrap = |a: f64, n: usize| {
+            let a = a as i64;
+            if a < 0 {
+                n - 1
+            } else if a as usize >= n {
+                a as usize - n
+            } else {
+                a as usize
+            }
+        };
+        let (i, j) = (wrap(i0, self.width), wrap(j0, self.height));
+        let (i1, j1) = (wrap(i0 + 1.0, self.width), wrap(j0 + 1.0, self.height));
         let mut out = [0.0; 3];
-        for (di, dj, w) in [
-            (0.0, 0.0, (1.0 - fu) * (1.0 - fv)),
-            (1.0, 0.0, fu * (1.0 - fv)),
-            (0.0, 1.0, (1.0 - fu) * fv),
-            (1.0, 1.0, fu * fv),
+        for (i, j, w) in [
+            (i, j, (1.0 - fu) * (1.0 - fv)),
+            (i1, j, fu * (1.0 - fv)),
+            (i, j1, (1.0 - fu) * fv),
+            (i1, j1, fu * fv),
         ] {
-            let (i, j) = (wrap(i0 + di, self.width), wrap(j0 + dj, self.height));
             for (c, o) in out.iter_mut().enumerate() {
                 *o += w * self.rgb[(j * self.width + i) * 3 + c] as f64 / 255.0;
             }
         }
         out
     }
+}
+
+/// ⌊x⌋ for |x| < 2⁶³ by truncation: the same value as `f64::floor`, which on the
+/// baseline x86-64 target is a call into libm (a few per pixel added up to a few
+/// percent of a frame).
+#[inline(always)]
+fn floor(x: f64) -> f64 {
+    let t = x as i64 as f64;
+    if t > x {
+        t - 1.0
+    } else {
+        t
+    }
+}
+
+/// x − ⌊x⌋, in [0, 1] (exact: the same value as `x.rem_euclid(1.0)`).
+#[inline(always)]
+fn fract(x: f64) -> f64 {
+    x - floor(x)
 }
 
 /// Renders camera frames of a scene.
@@ -255,10 +285,82 @@ impl<'a> Renderer<'a> {
                     None => Self::sky(dir),
                 };
                 for c in 0..3 {
-                    row[u * 3 + c] = (colour[c].clamp(0.0, 1.0) * 255.0).round() as u8;
+                    // In [0.5, 255.5]: truncation rounds halves up, as `round` did.
+                    row[u * 3 + c] = (colour[c].clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
                 }
             }
         });
         img
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The texture lookup as first written (`rem_euclid` and libm's `floor`): the
+    /// faster one must give the same colours.
+    fn sample_reference(t: &Texture, x: f64, y: f64) -> [f64; 3] {
+        let u = (x / t.tile).rem_euclid(1.0) * t.width as f64 - 0.5;
+        let v = (1.0 - (y / t.tile).rem_euclid(1.0)) * t.height as f64 - 0.5;
+        let (i0, j0) = (u.floor(), v.floor());
+        let (fu, fv) = (u - i0, v - j0);
+        let wrap = |a: f64, n: usize| (a as i64).rem_euclid(n as i64) as usize;
+        let mut out = [0.0; 3];
+        for (di, dj, w) in [
+            (0.0, 0.0, (1.0 - fu) * (1.0 - fv)),
+            (1.0, 0.0, fu * (1.0 - fv)),
+            (0.0, 1.0, (1.0 - fu) * fv),
+            (1.0, 1.0, fu * fv),
+        ] {
+            let (i, j) = (wrap(i0 + di, t.width), wrap(j0 + dj, t.height));
+            for (c, o) in out.iter_mut().enumerate() {
+                *o += w * t.rgb[(j * t.width + i) * 3 + c] as f64 / 255.0;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn texture_lookup_matches_its_reference() {
+        let (width, height) = (7, 5);
+        let texture = Texture {
+            width,
+            height,
+            rgb: (0..width * height * 3)
+                .map(|k| (k * 37 % 256) as u8)
+                .collect(),
+            tile: 1.3,
+        };
+        let mut k = 0u64;
+        for _ in 0..20_000 {
+            // A deterministic spread of points, negative and positive, on tile edges too.
+            k = k
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let x = ((k >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 80.0;
+            let y = ((k >> 3) % 1000) as f64 * 0.013 - 6.5;
+            for (x, y) in [(x, y), (x.round() * 1.3, y), (x, (y * 10.0).round() * 0.13)] {
+                assert_eq!(
+                    texture.sample(x, y),
+                    sample_reference(&texture, x, y),
+                    "({x}, {y})"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn floor_and_fract_match_the_standard_library() {
+        let mut x = -1.0e6f64;
+        let values = std::iter::from_fn(|| {
+            x += 0.377_123;
+            (x < 1.0e6).then_some(x)
+        })
+        .chain([-0.0, 0.0, -1.0, 1.0, -0.5, 0.5, -1e-300, 2.5e12, -2.5e12]);
+        for v in values {
+            assert_eq!(floor(v), v.floor(), "floor {v}");
+            assert_eq!(fract(v), v.rem_euclid(1.0), "fract {v}");
+        }
     }
 }

@@ -38,10 +38,7 @@ pub struct SurfaceRaster {
     /// Vertices per side (cells + 1).
     nx: usize,
     ny: usize,
-    height: Vec<f32>,
-    class: Vec<u16>,
-    /// u16::MAX for water.
-    material: Vec<u16>,
+    vertices: Vertices,
     bx: usize,
     by: usize,
     /// Bound on the ground's gradient (rise per metre) inside each block: how fast a
@@ -65,6 +62,73 @@ const _: () = assert!(
         && LEVEL_CELLS[2].is_power_of_two()
         && LEVEL_CELLS[1] == BLOCK
 );
+
+/// Vertices per side of a [`Vertices`] tile.
+const TILE: usize = 4;
+
+/// 4 × 4 vertices: their heights in one cache line, their class and material codes
+/// (class in the low 16 bits, material in the high 16, u16::MAX for water) in the
+/// next; the pair is aligned so that the CPU's adjacent-line prefetch brings the codes
+/// of a hit with the heights it was found in.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(128))]
+struct Tile {
+    height: [f32; TILE * TILE],
+    code: [u32; TILE * TILE],
+}
+
+/// The raster's vertices, stored in 4 × 4 tiles instead of rows. Why: a ray's
+/// successive samples and the four corners of a bilinear lookup are neighbours in both
+/// directions; in rows, the two rows of a lookup lie a raster row (kilobytes) apart
+/// and a ray heading across the rows touches two new cache lines at every step.
+#[derive(Clone, Debug)]
+struct Vertices {
+    tiles_x: usize,
+    tiles: Vec<Tile>,
+}
+
+impl Vertices {
+    /// From row-major heights and codes, `nx` per row.
+    fn from_rows(height: &[f32], code: &[u32], nx: usize, ny: usize) -> Self {
+        let (tiles_x, tiles_y) = (nx.div_ceil(TILE), ny.div_ceil(TILE));
+        let empty = Tile {
+            height: [0.0; TILE * TILE],
+            code: [0; TILE * TILE],
+        };
+        let mut v = Vertices {
+            tiles_x,
+            tiles: vec![empty; tiles_x * tiles_y],
+        };
+        for j in 0..ny {
+            for i in 0..nx {
+                let (tile, at) = v.locate(i, j);
+                v.tiles[tile].height[at] = height[j * nx + i];
+                v.tiles[tile].code[at] = code[j * nx + i];
+            }
+        }
+        v
+    }
+
+    #[inline(always)]
+    fn locate(&self, i: usize, j: usize) -> (usize, usize) {
+        (
+            (j / TILE) * self.tiles_x + i / TILE,
+            (j % TILE) * TILE + i % TILE,
+        )
+    }
+
+    #[inline(always)]
+    fn height(&self, i: usize, j: usize) -> f32 {
+        let (tile, at) = self.locate(i, j);
+        self.tiles[tile].height[at]
+    }
+
+    #[inline(always)]
+    fn code(&self, i: usize, j: usize) -> u32 {
+        let (tile, at) = self.locate(i, j);
+        self.tiles[tile].code[at]
+    }
+}
 
 /// The highest vertex of every `cells` × `cells` square of the raster.
 #[derive(Clone, Debug)]
@@ -187,6 +251,11 @@ impl SurfaceRaster {
         let mid = fine.coarser(LEVEL_CELLS[1] / LEVEL_CELLS[2]);
         let coarse = mid.coarser(LEVEL_CELLS[0] / LEVEL_CELLS[1]);
         let global_max = coarse.max.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
+        let codes: Vec<u32> = class
+            .iter()
+            .zip(&material)
+            .map(|(&c, &m)| c as u32 | (m as u32) << 16)
+            .collect();
         SurfaceRaster {
             origin: e.min,
             levels: vec![coarse, mid, fine],
@@ -194,9 +263,7 @@ impl SurfaceRaster {
             inv_resolution: 1.0 / resolution,
             nx,
             ny,
-            height,
-            class,
-            material,
+            vertices: Vertices::from_rows(&height, &codes, nx, ny),
             bx,
             by,
             global_max,
@@ -213,17 +280,21 @@ impl SurfaceRaster {
         }
         let (i, j) = ((u as usize).min(self.nx - 2), (v as usize).min(self.ny - 2));
         let (fu, fv) = (u - i as f64, v - j as f64);
-        let at = |a: usize, b: usize| self.height[b * self.nx + a] as f64;
+        let at = |a: usize, b: usize| self.vertices.height(a, b) as f64;
         Some(
             (at(i, j) * (1.0 - fu) + at(i + 1, j) * fu) * (1.0 - fv)
                 + (at(i, j + 1) * (1.0 - fu) + at(i + 1, j + 1) * fu) * fv,
         )
     }
 
-    fn vertex_of(&self, x: f64, y: f64) -> usize {
-        let i = (((x - self.origin[0]) / self.resolution).round() as usize).min(self.nx - 1);
-        let j = (((y - self.origin[1]) / self.resolution).round() as usize).min(self.ny - 1);
-        j * self.nx + i
+    /// Class and material (u16::MAX: water) of the vertex nearest to (x, y).
+    fn surface_of(&self, x: f64, y: f64) -> (u16, u16) {
+        // `+ 0.5` then truncation rounds (negative values saturate to 0, as `round`
+        // then `as usize` did) without a call into libm's `round`.
+        let i = (((x - self.origin[0]) * self.inv_resolution + 0.5) as usize).min(self.nx - 1);
+        let j = (((y - self.origin[1]) * self.inv_resolution + 0.5) as usize).min(self.ny - 1);
+        let code = self.vertices.code(i, j);
+        (code as u16, (code >> 16) as u16)
     }
 
     /// First ground hit along the ray within `t_max`.
@@ -303,21 +374,16 @@ impl SurfaceRaster {
                     _ => t,
                 };
                 let q = ray.at(t_hit);
-                let v = self.vertex_of(q[0], q[1]);
+                let (class, material) = self.surface_of(q[0], q[1]);
                 let gz = self.height_at(q[0], q[1]).unwrap_or(q[2]);
-                let water = self.material[v] == u16::MAX;
                 return Some(Hit {
                     t: t_hit,
                     point: [q[0], q[1], gz],
                     normal: self.normal_at(q[0], q[1]),
-                    class: self.class[v],
+                    class,
                     instance: 0,
                     part: 0,
-                    material: if water {
-                        None
-                    } else {
-                        Some(self.material[v] as usize)
-                    },
+                    material: (material != u16::MAX).then_some(material as usize),
                 });
             }
             prev = Some((t, f));
@@ -408,6 +474,10 @@ pub struct NearbyParts<'a> {
     nx: usize,
     ny: usize,
     cells: Vec<Vec<u32>>,
+    /// The highest point of any part in each cell: a ray whose lowest point inside a
+    /// cell is above it passes the cell untested. (A camera's sky rows walk dozens of
+    /// cells under tree-top height: testing every part there was a third of a frame.)
+    tops: Vec<f64>,
     /// The highest point of any gathered part: a rising ray above it hits nothing.
     ceiling: f64,
 }
@@ -423,6 +493,7 @@ impl<'a> NearbyParts<'a> {
             nx: n,
             ny: n,
             cells: vec![Vec::new(); n * n],
+            tops: vec![f64::NEG_INFINITY; n * n],
             ceiling: f64::NEG_INFINITY,
         };
         for o in &scene.obstacles {
@@ -455,6 +526,7 @@ impl<'a> NearbyParts<'a> {
                 for cy in y0 as usize..=y1 as usize {
                     for cx in x0 as usize..=x1 as usize {
                         grid.cells[cy * n + cx].push(id);
+                        grid.tops[cy * n + cx] = grid.tops[cy * n + cx].max(top);
                     }
                 }
             }
@@ -503,7 +575,8 @@ impl<'a> NearbyParts<'a> {
             return None; // rays start at the sensor, inside the grid
         }
         let (mut cx, mut cy) = (u as i64, v as i64);
-        let horizontal = ray.dir[0].hypot(ray.dir[1]);
+        // Not `hypot`: a libm call, and a sizeable share of a whole camera frame.
+        let horizontal = (ray.dir[0] * ray.dir[0] + ray.dir[1] * ray.dir[1]).sqrt();
         if horizontal < 1e-9 {
             self.test_cell(cy as usize * self.nx + cx as usize, ray, &mut best, t_max);
             return best;
@@ -534,12 +607,24 @@ impl<'a> NearbyParts<'a> {
             f64::INFINITY
         };
         let t_stop = t_max.min(t_ceiling.max(0.0));
+        let mut t_in = 0.0;
         loop {
-            self.test_cell(cy as usize * self.nx + cx as usize, ray, &mut best, t_max);
+            let cell = cy as usize * self.nx + cx as usize;
             let t_next = t_x.min(t_y);
+            // The ray is lowest where it enters the cell if rising, where it leaves
+            // (or ends) if falling.
+            let t_low = if ray.dir[2] > 0.0 {
+                t_in
+            } else {
+                t_next.min(t_max)
+            };
+            if ray.origin[2] + ray.dir[2] * t_low <= self.tops[cell] + 1e-9 {
+                self.test_cell(cell, ray, &mut best, t_max);
+            }
             if best.is_some_and(|b| b.t <= t_next) || t_next > t_stop {
                 return best;
             }
+            t_in = t_next;
             if t_x < t_y {
                 cx += step_x;
                 t_x += dt_x;
@@ -586,5 +671,26 @@ pub fn cast(surface: &SurfaceRaster, parts: &NearbyParts, ray: &Ray, t_max: f64)
     match (ground, obstacle) {
         (Some(g), Some(o)) => Some(if g.t <= o.t { g } else { o }),
         (g, o) => g.or(o),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tiled_vertices_hold_what_the_rows_held() {
+        // Sides that are not multiples of the tile, so partial tiles are covered.
+        let (nx, ny) = (11, 6);
+        let height: Vec<f32> = (0..nx * ny).map(|k| k as f32 * 0.5 - 3.0).collect();
+        let code: Vec<u32> = (0..nx * ny).map(|k| (k as u32) << 16 | 7).collect();
+        let v = Vertices::from_rows(&height, &code, nx, ny);
+        for j in 0..ny {
+            for i in 0..nx {
+                assert_eq!(v.height(i, j), height[j * nx + i], "height ({i}, {j})");
+                assert_eq!(v.code(i, j), code[j * nx + i], "code ({i}, {j})");
+            }
+        }
+        assert_eq!(std::mem::align_of::<Tile>(), 128);
     }
 }

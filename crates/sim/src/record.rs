@@ -372,7 +372,9 @@ pub fn record(
     events.sort();
 
     let t0 = options.start_ns;
-    let mut bag = BagWriter::create(out)?;
+    // zstd's fastest level: compression was a tenth of the recording's CPU time at
+    // the default level (bags ≈ 5 % larger).
+    let mut bag = BagWriter::create_with_level(out, 1)?;
     bag.add_topic::<GridMapMsg>(TOPIC_GROUND_TRUTH, Durability::TransientLocal)?;
     bag.add_topic::<StringMsg>(TOPIC_LEGEND, Durability::TransientLocal)?;
     let mut truth = truth_map
