@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::lidar::Pose;
 use crate::obstacles::Ray;
-use crate::raycast::{cast, Hit, NearbyParts, SurfaceRaster};
+use crate::raycast::{cast, cast_lanes, Hit, NearbyParts, SurfaceRaster, LANES};
 use crate::scene::Scene;
 use crate::world::{ObstacleKind, WorldError};
 
@@ -264,30 +264,45 @@ impl<'a> Renderer<'a> {
         let (w, h) = (spec.width as usize, spec.height as usize);
         let mut img = vec![0u8; w * h * 3];
         img.par_chunks_mut(w * 3).enumerate().for_each(|(v, row)| {
-            for u in 0..w {
+            let ray_at = |u: usize| {
                 let d = [
                     (u as f64 + 0.5 - k[2]) / k[0],
                     (v as f64 + 0.5 - k[5]) / k[4],
                     1.0,
                 ];
                 let n = (d[0] * d[0] + d[1] * d[1] + 1.0).sqrt();
-                let dir = pose.rotate([d[0] / n, d[1] / n, d[2] / n]);
-                let ray = Ray {
+                Ray {
                     origin: pose.position,
-                    dir,
-                };
-                let colour = match cast(self.surface, &parts, &ray, spec.max_range) {
+                    dir: pose.rotate([d[0] / n, d[1] / n, d[2] / n]),
+                }
+            };
+            let mut shade = |u: usize, ray: &Ray, hit: Option<Hit>| {
+                let colour = match hit {
                     Some(hit) => {
                         let a = self.albedo(&hit);
                         let l = self.illumination(&parts, hit.point, hit.normal) * spec.exposure;
                         [a[0] * l, a[1] * l, a[2] * l]
                     }
-                    None => Self::sky(dir),
+                    None => Self::sky(ray.dir),
                 };
                 for c in 0..3 {
                     // In [0.5, 255.5]: truncation rounds halves up, as `round` did.
                     row[u * 3 + c] = (colour[c].clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
                 }
+            };
+            // Neighbouring pixels a group at a time: their ground marches interleave.
+            let mut u = 0;
+            while u + LANES <= w {
+                let rays: [Ray; LANES] = std::array::from_fn(|j| ray_at(u + j));
+                let hits = cast_lanes(self.surface, &parts, &rays, spec.max_range);
+                for (j, (ray, hit)) in rays.iter().zip(hits).enumerate() {
+                    shade(u + j, ray, hit);
+                }
+                u += LANES;
+            }
+            for u in u..w {
+                let ray = ray_at(u);
+                shade(u, &ray, cast(self.surface, &parts, &ray, spec.max_range));
             }
         });
         img

@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::obstacles::Ray;
-use crate::raycast::{cast, NearbyParts, SurfaceRaster};
+use crate::raycast::{cast, cast_lanes, NearbyParts, SurfaceRaster, LANES};
 use crate::scene::Scene;
 
 /// Sensor parameters.
@@ -216,14 +216,32 @@ pub fn scan(
             let az = std::f64::consts::TAU * c as f64 / spec.columns as f64;
             let time = (c as f64 / spec.columns as f64 / spec.rate_hz) as f32;
             let mut out = Vec::with_capacity(spec.beams);
-            for b in 0..spec.beams {
+            let beam = |b: usize| {
                 let el = spec.elevation(b);
                 let local = [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()];
                 let ray = Ray {
                     origin: pose.position,
                     dir: pose.rotate(local),
                 };
-                let Some(hit) = cast(surface, &parts, &ray, spec.max_range) else {
+                (local, ray)
+            };
+            // Beams a group of LANES at a time (their ground marches interleave), then
+            // one by one in beam order, so the noise draws come in the same order.
+            let mut hits = Vec::with_capacity(spec.beams);
+            let mut b = 0;
+            while b + LANES <= spec.beams {
+                let beams: [([f64; 3], Ray); LANES] = std::array::from_fn(|j| beam(b + j));
+                let rays = beams.map(|(_, r)| r);
+                let found = cast_lanes(surface, &parts, &rays, spec.max_range);
+                hits.extend(beams.into_iter().zip(found).map(|((l, r), h)| (l, r, h)));
+                b += LANES;
+            }
+            for b in b..spec.beams {
+                let (local, ray) = beam(b);
+                hits.push((local, ray, cast(surface, &parts, &ray, spec.max_range)));
+            }
+            for (b, (local, ray, hit)) in hits.into_iter().enumerate() {
+                let Some(hit) = hit else {
                     continue;
                 };
                 let dropped = rng.random::<f64>() < spec.dropout;

@@ -299,7 +299,48 @@ impl SurfaceRaster {
 
     /// First ground hit along the ray within `t_max`.
     pub fn cast(&self, ray: &Ray, t_max: f64) -> Option<Hit> {
-        // Clip the ray to the raster's rectangle.
+        let mut march = self.march(ray, t_max)?;
+        loop {
+            if let Some(result) = self.step(&mut march) {
+                return result;
+            }
+        }
+    }
+
+    /// [`cast`](Self::cast) of `N` rays at once, with the same results. Why: a march
+    /// is a chain of dependent steps (each waits on the last one's loads and
+    /// comparisons, ≈ 100 cycles a step); independent chains interleaved keep the
+    /// core busy while each waits. Lanes not `active` are not marched and give `None`.
+    pub fn cast_lanes<const N: usize>(
+        &self,
+        rays: &[Ray; N],
+        active: [bool; N],
+        t_max: f64,
+    ) -> [Option<Hit>; N] {
+        let mut out = [None; N];
+        let mut lanes: [Option<March>; N] = std::array::from_fn(|k| {
+            if active[k] {
+                self.march(&rays[k], t_max)
+            } else {
+                None
+            }
+        });
+        while lanes.iter().any(Option::is_some) {
+            for (lane, out) in lanes.iter_mut().zip(&mut out) {
+                if let Some(march) = lane {
+                    if let Some(result) = self.step(march) {
+                        *out = result;
+                        *lane = None;
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// A march along `ray` clipped to the raster; `None` if the ray misses it.
+    #[inline(always)]
+    fn march(&self, ray: &Ray, t_max: f64) -> Option<March> {
         let lo = self.origin;
         let hi = [
             lo[0] + (self.nx - 1) as f64 * self.resolution,
@@ -321,91 +362,103 @@ impl SurfaceRaster {
         if t0 >= t1 {
             return None;
         }
-        // March along the ray, skipping squares that lie below it. Divisions are
-        // hoisted out of the loop (reciprocals per ray, shifts per level): they were
-        // most of a ray's cost.
+        // Divisions are hoisted out of the steps (reciprocals per ray, shifts per
+        // level): they were most of a ray's cost.
+        Some(March {
+            ray: *ray,
+            t: t0,
+            t1,
+            prev: None,
+            inv_dir: [recip(ray.dir[0]), recip(ray.dir[1])],
+            inv_down: if ray.dir[2] < 0.0 {
+                -1.0 / ray.dir[2]
+            } else {
+                f64::INFINITY
+            },
+            horizontal: (ray.dir[0] * ray.dir[0] + ray.dir[1] * ray.dir[1]).sqrt(),
+        })
+    }
+
+    /// One step of a march, skipping squares that lie below the ray: `Some(result)`
+    /// when the march is over (a hit, or `None`: no ground), `None` to go on.
+    #[inline(always)]
+    fn step(&self, m: &mut March) -> Option<Option<Hit>> {
+        let (ray, t) = (&m.ray, m.t);
+        if t > m.t1 {
+            return Some(None);
+        }
         let step = self.resolution;
-        let inv_res = 1.0 / self.resolution;
-        let inv_dir = [recip(ray.dir[0]), recip(ray.dir[1])];
-        let inv_down = if ray.dir[2] < 0.0 {
-            -1.0 / ray.dir[2]
+        let inv_res = self.inv_resolution;
+        let p = ray.at(t);
+        if ray.dir[2] >= 0.0 && p[2] > self.global_max {
+            return Some(None); // above all the ground and not coming down
+        }
+        let u = (p[0] - self.origin[0]) * inv_res;
+        let v = (p[1] - self.origin[1]) * inv_res;
+        if !(u >= 0.0 && v >= 0.0) {
+            return Some(None); // left the raster (clipping rounds at its edge)
+        }
+        let (ui, vi) = (u as usize, v as usize);
+        // Skip, at the coarsest level whose square lies below the ray, to where the
+        // ray leaves that square or drops to its top.
+        for level in &self.levels {
+            let (bi, bj) = (ui >> level.shift, vi >> level.shift);
+            if bi >= level.nx || bj >= level.ny {
+                break;
+            }
+            let top = level.max[bj * level.nx + bi] as f64;
+            if p[2] > top + 1e-6 {
+                let t_exit = self.square_exit(ray, &m.inv_dir, t, bi, bj, level.cells);
+                let t_drop = t + (p[2] - top) * m.inv_down;
+                let next = t_exit.min(m.t1).min(t_drop).max(t + 1e-9);
+                if next > t + step {
+                    m.prev = None;
+                    m.t = next;
+                    return None;
+                }
+            }
+        }
+        let Some(g) = self.height_at(p[0], p[1]) else {
+            return Some(None);
+        };
+        let f = p[2] - g;
+        if f <= 0.0 {
+            let t_hit = match m.prev {
+                Some((tp, fp)) if fp > 0.0 => tp + (t - tp) * fp / (fp - f),
+                _ => t,
+            };
+            let q = ray.at(t_hit);
+            let (class, material) = self.surface_of(q[0], q[1]);
+            let gz = self.height_at(q[0], q[1]).unwrap_or(q[2]);
+            return Some(Some(Hit {
+                t: t_hit,
+                point: [q[0], q[1], gz],
+                normal: self.normal_at(q[0], q[1]),
+                class,
+                instance: 0,
+                part: 0,
+                material: (material != u16::MAX).then_some(material as usize),
+            }));
+        }
+        m.prev = Some((t, f));
+        // Stride as far as the ground can rise to meet the ray (never past the block,
+        // whose bound is local), at least a cell.
+        let (bi, bj) = (ui / BLOCK, vi / BLOCK);
+        let (slope, exit) = if bi < self.bx && bj < self.by {
+            (
+                self.block_slope[bj * self.bx + bi] as f64,
+                self.square_exit(ray, &m.inv_dir, t, bi, bj, BLOCK) - t,
+            )
+        } else {
+            (10.0, step)
+        };
+        let closing = slope * m.horizontal - ray.dir[2];
+        let safe = if closing > 1e-12 {
+            f / closing
         } else {
             f64::INFINITY
         };
-        let horizontal = (ray.dir[0] * ray.dir[0] + ray.dir[1] * ray.dir[1]).sqrt();
-        let mut t = t0;
-        let mut prev: Option<(f64, f64)> = None; // (t, ray z − ground) at the last sample
-        let global_max = self.global_max;
-        'march: while t <= t1 {
-            let p = ray.at(t);
-            if ray.dir[2] >= 0.0 && p[2] > global_max {
-                return None; // above all the ground and not coming down
-            }
-            let u = (p[0] - self.origin[0]) * inv_res;
-            let v = (p[1] - self.origin[1]) * inv_res;
-            if !(u >= 0.0 && v >= 0.0) {
-                return None; // left the raster (clipping rounds at its edge)
-            }
-            let (ui, vi) = (u as usize, v as usize);
-            // Skip, at the coarsest level whose square lies below the ray, to where
-            // the ray leaves that square or drops to its top.
-            for level in &self.levels {
-                let (bi, bj) = (ui >> level.shift, vi >> level.shift);
-                if bi >= level.nx || bj >= level.ny {
-                    break;
-                }
-                let top = level.max[bj * level.nx + bi] as f64;
-                if p[2] > top + 1e-6 {
-                    let t_exit = self.square_exit(ray, &inv_dir, t, bi, bj, level.cells);
-                    let t_drop = t + (p[2] - top) * inv_down;
-                    let next = t_exit.min(t1).min(t_drop).max(t + 1e-9);
-                    if next > t + step {
-                        prev = None;
-                        t = next;
-                        continue 'march;
-                    }
-                }
-            }
-            let g = self.height_at(p[0], p[1])?;
-            let f = p[2] - g;
-            if f <= 0.0 {
-                let t_hit = match prev {
-                    Some((tp, fp)) if fp > 0.0 => tp + (t - tp) * fp / (fp - f),
-                    _ => t,
-                };
-                let q = ray.at(t_hit);
-                let (class, material) = self.surface_of(q[0], q[1]);
-                let gz = self.height_at(q[0], q[1]).unwrap_or(q[2]);
-                return Some(Hit {
-                    t: t_hit,
-                    point: [q[0], q[1], gz],
-                    normal: self.normal_at(q[0], q[1]),
-                    class,
-                    instance: 0,
-                    part: 0,
-                    material: (material != u16::MAX).then_some(material as usize),
-                });
-            }
-            prev = Some((t, f));
-            // Stride as far as the ground can rise to meet the ray (never past the
-            // block, whose bound is local), at least a cell.
-            let (bi, bj) = (ui / BLOCK, vi / BLOCK);
-            let (slope, exit) = if bi < self.bx && bj < self.by {
-                (
-                    self.block_slope[bj * self.bx + bi] as f64,
-                    self.square_exit(ray, &inv_dir, t, bi, bj, BLOCK) - t,
-                )
-            } else {
-                (10.0, step)
-            };
-            let closing = slope * horizontal - ray.dir[2];
-            let safe = if closing > 1e-12 {
-                f / closing
-            } else {
-                f64::INFINITY
-            };
-            t += safe.min(exit).max(step);
-        }
+        m.t = t + safe.min(exit).max(step);
         None
     }
 
@@ -449,6 +502,24 @@ impl SurfaceRaster {
         let n = (gx * gx + gy * gy + 1.0).sqrt();
         [-gx / n, -gy / n, 1.0 / n]
     }
+}
+
+/// Rays whose ground marches [`cast_lanes`] interleaves, for the camera and the
+/// LiDAR (8 measured faster than 2 and 4, by 2–4 % and 0–4 %).
+pub const LANES: usize = 8;
+
+/// A ray's march over the ground raster, between steps.
+#[derive(Clone, Copy, Debug)]
+struct March {
+    ray: Ray,
+    t: f64,
+    t1: f64,
+    /// (t, ray z − ground) at the last sample, to refine a hit between the two.
+    prev: Option<(f64, f64)>,
+    /// Reciprocals of the horizontal direction, and of the descent rate.
+    inv_dir: [f64; 2],
+    inv_down: f64,
+    horizontal: f64,
 }
 
 /// A part in the obstacle grid, with what a hit reports and its bounding circle.
@@ -661,13 +732,41 @@ fn self_edge(c: i64, s: i64) -> f64 {
 /// ground is cast first and bounds the obstacle search; a ray going up rarely meets
 /// the ground at all, so obstacles go first.
 pub fn cast(surface: &SurfaceRaster, parts: &NearbyParts, ray: &Ray, t_max: f64) -> Option<Hit> {
-    let (ground, obstacle) = if ray.dir[2] < 0.0 {
+    if ray.dir[2] < 0.0 {
         let ground = surface.cast(ray, t_max);
-        (ground, parts.cast(ray, ground.map_or(t_max, |h| h.t)))
+        nearer(ground, parts.cast(ray, ground.map_or(t_max, |h| h.t)))
     } else {
         let obstacle = parts.cast(ray, t_max);
-        (surface.cast(ray, obstacle.map_or(t_max, |h| h.t)), obstacle)
-    };
+        nearer(surface.cast(ray, obstacle.map_or(t_max, |h| h.t)), obstacle)
+    }
+}
+
+/// [`cast`] of `N` rays (neighbouring pixels, beams of a column), with the same
+/// results: the falling rays' ground marches run interleaved
+/// ([`SurfaceRaster::cast_lanes`]), the rest as in [`cast`].
+pub fn cast_lanes<const N: usize>(
+    surface: &SurfaceRaster,
+    parts: &NearbyParts,
+    rays: &[Ray; N],
+    t_max: f64,
+) -> [Option<Hit>; N] {
+    let falling = rays.each_ref().map(|r| r.dir[2] < 0.0);
+    let ground = surface.cast_lanes(rays, falling, t_max);
+    std::array::from_fn(|k| {
+        if falling[k] {
+            nearer(
+                ground[k],
+                parts.cast(&rays[k], ground[k].map_or(t_max, |h| h.t)),
+            )
+        } else {
+            cast(surface, parts, &rays[k], t_max)
+        }
+    })
+}
+
+/// The nearer of a ground and an obstacle hit (the ground on a tie).
+#[inline(always)]
+fn nearer(ground: Option<Hit>, obstacle: Option<Hit>) -> Option<Hit> {
     match (ground, obstacle) {
         (Some(g), Some(o)) => Some(if g.t <= o.t { g } else { o }),
         (g, o) => g.or(o),

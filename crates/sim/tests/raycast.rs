@@ -1,0 +1,73 @@
+//! The interleaved ray casts give exactly what one ray at a time gives.
+
+use trav_sim::raycast::{cast, cast_lanes, NearbyParts, LANES};
+use trav_sim::{Ray, Scene, SurfaceRaster, WorldSpec};
+
+const WORLD: &str = r#"
+name = "lanes"
+extent = { min = [0.0, 0.0], max = [60.0, 60.0] }
+[[classes]]
+name = "grass"
+[[classes]]
+name = "tree"
+obstacle = true
+[[materials]]
+name = "lawn"
+texture = "a.jpg"
+class = "grass"
+roughness = 0.03
+[[regions]]
+material = "lawn"
+everywhere = true
+[[scatter]]
+kind = "tree"
+density = 4.0
+everywhere = true
+[terrain]
+noise = [{ amplitude = 0.8, wavelength = 15.0 }, { amplitude = 0.1, wavelength = 2.0 }]
+hills = [{ center = [40.0, 40.0], radius = 12.0, height = 5.0 }]
+"#;
+
+#[test]
+fn cast_lanes_equals_cast_ray_by_ray() {
+    let scene = Scene::build(&WorldSpec::from_toml(WORLD, "lanes").unwrap()).unwrap();
+    let surface = SurfaceRaster::new(&scene, 0.05);
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut uniform = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (mut hits, mut ground, mut total) = (0, 0, 0);
+    for _ in 0..60 {
+        let (x, y) = (5.0 + 50.0 * uniform(), 5.0 + 50.0 * uniform());
+        let z = surface.height_at(x, y).unwrap() + 0.3 + 2.0 * uniform();
+        let parts = NearbyParts::gather(&scene, [x, y], 40.0);
+        for _ in 0..40 {
+            // Directions all round, mostly near the horizon (grazing rays march longest),
+            // some steeply up or down.
+            let rays: [Ray; LANES] = std::array::from_fn(|_| {
+                let az = std::f64::consts::TAU * uniform();
+                let el = (uniform() - 0.6) * if uniform() < 0.8 { 0.5 } else { 3.0 };
+                Ray {
+                    origin: [x, y, z],
+                    dir: [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()],
+                }
+            });
+            let together = cast_lanes(&surface, &parts, &rays, 40.0);
+            for (ray, got) in rays.iter().zip(together) {
+                let want = cast(&surface, &parts, ray, 40.0);
+                assert_eq!(got, want, "ray {ray:?}");
+                total += 1;
+                hits += usize::from(want.is_some());
+                ground += usize::from(want.is_some_and(|h| h.instance == 0));
+            }
+        }
+    }
+    // The rays met both the ground and the trees, and some met nothing.
+    assert!(
+        ground > total / 4 && hits > ground && hits < total,
+        "{ground} {hits} {total}"
+    );
+}
