@@ -551,6 +551,10 @@ pub struct NearbyParts<'a> {
     tops: Vec<f64>,
     /// The highest point of any gathered part: a rising ray above it hits nothing.
     ceiling: f64,
+    /// The horizontal bounds of every gathered part: past them a ray meets nothing
+    /// (a LiDAR's upper beams would otherwise walk empty cells out to 120 m, far beyond
+    /// the world's edge).
+    extent: ([f64; 2], [f64; 2]),
 }
 
 impl<'a> NearbyParts<'a> {
@@ -566,6 +570,7 @@ impl<'a> NearbyParts<'a> {
             cells: vec![Vec::new(); n * n],
             tops: vec![f64::NEG_INFINITY; n * n],
             ceiling: f64::NEG_INFINITY,
+            extent: ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
         };
         for o in &scene.obstacles {
             for (part, p) in o.parts.iter().enumerate() {
@@ -583,6 +588,10 @@ impl<'a> NearbyParts<'a> {
                     continue;
                 }
                 grid.ceiling = grid.ceiling.max(top);
+                for k in 0..2 {
+                    grid.extent.0[k] = grid.extent.0[k].min(lo[k]);
+                    grid.extent.1[k] = grid.extent.1[k].max(hi[k]);
+                }
                 let id = grid.parts.len() as u32;
                 let c = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
                 let r = (hi[0] - lo[0]).hypot(hi[1] - lo[1]) / 2.0;
@@ -637,6 +646,30 @@ impl<'a> NearbyParts<'a> {
         }
     }
 
+    /// Where the ray's horizontal track leaves the parts' extent for good (−∞ if it
+    /// never meets it, +∞ if it never leaves).
+    fn leaves_extent(&self, ray: &Ray) -> f64 {
+        let (lo, hi) = self.extent;
+        let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+        for k in 0..2 {
+            let d = ray.dir[k];
+            if d.abs() < 1e-15 {
+                if ray.origin[k] < lo[k] || ray.origin[k] > hi[k] {
+                    return f64::NEG_INFINITY;
+                }
+            } else {
+                let (a, b) = ((lo[k] - ray.origin[k]) / d, (hi[k] - ray.origin[k]) / d);
+                t0 = t0.max(a.min(b));
+                t1 = t1.min(a.max(b));
+            }
+        }
+        if t0 > t1 {
+            f64::NEG_INFINITY
+        } else {
+            t1
+        }
+    }
+
     /// Nearest obstacle hit within `t_max`.
     pub fn cast(&self, ray: &Ray, t_max: f64) -> Option<Hit> {
         let mut best: Option<Hit> = None;
@@ -677,7 +710,7 @@ impl<'a> NearbyParts<'a> {
         } else {
             f64::INFINITY
         };
-        let t_stop = t_max.min(t_ceiling.max(0.0));
+        let t_stop = t_max.min(t_ceiling.max(0.0)).min(self.leaves_extent(ray));
         let mut t_in = 0.0;
         loop {
             let cell = cy as usize * self.nx + cx as usize;

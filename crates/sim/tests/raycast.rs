@@ -71,3 +71,50 @@ fn cast_lanes_equals_cast_ray_by_ray() {
         "{ground} {hits} {total}"
     );
 }
+
+/// The obstacle grid's walk (cell tops, the parts' extent, the ceiling) finds what
+/// testing every part of the world finds.
+#[test]
+fn obstacle_walk_finds_the_nearest_part_of_all() {
+    let scene = Scene::build(&WorldSpec::from_toml(WORLD, "lanes").unwrap()).unwrap();
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut uniform = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut hits = 0;
+    for _ in 0..30 {
+        // Sensors inside the world and outside it, looking every way.
+        let (x, y) = (-20.0 + 100.0 * uniform(), -20.0 + 100.0 * uniform());
+        let z = 0.5 + 4.0 * uniform();
+        let parts = NearbyParts::gather(&scene, [x, y], 60.0);
+        for _ in 0..300 {
+            let az = std::f64::consts::TAU * uniform();
+            let el = (uniform() - 0.4) * 1.2;
+            let ray = Ray {
+                origin: [x, y, z],
+                dir: [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()],
+            };
+            let got = parts.cast(&ray, 60.0).map(|h| (h.instance, h.part, h.t));
+            let mut want: Option<(u32, u16, f64)> = None;
+            for o in &scene.obstacles {
+                for (k, p) in o.parts.iter().enumerate() {
+                    let limit = want.map_or(60.0, |w| w.2);
+                    if let Some((t, _)) = p.intersect(&ray, 1e-6, limit) {
+                        want = Some((o.instance, k as u16, t));
+                    }
+                }
+            }
+            match (got, want) {
+                (Some(g), Some(w)) => {
+                    assert!((g.2 - w.2).abs() < 1e-9, "ray {ray:?}: {g:?} vs {w:?}");
+                    hits += 1;
+                }
+                (g, w) => assert_eq!(g, w, "ray {ray:?}"),
+            }
+        }
+    }
+    assert!(hits > 500, "{hits} hits");
+}
