@@ -197,12 +197,11 @@ impl SurfaceRaster {
         let e = scene.spec().extent;
         let nx = ((e.max[0] - e.min[0]) / resolution).ceil() as usize + 1;
         let ny = ((e.max[1] - e.min[1]) / resolution).ceil() as usize + 1;
-        let rows: Vec<(Vec<f32>, Vec<u16>, Vec<u16>)> = (0..ny)
+        let rows: Vec<(Vec<f32>, Vec<u32>)> = (0..ny)
             .into_par_iter()
             .map(|j| {
                 let mut h = Vec::with_capacity(nx);
-                let mut c = Vec::with_capacity(nx);
-                let mut m = Vec::with_capacity(nx);
+                let mut code = Vec::with_capacity(nx);
                 for i in 0..nx {
                     let p = [
                         e.min[0] + i as f64 * resolution,
@@ -210,23 +209,21 @@ impl SurfaceRaster {
                     ];
                     let s = scene.ground.surface(p);
                     h.push(s.height as f32);
-                    c.push(s.class);
-                    m.push(if s.water.is_some() {
+                    let material = if s.water.is_some() {
                         u16::MAX
                     } else {
                         s.material as u16
-                    });
+                    };
+                    code.push(s.class as u32 | (material as u32) << 16);
                 }
-                (h, c, m)
+                (h, code)
             })
             .collect();
         let mut height = Vec::with_capacity(nx * ny);
-        let mut class = Vec::with_capacity(nx * ny);
-        let mut material = Vec::with_capacity(nx * ny);
-        for (h, c, m) in rows {
+        let mut codes = Vec::with_capacity(nx * ny);
+        for (h, c) in rows {
             height.extend(h);
-            class.extend(c);
-            material.extend(m);
+            codes.extend(c);
         }
         let (bx, by) = ((nx - 1).div_ceil(BLOCK), (ny - 1).div_ceil(BLOCK));
         let mut block_slope = vec![0.0f32; bx * by];
@@ -251,11 +248,6 @@ impl SurfaceRaster {
         let mid = fine.coarser(LEVEL_CELLS[1] / LEVEL_CELLS[2]);
         let coarse = mid.coarser(LEVEL_CELLS[0] / LEVEL_CELLS[1]);
         let global_max = coarse.max.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
-        let codes: Vec<u32> = class
-            .iter()
-            .zip(&material)
-            .map(|(&c, &m)| c as u32 | (m as u32) << 16)
-            .collect();
         SurfaceRaster {
             origin: e.min,
             levels: vec![coarse, mid, fine],
@@ -346,19 +338,8 @@ impl SurfaceRaster {
             lo[0] + (self.nx - 1) as f64 * self.resolution,
             lo[1] + (self.ny - 1) as f64 * self.resolution,
         ];
-        let (mut t0, mut t1) = (0.0f64, t_max);
-        for k in 0..2 {
-            let d = ray.dir[k];
-            if d.abs() < 1e-15 {
-                if ray.origin[k] < lo[k] || ray.origin[k] > hi[k] {
-                    return None;
-                }
-            } else {
-                let (a, b) = ((lo[k] - ray.origin[k]) / d, (hi[k] - ray.origin[k]) / d);
-                t0 = t0.max(a.min(b));
-                t1 = t1.min(a.max(b));
-            }
-        }
+        let (t0, t1) = track_in_rect(ray, lo, hi)?;
+        let t1 = t1.min(t_max);
         if t0 >= t1 {
             return None;
         }
@@ -650,23 +631,9 @@ impl<'a> NearbyParts<'a> {
     /// never meets it, +∞ if it never leaves).
     fn leaves_extent(&self, ray: &Ray) -> f64 {
         let (lo, hi) = self.extent;
-        let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
-        for k in 0..2 {
-            let d = ray.dir[k];
-            if d.abs() < 1e-15 {
-                if ray.origin[k] < lo[k] || ray.origin[k] > hi[k] {
-                    return f64::NEG_INFINITY;
-                }
-            } else {
-                let (a, b) = ((lo[k] - ray.origin[k]) / d, (hi[k] - ray.origin[k]) / d);
-                t0 = t0.max(a.min(b));
-                t1 = t1.min(a.max(b));
-            }
-        }
-        if t0 > t1 {
-            f64::NEG_INFINITY
-        } else {
-            t1
+        match track_in_rect(ray, lo, hi) {
+            Some((t0, t1)) if t0 <= t1 => t1,
+            _ => f64::NEG_INFINITY,
         }
     }
 
@@ -741,6 +708,26 @@ impl<'a> NearbyParts<'a> {
             }
         }
     }
+}
+
+/// Where (t ≥ 0) the ray's horizontal track enters and leaves the rectangle lo–hi:
+/// `(t0, t1)`, empty when t0 > t1; `None` when the track runs parallel to a side and
+/// outside it.
+fn track_in_rect(ray: &Ray, lo: [f64; 2], hi: [f64; 2]) -> Option<(f64, f64)> {
+    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+    for k in 0..2 {
+        let d = ray.dir[k];
+        if d.abs() < 1e-15 {
+            if ray.origin[k] < lo[k] || ray.origin[k] > hi[k] {
+                return None;
+            }
+        } else {
+            let (a, b) = ((lo[k] - ray.origin[k]) / d, (hi[k] - ray.origin[k]) / d);
+            t0 = t0.max(a.min(b));
+            t1 = t1.min(a.max(b));
+        }
+    }
+    Some((t0, t1))
 }
 
 /// 1/d, or infinity for a direction component too small to cross a cell edge.

@@ -28,17 +28,21 @@ noise = [{ amplitude = 0.8, wavelength = 15.0 }, { amplitude = 0.1, wavelength =
 hills = [{ center = [40.0, 40.0], radius = 12.0, height = 5.0 }]
 "#;
 
-#[test]
-fn cast_lanes_equals_cast_ray_by_ray() {
-    let scene = Scene::build(&WorldSpec::from_toml(WORLD, "lanes").unwrap()).unwrap();
-    let surface = SurfaceRaster::new(&scene, 0.05);
-    let mut state = 0x2545_f491_4f6c_dd1du64;
-    let mut uniform = move || {
+/// Uniform numbers in [0, 1) from a seeded xorshift: the same rays on every run.
+fn uniform_from(mut state: u64) -> impl FnMut() -> f64 {
+    move || {
         state ^= state << 13;
         state ^= state >> 7;
         state ^= state << 17;
         (state >> 11) as f64 / (1u64 << 53) as f64
-    };
+    }
+}
+
+#[test]
+fn cast_lanes_equals_cast_ray_by_ray() {
+    let scene = Scene::build(&WorldSpec::from_toml(WORLD, "lanes").unwrap()).unwrap();
+    let surface = SurfaceRaster::new(&scene, 0.05);
+    let mut uniform = uniform_from(0x2545_f491_4f6c_dd1du64);
     let (mut hits, mut ground, mut total) = (0, 0, 0);
     for _ in 0..60 {
         let (x, y) = (5.0 + 50.0 * uniform(), 5.0 + 50.0 * uniform());
@@ -77,13 +81,7 @@ fn cast_lanes_equals_cast_ray_by_ray() {
 #[test]
 fn obstacle_walk_finds_the_nearest_part_of_all() {
     let scene = Scene::build(&WorldSpec::from_toml(WORLD, "lanes").unwrap()).unwrap();
-    let mut state = 0x9e37_79b9_7f4a_7c15u64;
-    let mut uniform = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut uniform = uniform_from(0x9e37_79b9_7f4a_7c15u64);
     let mut hits = 0;
     for _ in 0..30 {
         // Sensors inside the world and outside it, looking every way.
