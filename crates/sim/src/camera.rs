@@ -6,9 +6,10 @@ use std::path::Path;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::horizon::SunClearance;
 use crate::lidar::Pose;
 use crate::obstacles::Ray;
-use crate::raycast::{cast, cast_lanes, Hit, NearbyParts, SurfaceRaster, LANES};
+use crate::raycast::{Hit, NearbyParts, Sight, SurfaceRaster, LANES};
 use crate::scene::Scene;
 use crate::world::{ObstacleKind, WorldError};
 
@@ -153,8 +154,13 @@ pub struct Renderer<'a> {
     surface: &'a SurfaceRaster,
     textures: Vec<Texture>,
     sun: [f64; 3],
+    /// Spares most shadow rays their march over far ground (the same answers).
+    sunlight: SunClearance,
     ambient: f64,
 }
+
+/// How far a shadow ray looks for what hides the sun (m).
+const SHADOW_REACH: f64 = 60.0;
 
 impl<'a> Renderer<'a> {
     /// Loads every material's texture (an unreadable one is an error naming it).
@@ -179,11 +185,13 @@ impl<'a> Renderer<'a> {
             spec.sun.azimuth.to_radians(),
             spec.sun.elevation.to_radians(),
         );
+        let sun = [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()];
         Ok(Renderer {
             scene,
             surface,
             textures,
-            sun: [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()],
+            sun,
+            sunlight: SunClearance::new(surface, sun, SHADOW_REACH),
             ambient: spec.sun.ambient,
         })
     }
@@ -209,7 +217,12 @@ impl<'a> Renderer<'a> {
             origin,
             dir: self.sun,
         };
-        if cast(self.surface, parts, &shadow, 60.0).is_some() {
+        // Obstacles first (as for any rising ray), then the ground.
+        let blocked = parts.cast(&shadow, SHADOW_REACH).is_some()
+            || self
+                .sunlight
+                .ground_hides(self.surface, &shadow, SHADOW_REACH);
+        if blocked {
             self.ambient
         } else {
             self.ambient + (1.0 - self.ambient) * cos
@@ -262,6 +275,7 @@ impl<'a> Renderer<'a> {
         );
         let k = spec.k();
         let (w, h) = (spec.width as usize, spec.height as usize);
+        let sight = Sight::new(self.surface, &parts, pose.position);
         let mut img = vec![0u8; w * h * 3];
         img.par_chunks_mut(w * 3).enumerate().for_each(|(v, row)| {
             let ray_at = |u: usize| {
@@ -294,7 +308,7 @@ impl<'a> Renderer<'a> {
             let mut u = 0;
             while u + LANES <= w {
                 let rays: [Ray; LANES] = std::array::from_fn(|j| ray_at(u + j));
-                let hits = cast_lanes(self.surface, &parts, &rays, spec.max_range);
+                let hits = sight.cast_lanes(&rays, spec.max_range);
                 for (j, (ray, hit)) in rays.iter().zip(hits).enumerate() {
                     shade(u + j, ray, hit);
                 }
@@ -302,7 +316,7 @@ impl<'a> Renderer<'a> {
             }
             for u in u..w {
                 let ray = ray_at(u);
-                shade(u, &ray, cast(self.surface, &parts, &ray, spec.max_range));
+                shade(u, &ray, sight.cast(&ray, spec.max_range));
             }
         });
         img

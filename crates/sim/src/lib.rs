@@ -12,6 +12,7 @@
 
 pub mod camera;
 pub mod ground;
+pub mod horizon;
 pub mod lidar;
 pub mod obstacles;
 pub mod preview;

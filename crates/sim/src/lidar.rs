@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::obstacles::Ray;
-use crate::raycast::{cast, cast_lanes, NearbyParts, SurfaceRaster, LANES};
+use crate::raycast::{NearbyParts, Sight, SurfaceRaster, LANES};
 use crate::scene::Scene;
 
 /// Sensor parameters.
@@ -208,17 +208,24 @@ pub fn scan(
     seed: u64,
 ) -> Vec<LidarPoint> {
     let parts = NearbyParts::gather(scene, [pose.position[0], pose.position[1]], spec.max_range);
+    let sight = Sight::new(surface, &parts, pose.position);
+    // Each beam's elevation, as its sine and cosine: computed per beam and column they
+    // were ≈ 10 % of a scan (two `sin_cos` calls for each of 65 536 rays).
+    let elevations: Vec<(f64, f64)> = (0..spec.beams)
+        .map(|b| spec.elevation(b).sin_cos())
+        .collect();
     let columns: Vec<Vec<LidarPoint>> = (0..spec.columns)
         .into_par_iter()
         .map(|c| {
             let mut rng =
                 Pcg64Mcg::seed_from_u64(seed ^ (c as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
             let az = std::f64::consts::TAU * c as f64 / spec.columns as f64;
+            let (az_sin, az_cos) = az.sin_cos();
             let time = (c as f64 / spec.columns as f64 / spec.rate_hz) as f32;
             let mut out = Vec::with_capacity(spec.beams);
             let beam = |b: usize| {
-                let el = spec.elevation(b);
-                let local = [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()];
+                let (el_sin, el_cos) = elevations[b];
+                let local = [el_cos * az_cos, el_cos * az_sin, el_sin];
                 let ray = Ray {
                     origin: pose.position,
                     dir: pose.rotate(local),
@@ -232,13 +239,13 @@ pub fn scan(
             while b + LANES <= spec.beams {
                 let beams: [([f64; 3], Ray); LANES] = std::array::from_fn(|j| beam(b + j));
                 let rays = beams.map(|(_, r)| r);
-                let found = cast_lanes(surface, &parts, &rays, spec.max_range);
+                let found = sight.cast_lanes(&rays, spec.max_range);
                 hits.extend(beams.into_iter().zip(found).map(|((l, r), h)| (l, r, h)));
                 b += LANES;
             }
             for b in b..spec.beams {
                 let (local, ray) = beam(b);
-                hits.push((local, ray, cast(surface, &parts, &ray, spec.max_range)));
+                hits.push((local, ray, sight.cast(&ray, spec.max_range)));
             }
             for (b, (local, ray, hit)) in hits.into_iter().enumerate() {
                 let Some(hit) = hit else {

@@ -59,13 +59,47 @@ pub enum Primitive {
     },
 }
 
-/// Rotates a world vector by −yaw about z (into a yawed local frame).
-fn to_local(v: [f64; 3], yaw: f64) -> [f64; 3] {
-    if yaw == 0.0 {
-        return v; // round canopies and posts: no trigonometry per ray
+/// A yaw about z, its sine and cosine taken once per intersection (they were a few
+/// per cent of a forest frame, taken for every vector turned).
+#[derive(Clone, Copy)]
+struct Turn {
+    sin: f64,
+    cos: f64,
+    none: bool,
+}
+
+impl Turn {
+    fn by(yaw: f64) -> Self {
+        // Round canopies and posts have yaw 0: no trigonometry per ray.
+        let (sin, cos) = if yaw == 0.0 {
+            (0.0, 1.0)
+        } else {
+            yaw.sin_cos()
+        };
+        Turn {
+            sin,
+            cos,
+            none: yaw == 0.0,
+        }
     }
-    let (s, c) = yaw.sin_cos();
-    [c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]]
+
+    /// A world vector in the yawed local frame (rotated by −yaw).
+    fn to_local(self, v: [f64; 3]) -> [f64; 3] {
+        if self.none {
+            return v;
+        }
+        let (s, c) = (self.sin, self.cos);
+        [c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]]
+    }
+
+    /// A local vector back in the world (rotated by +yaw).
+    fn to_world(self, v: [f64; 3]) -> [f64; 3] {
+        if self.none {
+            return v;
+        }
+        let (s, c) = (self.sin, self.cos);
+        [c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]]
+    }
 }
 
 /// Both real roots of a·t² + b·t + c = 0, smaller first (the larger is the exit, the
@@ -130,15 +164,13 @@ impl Primitive {
                 best
             }
             Primitive::Ellipsoid { center, radii, yaw } => {
-                let o = to_local(
-                    [
-                        ray.origin[0] - center[0],
-                        ray.origin[1] - center[1],
-                        ray.origin[2] - center[2],
-                    ],
-                    yaw,
-                );
-                let d = to_local(ray.dir, yaw);
+                let turn = Turn::by(yaw);
+                let o = turn.to_local([
+                    ray.origin[0] - center[0],
+                    ray.origin[1] - center[1],
+                    ray.origin[2] - center[2],
+                ]);
+                let d = turn.to_local(ray.dir);
                 let os = [o[0] / radii[0], o[1] / radii[1], o[2] / radii[2]];
                 let ds = [d[0] / radii[0], d[1] / radii[1], d[2] / radii[2]];
                 let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
@@ -150,7 +182,7 @@ impl Primitive {
                     p[1] / (radii[1] * radii[1]),
                     p[2] / (radii[2] * radii[2]),
                 ];
-                let nw = to_local(nl, -yaw);
+                let nw = turn.to_world(nl);
                 let len = dot(nw, nw).sqrt();
                 Some((t, [nw[0] / len, nw[1] / len, nw[2] / len]))
             }
@@ -161,15 +193,13 @@ impl Primitive {
                 z0,
                 z1,
             } => {
-                let o = to_local(
-                    [
-                        ray.origin[0] - center[0],
-                        ray.origin[1] - center[1],
-                        ray.origin[2],
-                    ],
-                    yaw,
-                );
-                let d = to_local(ray.dir, yaw);
+                let turn = Turn::by(yaw);
+                let o = turn.to_local([
+                    ray.origin[0] - center[0],
+                    ray.origin[1] - center[1],
+                    ray.origin[2],
+                ]);
+                let d = turn.to_local(ray.dir);
                 let lo = [-half[0], -half[1], z0];
                 let hi = [half[0], half[1], z1];
                 let (mut t_near, mut t_far, mut axis, mut sign) =
@@ -195,7 +225,7 @@ impl Primitive {
                 }
                 let mut nl = [0.0; 3];
                 nl[axis] = sign;
-                Some((t_near, to_local(nl, -yaw)))
+                Some((t_near, turn.to_world(nl)))
             }
             Primitive::Log {
                 center,
@@ -205,15 +235,13 @@ impl Primitive {
                 z,
             } => {
                 // Local frame: x along the log.
-                let o = to_local(
-                    [
-                        ray.origin[0] - center[0],
-                        ray.origin[1] - center[1],
-                        ray.origin[2] - z,
-                    ],
-                    yaw,
-                );
-                let d = to_local(ray.dir, yaw);
+                let turn = Turn::by(yaw);
+                let o = turn.to_local([
+                    ray.origin[0] - center[0],
+                    ray.origin[1] - center[1],
+                    ray.origin[2] - z,
+                ]);
+                let d = turn.to_local(ray.dir);
                 let (t0, t1) = quadratic(
                     d[1] * d[1] + d[2] * d[2],
                     2.0 * (o[1] * d[1] + o[2] * d[2]),
@@ -223,7 +251,7 @@ impl Primitive {
                     let x = o[0] + t * d[0];
                     if t > t_min && t < t_max && x.abs() <= half_length {
                         let nl = [0.0, (o[1] + t * d[1]) / radius, (o[2] + t * d[2]) / radius];
-                        return Some((t, to_local(nl, -yaw)));
+                        return Some((t, turn.to_world(nl)));
                     }
                 }
                 None

@@ -8,6 +8,7 @@
 
 use rayon::prelude::*;
 
+use crate::horizon::Horizon;
 use crate::obstacles::{Primitive, Ray};
 use crate::scene::Scene;
 
@@ -62,6 +63,68 @@ const _: () = assert!(
         && LEVEL_CELLS[2].is_power_of_two()
         && LEVEL_CELLS[1] == BLOCK
 );
+
+/// Sides of the max-height squares, in raster cells, coarsest first.
+pub(crate) const SQUARE_CELLS: [usize; 3] = LEVEL_CELLS;
+
+/// One max-height level: squares of `side` metres from `origin`, each with the highest
+/// ground anywhere in it (its cells' vertices, borders included).
+#[derive(Clone, Copy)]
+pub(crate) struct Squares<'a> {
+    pub origin: [f64; 2],
+    pub side: f64,
+    pub nx: usize,
+    pub ny: usize,
+    pub max: &'a [f32],
+}
+
+impl Squares<'_> {
+    /// The highest ground in square (i, j).
+    pub fn top(&self, i: usize, j: usize) -> f64 {
+        self.max[j * self.nx + i] as f64
+    }
+
+    /// The corners of square (i, j).
+    pub fn rect(&self, i: usize, j: usize) -> ([f64; 2], [f64; 2]) {
+        let lo = [
+            self.origin[0] + i as f64 * self.side,
+            self.origin[1] + j as f64 * self.side,
+        ];
+        (lo, [lo[0] + self.side, lo[1] + self.side])
+    }
+
+    /// The square holding (x, y), if inside.
+    pub fn index(&self, x: f64, y: f64) -> Option<(usize, usize)> {
+        let u = (x - self.origin[0]) / self.side;
+        let v = (y - self.origin[1]) / self.side;
+        (u >= 0.0 && v >= 0.0 && (u as usize) < self.nx && (v as usize) < self.ny)
+            .then_some((u as usize, v as usize))
+    }
+
+    /// The highest ground in any square meeting the rectangle lo–hi; `None` when the
+    /// rectangle lies outside the level (no ground there).
+    pub fn max_over(&self, lo: [f64; 2], hi: [f64; 2]) -> Option<f64> {
+        let first = |v: f64, o: f64| ((v - o) / self.side).floor().max(0.0);
+        let last = |v: f64, o: f64, n: usize| ((v - o) / self.side).floor().min(n as f64 - 1.0);
+        let (i0, i1) = (
+            first(lo[0], self.origin[0]),
+            last(hi[0], self.origin[0], self.nx),
+        );
+        let (j0, j1) = (
+            first(lo[1], self.origin[1]),
+            last(hi[1], self.origin[1], self.ny),
+        );
+        if i0 > i1 || j0 > j1 {
+            return None;
+        }
+        let mut top = f32::NEG_INFINITY;
+        for j in j0 as usize..=j1 as usize {
+            let row = &self.max[j * self.nx..][i0 as usize..=i1 as usize];
+            top = row.iter().copied().fold(top, f32::max);
+        }
+        Some(top as f64)
+    }
+}
 
 /// Vertices per side of a [`Vertices`] tile.
 const TILE: usize = 4;
@@ -260,6 +323,69 @@ impl SurfaceRaster {
             by,
             global_max,
             block_slope,
+        }
+    }
+
+    /// The highest ground anywhere.
+    pub(crate) fn global_max(&self) -> f64 {
+        self.global_max
+    }
+
+    /// The max-height squares of `cells` × `cells` raster cells (one of
+    /// [`SQUARE_CELLS`]), for bounds computed outside the march.
+    pub(crate) fn squares(&self, cells: usize) -> Squares<'_> {
+        let level = self
+            .levels
+            .iter()
+            .find(|l| l.cells == cells)
+            .expect("a max-height level of that size");
+        Squares {
+            origin: self.origin,
+            side: cells as f64 * self.resolution,
+            nx: level.nx,
+            ny: level.ny,
+            max: &level.max,
+        }
+    }
+
+    /// A bound on the ground's gradient (rise per metre) over the rectangle lo–hi: the
+    /// largest of its blocks' bounds (0 outside the raster, where there is no ground).
+    pub(crate) fn slope_bound_over(&self, lo: [f64; 2], hi: [f64; 2]) -> f64 {
+        let side = BLOCK as f64 * self.resolution;
+        let first = |v: f64, o: f64| ((v - o) / side).floor().max(0.0);
+        let last = |v: f64, o: f64, n: usize| ((v - o) / side).floor().min(n as f64 - 1.0);
+        let (i0, i1) = (
+            first(lo[0], self.origin[0]),
+            last(hi[0], self.origin[0], self.bx),
+        );
+        let (j0, j1) = (
+            first(lo[1], self.origin[1]),
+            last(hi[1], self.origin[1], self.by),
+        );
+        let mut bound = 0.0f32;
+        if i0 <= i1 && j0 <= j1 {
+            for j in j0 as usize..=j1 as usize {
+                let row = &self.block_slope[j * self.bx..][i0 as usize..=i1 as usize];
+                bound = row.iter().copied().fold(bound, f32::max);
+            }
+        }
+        bound as f64
+    }
+
+    /// Whether [`cast`](Self::cast) would find ground, for a ray known to pass above
+    /// all ground from `t_clear` on: the same march, stopped there (its later samples
+    /// would all lie above the ground).
+    pub(crate) fn hits_before(&self, ray: &Ray, t_max: f64, t_clear: f64) -> bool {
+        let Some(mut march) = self.march(ray, t_max) else {
+            return false;
+        };
+        loop {
+            if march.t >= t_clear {
+                return false;
+            }
+            if let Some(result) = self.step(&mut march) {
+                return result.is_some();
+            }
         }
     }
 
@@ -752,13 +878,7 @@ fn self_edge(c: i64, s: i64) -> f64 {
 /// ground is cast first and bounds the obstacle search; a ray going up rarely meets
 /// the ground at all, so obstacles go first.
 pub fn cast(surface: &SurfaceRaster, parts: &NearbyParts, ray: &Ray, t_max: f64) -> Option<Hit> {
-    if ray.dir[2] < 0.0 {
-        let ground = surface.cast(ray, t_max);
-        nearer(ground, parts.cast(ray, ground.map_or(t_max, |h| h.t)))
-    } else {
-        let obstacle = parts.cast(ray, t_max);
-        nearer(surface.cast(ray, obstacle.map_or(t_max, |h| h.t)), obstacle)
-    }
+    cast_from(surface, parts, None, ray, t_max)
 }
 
 /// [`cast`] of `N` rays (neighbouring pixels, beams of a column), with the same
@@ -767,6 +887,38 @@ pub fn cast(surface: &SurfaceRaster, parts: &NearbyParts, ray: &Ray, t_max: f64)
 pub fn cast_lanes<const N: usize>(
     surface: &SurfaceRaster,
     parts: &NearbyParts,
+    rays: &[Ray; N],
+    t_max: f64,
+) -> [Option<Hit>; N] {
+    cast_lanes_from(surface, parts, None, rays, t_max)
+}
+
+/// [`cast`], where a rising ray the horizon clears skips the ground march (it would
+/// find nothing).
+fn cast_from(
+    surface: &SurfaceRaster,
+    parts: &NearbyParts,
+    horizon: Option<&Horizon>,
+    ray: &Ray,
+    t_max: f64,
+) -> Option<Hit> {
+    if ray.dir[2] < 0.0 {
+        let ground = surface.cast(ray, t_max);
+        nearer(ground, parts.cast(ray, ground.map_or(t_max, |h| h.t)))
+    } else {
+        let obstacle = parts.cast(ray, t_max);
+        if horizon.is_some_and(|h| h.clears(&ray.dir)) {
+            return obstacle;
+        }
+        nearer(surface.cast(ray, obstacle.map_or(t_max, |h| h.t)), obstacle)
+    }
+}
+
+/// [`cast_lanes`] with [`cast_from`]'s horizon.
+fn cast_lanes_from<const N: usize>(
+    surface: &SurfaceRaster,
+    parts: &NearbyParts,
+    horizon: Option<&Horizon>,
     rays: &[Ray; N],
     t_max: f64,
 ) -> [Option<Hit>; N] {
@@ -779,9 +931,42 @@ pub fn cast_lanes<const N: usize>(
                 parts.cast(&rays[k], ground[k].map_or(t_max, |h| h.t)),
             )
         } else {
-            cast(surface, parts, &rays[k], t_max)
+            cast_from(surface, parts, horizon, &rays[k], t_max)
         }
     })
+}
+
+/// What a sensor sees from one place: the ground, the obstacles gathered around it, and
+/// the [`Horizon`] there, which spares the rays that climb above all ground their
+/// march. Rays cast through it must start at the viewpoint; the results are exactly
+/// [`cast`]'s.
+pub struct Sight<'a> {
+    surface: &'a SurfaceRaster,
+    parts: &'a NearbyParts<'a>,
+    horizon: Horizon,
+}
+
+impl<'a> Sight<'a> {
+    /// The view from `at`.
+    pub fn new(surface: &'a SurfaceRaster, parts: &'a NearbyParts<'a>, at: [f64; 3]) -> Self {
+        Sight {
+            surface,
+            parts,
+            horizon: Horizon::around(surface, at),
+        }
+    }
+
+    /// [`cast`] of a ray from the viewpoint.
+    pub fn cast(&self, ray: &Ray, t_max: f64) -> Option<Hit> {
+        debug_assert_eq!(ray.origin, self.horizon.viewpoint());
+        cast_from(self.surface, self.parts, Some(&self.horizon), ray, t_max)
+    }
+
+    /// [`cast_lanes`] of rays from the viewpoint.
+    pub fn cast_lanes<const N: usize>(&self, rays: &[Ray; N], t_max: f64) -> [Option<Hit>; N] {
+        debug_assert!(rays.iter().all(|r| r.origin == self.horizon.viewpoint()));
+        cast_lanes_from(self.surface, self.parts, Some(&self.horizon), rays, t_max)
+    }
 }
 
 /// The nearer of a ground and an obstacle hit (the ground on a tie).
