@@ -77,6 +77,7 @@ fn a_ray_the_horizon_clears_meets_no_ground() {
             }
         }
     }
+    eprintln!("{cleared} of {rising} rising rays cleared, {rising_hits} meet the ground");
     // Both kinds occur: rays the bound clears, and rising rays that do meet hillsides
     // (most of which the bound must not clear, as checked above).
     assert!(cleared > rising / 2, "{cleared} of {rising} cleared");
