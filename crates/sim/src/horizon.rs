@@ -179,6 +179,8 @@ pub struct SunClearance {
     /// and the near ground's slope bound.
     above: Vec<f64>,
     near_slope: Vec<f64>,
+    /// The shadow ray length the bounds were made for.
+    t_max: f64,
 }
 
 impl SunClearance {
@@ -198,6 +200,7 @@ impl SunClearance {
                 horizontal,
                 above: vec![f64::INFINITY; n],
                 near_slope: vec![f64::INFINITY; n],
+                t_max,
             };
         }
         let toward = [sun[0] / horizontal, sun[1] / horizontal];
@@ -230,6 +233,7 @@ impl SunClearance {
             horizontal,
             above,
             near_slope,
+            t_max,
         }
     }
 
@@ -257,8 +261,12 @@ impl SunClearance {
     }
 
     /// Whether the ground hides the sun from `ray`'s origin (`ray` points at the sun):
-    /// exactly what [`SurfaceRaster::cast`] within `t_max` says, with less marching.
+    /// exactly what [`SurfaceRaster::cast`] within `t_max` says, with less marching
+    /// (none saved for rays longer than the bounds were made for).
     pub fn ground_hides(&self, surface: &SurfaceRaster, ray: &Ray, t_max: f64) -> bool {
+        if t_max > self.t_max {
+            return surface.cast(ray, t_max).is_some();
+        }
         match self.march_needed(surface, ray.origin) {
             ShadowMarch::None => false,
             ShadowMarch::Near(t_clear) => surface.hits_before(ray, t_max, t_clear),
