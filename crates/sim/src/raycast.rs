@@ -517,7 +517,7 @@ impl SurfaceRaster {
             if p[2] > top + 1e-6 {
                 let t_exit = self.square_exit(ray, &m.inv_dir, t, bi, bj, level.cells);
                 let t_drop = t + (p[2] - top) * m.inv_down;
-                let next = t_exit.min(m.t1).min(t_drop).max(t + 1e-9);
+                let next = greater(lesser(lesser(t_exit, m.t1), t_drop), t + 1e-9);
                 if next > t + step {
                     m.prev = None;
                     m.t = next;
@@ -565,7 +565,7 @@ impl SurfaceRaster {
         } else {
             f64::INFINITY
         };
-        m.t = t + safe.min(exit).max(step);
+        m.t = t + greater(lesser(safe, exit), step);
         None
     }
 
@@ -590,10 +590,10 @@ impl SurfaceRaster {
             let d = ray.dir[k];
             if inv_dir[k].is_finite() {
                 let edge = if d > 0.0 { lo[k] + side } else { lo[k] };
-                exit = exit.min((edge - ray.origin[k]) * inv_dir[k]);
+                exit = lesser(exit, (edge - ray.origin[k]) * inv_dir[k]);
             }
         }
-        exit.max(t) + 1e-9
+        greater(exit, t) + 1e-9
     }
 
     /// Upward normal from the raster's central differences.
@@ -807,13 +807,13 @@ impl<'a> NearbyParts<'a> {
         let mut t_in = 0.0;
         loop {
             let cell = cy as usize * self.nx + cx as usize;
-            let t_next = t_x.min(t_y);
+            let t_next = lesser(t_x, t_y);
             // The ray is lowest where it enters the cell if rising, where it leaves
             // (or ends) if falling.
             let t_low = if ray.dir[2] > 0.0 {
                 t_in
             } else {
-                t_next.min(t_max)
+                lesser(t_next, t_max)
             };
             if ray.origin[2] + ray.dir[2] * t_low <= self.tops[cell] + 1e-9 {
                 self.test_cell(cell, ray, &mut best, t_max);
@@ -854,6 +854,28 @@ fn track_in_rect(ray: &Ray, lo: [f64; 2], hi: [f64; 2]) -> Option<(f64, f64)> {
         }
     }
     Some((t0, t1))
+}
+
+/// The smaller of two numbers that are never NaN here. Why not `f64::min`: its NaN
+/// rule costs four more instructions, in the chain every march step waits on (the
+/// interleaved march's share of perf samples fell by ≈ 6 % without them).
+#[inline(always)]
+fn lesser(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+/// The larger of two numbers that are never NaN here (see [`lesser`]).
+#[inline(always)]
+fn greater(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
 }
 
 /// 1/d, or infinity for a direction component too small to cross a cell edge.
