@@ -167,8 +167,8 @@ pub const SUN_NEAR: f64 = 0.5;
 /// sun ray starting in the square passes over all ground farther than [`SUN_NEAR`]
 /// (horizontally), and how steeply the ground nearer than that can rise. A shadow ray
 /// that starts higher and climbs faster meets no ground; one that only starts higher
-/// need only be marched [`SUN_NEAR`] far. (A march costs ≈ 50 ns a step; on `hill` a
-/// shadow ray took ≈ 3.)
+/// need only be marched [`SUN_NEAR`] far. (A march step costs ≈ 50 ns; on `park` a
+/// shadow ray took 2.8 steps, 0.5 with these bounds.)
 pub struct SunClearance {
     fine: usize,
     /// The sun ray's rise per horizontal metre, and its horizontal share per unit of

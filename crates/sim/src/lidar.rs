@@ -209,8 +209,9 @@ pub fn scan(
 ) -> Vec<LidarPoint> {
     let parts = NearbyParts::gather(scene, [pose.position[0], pose.position[1]], spec.max_range);
     let sight = Sight::new(surface, &parts, pose.position);
-    // Each beam's elevation, as its sine and cosine: computed per beam and column they
-    // were ≈ 10 % of a scan (two `sin_cos` calls for each of 65 536 rays).
+    // Each beam's elevation, as its sine and cosine, once per scan: per beam and column
+    // they were two `sin_cos` calls for each of 65 536 rays (libm's `sincos` fell from
+    // 2.4 % to 1.7 % of a forest run's perf samples, the camera's share included).
     let elevations: Vec<(f64, f64)> = (0..spec.beams)
         .map(|b| spec.elevation(b).sin_cos())
         .collect();

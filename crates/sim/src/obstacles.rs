@@ -59,8 +59,9 @@ pub enum Primitive {
     },
 }
 
-/// A yaw about z, its sine and cosine taken once per intersection (they were a few
-/// per cent of a forest frame, taken for every vector turned).
+/// A yaw about z, its sine and cosine taken once per intersection (they were taken
+/// for every vector turned, up to three per intersection; libm's `sincos` was 2.4 % of
+/// a forest run's perf samples, the LiDAR's beam directions included).
 #[derive(Clone, Copy)]
 struct Turn {
     sin: f64,
