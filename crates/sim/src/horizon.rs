@@ -9,7 +9,7 @@
 //! found nothing.
 
 use crate::obstacles::Ray;
-use crate::raycast::{Squares, SurfaceRaster, SQUARE_CELLS};
+use crate::raycast::{Squares, SurfaceRaster, LEVEL_CELLS};
 
 /// Added to every ground height bound, far above the rounding of the march's own
 /// arithmetic (≈ 1e-12 m), so a ray the bound clears is clear in the march's terms too.
@@ -36,7 +36,7 @@ impl Horizon {
             at,
             slope: vec![f64::NEG_INFINITY; SECTORS],
         };
-        let coarse = surface.squares(SQUARE_CELLS[0]);
+        let coarse = surface.squares(LEVEL_CELLS[0]);
         for j in 0..coarse.ny {
             for i in 0..coarse.nx {
                 horizon.visit(surface, 0, i, j);
@@ -47,7 +47,7 @@ impl Horizon {
 
     /// Bounds the ground of square (i, j) of level `level`, refining near the viewpoint.
     fn visit(&mut self, surface: &SurfaceRaster, level: usize, i: usize, j: usize) {
-        let squares = surface.squares(SQUARE_CELLS[level]);
+        let squares = surface.squares(LEVEL_CELLS[level]);
         let rise = squares.top(i, j) + MARGIN - self.at[2];
         if rise < 0.0 {
             return; // all below the viewpoint: no rising ray meets it
@@ -55,9 +55,9 @@ impl Horizon {
         let (lo, hi) = squares.rect(i, j);
         let near = rect_distance(lo, hi, [self.at[0], self.at[1]]);
         // Refine squares within two sides of the viewpoint: their bound shrinks most.
-        if level + 1 < SQUARE_CELLS.len() && near < 2.0 * squares.side {
-            let finer = surface.squares(SQUARE_CELLS[level + 1]);
-            let k = SQUARE_CELLS[level] / SQUARE_CELLS[level + 1];
+        if level + 1 < LEVEL_CELLS.len() && near < 2.0 * squares.side {
+            let finer = surface.squares(LEVEL_CELLS[level + 1]);
+            let k = LEVEL_CELLS[level] / LEVEL_CELLS[level + 1];
             for cj in j * k..((j + 1) * k).min(finer.ny) {
                 for ci in i * k..((i + 1) * k).min(finer.nx) {
                     self.visit(surface, level + 1, ci, cj);
@@ -187,9 +187,9 @@ impl SunClearance {
     /// The bounds for sun direction `sun` (unit vector), shadow rays of length `t_max`.
     pub fn new(surface: &SurfaceRaster, sun: [f64; 3], t_max: f64) -> Self {
         use rayon::prelude::*;
-        let fine_cells = SQUARE_CELLS[SQUARE_CELLS.len() - 1];
+        let fine_cells = LEVEL_CELLS[LEVEL_CELLS.len() - 1];
         let fine = surface.squares(fine_cells);
-        let mid = surface.squares(SQUARE_CELLS[1]);
+        let mid = surface.squares(LEVEL_CELLS[1]);
         let horizontal = (sun[0] * sun[0] + sun[1] * sun[1]).sqrt();
         let n = fine.nx * fine.ny;
         if sun[2] <= 0.0 || horizontal < 1e-9 {

@@ -56,7 +56,7 @@ pub struct SurfaceRaster {
 
 /// Raster cells per side of the squares of each max-height level, coarsest first.
 /// (Powers of two, so a square is found by a shift.)
-const LEVEL_CELLS: [usize; 3] = [BLOCK * 8, BLOCK, 4];
+pub(crate) const LEVEL_CELLS: [usize; 3] = [BLOCK * 8, BLOCK, 4];
 const _: () = assert!(
     LEVEL_CELLS[0].is_power_of_two()
         && LEVEL_CELLS[1].is_power_of_two()
@@ -64,11 +64,9 @@ const _: () = assert!(
         && LEVEL_CELLS[1] == BLOCK
 );
 
-/// Sides of the max-height squares, in raster cells, coarsest first.
-pub(crate) const SQUARE_CELLS: [usize; 3] = LEVEL_CELLS;
-
-/// One max-height level: squares of `side` metres from `origin`, each with the highest
-/// ground anywhere in it (its cells' vertices, borders included).
+/// A grid of squares of `side` metres from `origin`, with an upper bound per square:
+/// a max-height level (the highest ground in it, its cells' vertices and borders
+/// included), or the blocks' slope bounds.
 #[derive(Clone, Copy)]
 pub(crate) struct Squares<'a> {
     pub origin: [f64; 2],
@@ -79,7 +77,7 @@ pub(crate) struct Squares<'a> {
 }
 
 impl Squares<'_> {
-    /// The highest ground in square (i, j).
+    /// The bound of square (i, j).
     pub fn top(&self, i: usize, j: usize) -> f64 {
         self.max[j * self.nx + i] as f64
     }
@@ -101,8 +99,8 @@ impl Squares<'_> {
             .then_some((u as usize, v as usize))
     }
 
-    /// The highest ground in any square meeting the rectangle lo–hi; `None` when the
-    /// rectangle lies outside the level (no ground there).
+    /// The largest bound of any square meeting the rectangle lo–hi; `None` when the
+    /// rectangle lies outside the grid (no ground there).
     pub fn max_over(&self, lo: [f64; 2], hi: [f64; 2]) -> Option<f64> {
         let first = |v: f64, o: f64| ((v - o) / self.side).floor().max(0.0);
         let last = |v: f64, o: f64, n: usize| ((v - o) / self.side).floor().min(n as f64 - 1.0);
@@ -332,7 +330,7 @@ impl SurfaceRaster {
     }
 
     /// The max-height squares of `cells` × `cells` raster cells (one of
-    /// [`SQUARE_CELLS`]), for bounds computed outside the march.
+    /// [`LEVEL_CELLS`]), for bounds computed outside the march.
     pub(crate) fn squares(&self, cells: usize) -> Squares<'_> {
         let level = self
             .levels
@@ -351,25 +349,15 @@ impl SurfaceRaster {
     /// A bound on the ground's gradient (rise per metre) over the rectangle lo–hi: the
     /// largest of its blocks' bounds (0 outside the raster, where there is no ground).
     pub(crate) fn slope_bound_over(&self, lo: [f64; 2], hi: [f64; 2]) -> f64 {
-        let side = BLOCK as f64 * self.resolution;
-        let first = |v: f64, o: f64| ((v - o) / side).floor().max(0.0);
-        let last = |v: f64, o: f64, n: usize| ((v - o) / side).floor().min(n as f64 - 1.0);
-        let (i0, i1) = (
-            first(lo[0], self.origin[0]),
-            last(hi[0], self.origin[0], self.bx),
-        );
-        let (j0, j1) = (
-            first(lo[1], self.origin[1]),
-            last(hi[1], self.origin[1], self.by),
-        );
-        let mut bound = 0.0f32;
-        if i0 <= i1 && j0 <= j1 {
-            for j in j0 as usize..=j1 as usize {
-                let row = &self.block_slope[j * self.bx..][i0 as usize..=i1 as usize];
-                bound = row.iter().copied().fold(bound, f32::max);
-            }
-        }
-        bound as f64
+        let blocks = Squares {
+            origin: self.origin,
+            side: BLOCK as f64 * self.resolution,
+            nx: self.bx,
+            ny: self.by,
+            max: &self.block_slope,
+        };
+        // The bounds are ≥ 0, and outside the raster there is no ground: 0.
+        blocks.max_over(lo, hi).unwrap_or(0.0)
     }
 
     /// Whether [`cast`](Self::cast) would find ground, for a ray known to pass above

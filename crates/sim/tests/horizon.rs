@@ -1,6 +1,9 @@
 //! The bounds that spare rays their ground march never change an answer: a ray the
 //! horizon or the sun bound clears is one the march finds no ground for.
 
+mod common;
+
+use common::uniform_from;
 use trav_sim::horizon::{Horizon, ShadowMarch, SunClearance};
 use trav_sim::raycast::{cast, NearbyParts, Sight, LANES};
 use trav_sim::{Ray, Scene, SurfaceRaster, WorldSpec};
@@ -31,16 +34,6 @@ everywhere = true
 noise = [{ amplitude = 1.0, wavelength = 12.0 }, { amplitude = 0.1, wavelength = 1.5 }]
 hills = [{ center = [42.0, 30.0], radius = 9.0, height = 8.0 }, { center = [15.0, 12.0], max_slope = 35.0, height = 5.0 }]
 "#;
-
-/// Uniform numbers in [0, 1) from a seeded xorshift: the same rays on every run.
-fn uniform_from(mut state: u64) -> impl FnMut() -> f64 {
-    move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
 
 fn world() -> (Scene, SurfaceRaster) {
     let scene = Scene::build(&WorldSpec::from_toml(WORLD, "relief").unwrap()).unwrap();

@@ -1,5 +1,8 @@
 //! The interleaved ray casts give exactly what one ray at a time gives.
 
+mod common;
+
+use common::uniform_from;
 use trav_sim::raycast::{cast, cast_lanes, NearbyParts, LANES};
 use trav_sim::{Ray, Scene, SurfaceRaster, WorldSpec};
 
@@ -27,16 +30,6 @@ everywhere = true
 noise = [{ amplitude = 0.8, wavelength = 15.0 }, { amplitude = 0.1, wavelength = 2.0 }]
 hills = [{ center = [40.0, 40.0], radius = 12.0, height = 5.0 }]
 "#;
-
-/// Uniform numbers in [0, 1) from a seeded xorshift: the same rays on every run.
-fn uniform_from(mut state: u64) -> impl FnMut() -> f64 {
-    move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
 
 #[test]
 fn cast_lanes_equals_cast_ray_by_ray() {
