@@ -121,28 +121,60 @@ impl VaeEncoder {
         self.arch
     }
 
-    /// Every activation of the three convolutions (after ReLU, NHWC per patch), for
-    /// each chunk of `patches`: what the int8 engine calibrates its scales on.
-    pub(crate) fn for_each_activation(
-        &self,
-        patches: &[f32],
-        mut visit: impl FnMut(usize, &[f32], usize),
-    ) {
-        let mut s = Scratch::new(self);
-        let mut out = vec![0.0; CHUNK_PATCHES * self.arch.latent];
-        for chunk in patches.chunks(CHUNK_PATCHES * PATCH_LEN) {
-            let n = chunk.len() / PATCH_LEN;
-            self.encode_chunk(chunk, &mut out[..n * self.arch.latent], &mut s);
-            for (layer, act) in [&s.act0, &s.act1, &s.act2].into_iter().enumerate() {
-                let side = VaeArch::conv_out_side(layer);
-                let len = n * side * side * self.arch.channels[layer];
-                visit(layer, &act[..len], self.arch.channels[layer]);
+    /// The largest activation of each channel of the three convolutions (after ReLU)
+    /// over `patches`: what the int8 engine calibrates its scales on.
+    ///
+    /// Computed with [`Products::Reference`], so that the maxima — and with them every
+    /// int8 latent — are the same bits on every CPU: the fast GEMM picks its kernel by
+    /// CPU, and an AVX-512 and an AVX2 machine round differently (seen: latents a few
+    /// ulps apart, a golden test failing on AMD EPYC against fixtures from Sapphire
+    /// Rapids). Chunks run in parallel; a maximum does not depend on their order.
+    pub(crate) fn activation_maxima(&self, patches: &[f32]) -> [Vec<f32>; 3] {
+        let channels = self.arch.channels;
+        let empty = || std::array::from_fn::<Vec<f32>, 3, _>(|i| vec![0.0; channels[i]]);
+        let larger = |mut a: [Vec<f32>; 3], b: [Vec<f32>; 3]| {
+            for (a, b) in a.iter_mut().zip(&b) {
+                for (a, &b) in a.iter_mut().zip(b) {
+                    *a = a.max(b);
+                }
             }
-        }
+            a
+        };
+        patches
+            .par_chunks(CHUNK_PATCHES * PATCH_LEN)
+            .map_init(
+                || {
+                    (
+                        Scratch::new(self),
+                        vec![0.0; CHUNK_PATCHES * self.arch.latent],
+                    )
+                },
+                |(s, out), chunk| {
+                    let n = chunk.len() / PATCH_LEN;
+                    self.encode_chunk(
+                        chunk,
+                        &mut out[..n * self.arch.latent],
+                        s,
+                        Products::Reference,
+                    );
+                    let mut maxima = empty();
+                    for (layer, act) in [&s.act0, &s.act1, &s.act2].into_iter().enumerate() {
+                        let side = VaeArch::conv_out_side(layer);
+                        let len = n * side * side * channels[layer];
+                        for px in act[..len].chunks_exact(channels[layer]) {
+                            for (m, &v) in maxima[layer].iter_mut().zip(px) {
+                                *m = m.max(v);
+                            }
+                        }
+                    }
+                    maxima
+                },
+            )
+            .reduce(empty, larger)
     }
 
     /// Encodes one chunk (≤ CHUNK_PATCHES patches) with caller-owned scratch.
-    fn encode_chunk(&self, patches: &[f32], out: &mut [f32], s: &mut Scratch) {
+    fn encode_chunk(&self, patches: &[f32], out: &mut [f32], s: &mut Scratch, products: Products) {
         let n = patches.len() / PATCH_LEN;
         let latent = self.arch.latent;
         s.input.fill(0.0);
@@ -154,15 +186,15 @@ impl VaeEncoder {
             }
         }
         let [c0, c1, c2] = &self.convs;
-        conv_layer(c0, &s.input, &mut s.cols, &mut s.act0);
-        conv_layer(c1, &s.act0, &mut s.cols, &mut s.act1);
-        conv_layer(c2, &s.act1, &mut s.cols, &mut s.act2);
+        conv_layer(c0, &s.input, &mut s.cols, &mut s.act0, products);
+        conv_layer(c1, &s.act0, &mut s.cols, &mut s.act1, products);
+        conv_layer(c2, &s.act1, &mut s.cols, &mut s.act2, products);
         // The head: [CHUNK × flat] · [flat × latent]; act2 is already NHWC-flat per patch.
         let flat = self.arch.flat();
         for row in s.head.chunks_exact_mut(latent) {
             row.copy_from_slice(&self.head_bias);
         }
-        gemm_acc(
+        products.gemm_acc(
             CHUNK_PATCHES,
             latent,
             flat,
@@ -192,7 +224,13 @@ fn write_nhwc(patch: &[f32], dst: &mut [f32]) {
 }
 
 /// im2col (kernel 4, stride 2, padding 1) of a chunk, then GEMM + bias + ReLU.
-fn conv_layer(conv: &FoldedConv, input: &[f32], cols: &mut [f32], out: &mut [f32]) {
+fn conv_layer(
+    conv: &FoldedConv,
+    input: &[f32],
+    cols: &mut [f32],
+    out: &mut [f32],
+    products: Products,
+) {
     let (cin, side, oside) = (conv.cin, conv.in_side, conv.out_side());
     let k = TAPS * cin;
     let rows = CHUNK_PATCHES * oside * oside;
@@ -222,9 +260,68 @@ fn conv_layer(conv: &FoldedConv, input: &[f32], cols: &mut [f32], out: &mut [f32
     for row in out.chunks_exact_mut(conv.cout) {
         row.copy_from_slice(&conv.bias);
     }
-    gemm_acc(rows, conv.cout, k, cols, &conv.weight, out);
+    products.gemm_acc(rows, conv.cout, k, cols, &conv.weight, out);
     for v in out.iter_mut() {
         *v = v.max(0.0);
+    }
+}
+
+/// How a chunk's products are computed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Products {
+    /// The `gemm` crate: the fastest kernel of this CPU (its rounding is the CPU's).
+    Fast,
+    /// A fixed order of IEEE multiplications and additions (no fused multiply–add):
+    /// the same bits on every CPU, several times slower.
+    Reference,
+}
+
+impl Products {
+    /// `c += a · b` for row-major `a` (m × k), `b` (k × n), `c` (m × n).
+    #[inline]
+    fn gemm_acc(self, m: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32]) {
+        match self {
+            Products::Fast => gemm_acc(m, n, k, a, b, c),
+            Products::Reference => reference_gemm_acc(m, n, k, a, b, c),
+        }
+    }
+}
+
+/// `c += a · b`, each `c[i][j]` summed over `k` in order, one product at a time. The
+/// compiler vectorises across `j`, which changes no element's operations; on AVX2 the
+/// same loop runs 8 lanes wide.
+fn reference_gemm_acc(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU reported AVX2.
+            return unsafe { reference_gemm_acc_avx2(m, n, k, a, b, c) };
+        }
+    }
+    reference_gemm_acc_body(m, n, k, a, b, c)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn reference_gemm_acc_avx2(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: &[f32],
+    b: &[f32],
+    c: &mut [f32],
+) {
+    reference_gemm_acc_body(m, n, k, a, b, c)
+}
+
+#[inline(always)]
+fn reference_gemm_acc_body(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32]) {
+    for (row, out) in a.chunks_exact(k).zip(c.chunks_exact_mut(n)).take(m) {
+        for (kk, &av) in row.iter().enumerate() {
+            for (o, &bv) in out.iter_mut().zip(&b[kk * n..(kk + 1) * n]) {
+                *o += av * bv;
+            }
+        }
     }
 }
 
@@ -311,7 +408,7 @@ impl Encoder for VaeEncoder {
             .zip(out.par_chunks_mut(CHUNK_PATCHES * latent))
             .for_each_init(
                 || Scratch::new(self),
-                |s, (p, o)| self.encode_chunk(p, o, s),
+                |s, (p, o)| self.encode_chunk(p, o, s, Products::Fast),
             );
         Ok(())
     }

@@ -18,7 +18,11 @@
 //!   value met on a calibration set maps to 255 (larger values saturate). The
 //!   calibration set is [`CALIBRATION_PATCHES`] procedural patches of the training
 //!   generator (stripes, dots, grids, noise with synthesised relief): generic, never a
-//!   deployment scene, and the same on every machine.
+//!   deployment scene, and the same on every machine. Its activations are computed in
+//!   a fixed order of IEEE operations (`VaeEncoder::activation_maxima`), not by the
+//!   `f32` engine's CPU-dependent GEMM, so the scales are the same bits everywhere
+//!   (one caveat: the generator calls the platform's `exp`, `sin`, `cos` and `powf`;
+//!   a libm that rounds those differently could still move a scale).
 //! - Between layers: `q = round(acc · mul + add)` clamped to 0–255, one `f32` formula
 //!   written once for both kernels.
 //!
@@ -118,19 +122,10 @@ impl Drop for Loan<'_> {
 
 impl QuantisedVae {
     /// Quantises `f32`'s weights, calibrating the activation scales on the procedural
-    /// calibration set; runs on the fastest kernel of this machine.
+    /// calibration set (≈ 5 G multiply–adds in a fixed order, once per process for the
+    /// shipped model); runs on the fastest kernel of this machine.
     pub fn new(f32_encoder: &VaeEncoder) -> Self {
-        let patches = calibration_patches();
-        let mut maxima: [Vec<f32>; 3] =
-            std::array::from_fn(|i| vec![0.0; f32_encoder.arch().channels[i]]);
-        f32_encoder.for_each_activation(&patches, |layer, act, channels| {
-            let m = &mut maxima[layer];
-            for px in act.chunks_exact(channels) {
-                for (m, &v) in m.iter_mut().zip(px) {
-                    *m = m.max(v);
-                }
-            }
-        });
+        let maxima = f32_encoder.activation_maxima(&calibration_patches());
         let act_scale: Vec<Vec<f32>> = maxima
             .iter()
             .map(|m| {
