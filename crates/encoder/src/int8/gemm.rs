@@ -10,7 +10,7 @@
 //! once per layer ([`PackedB`]); `C` is `m × n_pad` row-major. Padding columns of `A`
 //! must be zero (they are: the im2col writes them).
 
-use super::{amx, vnni};
+use super::{amx, avx2, vnni};
 
 /// Rows of `A` per kernel block (two AMX tiles of 16 rows).
 pub const M_BLOCK: usize = 32;
@@ -26,20 +26,23 @@ pub enum Kernel {
     Amx,
     /// AVX-512 VNNI (`VPDPBUSD`): Ice Lake, Zen 4 and later.
     Vnni,
+    /// AVX2 (`VPMADDWD` on widened activations): any x86-64 since Haswell / Zen 1.
+    Avx2,
     /// Plain Rust loops the compiler vectorises: every other machine.
     Portable,
 }
 
 impl Kernel {
     /// The fastest kernel this machine runs: AMX when the CPU has it and the OS
-    /// grants the tile state, else VNNI, else the loop. `TRAV_INT8_KERNEL=vnni` or
-    /// `portable` caps the choice (for comparisons).
+    /// grants the tile state, else VNNI, else AVX2, else the loop.
+    /// `TRAV_INT8_KERNEL=vnni`, `avx2` or `portable` caps the choice (for comparisons).
     pub fn detect() -> Kernel {
         static DETECTED: std::sync::OnceLock<Kernel> = std::sync::OnceLock::new();
         *DETECTED.get_or_init(|| {
             let cap = std::env::var("TRAV_INT8_KERNEL").unwrap_or_default();
             let allowed = |k: &Kernel| match cap.as_str() {
                 "portable" => *k == Kernel::Portable,
+                "avx2" => matches!(k, Kernel::Avx2 | Kernel::Portable),
                 "vnni" => *k != Kernel::Amx,
                 _ => true,
             };
@@ -55,11 +58,12 @@ impl Kernel {
     pub fn available() -> Vec<Kernel> {
         static AMX: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
         let amx = *AMX.get_or_init(amx::available);
-        [Kernel::Amx, Kernel::Vnni, Kernel::Portable]
+        [Kernel::Amx, Kernel::Vnni, Kernel::Avx2, Kernel::Portable]
             .into_iter()
             .filter(|k| match k {
                 Kernel::Amx => amx,
                 Kernel::Vnni => vnni::available(),
+                Kernel::Avx2 => avx2::available(),
                 Kernel::Portable => true,
             })
             .collect()
@@ -69,6 +73,7 @@ impl Kernel {
         match self {
             Kernel::Amx => "amx-int8",
             Kernel::Vnni => "avx512-vnni",
+            Kernel::Avx2 => "avx2",
             Kernel::Portable => "portable",
         }
     }
@@ -79,7 +84,7 @@ pub fn pad_to(v: usize, block: usize) -> usize {
     v.div_ceil(block) * block
 }
 
-/// A weight matrix `k × n` in both layouts the kernels read.
+/// A weight matrix `k × n` in every layout the kernels read.
 #[derive(Clone, Debug)]
 pub struct PackedB {
     pub k_pad: usize,
@@ -89,6 +94,9 @@ pub struct PackedB {
     /// AMX layout: for each 16-column block, for each 64-deep k block, a 16 × 64-byte
     /// tile whose row `r` holds `B[kb·64 + 4r + j][nb·16 + c]` at byte `4c + j`.
     tiles: Vec<i8>,
+    /// AVX2 layout, widened to 16 bits: for each 8-column block, for each pair of `k`,
+    /// `[B[2p][c], B[2p + 1][c]]` for the block's 8 columns `c`.
+    pairs: Vec<i16>,
 }
 
 impl PackedB {
@@ -115,11 +123,23 @@ impl PackedB {
                 }
             }
         }
+        let mut pairs = vec![0i16; k_pad * n_pad];
+        for nb in 0..n_pad / 8 {
+            for p in 0..k_pad / 2 {
+                let block = &mut pairs[(nb * k_pad / 2 + p) * 16..][..16];
+                for c in 0..8 {
+                    for j in 0..2 {
+                        block[2 * c + j] = plain[(2 * p + j) * n_pad + nb * 8 + c].into();
+                    }
+                }
+            }
+        }
         PackedB {
             k_pad,
             n_pad,
             plain,
             tiles,
+            pairs,
         }
     }
 }
@@ -162,6 +182,8 @@ impl Session {
             Kernel::Amx => unsafe { amx::gemm(m, a, b.k_pad, b.n_pad, &b.tiles, c) },
             // SAFETY: `Kernel::Vnni` is only offered where the CPU reported it.
             Kernel::Vnni => unsafe { vnni::gemm(m, a, b.k_pad, b.n_pad, &b.tiles, c) },
+            // SAFETY: `Kernel::Avx2` is only offered where the CPU reported it.
+            Kernel::Avx2 => unsafe { avx2::gemm(m, a, b.k_pad, b.n_pad, &b.pairs, c) },
             Kernel::Portable => portable(m, a, b, c),
         }
     }

@@ -29,6 +29,7 @@
 //! The error against the `f32` encoder is measured in the crate README.
 
 mod amx;
+mod avx2;
 mod gemm;
 mod vnni;
 
