@@ -13,8 +13,9 @@
 //!    scores 16 centres at once as `‖c‖² − 2·q·c` in f32.
 //! 3. **Queries in tiles.** A tile of queries is scored leaf by leaf, up to 8 queries
 //!    per pass over a block, so each load of centre data feeds 8 multiply-adds (the
-//!    register blocking of a matrix product). The kernels are compiled for AVX-512,
-//!    AVX2+FMA and any other target, and picked at run time.
+//!    register blocking of a matrix product; 4 per pass with AVX2's fewer registers).
+//!    The kernels are written for AVX-512 and AVX2+FMA, with a portable loop for any
+//!    other target, and picked at run time.
 //!
 //! f32 scores only select candidates: every centre whose score is within a rigorous
 //! rounding margin of the best is re-scored exactly in f64, and ties go to the lowest
@@ -520,16 +521,131 @@ mod kernels {
     }
 
     #[cfg(target_arch = "x86_64")]
+    pub(super) struct Avx2;
+
+    /// Queries per pass of the AVX2 kernel: 4 × 2 accumulators, 2 block rows and a
+    /// broadcast fit AVX2's 16 registers (8 queries spilled them).
+    #[cfg(target_arch = "x86_64")]
+    const AVX2_GROUP: usize = 4;
+
+    #[cfg(target_arch = "x86_64")]
+    impl Kernel for Avx2 {
+        // The portable loop compiled for AVX2 stayed scalar (each product stored back
+        // to memory, measured at 81 % of a nearest search on an AMD EPYC): explicit
+        // AVX2 + FMA here, 16 lanes as two halves of 8.
+        #[inline(always)]
+        unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]) {
+            let d = rows.first().map_or(0, |r| r.len());
+            assert!(
+                rows.len() <= GROUP
+                    && out.len() >= rows.len()
+                    && data.len() >= d * LANES
+                    && norms.len() >= LANES
+            );
+            assert!(rows.iter().all(|r| r.len() == d));
+            for (rows, out) in rows.chunks(AVX2_GROUP).zip(out.chunks_mut(AVX2_GROUP)) {
+                // SAFETY: lengths checked above; AVX2 and FMA guaranteed by the caller.
+                unsafe {
+                    match rows.len() {
+                        4 => group_avx2::<4>(rows, data, norms, out),
+                        3 => group_avx2::<3>(rows, data, norms, out),
+                        2 => group_avx2::<2>(rows, data, norms, out),
+                        1 => group_avx2::<1>(rows, data, norms, out),
+                        _ => {}
+                    }
+                }
+            }
+        }
+
+        #[inline(always)]
+        unsafe fn ball_bounds(
+            scores: &[f32; LANES],
+            qn: f32,
+            margin: f32,
+            radii: &[f32],
+            lower: &mut [f32; LANES],
+        ) -> f32 {
+            use std::arch::x86_64::*;
+            assert!(radii.len() >= LANES);
+            let mut upper = [0.0f32; LANES];
+            // SAFETY: lengths checked above; AVX2 guaranteed by the caller. The
+            // operations and operand orders are those of the AVX-512 kernel (`max`
+            // returns its second operand for NaN), so both give the same bounds.
+            unsafe {
+                let zero = _mm256_setzero_ps();
+                let (qn, m) = (_mm256_set1_ps(qn), _mm256_set1_ps(margin));
+                for half in 0..2 {
+                    let at = half * 8;
+                    let d2 = _mm256_add_ps(_mm256_loadu_ps(scores.as_ptr().add(at)), qn);
+                    let r = _mm256_loadu_ps(radii.as_ptr().add(at));
+                    let near = _mm256_sqrt_ps(_mm256_max_ps(_mm256_sub_ps(d2, m), zero));
+                    let gap = _mm256_max_ps(_mm256_sub_ps(near, r), zero);
+                    let lo = _mm256_mul_ps(_mm256_mul_ps(gap, gap), _mm256_set1_ps(1.0 - 1e-6));
+                    let far =
+                        _mm256_add_ps(_mm256_sqrt_ps(_mm256_max_ps(_mm256_add_ps(d2, m), zero)), r);
+                    let hi = _mm256_mul_ps(_mm256_mul_ps(far, far), _mm256_set1_ps(1.0 + 1e-6));
+                    _mm256_storeu_ps(lower.as_mut_ptr().add(at), lo);
+                    _mm256_storeu_ps(upper.as_mut_ptr().add(at), hi);
+                }
+            }
+            upper
+                .iter()
+                .fold(f32::INFINITY, |a, &b| if b < a { b } else { a })
+        }
+    }
+
+    /// `Q` queries against one block with AVX2 + FMA (see [`group_avx512`]).
+    ///
+    /// # Safety
+    /// AVX2 and FMA, and the lengths of [`Kernel::score`], with `rows.len() == Q`.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn group_avx2<const Q: usize>(
+        rows: &[&[f32]],
+        data: &[f32],
+        norms: &[f32],
+        out: &mut [[f32; LANES]],
+    ) {
+        use std::arch::x86_64::*;
+        let d = rows[0].len();
+        // SAFETY: guaranteed by the caller.
+        unsafe {
+            let init = [
+                _mm256_loadu_ps(norms.as_ptr()),
+                _mm256_loadu_ps(norms.as_ptr().add(8)),
+            ];
+            let mut acc = [init; Q];
+            let mut q = [std::ptr::null::<f32>(); Q];
+            for (p, r) in q.iter_mut().zip(rows) {
+                *p = r.as_ptr();
+            }
+            let p = data.as_ptr();
+            for k in 0..d {
+                let lo = _mm256_loadu_ps(p.add(k * LANES));
+                let hi = _mm256_loadu_ps(p.add(k * LANES + 8));
+                for j in 0..Q {
+                    let x = _mm256_set1_ps(*q[j].add(k));
+                    acc[j][0] = _mm256_fmadd_ps(x, lo, acc[j][0]);
+                    acc[j][1] = _mm256_fmadd_ps(x, hi, acc[j][1]);
+                }
+            }
+            for (o, a) in out.iter_mut().zip(&acc) {
+                _mm256_storeu_ps(o.as_mut_ptr(), a[0]);
+                _mm256_storeu_ps(o.as_mut_ptr().add(8), a[1]);
+            }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
     fn search_avx512(index: &NearestIndex, q: &[f32], out: &mut [(usize, f64)], s: &mut Scratch) {
         index.search_tile::<Avx512>(q, out, s)
     }
 
-    /// The portable kernel compiled for AVX2+FMA (the compiler vectorises its loops).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     fn search_avx2(index: &NearestIndex, q: &[f32], out: &mut [(usize, f64)], s: &mut Scratch) {
-        index.search_tile::<Portable>(q, out, s)
+        index.search_tile::<Avx2>(q, out, s)
     }
 
     pub(super) fn dispatch(
