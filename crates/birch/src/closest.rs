@@ -58,6 +58,11 @@ impl Mirror {
             // SAFETY: `selected` returns Avx512 only when the CPU supports AVX-512F.
             return unsafe { dots_avx512(self, n, x, out) };
         }
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::selected() == Kernel::Avx2 {
+            // SAFETY: `selected` returns Avx2 only when the CPU supports AVX2 and FMA.
+            return unsafe { dots_avx2(self, n, x, out) };
+        }
         for b in 0..n.div_ceil(LANES) {
             let d = block_dots_portable(self, b, x);
             let live = (n - b * LANES).min(LANES);
@@ -126,10 +131,82 @@ fn closest_portable(m: &Mirror, n: usize, x: &[f64]) -> usize {
     best.1
 }
 
+/// Dot products of `x` with the 8 entries of block `b`: the AVX-512 kernel's four
+/// chains and operations, 8 lanes as two halves of 4, so both give the same bits. (The
+/// portable loop compiled for AVX2 kept its two chains in memory: a store and a reload
+/// per step, most of the insertion's search time on an AMD EPYC.)
+///
+/// # Safety
+/// AVX2 and FMA; block `b` lies inside `m.data` and `x` has `m.dim` values.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn block_dots_avx2(m: &Mirror, b: usize, x: &[f64], out: &mut [f64; LANES]) {
+    use std::arch::x86_64::*;
+    let dim = m.dim;
+    // SAFETY: guaranteed by the caller.
+    unsafe {
+        let p = m.data.as_ptr().add(b * dim * LANES);
+        let mut chains = [[_mm256_setzero_pd(); 2]; 4];
+        let step = |k: usize, chain: &mut [__m256d; 2]| {
+            let xk = _mm256_set1_pd(*x.get_unchecked(k));
+            chain[0] = _mm256_fmadd_pd(xk, _mm256_loadu_pd(p.add(k * LANES)), chain[0]);
+            chain[1] = _mm256_fmadd_pd(xk, _mm256_loadu_pd(p.add(k * LANES + 4)), chain[1]);
+        };
+        let mut k = 0;
+        while k + 4 <= dim {
+            for (c, chain) in chains.iter_mut().enumerate() {
+                step(k + c, chain);
+            }
+            k += 4;
+        }
+        while k < dim {
+            step(k, &mut chains[0]);
+            k += 1;
+        }
+        let [c0, c1, c2, c3] = chains;
+        for (half, dst) in out.chunks_exact_mut(4).enumerate() {
+            let sum = _mm256_add_pd(
+                _mm256_add_pd(c0[half], c1[half]),
+                _mm256_add_pd(c2[half], c3[half]),
+            );
+            _mm256_storeu_pd(dst.as_mut_ptr(), sum);
+        }
+    }
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn closest_avx2(m: &Mirror, n: usize, x: &[f64]) -> usize {
-    closest_portable(m, n, x)
+    let blocks = n.div_ceil(LANES);
+    assert!(m.data.len() >= blocks * m.dim * LANES && x.len() >= m.dim);
+    let mut best = (f64::INFINITY, 0);
+    let mut dots = [0.0f64; LANES];
+    for b in 0..blocks {
+        // SAFETY: the block lies inside `data` (checked above); AVX2 and FMA enabled.
+        unsafe { block_dots_avx2(m, b, x, &mut dots) };
+        rank(
+            &dots,
+            &m.norms[b * LANES..(b + 1) * LANES],
+            b * LANES,
+            n,
+            &mut best,
+        );
+    }
+    best.1
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn dots_avx2(m: &Mirror, n: usize, x: &[f64], out: &mut [f64]) {
+    let blocks = n.div_ceil(LANES);
+    assert!(m.data.len() >= blocks * m.dim * LANES && x.len() >= m.dim && out.len() >= n);
+    let mut dots = [0.0f64; LANES];
+    for b in 0..blocks {
+        // SAFETY: the block lies inside `data` (checked above); AVX2 and FMA enabled.
+        unsafe { block_dots_avx2(m, b, x, &mut dots) };
+        let live = (n - b * LANES).min(LANES);
+        out[b * LANES..b * LANES + live].copy_from_slice(&dots[..live]);
+    }
 }
 
 /// Dot products of `x` with the 8 entries of block `b`, in four chains so that
