@@ -63,11 +63,9 @@ impl Mirror {
             // SAFETY: `selected` returns Avx2 only when the CPU supports AVX2 and FMA.
             return unsafe { dots_avx2(self, n, x, out) };
         }
-        for b in 0..n.div_ceil(LANES) {
-            let d = block_dots_portable(self, b, x);
-            let live = (n - b * LANES).min(LANES);
-            out[b * LANES..b * LANES + live].copy_from_slice(&d[..live]);
-        }
+        dots_by(self, n, x, out, |b, dots| {
+            *dots = block_dots_portable(self, b, x)
+        });
     }
 
     /// The closest of the first `n` entries to `x`.
@@ -117,18 +115,7 @@ fn block_dots_portable(m: &Mirror, b: usize, x: &[f64]) -> [f64; LANES] {
 
 #[inline(always)]
 fn closest_portable(m: &Mirror, n: usize, x: &[f64]) -> usize {
-    let mut best = (f64::INFINITY, 0);
-    for b in 0..n.div_ceil(LANES) {
-        let dots = block_dots_portable(m, b, x);
-        rank(
-            &dots,
-            &m.norms[b * LANES..(b + 1) * LANES],
-            b * LANES,
-            n,
-            &mut best,
-        );
-    }
-    best.1
+    closest_by(m, n, x, |b, dots| *dots = block_dots_portable(m, b, x))
 }
 
 /// Dot products of `x` with the 8 entries of block `b`: the AVX-512 kernel's four
@@ -177,13 +164,35 @@ unsafe fn block_dots_avx2(m: &Mirror, b: usize, x: &[f64], out: &mut [f64; LANES
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn closest_avx2(m: &Mirror, n: usize, x: &[f64]) -> usize {
+    // SAFETY (for the closure): blocks lie inside `data` (`closest_by` checks); AVX2
+    // and FMA are enabled here.
+    closest_by(m, n, x, |b, dots| unsafe { block_dots_avx2(m, b, x, dots) })
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn dots_avx2(m: &Mirror, n: usize, x: &[f64], out: &mut [f64]) {
+    // SAFETY: as in `closest_avx2`.
+    dots_by(m, n, x, out, |b, dots| unsafe {
+        block_dots_avx2(m, b, x, dots)
+    })
+}
+
+/// The closest of the first `n` entries, block by block with one kernel's dot products
+/// (`block_dots(b, out)`); inlined into each kernel's `target_feature` function.
+#[inline(always)]
+fn closest_by(
+    m: &Mirror,
+    n: usize,
+    x: &[f64],
+    mut block_dots: impl FnMut(usize, &mut [f64; LANES]),
+) -> usize {
     let blocks = n.div_ceil(LANES);
     assert!(m.data.len() >= blocks * m.dim * LANES && x.len() >= m.dim);
     let mut best = (f64::INFINITY, 0);
     let mut dots = [0.0f64; LANES];
     for b in 0..blocks {
-        // SAFETY: the block lies inside `data` (checked above); AVX2 and FMA enabled.
-        unsafe { block_dots_avx2(m, b, x, &mut dots) };
+        block_dots(b, &mut dots);
         rank(
             &dots,
             &m.norms[b * LANES..(b + 1) * LANES],
@@ -195,15 +204,21 @@ fn closest_avx2(m: &Mirror, n: usize, x: &[f64]) -> usize {
     best.1
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn dots_avx2(m: &Mirror, n: usize, x: &[f64], out: &mut [f64]) {
+/// Dot products with the first `n` entries into `out[..n]`, with one kernel's block
+/// dot products (see [`closest_by`]).
+#[inline(always)]
+fn dots_by(
+    m: &Mirror,
+    n: usize,
+    x: &[f64],
+    out: &mut [f64],
+    mut block_dots: impl FnMut(usize, &mut [f64; LANES]),
+) {
     let blocks = n.div_ceil(LANES);
     assert!(m.data.len() >= blocks * m.dim * LANES && x.len() >= m.dim && out.len() >= n);
     let mut dots = [0.0f64; LANES];
     for b in 0..blocks {
-        // SAFETY: the block lies inside `data` (checked above); AVX2 and FMA enabled.
-        unsafe { block_dots_avx2(m, b, x, &mut dots) };
+        block_dots(b, &mut dots);
         let live = (n - b * LANES).min(LANES);
         out[b * LANES..b * LANES + live].copy_from_slice(&dots[..live]);
     }
@@ -253,34 +268,18 @@ unsafe fn block_dots_avx512(m: &Mirror, b: usize, x: &[f64], out: &mut [f64; LAN
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn closest_avx512(m: &Mirror, n: usize, x: &[f64]) -> usize {
-    let blocks = n.div_ceil(LANES);
-    assert!(m.data.len() >= blocks * m.dim * LANES && x.len() >= m.dim);
-    let mut best = (f64::INFINITY, 0);
-    let mut dots = [0.0f64; LANES];
-    for b in 0..blocks {
-        // SAFETY: the block lies inside `data` (checked above); AVX-512F is enabled.
-        unsafe { block_dots_avx512(m, b, x, &mut dots) };
-        rank(
-            &dots,
-            &m.norms[b * LANES..(b + 1) * LANES],
-            b * LANES,
-            n,
-            &mut best,
-        );
-    }
-    best.1
+    // SAFETY (for the closure): blocks lie inside `data` (`closest_by` checks);
+    // AVX-512F is enabled here.
+    closest_by(m, n, x, |b, dots| unsafe {
+        block_dots_avx512(m, b, x, dots)
+    })
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn dots_avx512(m: &Mirror, n: usize, x: &[f64], out: &mut [f64]) {
-    let blocks = n.div_ceil(LANES);
-    assert!(m.data.len() >= blocks * m.dim * LANES && x.len() >= m.dim && out.len() >= n);
-    let mut dots = [0.0f64; LANES];
-    for b in 0..blocks {
-        // SAFETY: the block lies inside `data` (checked above); AVX-512F is enabled.
-        unsafe { block_dots_avx512(m, b, x, &mut dots) };
-        let live = (n - b * LANES).min(LANES);
-        out[b * LANES..b * LANES + live].copy_from_slice(&dots[..live]);
-    }
+    // SAFETY: as in `closest_avx512`.
+    dots_by(m, n, x, out, |b, dots| unsafe {
+        block_dots_avx512(m, b, x, dots)
+    })
 }

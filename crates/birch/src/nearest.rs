@@ -407,6 +407,21 @@ mod kernels {
         }
     }
 
+    /// The lengths [`Kernel::score`] promises its vector kernels, checked once per call
+    /// (they index past slice bounds).
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn check_score_shapes(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &[[f32; LANES]]) {
+        let d = rows.first().map_or(0, |r| r.len());
+        assert!(
+            rows.len() <= GROUP
+                && out.len() >= rows.len()
+                && data.len() >= d * LANES
+                && norms.len() >= LANES
+        );
+        assert!(rows.iter().all(|r| r.len() == d));
+    }
+
     /// Portable code for any target.
     pub(super) struct Portable;
 
@@ -431,14 +446,7 @@ mod kernels {
     impl Kernel for Avx512 {
         #[inline(always)]
         unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]) {
-            let d = rows.first().map_or(0, |r| r.len());
-            assert!(
-                rows.len() <= GROUP
-                    && out.len() >= rows.len()
-                    && data.len() >= d * LANES
-                    && norms.len() >= LANES
-            );
-            assert!(rows.iter().all(|r| r.len() == d));
+            check_score_shapes(rows, data, norms, out);
             // SAFETY: lengths checked above; AVX-512F guaranteed by the caller.
             unsafe {
                 match rows.len() {
@@ -535,14 +543,7 @@ mod kernels {
         // AVX2 + FMA here, 16 lanes as two halves of 8.
         #[inline(always)]
         unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]) {
-            let d = rows.first().map_or(0, |r| r.len());
-            assert!(
-                rows.len() <= GROUP
-                    && out.len() >= rows.len()
-                    && data.len() >= d * LANES
-                    && norms.len() >= LANES
-            );
-            assert!(rows.iter().all(|r| r.len() == d));
+            check_score_shapes(rows, data, norms, out);
             for (rows, out) in rows.chunks(AVX2_GROUP).zip(out.chunks_mut(AVX2_GROUP)) {
                 // SAFETY: lengths checked above; AVX2 and FMA guaranteed by the caller.
                 unsafe {
