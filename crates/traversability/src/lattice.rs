@@ -42,7 +42,8 @@ impl Window {
 }
 
 /// Windows `(wx, wy)` for `wx` in `x0 .. x0 + w`, `wy` in `y0 .. y0 + h`, row-major,
-/// with `dim` latent values each.
+/// with `dim` latent values each and the score each one last merged into the layer
+/// (`-∞` for none: [`crate::merge`]).
 #[derive(Clone, Debug, Default)]
 pub struct Lattice {
     pub x0: i64,
@@ -52,9 +53,38 @@ pub struct Lattice {
     pub dim: usize,
     pub windows: Vec<Window>,
     pub latents: Vec<f32>,
+    pub merged: Vec<f32>,
+    /// The buffers of the placement before, reused by the next move: a fresh 7 MB of
+    /// latents would page-fault on every update.
+    spare: Spare,
+}
+
+#[derive(Clone, Debug, Default)]
+struct Spare {
+    windows: Vec<Window>,
+    latents: Vec<f32>,
+    merged: Vec<f32>,
+}
+
+/// Which windows a lattice holds: `x0 .. x0 + w` × `y0 .. y0 + h`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Bounds {
+    pub x0: i64,
+    pub y0: i64,
+    pub w: usize,
+    pub h: usize,
 }
 
 impl Lattice {
+    pub fn bounds(&self) -> Bounds {
+        Bounds {
+            x0: self.x0,
+            y0: self.y0,
+            w: self.w,
+            h: self.h,
+        }
+    }
+
     /// The cache for the windows of `x0 ..= x1` × `y0 ..= y1`, keeping what `self`
     /// knew of the windows in both.
     pub fn moved_to(self, x0: i64, y0: i64, x1: i64, y1: i64, dim: usize) -> Lattice {
@@ -62,18 +92,36 @@ impl Lattice {
         if (self.x0, self.y0, self.w, self.h, self.dim) == (x0, y0, w, h, dim) {
             return self;
         }
+        let Spare {
+            mut windows,
+            mut latents,
+            mut merged,
+        } = self.spare;
+        windows.clear();
+        windows.resize(w * h, Window::NEW);
+        merged.clear();
+        merged.resize(w * h, f32::NEG_INFINITY);
+        // A new window's latent is written before it is read: left as it was.
+        latents.resize(w * h * dim, 0.0);
         let mut next = Lattice {
             x0,
             y0,
             w,
             h,
             dim,
-            windows: vec![Window::NEW; w * h],
-            latents: vec![0.0; w * h * dim],
+            windows,
+            latents,
+            merged,
+            spare: Spare {
+                windows: self.windows,
+                latents: self.latents,
+                merged: self.merged,
+            },
         };
         if self.dim != dim {
             return next;
         }
+        let before = &next.spare;
         let (cx0, cx1) = (
             x0.max(self.x0),
             (x0 + w as i64).min(self.x0 + self.w as i64),
@@ -86,12 +134,15 @@ impl Lattice {
             return next;
         }
         let len = (cx1 - cx0) as usize;
+        let old_index =
+            |wx: i64, wy: i64| (wy - self.y0) as usize * self.w + (wx - self.x0) as usize;
         for wy in cy0..cy1 {
-            let from = self.index(cx0, wy);
+            let from = old_index(cx0, wy);
             let to = next.index(cx0, wy);
-            next.windows[to..to + len].copy_from_slice(&self.windows[from..from + len]);
+            next.windows[to..to + len].copy_from_slice(&before.windows[from..from + len]);
+            next.merged[to..to + len].copy_from_slice(&before.merged[from..from + len]);
             next.latents[to * dim..(to + len) * dim]
-                .copy_from_slice(&self.latents[from * dim..(from + len) * dim]);
+                .copy_from_slice(&before.latents[from * dim..(from + len) * dim]);
         }
         next
     }
@@ -130,6 +181,7 @@ mod tests {
             a.windows[i].state = State::Searched;
             a.windows[i].dist2 = i as f32;
             a.latents[2 * i] = i as f32;
+            a.merged[i] = i as f32;
         }
         let b = a.clone().moved_to(2, 1, 5, 3, 2);
         for i in 0..b.len() {
@@ -138,8 +190,10 @@ mod tests {
                 let j = a.index(wx, wy);
                 assert_eq!(b.windows[i], a.windows[j]);
                 assert_eq!(b.latent(i), a.latent(j));
+                assert_eq!(b.merged[i], a.merged[j]);
             } else {
                 assert_eq!(b.windows[i], Window::NEW);
+                assert_eq!(b.merged[i], f32::NEG_INFINITY);
             }
         }
         assert!(a

@@ -9,8 +9,9 @@
 //! the model changed it compares cached latents only against the subclusters that are
 //! new or moved — except for windows whose nearest subcluster moved or vanished, which
 //! are searched in full. Every distance is computed by the same function
-//! ([`crate::distance::dist2`]) and the max-merge is order-free, so the result equals
-//! a full recompute bit for bit (tested).
+//! ([`crate::distance::dist2`]) and the max-merge is order-free (and redone only in
+//! the tiles a changed window covers, [`crate::merge`]), so the result equals a full
+//! recompute bit for bit (tested).
 
 use std::collections::{HashMap, HashSet};
 
@@ -19,12 +20,12 @@ use trav_birch::Birch;
 use trav_encoder::{Encoder, PATCH_CHANNELS, PATCH_LEN};
 use trav_gridmap::{GridMap, GridMapError};
 
+use crate::changes::{read_changes, Snapshot};
 use crate::config::LayerConfig;
-use crate::counts::CellCounts;
 use crate::distance::Centres;
 use crate::kernel::{centre_kernel, score};
 use crate::lattice::{Lattice, State, Window};
-use crate::patches::InputLayers;
+use crate::merge::{MergedLayer, Placement};
 
 /// Name of the output layer: scores in [0, 1], NaN where the map is unknown or no
 /// window could be scored.
@@ -58,17 +59,6 @@ pub struct UpdateStats {
     pub changed_subclusters: usize,
 }
 
-/// The quantised inputs as they were at the last update, to find changed cells.
-#[derive(Clone, Debug)]
-struct Snapshot {
-    /// Global index of the map's min cell.
-    offset: (i64, i64),
-    nx: usize,
-    ny: usize,
-    resolution: f64,
-    inputs: [Vec<f32>; PATCH_CHANNELS],
-}
-
 /// Windows read and encoded per task: each task reads its windows into a buffer of its
 /// thread (256 KiB, warm in L2) and encodes them at once.
 const TASK: usize = 64;
@@ -85,12 +75,9 @@ pub struct TraversabilityLayer {
     previous: Option<Snapshot>,
     windows: Lattice,
     centres: Centres,
+    merged: MergedLayer,
     /// The previous snapshot's buffers, reused (no page faults on every update).
     spare: Option<[Vec<f32>; PATCH_CHANNELS]>,
-}
-
-fn same_bits(a: f32, b: f32) -> bool {
-    a.to_bits() == b.to_bits()
 }
 
 impl TraversabilityLayer {
@@ -103,6 +90,7 @@ impl TraversabilityLayer {
             previous: None,
             windows: Lattice::default(),
             centres: Centres::default(),
+            merged: MergedLayer::default(),
             spare: None,
         })
     }
@@ -116,6 +104,7 @@ impl TraversabilityLayer {
         self.previous = None;
         self.windows = Lattice::default();
         self.centres = Centres::default();
+        self.merged.reset();
     }
 
     /// Updates the layer for `map` (layers r, g, b, elevation) and `model`, and writes
@@ -155,8 +144,8 @@ impl TraversabilityLayer {
             (g.origin()[0] / res).round() as i64,
             (g.origin()[1] / res).round() as i64,
         );
-        let inputs = InputLayers::quantised(map, self.spare.take())?;
-        let dirty = self.dirty_counts(&inputs, offset, nx, ny);
+        let changes = read_changes(map, offset, self.previous.as_ref(), self.spare.take())?;
+        let (inputs, dirty, unknown) = (changes.inputs, changes.changed, changes.unknown);
 
         // The window lattice inside the map.
         let (n, s) = (self.config.window as i64, self.config.step as i64);
@@ -167,9 +156,22 @@ impl TraversabilityLayer {
             (offset.1 + ny as i64 - n).div_euclid(s),
         );
         let dim = encoder.dim();
-        let lattice = std::mem::take(&mut self.windows).moved_to(wx0, wy0, wx1, wy1, dim);
-        self.windows = lattice;
+        let before = std::mem::take(&mut self.windows);
+        if before.dim != dim && !before.is_empty() {
+            // Every window starts afresh: no merged value stands.
+            self.merged.reset();
+        }
+        let mut tiles = self.merged.follow(Placement {
+            offset,
+            nx,
+            ny,
+            window: n as usize,
+            step: s as usize,
+        });
+        let old = before.bounds();
+        self.windows = before.moved_to(wx0, wy0, wx1, wy1, dim);
         let lat = &mut self.windows;
+        tiles.mark_left(old, lat.bounds());
 
         // Windows to (re-)encode: new ones and ones with a changed cell.
         let local =
@@ -178,7 +180,6 @@ impl TraversabilityLayer {
             windows: lat.len(),
             ..UpdateStats::default()
         };
-        let unknown = inputs.unknown_counts();
         let max_unknown = self.max_unknown_cells as u32;
         let mut todo = Vec::new();
         for i in 0..lat.len() {
@@ -299,49 +300,39 @@ impl TraversabilityLayer {
         stats.searched_all = all;
         stats.searched_changed = partial;
 
-        // Spread each window's score with the kernel and max-merge (order-free), in
-        // bands of rows on all cores: a band takes the lattice rows that overlap it.
+        // The score each window merges; where one changed, the merge is brought up to
+        // date.
         let eps = self.config.epsilon;
-        let w = self.config.window;
-        self.centres = centres;
-        let lat = &self.windows;
-        let mut layer = vec![f32::NEG_INFINITY; nx * ny];
-        const BAND: usize = 32;
-        let kernel = &self.kernel;
-        layer
-            .par_chunks_mut(BAND * nx)
-            .enumerate()
-            .for_each(|(b, band)| {
-                let (y0, y1) = (b * BAND, (b * BAND + band.len() / nx).min(ny));
-                for row_w in 0..lat.h {
-                    let wy = lat.y0 + row_w as i64;
-                    let iy = (wy * s - offset.1) as usize;
-                    if iy + w <= y0 || iy >= y1 {
-                        continue;
-                    }
-                    for col in 0..lat.w {
-                        let e = &lat.windows[row_w * lat.w + col];
-                        if !e.has_latent() {
-                            continue;
-                        }
-                        let sc = score(e.dist2.sqrt(), eps);
-                        let ix = ((lat.x0 + col as i64) * s - offset.0) as usize;
-                        for row in iy.max(y0)..(iy + w).min(y1) {
-                            let k = &kernel[(row - iy) * w..(row - iy + 1) * w];
-                            let dst = &mut band[(row - y0) * nx + ix..(row - y0) * nx + ix + w];
-                            for (d, k) in dst.iter_mut().zip(k) {
-                                *d = d.max(sc * k);
-                            }
-                        }
-                    }
-                }
-            });
-        let elevation = inputs.layer(3); // INPUTS: r, g, b, elevation
-        for (v, h) in layer.iter_mut().zip(elevation) {
-            if *v == f32::NEG_INFINITY || h.is_nan() {
-                *v = f32::NAN;
+        for i in 0..lat.len() {
+            let e = &lat.windows[i];
+            let sc = if e.has_latent() {
+                score(e.dist2.sqrt(), eps)
+            } else {
+                f32::NEG_INFINITY
+            };
+            if sc.to_bits() != lat.merged[i].to_bits() {
+                let (wx, wy) = lat.position(i);
+                tiles.score_changed(wx, wy, lat.merged[i], sc);
+                lat.merged[i] = sc;
             }
         }
+        self.centres = centres;
+        self.merged.recompute(&tiles, &self.windows, &self.kernel);
+        let merged = self.merged.values();
+        let elevation = inputs.layer(3); // INPUTS: r, g, b, elevation
+        let mut layer = vec![0.0f32; nx * ny];
+        layer
+            .par_chunks_mut(4096)
+            .zip(merged.par_chunks(4096).zip(elevation.par_chunks(4096)))
+            .for_each(|(out, (merged, elevation))| {
+                for ((v, &m), h) in out.iter_mut().zip(merged).zip(elevation) {
+                    *v = if m == f32::NEG_INFINITY || h.is_nan() {
+                        f32::NAN
+                    } else {
+                        m
+                    };
+                }
+            });
         let previous = self.previous.replace(Snapshot {
             offset,
             nx,
@@ -351,43 +342,5 @@ impl TraversabilityLayer {
         });
         self.spare = previous.map(|p| p.inputs);
         Ok((stats, layer))
-    }
-
-    /// A summed-area table ((nx+1) × (ny+1)) of cells whose quantised inputs differ
-    /// from the previous update's at the same world cell (cells it did not cover count as
-    /// changed).
-    fn dirty_counts(
-        &self,
-        current: &InputLayers,
-        offset: (i64, i64),
-        nx: usize,
-        ny: usize,
-    ) -> CellCounts {
-        CellCounts::build(nx, ny, |iy, changed| {
-            changed.fill(true);
-            let Some(p) = &self.previous else {
-                return;
-            };
-            let py = iy as i64 + offset.1 - p.offset.1;
-            if !(0..p.ny as i64).contains(&py) {
-                return;
-            }
-            // The columns both placements share, compared channel by channel.
-            let dx = offset.0 - p.offset.0;
-            let (lo, hi) = ((-dx).max(0), (p.nx as i64 - dx).min(nx as i64));
-            if lo >= hi {
-                return;
-            }
-            let (lo, hi) = (lo as usize, hi as usize);
-            changed[lo..hi].fill(false);
-            for (c, before) in p.inputs.iter().enumerate() {
-                let row = &current.layer(c)[iy * nx..(iy + 1) * nx];
-                let before = &before[py as usize * p.nx..(py as usize + 1) * p.nx];
-                for ix in lo..hi {
-                    let was = before[(ix as i64 + dx) as usize];
-                    changed[ix] |= !same_bits(row[ix], was);
-                }
-            }
-        })
     }
 }

@@ -9,6 +9,7 @@
 //! than `max_unknown` unknown cells are not scored; fewer unknown cells are filled with
 //! the window's mean, channel by channel (learner and layer alike).
 
+pub mod changes;
 pub mod config;
 pub mod counts;
 pub mod distance;
@@ -17,6 +18,7 @@ pub mod kernel;
 pub mod lattice;
 pub mod layer;
 pub mod learner;
+pub mod merge;
 pub mod patches;
 pub mod pipeline;
 

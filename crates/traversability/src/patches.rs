@@ -7,19 +7,16 @@
 
 use std::borrow::Cow;
 
-use rayon::prelude::*;
 use trav_encoder::{PATCH_CHANNELS, PATCH_LEN, PATCH_SIZE};
 use trav_gridmap::{GridMap, GridMapError};
 use trav_mapping::elevation::{BLUE, ELEVATION, GREEN, RED};
-
-use crate::counts::CellCounts;
 
 /// The layers the encoders read, in their channel order.
 pub const INPUTS: [&str; PATCH_CHANNELS] = [RED, GREEN, BLUE, ELEVATION];
 
 /// The map's input layers, in the encoders' channel order (r, g, b, elevation):
 /// borrowed and quantised cell by cell as windows are read (a few windows), or
-/// quantised whole once (every window of the map).
+/// quantised whole once (every window of the map, [`crate::changes`]).
 pub struct InputLayers<'a> {
     layers: [Cow<'a, [f32]>; PATCH_CHANNELS],
     nx: usize,
@@ -37,30 +34,14 @@ impl<'a> InputLayers<'a> {
         })
     }
 
-    /// Quantised copies of the map's layers (written into `reuse`'s buffers when it
-    /// has them): one pass over the map instead of one per window that covers a cell.
-    pub fn quantised(
-        map: &GridMap,
-        reuse: Option<[Vec<f32>; PATCH_CHANNELS]>,
-    ) -> Result<InputLayers<'static>, GridMapError> {
-        let src = map.layers_data(&INPUTS)?;
-        let mut out = reuse.unwrap_or_default();
-        for (c, (dst, layer)) in out.iter_mut().zip(&src).enumerate() {
-            dst.clear();
-            dst.resize(layer.len(), 0.0);
-            dst.par_chunks_mut(4096)
-                .zip(layer.par_chunks(4096))
-                .for_each(|(d, s)| {
-                    for (d, &v) in d.iter_mut().zip(s) {
-                        *d = quantise(c, v);
-                    }
-                });
-        }
-        Ok(InputLayers {
-            layers: out.map(Cow::Owned),
-            nx: map.size().nx,
+    /// Layers already quantised (by [`crate::changes::read_changes`]), `nx` cells a
+    /// row.
+    pub fn from_quantised(layers: [Vec<f32>; PATCH_CHANNELS], nx: usize) -> InputLayers<'static> {
+        InputLayers {
+            layers: layers.map(Cow::Owned),
+            nx,
             quantised: true,
-        })
+        }
     }
 
     /// Channel `c`'s values (quantised if built by [`quantised`](Self::quantised)).
@@ -71,20 +52,6 @@ impl<'a> InputLayers<'a> {
     /// The quantised buffers, to keep as the next update's reference.
     pub fn into_buffers(self) -> [Vec<f32>; PATCH_CHANNELS] {
         self.layers.map(Cow::into_owned)
-    }
-
-    /// Unknown cells (any input channel NaN) per window, so that windows
-    /// [`read`](Self::read) would refuse are refused without copying them — most of a
-    /// fixed map's windows, far from the robot.
-    pub fn unknown_counts(&self) -> CellCounts {
-        let nx = self.nx;
-        let ny = self.layers[0].len() / nx.max(1);
-        CellCounts::build(nx, ny, |iy, flags| {
-            for (ix, f) in flags.iter_mut().enumerate() {
-                let i = iy * nx + ix;
-                *f = self.layers.iter().any(|l| l[i].is_nan());
-            }
-        })
     }
 
     /// Copies the window whose min cell is (ix, iy) into `out` (channel-major) and

@@ -164,10 +164,12 @@ fn incremental_updates_equal_a_full_recompute_bit_for_bit() {
                 let learned = learner.learn(&map, &w, &mut experience, &encoder).unwrap();
                 assert_eq!(learned.inserted, w.len());
             }
-            // The map follows the robot by 3 cells along x and 1 along y.
+            // The map follows the robot by 3 cells along x and 1 along y, then back by
+            // 2 along x and 3 along y (windows leave the lattice on every side).
             1 => {
-                map.shift_by(3, 1);
-                origin = (origin.0 + 3, origin.1 + 1);
+                let (dx, dy) = if step == 1 { (3, 1) } else { (-2, -3) };
+                map.shift_by(dx, dy);
+                origin = (origin.0 + dx, origin.1 + dy);
                 paint(&mut map, origin, 50, true);
             }
             // A scan changes a patch of cells.
