@@ -424,8 +424,15 @@ impl BagReader {
         Ok(report)
     }
 
-    /// Topics, types and message counts, like `ros2 bag info`.
+    /// Topics, types and message counts, like `ros2 bag info`: from the MCAP files'
+    /// summary sections when every file is whole and has its statistics (reading every
+    /// message first took ≈ 2 s per 1.4 GB of a simulated recording, before `trav run`
+    /// had done anything); otherwise by reading the messages. Damaged chunks of a whole
+    /// file are then reported when its messages are read.
     pub fn topics(&self) -> Result<(Vec<TopicInfo>, ReadReport), BagError> {
+        if let Some(found) = self.topics_from_summaries() {
+            return Ok(found);
+        }
         let mut topics: Vec<TopicInfo> = Vec::new();
         let report = self.for_each_in_file_order(None, None, |m| {
             match topics.iter_mut().find(|t| t.name == m.topic) {
@@ -440,6 +447,66 @@ impl BagReader {
         })?;
         topics.sort_by(|a, b| a.name.cmp(&b.name));
         Ok((topics, report))
+    }
+
+    /// [`topics`](Self::topics) from the summary sections, or `None` when a file is
+    /// not an MCAP file, is damaged or cut off, cannot be opened (the full read then
+    /// says why) or has no statistics record.
+    fn topics_from_summaries(&self) -> Option<(Vec<TopicInfo>, ReadReport)> {
+        let mut topics: Vec<TopicInfo> = Vec::new();
+        let mut report = ReadReport::default();
+        for path in &self.files {
+            if path.extension().is_some_and(|x| x == "db3") {
+                return None;
+            }
+            let file = File::open(path).ok()?;
+            // SAFETY: as in `mcap_for_each`: only read, alive until the end of the loop
+            // body.
+            let map = unsafe { memmap2::Mmap::map(&file) }.ok()?;
+            let bytes: &[u8] = &map;
+            if !bytes.starts_with(mcap::MAGIC)
+                || whole_records(bytes) + mcap::MAGIC.len() < bytes.len()
+            {
+                return None;
+            }
+            let summary = std::panic::catch_unwind(|| mcap::Summary::read(bytes))
+                .ok()?
+                .ok()??;
+            let stats = summary.stats?;
+            let mut skipped: Vec<&str> = Vec::new();
+            for (id, &count) in &stats.channel_message_counts {
+                let channel = summary.channels.get(id)?;
+                if count == 0 {
+                    continue;
+                }
+                if channel.message_encoding != "cdr" {
+                    if !skipped.contains(&channel.topic.as_str()) {
+                        skipped.push(&channel.topic);
+                        report.warnings.push(format!(
+                            "{}: topic {} has message encoding `{}`, not CDR: skipped",
+                            path.display(),
+                            channel.topic,
+                            channel.message_encoding
+                        ));
+                    }
+                    continue;
+                }
+                match topics.iter_mut().find(|t| t.name == channel.topic) {
+                    Some(t) => t.message_count += count,
+                    None => topics.push(TopicInfo {
+                        name: channel.topic.clone(),
+                        type_name: channel
+                            .schema
+                            .as_ref()
+                            .map(|s| s.name.clone())
+                            .unwrap_or_default(),
+                        message_count: count,
+                    }),
+                }
+            }
+        }
+        topics.sort_by(|a, b| a.name.cmp(&b.name));
+        Some((topics, report))
     }
 }
 

@@ -404,3 +404,45 @@ fn topics_that_are_not_cdr_are_skipped_with_one_warning() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The topic list comes from the summary section of a whole file: it must say what
+/// reading every message says (a declared topic without messages is not listed).
+#[test]
+fn topics_from_the_summary_equal_counting_the_messages() {
+    let bag = temp("summary");
+    let mut w = BagWriter::create(&bag).unwrap();
+    w.add_topic::<Bool>("/never", trav_rosbag::mcap_bag::Durability::Volatile)
+        .unwrap();
+    for i in 0..300u64 {
+        w.write("/flag", i * 1_000_000, &Bool { data: i % 3 == 0 })
+            .unwrap();
+        if i % 7 == 0 {
+            let text = StringMsg {
+                data: format!("note {i}"),
+            };
+            w.write("/notes", i * 1_000_000 + 1, &text).unwrap();
+        }
+    }
+    let dir = w.finish().unwrap();
+    let reader = BagReader::open(&dir).unwrap();
+    let mut counted: Vec<(String, String, u64)> = Vec::new();
+    reader
+        .for_each(None, None, |m| {
+            match counted.iter_mut().find(|c| c.0 == m.topic) {
+                Some(c) => c.2 += 1,
+                None => counted.push((m.topic, m.type_name, 1)),
+            }
+            Ok(())
+        })
+        .unwrap();
+    counted.sort();
+    let (topics, report) = reader.topics().unwrap();
+    assert!(report.warnings.is_empty(), "{:?}", report.warnings);
+    let listed: Vec<(String, String, u64)> = topics
+        .into_iter()
+        .map(|t| (t.name, t.type_name, t.message_count))
+        .collect();
+    assert_eq!(listed, counted);
+    assert_eq!(listed.len(), 2);
+    std::fs::remove_dir_all(&bag).ok();
+}
