@@ -60,6 +60,16 @@ pub trait Encoder: Send + Sync {
     /// patch-major). An empty batch is fine and does nothing.
     fn encode_into(&self, patches: &[f32], out: &mut [f32]) -> Result<(), EncodeError>;
 
+    /// The bytes this encoder's output for `patch` is a function of, written into
+    /// `codes` ([`PATCH_LEN`] of them), when it has such a form: the int8 engine's 8-bit
+    /// input codes. Two patches with equal codes encode to the same bits, so a cache can
+    /// keep a latent whose patch changed only below the codes' steps (a 3 mm change of a
+    /// height read in 1 cm steps). `false` (the default): no such form, `codes` untouched.
+    fn input_codes(&self, patch: &[f32], codes: &mut [u8]) -> bool {
+        let _ = (patch, codes);
+        false
+    }
+
     /// Convenience wrapper around [`Encoder::encode_into`] that allocates the output.
     fn encode(&self, patches: &[f32]) -> Result<Vec<f32>, EncodeError> {
         let n = check_batch(patches, &[], 0)?;

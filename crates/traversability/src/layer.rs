@@ -26,6 +26,8 @@ use crate::distance::Centres;
 use crate::kernel::{centre_kernel, score};
 use crate::lattice::{Lattice, State, Window};
 use crate::merge::{MergedLayer, Placement};
+use crate::patches::InputLayers;
+use crate::reuse::same_codes;
 
 /// Name of the output layer: scores in [0, 1], NaN where the map is unknown or no
 /// window could be scored.
@@ -50,6 +52,9 @@ pub struct UpdateStats {
     pub windows: usize,
     /// Windows (re-)encoded this update.
     pub encoded: usize,
+    /// Windows with changed cells that kept their latent: the encoder's input codes
+    /// were unchanged ([`crate::reuse`]).
+    pub reused: usize,
     /// Windows with too many unknown cells to score.
     pub skipped: usize,
     /// Windows searched against every subcluster / only against new or moved ones.
@@ -182,9 +187,14 @@ impl TraversabilityLayer {
         };
         let max_unknown = self.max_unknown_cells as u32;
         let mut todo = Vec::new();
+        // Of those, the ones that had a latent: candidates to keep it.
+        let mut had_latent = Vec::new();
         for i in 0..lat.len() {
             let (ix, iy) = local(lat.position(i));
             if lat.windows[i].state == State::New || dirty.in_window(ix, iy) > 0 {
+                if lat.windows[i].has_latent() {
+                    had_latent.push(i);
+                }
                 lat.windows[i] = Window::NEW;
                 // `read` would count the same cells and refuse: not copied.
                 if unknown.in_window(ix, iy) > max_unknown {
@@ -194,8 +204,45 @@ impl TraversabilityLayer {
                 }
             }
         }
-        // The model: which subclusters are new or moved since the last update.
         let centres = Centres::from_f64(model.dim(), &model.centers());
+        // Changed windows whose encoder input codes did not change keep their latent
+        // (searched against every subcluster, as an encoded one is).
+        if let Some(p) = self.previous.as_ref().filter(|_| !had_latent.is_empty()) {
+            let before = InputLayers::view(&p.inputs, p.nx);
+            let shift = (offset.0 - p.offset.0, offset.1 - p.offset.1);
+            let cells: Vec<(usize, usize)> =
+                had_latent.iter().map(|&i| local(lat.position(i))).collect();
+            let same = same_codes(
+                encoder,
+                &inputs,
+                &before,
+                shift,
+                self.max_unknown_cells,
+                &cells,
+            );
+            let kept: Vec<usize> = had_latent
+                .iter()
+                .zip(&same)
+                .filter(|(_, &same)| same)
+                .map(|(&i, _)| i)
+                .collect();
+            let lat_ref = &*lat;
+            let found: Vec<Option<(f32, usize)>> = kept
+                .par_iter()
+                .map(|&i| centres.nearest(lat_ref.latent(i)))
+                .collect();
+            for (&i, best) in kept.iter().zip(found) {
+                let e = &mut lat.windows[i];
+                e.state = State::Fresh;
+                e.dist2 = best.map_or(f32::INFINITY, |b| b.0);
+                e.nearest = best.map(|b| b.1 as u32);
+            }
+            stats.reused = kept.len();
+            // `todo` and `kept` are both in lattice order.
+            let mut kept = kept.iter().peekable();
+            todo.retain(|i| kept.next_if_eq(&i).is_none());
+        }
+        // The model: which subclusters are new or moved since the last update.
         let bits = |c: &[f32]| c.iter().map(|v| v.to_bits()).collect::<Vec<u32>>();
         let new_index: HashMap<Vec<u32>, usize> = (0..centres.len())
             .map(|i| (bits(centres.get(i)), i))

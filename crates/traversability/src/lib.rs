@@ -21,6 +21,7 @@ pub mod learner;
 pub mod merge;
 pub mod patches;
 pub mod pipeline;
+pub mod reuse;
 
 pub use config::LayerConfig;
 pub use geometry::{

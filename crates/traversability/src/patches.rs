@@ -44,6 +44,15 @@ impl<'a> InputLayers<'a> {
         }
     }
 
+    /// Already quantised layers, borrowed (a previous update's snapshot).
+    pub fn view(layers: &'a [Vec<f32>; PATCH_CHANNELS], nx: usize) -> InputLayers<'a> {
+        InputLayers {
+            layers: [&layers[0], &layers[1], &layers[2], &layers[3]].map(|l| Cow::Borrowed(&l[..])),
+            nx,
+            quantised: true,
+        }
+    }
+
     /// Channel `c`'s values (quantised if built by [`quantised`](Self::quantised)).
     pub fn layer(&self, c: usize) -> &[f32] {
         &self.layers[c]

@@ -280,3 +280,60 @@ fn impossible_layer_configurations_are_refused() {
         .to_string();
     assert!(e.contains("32-d") && e.contains("3-d"), "{e}");
 }
+
+/// The int8 engine reads heights in 1 cm steps: a few millimetres of change leave most
+/// windows' input codes as they were, and those windows keep their latents — still
+/// equal, bit for bit, to a full recompute.
+#[test]
+fn windows_whose_input_codes_did_not_change_keep_their_latents_exactly() {
+    let encoder = trav_encoder::QuantisedVae::default_model().unwrap();
+    let config = LayerConfig::default();
+    let learner = Learner::new(&config).unwrap();
+    let mut experience = model(&encoder);
+    let g = GridGeometry::new(0.1, Size::new(90, 60), [0.0, 0.0]).unwrap();
+    let mut map = new_map(g, "map");
+    paint(&mut map, (0, 0), 45, false);
+    let learned = learner
+        .learn(
+            &map,
+            &[window_at(10, 20), window_at(50, 30)],
+            &mut experience,
+            &encoder,
+        )
+        .unwrap();
+    assert_eq!(learned.inserted, 2);
+    let mut layer = TraversabilityLayer::new(config.clone()).unwrap();
+    layer.update(&mut map, &experience, &encoder).unwrap();
+    let (mut reused, mut encoded) = (0, 0);
+    for step in 0..6 {
+        // A slow rise of 3 mm per update under part of the map: every window over it
+        // changed, and its codes only every few steps.
+        {
+            let mut e = map.layer_mut(ELEVATION).unwrap();
+            for iy in 15..40 {
+                for ix in 20..60 {
+                    *e.get_mut(Index::new(ix, iy)).unwrap() += 0.003 * ((ix % 3) as f32);
+                }
+            }
+        }
+        if step == 3 {
+            map.shift_by(2, -1);
+            paint(&mut map, (2, -1), 45, true);
+        }
+        let stats = layer.update(&mut map, &experience, &encoder).unwrap();
+        let mut fresh_map = map.clone();
+        TraversabilityLayer::new(config.clone())
+            .unwrap()
+            .update(&mut fresh_map, &experience, &encoder)
+            .unwrap();
+        eprintln!("step {step}: {stats:?}");
+        assert!(
+            same_layer(&map, &fresh_map),
+            "step {step}: incremental differs from full"
+        );
+        reused += stats.reused;
+        encoded += stats.encoded;
+    }
+    assert!(reused > 0, "no window kept its latent");
+    assert!(encoded > 0, "no window's codes changed");
+}

@@ -623,6 +623,16 @@ impl Encoder for QuantisedVae {
         "vae-int8"
     }
 
+    /// The codes `encode_chunk_body` quantises a finite patch to (a patch with a NaN
+    /// encodes to NaN whatever its other values: no codes).
+    fn input_codes(&self, patch: &[f32], codes: &mut [u8]) -> bool {
+        if patch.len() != PATCH_LEN || codes.len() != PATCH_LEN || !patch_is_finite(patch) {
+            return false;
+        }
+        quantise_input(patch, codes);
+        true
+    }
+
     fn encode_into(&self, patches: &[f32], out: &mut [f32]) -> Result<(), EncodeError> {
         let latent = self.arch.latent;
         check_batch(patches, out, latent)?;
@@ -644,6 +654,50 @@ impl Encoder for QuantisedVae {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// What `input_codes` promises: patches with equal codes encode to the same bits,
+    /// whatever else differs (here heights moved by less than their 1 cm step).
+    #[test]
+    fn patches_with_equal_input_codes_encode_to_the_same_bits() {
+        let q = QuantisedVae::default_model().unwrap();
+        let mut batch = vec![0.0; 3 * PATCH_LEN];
+        draw_patch(
+            &TextureSet::default(),
+            &Augment::default(),
+            5,
+            &mut batch[..PATCH_LEN],
+        );
+        let (first, rest) = batch.split_at_mut(PATCH_LEN);
+        rest[..PATCH_LEN].copy_from_slice(first);
+        rest[PATCH_LEN..].copy_from_slice(first);
+        // Second patch: heights nudged by 0.1 mm (same codes); third: one cell 5 cm up.
+        for h in &mut rest[3 * PLANE..PATCH_LEN] {
+            *h += 1e-4;
+        }
+        rest[PATCH_LEN + 3 * PLANE + 40] += 0.05;
+        let codes: Vec<Vec<u8>> = batch
+            .chunks_exact(PATCH_LEN)
+            .map(|p| {
+                let mut c = vec![0u8; PATCH_LEN];
+                assert!(q.input_codes(p, &mut c));
+                c
+            })
+            .collect();
+        assert_eq!(codes[0], codes[1]);
+        assert_ne!(codes[0], codes[2]);
+        let latents = q.encode(&batch).unwrap();
+        let bits = |i: usize| -> Vec<u32> {
+            latents[i * q.dim()..(i + 1) * q.dim()]
+                .iter()
+                .map(|v| v.to_bits())
+                .collect()
+        };
+        assert_eq!(bits(0), bits(1));
+        assert_ne!(bits(0), bits(2));
+        let mut nan = batch[..PATCH_LEN].to_vec();
+        nan[7] = f32::NAN;
+        assert!(!q.input_codes(&nan, &mut vec![0u8; PATCH_LEN]));
+    }
 
     #[test]
     fn int8_latents_are_close_to_f32_and_identical_on_both_kernels() {
