@@ -36,7 +36,7 @@ mod vnni;
 use rayon::prelude::*;
 
 pub use gemm::Kernel;
-use gemm::{PackedB, Session};
+use gemm::{PackedB, Session, M_BLOCK};
 
 use crate::patch::PLANE;
 use crate::train::{draw_patch, Augment, TextureSet};
@@ -237,8 +237,11 @@ impl QuantisedVae {
     fn encode_chunk_body(&self, patches: &[f32], out: &mut [f32], s: &mut Scratch) {
         let n = patches.len() / PATCH_LEN;
         let latent = self.arch.latent;
+        // Patches computed: `n` rounded up to whole GEMM blocks (a learner's batch of
+        // two costs a block of 32, not a chunk of 64).
+        let count = n.next_multiple_of(M_BLOCK).clamp(M_BLOCK, CHUNK);
         let mut finite = [true; CHUNK];
-        for (p, dst) in s.input.chunks_exact_mut(PATCH_LEN).enumerate() {
+        for (p, dst) in s.input.chunks_exact_mut(PATCH_LEN).take(count).enumerate() {
             match patches.get(p * PATCH_LEN..(p + 1) * PATCH_LEN) {
                 Some(patch) if patch_is_finite(patch) => quantise_input(patch, dst),
                 Some(_) => {
@@ -250,21 +253,45 @@ impl QuantisedVae {
         }
         let session = Session::begin(self.kernel);
         let [c0, c1, c2] = &self.convs;
-        conv(&session, c0, &s.input, &mut s.cols, &mut s.acc, &mut s.act0);
-        conv(&session, c1, &s.act0, &mut s.cols, &mut s.acc, &mut s.act1);
-        conv(&session, c2, &s.act1, &mut s.cols, &mut s.acc, &mut s.act2);
+        conv(
+            &session,
+            c0,
+            count,
+            &s.input,
+            &mut s.cols,
+            &mut s.acc,
+            &mut s.act0,
+        );
+        conv(
+            &session,
+            c1,
+            count,
+            &s.act0,
+            &mut s.cols,
+            &mut s.acc,
+            &mut s.act1,
+        );
+        conv(
+            &session,
+            c2,
+            count,
+            &s.act1,
+            &mut s.cols,
+            &mut s.acc,
+            &mut s.act2,
+        );
         let flat = self.arch.flat();
         let a = if self.head.k_pad == flat {
             &s.act2[..]
         } else {
-            for p in 0..CHUNK {
+            for p in 0..count {
                 let row = &mut s.cols[p * self.head.k_pad..(p + 1) * self.head.k_pad];
                 row[..flat].copy_from_slice(&s.act2[p * flat..(p + 1) * flat]);
                 row[flat..].fill(0);
             }
             &s.cols[..]
         };
-        session.gemm(CHUNK, a, &self.head, &mut s.acc);
+        session.gemm(count, a, &self.head, &mut s.acc);
         let n_pad = self.head.n_pad;
         for p in 0..n {
             let dst = &mut out[p * latent..(p + 1) * latent];
@@ -296,12 +323,14 @@ fn group_rows(positions: usize) -> usize {
     (ROWS_PER_GEMM / positions).clamp(1, CHUNK) * positions
 }
 
-/// One convolution over a chunk, a group of patches at a time: im2col of the group's
-/// output rows, one GEMM, requantisation.
+/// One convolution over the first `count` patches of a chunk (a multiple of
+/// [`M_BLOCK`]), a group of patches at a time: im2col of the group's output rows, one
+/// GEMM, requantisation.
 #[inline(always)]
 fn conv(
     session: &Session,
     conv: &QuantisedConv,
+    count: usize,
     input: &[u8],
     cols: &mut [u8],
     acc: &mut [i32],
@@ -315,10 +344,10 @@ fn conv(
     let group = rows / positions;
     let image = side * side * cin;
     let span = 4 * cin;
-    for (g, images) in input[..CHUNK * image]
-        .chunks_exact(group * image)
-        .enumerate()
-    {
+    for (g, images) in input[..count * image].chunks(group * image).enumerate() {
+        // The last group is short when `count` is: still whole blocks of rows.
+        let full_rows = rows;
+        let rows = images.len() / image * positions;
         let mut rows_out = cols.chunks_exact_mut(k_pad);
         for img in images.chunks_exact(image) {
             for oy in 0..oside {
@@ -360,7 +389,7 @@ fn conv(
             }
         }
         session.gemm(rows, cols, &conv.weight, acc);
-        let out = &mut out[g * rows * cout..(g + 1) * rows * cout];
+        let out = &mut out[g * full_rows * cout..][..rows * cout];
         let rows = acc
             .chunks_exact(n_pad)
             .zip(out.chunks_exact_mut(cout))
@@ -697,6 +726,40 @@ mod tests {
         let mut nan = batch[..PATCH_LEN].to_vec();
         nan[7] = f32::NAN;
         assert!(!q.input_codes(&nan, &mut vec![0u8; PATCH_LEN]));
+    }
+
+    /// A chunk computes only the GEMM blocks its patches need (32 or 64 patches): a
+    /// patch's bits do not depend on how many came with it, on every kernel here.
+    #[test]
+    fn a_patch_encodes_to_the_same_bits_in_any_batch_size() {
+        let mut batch = vec![0.0; 150 * PATCH_LEN];
+        for (i, p) in batch.chunks_exact_mut(PATCH_LEN).enumerate() {
+            draw_patch(
+                &TextureSet::default(),
+                &Augment::default(),
+                40 + i as u64,
+                p,
+            );
+        }
+        for kernel in Kernel::available() {
+            let q = QuantisedVae::default_model()
+                .unwrap()
+                .with_kernel(kernel)
+                .unwrap();
+            let d = q.dim();
+            let full = q.encode(&batch).unwrap();
+            for (start, len) in [(0, 1), (5, 2), (31, 32), (64, 33), (100, 50), (149, 1)] {
+                let part = q
+                    .encode(&batch[start * PATCH_LEN..(start + len) * PATCH_LEN])
+                    .unwrap();
+                assert_eq!(
+                    part,
+                    full[start * d..(start + len) * d],
+                    "{kernel:?}: patches {start}..{}",
+                    start + len
+                );
+            }
+        }
     }
 
     #[test]
