@@ -71,23 +71,51 @@ fn write_nav2_map(map: &GridMap, tau: f32, dir: &Path) -> Result<()> {
     Ok(())
 }
 
+/// A message for the output bag, at its log time.
+enum Output {
+    Occupancy(u64, OccupancyGrid),
+    GridMap(u64, GridMapMsg),
+}
+
+/// Output messages waiting for the writer (a GridMap of a 40 m map is ≈ 5 MB).
+const WRITE_AHEAD: usize = 4;
+
 /// The maps after a layer update: an OccupancyGrid always, a GridMap when
-/// `period_ns` has passed since the last one.
+/// `period_ns` has passed since the last one. They are built from the map here and
+/// serialised, compressed and written on the writer's thread, while this one goes on.
 fn publish(
-    writer: &mut BagWriter,
+    out: &std::sync::mpsc::SyncSender<Output>,
     map: &GridMap,
     t: u64,
     last_grid_map: &mut Option<u64>,
     period_ns: u64,
 ) -> Result<()> {
+    let stopped = || anyhow::anyhow!("the output bag's writer stopped");
     let occ = map.to_occupancy_grid_inverted(TRAVERSABILITY, 0.0, 1.0)?;
-    writer.write(TOPIC_OCCUPANCY, t, &OccupancyGrid::from(&occ))?;
+    out.send(Output::Occupancy(t, OccupancyGrid::from(&occ)))
+        .map_err(|_| stopped())?;
     if last_grid_map.is_none_or(|last| t.saturating_sub(last) >= period_ns) {
         let msg = map.to_grid_map_msg(None)?;
-        writer.write(TOPIC_GRID_MAP, t, &GridMapMsg::from(&msg))?;
+        out.send(Output::GridMap(t, GridMapMsg::from(&msg)))
+            .map_err(|_| stopped())?;
         *last_grid_map = Some(t);
     }
     Ok(())
+}
+
+/// Writes what `publish` sends, until the sender is dropped; the writer back, or the
+/// first write error.
+fn write_outputs(
+    mut writer: BagWriter,
+    messages: std::sync::mpsc::Receiver<Output>,
+) -> Result<BagWriter> {
+    for m in messages {
+        match m {
+            Output::Occupancy(t, msg) => writer.write(TOPIC_OCCUPANCY, t, &msg)?,
+            Output::GridMap(t, msg) => writer.write(TOPIC_GRID_MAP, t, &msg)?,
+        }
+    }
+    Ok(writer)
 }
 
 #[derive(serde::Serialize)]
@@ -141,27 +169,48 @@ pub fn run(o: Options) -> Result<()> {
     let tau = config.traversability.tau;
     let mut last_grid_map: Option<u64> = None;
     let mut last_update: Option<u64> = None;
-    let end = replay(&reader, &inputs, &mut pipeline, &bar, &mut |pipeline, t| {
-        last_update = Some(t);
-        publish(
-            &mut writer,
-            pipeline.map(),
-            t,
-            &mut last_grid_map,
-            period_ns,
-        )
+    let (end, written) = std::thread::scope(|scope| -> Result<_> {
+        let (out, messages) = std::sync::mpsc::sync_channel(WRITE_AHEAD);
+        let writing = scope.spawn(move || write_outputs(writer, messages));
+        let end = replay(&reader, &inputs, &mut pipeline, &bar, &mut |pipeline, t| {
+            last_update = Some(t);
+            publish(&out, pipeline.map(), t, &mut last_grid_map, period_ns)
+        });
+        let mut end = match end {
+            Ok(end) => end,
+            Err(e) => {
+                drop(out);
+                let _ = writing.join();
+                return Err(e);
+            }
+        };
+        // The final maps always reach the bag, whatever the GridMap period.
+        if let Some(t) = last_update.filter(|t| last_grid_map.is_none_or(|g| g < *t)) {
+            let msg = pipeline.map().to_grid_map_msg(None)?;
+            if out
+                .send(Output::GridMap(t, GridMapMsg::from(&msg)))
+                .is_err()
+                && end.failure.is_none()
+            {
+                end.failure = Some(anyhow::anyhow!("the output bag's writer stopped"));
+            }
+        }
+        drop(out);
+        let written = writing
+            .join()
+            .map_err(|_| anyhow::anyhow!("the output bag's writer panicked"))?;
+        Ok((end, written))
     })?;
     let span = end.span;
     let mut failure = end.failure;
-    // The final maps always reach the bag, whatever the GridMap period.
-    if let Some(t) = last_update.filter(|t| last_grid_map.is_none_or(|g| g < *t)) {
-        let msg = pipeline.map().to_grid_map_msg(None)?;
-        if let Err(e) = writer.write(TOPIC_GRID_MAP, t, &GridMapMsg::from(&msg)) {
-            failure.get_or_insert(e.into());
-        }
-    }
     bar.finish_and_clear();
-    writer.finish()?;
+    match written {
+        Ok(writer) => {
+            writer.finish()?;
+        }
+        // The writer's own error says why publishing stopped.
+        Err(e) => failure = Some(e),
+    }
 
     let map = pipeline.map();
     let stats = pipeline.stats();
