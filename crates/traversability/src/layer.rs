@@ -126,8 +126,11 @@ impl TraversabilityLayer {
                 model: model.dim(),
             });
         }
-        let out = self.compute(map, model, encoder)?;
-        let (stats, layer) = out;
+        // An update that fails half-way has moved some caches and not others (the
+        // merge's placement, not the tiles it had to redo): start afresh next time.
+        let (stats, layer) = self
+            .compute(map, model, encoder)
+            .inspect_err(|_| self.reset())?;
         map.insert_layer(TRAVERSABILITY, layer)?;
         Ok(stats)
     }
