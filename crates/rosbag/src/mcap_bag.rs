@@ -435,14 +435,7 @@ impl BagReader {
         }
         let mut topics: Vec<TopicInfo> = Vec::new();
         let report = self.for_each_in_file_order(None, None, |m| {
-            match topics.iter_mut().find(|t| t.name == m.topic) {
-                Some(t) => t.message_count += 1,
-                None => topics.push(TopicInfo {
-                    name: m.topic,
-                    type_name: m.type_name,
-                    message_count: 1,
-                }),
-            }
+            count_messages(&mut topics, &m.topic, || m.type_name, 1);
             Ok(())
         })?;
         topics.sort_by(|a, b| a.name.cmp(&b.name));
@@ -473,41 +466,68 @@ impl BagReader {
                 .ok()?
                 .ok()??;
             let stats = summary.stats?;
-            let mut skipped: Vec<&str> = Vec::new();
+            let mut skipped: Vec<String> = Vec::new();
             for (id, &count) in &stats.channel_message_counts {
                 let channel = summary.channels.get(id)?;
-                if count == 0 {
+                if count == 0 || !is_cdr(path, channel, &mut skipped, &mut report) {
                     continue;
                 }
-                if channel.message_encoding != "cdr" {
-                    if !skipped.contains(&channel.topic.as_str()) {
-                        skipped.push(&channel.topic);
-                        report.warnings.push(format!(
-                            "{}: topic {} has message encoding `{}`, not CDR: skipped",
-                            path.display(),
-                            channel.topic,
-                            channel.message_encoding
-                        ));
-                    }
-                    continue;
-                }
-                match topics.iter_mut().find(|t| t.name == channel.topic) {
-                    Some(t) => t.message_count += count,
-                    None => topics.push(TopicInfo {
-                        name: channel.topic.clone(),
-                        type_name: channel
-                            .schema
-                            .as_ref()
-                            .map(|s| s.name.clone())
-                            .unwrap_or_default(),
-                        message_count: count,
-                    }),
-                }
+                count_messages(&mut topics, &channel.topic, || type_name(channel), count);
             }
         }
         topics.sort_by(|a, b| a.name.cmp(&b.name));
         Some((topics, report))
     }
+}
+
+/// Adds `count` messages of `topic` to `topics` (its type, from `type_name`, when the
+/// topic is new).
+fn count_messages(
+    topics: &mut Vec<TopicInfo>,
+    topic: &str,
+    type_name: impl FnOnce() -> String,
+    count: u64,
+) {
+    match topics.iter_mut().find(|t| t.name == topic) {
+        Some(t) => t.message_count += count,
+        None => topics.push(TopicInfo {
+            name: topic.to_owned(),
+            type_name: type_name(),
+            message_count: count,
+        }),
+    }
+}
+
+/// Whether `channel` carries CDR, the only encoding read; the first time a topic does
+/// not, a warning naming it (`skipped` remembers which were named).
+fn is_cdr(
+    path: &Path,
+    channel: &mcap::Channel<'_>,
+    skipped: &mut Vec<String>,
+    report: &mut ReadReport,
+) -> bool {
+    if channel.message_encoding == "cdr" {
+        return true;
+    }
+    if !skipped.contains(&channel.topic) {
+        skipped.push(channel.topic.clone());
+        report.warnings.push(format!(
+            "{}: topic {} has message encoding `{}`, not CDR: skipped",
+            path.display(),
+            channel.topic,
+            channel.message_encoding
+        ));
+    }
+    false
+}
+
+/// The ROS type of a channel: its schema's name (`""` without a schema).
+fn type_name(channel: &mcap::Channel<'_>) -> String {
+    channel
+        .schema
+        .as_ref()
+        .map(|s| s.name.clone())
+        .unwrap_or_default()
 }
 
 /// The messages of one MCAP file, in file order.
@@ -578,26 +598,12 @@ fn mcap_for_each(
         if time_range_ns.is_some_and(|(a, b)| message.log_time < a || message.log_time > b) {
             continue;
         }
-        if channel.message_encoding != "cdr" {
-            if !skipped.contains(&channel.topic) {
-                skipped.push(channel.topic.clone());
-                report.warnings.push(format!(
-                    "{}: topic {} has message encoding `{}`, not CDR: skipped",
-                    path.display(),
-                    channel.topic,
-                    channel.message_encoding
-                ));
-            }
+        if !is_cdr(path, channel, &mut skipped, report) {
             continue;
         }
-        let type_name = channel
-            .schema
-            .as_ref()
-            .map(|s| s.name.clone())
-            .unwrap_or_default();
         visit(BagMessage {
             topic: channel.topic.clone(),
-            type_name,
+            type_name: type_name(channel),
             log_time_ns: message.log_time,
             data: message.data.into_owned(),
         })?;
