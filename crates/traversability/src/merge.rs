@@ -230,28 +230,55 @@ impl MergedLayer {
                                 continue;
                             }
                             let ix = ((lattice.x0 + col as i64) * s - offset.0) as usize;
-                            let (cx0, cx1) = (ix.max(x0), (ix + n).min(x1));
-                            for y in iy.max(y0)..(iy + n).min(y1) {
-                                let k = &kernel[(y - iy) * n + cx0 - ix..(y - iy) * n + cx1 - ix];
-                                let dst = &mut band[(y - y0) * nx + cx0..(y - y0) * nx + cx1];
-                                for (d, k) in dst.iter_mut().zip(k) {
-                                    *d = d.max(sc * k);
-                                }
-                            }
+                            let clip = Clip {
+                                x: x0..x1,
+                                y: y0..y1,
+                            };
+                            spread(band, nx, &clip, sc, kernel, n, (ix, iy));
                         }
                     }
                 }
             });
+        let whole = Clip { x: 0..nx, y: 0..ny };
         for &(wx, wy) in &dirty.raised {
             let sc = lattice.merged[lattice.index(wx, wy)];
             let (ix, iy) = dirty.at.min_cell(wx, wy);
-            let (ix, iy) = (ix as usize, iy as usize);
-            for y in 0..n {
-                let dst = &mut self.values[(iy + y) * nx + ix..(iy + y) * nx + ix + n];
-                for (d, k) in dst.iter_mut().zip(&kernel[y * n..(y + 1) * n]) {
-                    *d = d.max(sc * k);
-                }
-            }
+            spread(
+                &mut self.values,
+                nx,
+                &whole,
+                sc,
+                kernel,
+                n,
+                (ix as usize, iy as usize),
+            );
+        }
+    }
+}
+
+/// The map cells an update may write: columns `x`, rows `y`.
+struct Clip {
+    x: Range<usize>,
+    y: Range<usize>,
+}
+
+/// Max-merges `score · kernel` of the window whose min cell is `(ix, iy)` into the cells
+/// of `rows` (`nx` a row, its first row map row `clip.y.start`) that `clip` holds.
+fn spread(
+    rows: &mut [f32],
+    nx: usize,
+    clip: &Clip,
+    score: f32,
+    kernel: &[f32],
+    n: usize,
+    (ix, iy): (usize, usize),
+) {
+    let (x0, x1) = (ix.max(clip.x.start), (ix + n).min(clip.x.end));
+    for y in iy.max(clip.y.start)..(iy + n).min(clip.y.end) {
+        let k = &kernel[(y - iy) * n + x0 - ix..(y - iy) * n + x1 - ix];
+        let row = (y - clip.y.start) * nx;
+        for (d, k) in rows[row + x0..row + x1].iter_mut().zip(k) {
+            *d = d.max(score * k);
         }
     }
 }
