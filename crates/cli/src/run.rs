@@ -90,17 +90,21 @@ fn publish(
     last_grid_map: &mut Option<u64>,
     period_ns: u64,
 ) -> Result<()> {
-    let stopped = || anyhow::anyhow!("the output bag's writer stopped");
     let occ = map.to_occupancy_grid_inverted(TRAVERSABILITY, 0.0, 1.0)?;
     out.send(Output::Occupancy(t, OccupancyGrid::from(&occ)))
-        .map_err(|_| stopped())?;
+        .map_err(|_| writer_stopped())?;
     if last_grid_map.is_none_or(|last| t.saturating_sub(last) >= period_ns) {
         let msg = map.to_grid_map_msg(None)?;
         out.send(Output::GridMap(t, GridMapMsg::from(&msg)))
-            .map_err(|_| stopped())?;
+            .map_err(|_| writer_stopped())?;
         *last_grid_map = Some(t);
     }
     Ok(())
+}
+
+/// A send to the writer failed: it returned (its own error says why).
+fn writer_stopped() -> anyhow::Error {
+    anyhow::anyhow!("the output bag's writer stopped")
 }
 
 /// Writes what `publish` sends, until the sender is dropped; the writer back, or the
@@ -192,7 +196,7 @@ pub fn run(o: Options) -> Result<()> {
                 .is_err()
                 && end.failure.is_none()
             {
-                end.failure = Some(anyhow::anyhow!("the output bag's writer stopped"));
+                end.failure = Some(writer_stopped());
             }
         }
         drop(out);
