@@ -84,31 +84,41 @@ impl<'a> InputLayers<'a> {
                 }
             }
         }
-        let unknown = |k: usize| (0..PATCH_CHANNELS).any(|c| out[c * n * n + k].is_nan());
-        // Fast path: no unknown cell (a check on the bits that vectorises; a sum in
-        // order would wait on 1 024 dependent additions).
-        if trav_encoder::patch_is_finite(out) {
+        // Which cells are unknown, channel planes OR-ed together, and how many: plain
+        // loops over whole planes, which vectorise (this runs for every window read,
+        // and windows near the edge of what the sensors saw have a few unknown cells).
+        const CELLS: usize = PATCH_SIZE * PATCH_SIZE;
+        let mut unknown = [0u8; CELLS];
+        for plane in out.chunks_exact(CELLS) {
+            for (u, v) in unknown.iter_mut().zip(plane) {
+                *u |= v.is_nan() as u8;
+            }
+        }
+        let missing: usize = unknown.iter().map(|&u| u as usize).sum();
+        if missing == 0 {
             return true;
         }
-        let missing = (0..n * n).filter(|&k| unknown(k)).count();
         if missing > max_unknown {
             return false;
         }
-        if missing > 0 {
-            let mask: Vec<bool> = (0..n * n).map(unknown).collect();
-            for c in 0..PATCH_CHANNELS {
-                let plane = &mut out[c * n * n..(c + 1) * n * n];
-                let (sum, count) = plane
-                    .iter()
-                    .zip(&mask)
-                    .filter(|(_, &m)| !m)
-                    .fold((0.0f64, 0usize), |(s, k), (v, _)| (s + *v as f64, k + 1));
-                let mean = (sum / count.max(1) as f64) as f32;
-                for (v, &m) in plane.iter_mut().zip(&mask) {
-                    if m {
-                        *v = mean;
-                    }
-                }
+        // Each channel's mean over the known cells: an f64 sum in cell order (adding
+        // 0 for an unknown cell leaves it as skipping it would: the sum starts at +0
+        // and so is never −0), the four channels' sums side by side so that their
+        // additions overlap.
+        let (mut sums, known) = ([0.0f64; PATCH_CHANNELS], (CELLS - missing).max(1) as f64);
+        for (k, &u) in unknown.iter().enumerate() {
+            for (c, sum) in sums.iter_mut().enumerate() {
+                *sum += if u == 0 {
+                    out[c * CELLS + k] as f64
+                } else {
+                    0.0
+                };
+            }
+        }
+        for (plane, sum) in out.chunks_exact_mut(CELLS).zip(sums) {
+            let mean = (sum / known) as f32;
+            for (v, &u) in plane.iter_mut().zip(&unknown) {
+                *v = if u == 0 { *v } else { mean };
             }
         }
         true
@@ -128,4 +138,79 @@ pub fn quantise(c: usize, v: f32) -> f32 {
         (1000.0, 1.0 / 1000.0)
     };
     (((v as f64 * scale + MAGIC) - MAGIC) * step) as f32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A window with a few unknown cells (one unknown in a single channel only) reads
+    /// with those cells filled, in every channel, by the mean of that channel's cells
+    /// known in all channels; one unknown cell more than allowed and it is refused.
+    #[test]
+    fn unknown_cells_are_filled_with_the_known_cells_mean_or_the_window_refused() {
+        let (nx, ny) = (20usize, 18usize);
+        let mut layers: [Vec<f32>; PATCH_CHANNELS] = std::array::from_fn(|c| {
+            (0..nx * ny)
+                .map(|i| {
+                    quantise(
+                        c,
+                        if c < 3 {
+                            (i % 97) as f32 / 97.0
+                        } else {
+                            3.0 + 0.01 * i as f32
+                        },
+                    )
+                })
+                .collect()
+        });
+        let (ix, iy) = (3usize, 1usize);
+        let cell = |x: usize, y: usize| (iy + y) * nx + ix + x;
+        // Unknown: two cells in every channel, one in the elevation only.
+        let holes = [cell(0, 0), cell(7, 9), cell(15, 15)];
+        for &h in &holes[..2] {
+            for layer in &mut layers {
+                layer[h] = f32::NAN;
+            }
+        }
+        layers[3][holes[2]] = f32::NAN;
+        let inputs = InputLayers::view(&layers, nx);
+        let mut out = vec![0.0; PATCH_LEN];
+        assert!(
+            !inputs.read(ix, iy, 2, &mut out),
+            "three unknown cells, two allowed"
+        );
+        assert!(inputs.read(ix, iy, 3, &mut out));
+        let n = PATCH_SIZE;
+        for (c, layer) in layers.iter().enumerate() {
+            let known: Vec<f64> = (0..n * n)
+                .map(|k| cell(k % n, k / n))
+                .filter(|i| !holes.contains(i))
+                .map(|i| layer[i] as f64)
+                .collect();
+            let mean = (known.iter().sum::<f64>() / known.len() as f64) as f32;
+            for k in 0..n * n {
+                let i = cell(k % n, k / n);
+                let expected = if holes.contains(&i) { mean } else { layer[i] };
+                assert_eq!(
+                    out[c * n * n + k].to_bits(),
+                    expected.to_bits(),
+                    "channel {c}, cell {k}"
+                );
+            }
+        }
+        // No unknown cell: the window as it is.
+        for &h in &holes {
+            for (c, layer) in layers.iter_mut().enumerate() {
+                layer[h] = quantise(c, 0.5);
+            }
+        }
+        let inputs = InputLayers::view(&layers, nx);
+        assert!(inputs.read(ix, iy, 0, &mut out));
+        for (c, layer) in layers.iter().enumerate() {
+            for k in 0..n * n {
+                assert_eq!(out[c * n * n + k], layer[cell(k % n, k / n)]);
+            }
+        }
+    }
 }
