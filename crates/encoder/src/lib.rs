@@ -36,7 +36,7 @@ mod weights;
 pub use arch::{VaeArch, HEIGHT_SCALE_M, RGB_MEAN, RGB_SCALE};
 pub use error::{EncodeError, WeightsError};
 pub use handcrafted::{HandcraftedEncoder, HANDCRAFTED_FEATURES};
-pub use int8::{Kernel, QuantisedVae, CALIBRATION_PATCHES, HEIGHT_STEP_M};
+pub use int8::{calibration_text, Kernel, QuantisedVae, CALIBRATION_PATCHES, HEIGHT_STEP_M};
 pub use patch::{
     normalise_patch, patch_is_finite, relative_height, PATCH_CHANNELS, PATCH_LEN, PATCH_SIZE,
 };

@@ -126,7 +126,12 @@ impl QuantisedVae {
     /// calibration set (≈ 5 G multiply–adds in a fixed order, once per process for the
     /// shipped model); runs on the fastest kernel of this machine.
     pub fn new(f32_encoder: &VaeEncoder) -> Self {
-        let maxima = f32_encoder.activation_maxima(&calibration_patches());
+        Self::with_maxima(f32_encoder, &calibration_maxima(f32_encoder))
+    }
+
+    /// Quantises with activation maxima already measured (the shipped model's, kept
+    /// beside its weights).
+    fn with_maxima(f32_encoder: &VaeEncoder, maxima: &[Vec<f32>; 3]) -> Self {
         let act_scale: Vec<Vec<f32>> = maxima
             .iter()
             .map(|m| {
@@ -181,7 +186,15 @@ impl QuantisedVae {
         if let Some(m) = DEFAULT.get() {
             return Ok(m.clone());
         }
-        let model = QuantisedVae::new(&VaeEncoder::default_model()?);
+        let f32_encoder = VaeEncoder::default_model()?;
+        let maxima =
+            parse_calibration(SHIPPED_CALIBRATION, f32_encoder.arch()).map_err(|reason| {
+                crate::WeightsError::BadArchitecture {
+                    what: "the built-in VAE calibration (weights/vae-default.calibration)".into(),
+                    reason,
+                }
+            })?;
+        let model = QuantisedVae::with_maxima(&f32_encoder, &maxima);
         Ok(DEFAULT.get_or_init(|| model).clone())
     }
 
@@ -592,6 +605,63 @@ fn quantise_conv(
     }
 }
 
+/// The shipped model's activation maxima on the calibration set, as
+/// [`calibration_text`] writes them (`cargo run -p trav-encoder --example calibrate`).
+/// Why kept rather than measured at start-up: measuring takes ≈ 0.3 s of two cores in
+/// every process, and the kept bits do not depend on this machine's `exp`/`sin`/`cos`
+/// (see the module notes). A test checks they are what measuring gives.
+static SHIPPED_CALIBRATION: &str = include_str!("../../weights/vae-default.calibration");
+
+/// Each conv layer's per-channel maximum activation over the calibration set.
+fn calibration_maxima(f32_encoder: &VaeEncoder) -> [Vec<f32>; 3] {
+    f32_encoder.activation_maxima(&calibration_patches())
+}
+
+/// The calibration of `f32_encoder`, as text: a comment line, then one line per conv
+/// layer of its channels' maxima as the hexadecimal bits of an `f32` (exact, and
+/// readable by any language).
+pub fn calibration_text(f32_encoder: &VaeEncoder) -> String {
+    let mut text = String::from(
+        "# trav VAE int8 calibration: per conv layer, each channel's largest activation on the calibration set (f32 bits, hex)\n",
+    );
+    for layer in calibration_maxima(f32_encoder) {
+        let words: Vec<String> = layer
+            .iter()
+            .map(|v| format!("{:08x}", v.to_bits()))
+            .collect();
+        text.push_str(&words.join(" "));
+        text.push('\n');
+    }
+    text
+}
+
+/// Reads [`calibration_text`]'s format, checking it against `arch`'s channels.
+fn parse_calibration(text: &str, arch: VaeArch) -> Result<[Vec<f32>; 3], String> {
+    let lines: Vec<&str> = text
+        .lines()
+        .filter(|l| !l.trim().is_empty() && !l.starts_with('#'))
+        .collect();
+    if lines.len() != 3 {
+        return Err(format!("{} layers, expected 3", lines.len()));
+    }
+    let mut maxima: [Vec<f32>; 3] = Default::default();
+    for (i, (line, out)) in lines.iter().zip(&mut maxima).enumerate() {
+        *out = line
+            .split_whitespace()
+            .map(|w| u32::from_str_radix(w, 16).map(f32::from_bits))
+            .collect::<Result<_, _>>()
+            .map_err(|e| format!("layer {i}: {e}"))?;
+        if out.len() != arch.channels[i] || out.iter().any(|v| !v.is_finite() || *v < 0.0) {
+            return Err(format!(
+                "layer {i}: {} values, expected {} finite non-negative ones",
+                out.len(),
+                arch.channels[i]
+            ));
+        }
+    }
+    Ok(maxima)
+}
+
 /// The calibration set: procedural patches with relief, seeded, machine-independent.
 fn calibration_patches() -> Vec<f32> {
     let none = TextureSet::default();
@@ -683,6 +753,54 @@ impl Encoder for QuantisedVae {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The kept calibration is what measuring gives, bit for bit (run the `calibrate`
+    /// example after retraining the shipped model), so the shipped model quantises as
+    /// `QuantisedVae::new` would.
+    #[test]
+    fn the_shipped_calibration_is_the_shipped_weights_calibration() {
+        let f32_encoder = VaeEncoder::default_model().unwrap();
+        assert_eq!(
+            SHIPPED_CALIBRATION,
+            calibration_text(&f32_encoder),
+            "weights/vae-default.calibration is stale: \
+             cargo run --release -p trav-encoder --example calibrate > crates/encoder/weights/vae-default.calibration"
+        );
+        let measured = QuantisedVae::new(&f32_encoder);
+        let shipped = QuantisedVae::default_model().unwrap();
+        let mut batch = vec![0.0; 40 * PATCH_LEN];
+        for (i, p) in batch.chunks_exact_mut(PATCH_LEN).enumerate() {
+            draw_patch(&TextureSet::default(), &Augment::default(), i as u64, p);
+        }
+        let bits = |q: &QuantisedVae| -> Vec<u32> {
+            q.encode(&batch)
+                .unwrap()
+                .iter()
+                .map(|v| v.to_bits())
+                .collect()
+        };
+        assert_eq!(bits(&measured), bits(&shipped));
+    }
+
+    #[test]
+    fn a_malformed_calibration_is_refused_with_the_reason() {
+        let arch = VaeEncoder::default_model().unwrap().arch();
+        let good = calibration_text(&VaeEncoder::default_model().unwrap());
+        assert!(parse_calibration(&good, arch).is_ok());
+        let two_layers: String = good.lines().take(3).map(|l| format!("{l}\n")).collect();
+        assert!(parse_calibration(&two_layers, arch)
+            .unwrap_err()
+            .contains("2 layers"));
+        let not_hex = good.replace('\n', " x\n");
+        assert!(parse_calibration(&not_hex, arch)
+            .unwrap_err()
+            .contains("layer 0"));
+        // One more value (−1) in front of the first layer's.
+        let extra = good.replacen("\n", "\nbf800000 ", 1);
+        assert!(parse_calibration(&extra, arch)
+            .unwrap_err()
+            .contains("expected 32"));
+    }
 
     /// What `input_codes` promises: patches with equal codes encode to the same bits,
     /// whatever else differs (here heights moved by less than their 1 cm step).
