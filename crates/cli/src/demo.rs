@@ -51,7 +51,7 @@ pub const VAE_VETO: &str = "VAE + veto";
 const RESOLUTION: f64 = 0.1;
 /// ε for the hand-crafted features, whose distances are on another scale than the
 /// VAE's: chosen like the default on the held-out world (`ENCODER=handcrafted
-/// scripts/tune-epsilon.sh`): f0.5 road / road + meadow 0.961/0.930 at 0.5,
+/// scripts/tune.sh`): f0.5 road / road + meadow 0.961/0.930 at 0.5,
 /// 0.974/0.964 at 0.75, 0.854/0.968 at 1, 0.529/0.971 at 2.
 const HANDCRAFTED_EPSILON: f32 = 0.75;
 const ABLATION: [f64; 2] = [0.05, 0.2];

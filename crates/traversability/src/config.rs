@@ -15,7 +15,7 @@ pub struct LayerConfig {
     /// `max(0, 1 − d / ε)` for the distance d to the nearest learned subcluster. The
     /// default 3.0 (shipped VAE, BIRCH threshold 0.3) was chosen on a held-out world
     /// (`data/worlds/tuning/meadow.toml`, textures no reported scenario uses) by
-    /// `scripts/tune-epsilon.sh`: the VAE's f0.5 after driving the road, then after
+    /// `scripts/tune.sh`: the VAE's f0.5 after driving the road, then after
     /// also crossing the meadow, was 0.948/0.636 at ε = 1.5, 0.963/0.694 at 2,
     /// 0.952/0.915 at 3, 0.759/0.956 at 4 and 0.551/0.962 at 5 — 3 has the best mean.
     /// Smaller ε is more conservative (undriven look-alikes stay non-traversable),
