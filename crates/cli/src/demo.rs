@@ -11,8 +11,8 @@ use anyhow::{bail, Context, Result};
 use indicatif::ProgressBar;
 use plotters::style::RGBColor;
 use serde::Serialize;
-use trav_eval::report::{adaptation_table, checkpoint_table, final_table};
-use trav_eval::{ground_truth_from_bag, Evaluator, GroundTruth, MethodResult};
+use trav_eval::report::{adaptation_table, checkpoint_table, error_places_table, final_table};
+use trav_eval::{ground_truth_from_bag, ErrorPlaces, Evaluator, GroundTruth, MethodResult};
 use trav_gridmap::GridMap;
 use trav_mapping::elevation::{BLUE, ELEVATION, GREEN, RED};
 use trav_rosbag::mcap_bag::BagReader;
@@ -20,7 +20,7 @@ use trav_sim::{record, scenario, RecordOptions, WorldSpec, SCENARIOS};
 use trav_traversability::{apply_veto, geometric_verdict, TRAVERSABILITY};
 
 use crate::config::{EncoderKind, TravConfig};
-use crate::eval::{coverage, judged_share, truth_options, GEOMETRIC};
+use crate::eval::{coverage, error_reach, judged_share, truth_options, GEOMETRIC};
 use crate::figures::scenario_figure;
 use crate::plot::{line_plot, Series};
 use crate::replay::{build_pipeline, replay, resolve_topics};
@@ -115,6 +115,8 @@ struct ScenarioResult {
     ablation: Vec<(f64, Option<f64>)>,
     /// Share of the mapped (coloured) cells the experience layer judged at the end.
     judged_share: f64,
+    /// Per method, where its errors lie at the end.
+    error_places: Vec<(String, ErrorPlaces)>,
     timing: Timing,
 }
 
@@ -324,6 +326,24 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
 
     // Figure and curves.
     let geo = geometric_verdict(&vae_map, &vae_config.geometric)?;
+    // Where each method's errors lie in the last scored map, on the cells all were
+    // scored on.
+    let mut error_places = Vec::new();
+    if let Some(stamp) = results[vae].last.as_ref().map(|s| s.stamp_ns) {
+        let cover = coverage(&vae_map)?;
+        let reach = error_reach(&vae_config);
+        let mut vetoed = vae_map.layer(TRAVERSABILITY)?.data().to_vec();
+        apply_veto(&mut vetoed, &geo);
+        for (name, values) in [
+            (GEOMETRIC, &geo[..]),
+            (HANDCRAFTED, hand_map.layer(TRAVERSABILITY)?.data()),
+            (VAE, vae_map.layer(TRAVERSABILITY)?.data()),
+            (VAE_VETO, &vetoed[..]),
+        ] {
+            let places = vae_eval.error_places(stamp, &vae_map, values, Some(cover), reach)?;
+            error_places.push((name.to_string(), places));
+        }
+    }
     scenario_figure(
         &dir.join("maps.png"),
         &vae_map,
@@ -421,6 +441,7 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
         targets,
         ablation,
         judged_share: judged_share(&vae_map)?,
+        error_places,
         timing: Timing {
             simulate: simulate_s,
             truth: truth_s,
@@ -495,6 +516,21 @@ fn report(scenarios: &[ScenarioResult], o: &Options, seconds: f64) -> String {
         md.push_str(&final_table(&s.results));
         md.push_str("\nTime to adapt (from first driving onto a class until 80 % of its observed cells are traversable):\n\n");
         md.push_str(&adaptation_table(&s.results));
+        if let Some((_, first)) = s.error_places.first() {
+            md.push_str(&format!(
+                "\nWhere the errors lie at the end: recall and false-alarm rate (false \
+                 positives / non-traversable cells) of the cells near the edge of the judged \
+                 cells, near a boundary between two ground classes (within {} cells, half a \
+                 window: a window centred there is mixed), and elsewhere:\n\n",
+                first.reach
+            ));
+            let rows: Vec<(&str, ErrorPlaces)> = s
+                .error_places
+                .iter()
+                .map(|(m, e)| (m.as_str(), *e))
+                .collect();
+            md.push_str(&error_places_table(&rows));
+        }
         md.push_str(&format!(
             "\n![{0}: colour | ground truth | geometric | hand-crafted | VAE]({0}/maps.png)\n\n\
              Colour of the fused map | ground truth at the end | geometric | hand-crafted | VAE \

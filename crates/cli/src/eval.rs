@@ -7,7 +7,7 @@ use std::ops::ControlFlow;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use trav_eval::report::{adaptation_table, checkpoint_table, final_table};
+use trav_eval::report::{adaptation_table, checkpoint_table, error_places_table, final_table};
 use trav_eval::{ground_truth_from_bag, DrivenGate, Evaluator, TruthOptions};
 use trav_gridmap::convert::GridMapMsgData;
 use trav_gridmap::GridMap;
@@ -67,6 +67,12 @@ pub fn coverage(map: &GridMap) -> Result<&[f32]> {
     Ok(map.layer(TRAVERSABILITY)?.data())
 }
 
+/// "Near" for [`trav_eval::ErrorPlaces`]: half a window, so that a window centred on
+/// the cell reaches the edge or the boundary.
+pub fn error_reach(config: &TravConfig) -> usize {
+    config.traversability.window / 2
+}
+
 /// Cells judged by the experience layer / cells with elevation and colour.
 pub fn judged_share(map: &GridMap) -> Result<f64> {
     let judged = map
@@ -90,6 +96,15 @@ struct Output<'a> {
     maps: PathBuf,
     scored_maps: usize,
     results: Vec<trav_eval::MethodResult>,
+    /// Where each method's errors lie in the last map.
+    error_places: Vec<MethodErrors>,
+}
+
+#[derive(serde::Serialize)]
+struct MethodErrors {
+    method: &'static str,
+    #[serde(flatten)]
+    places: trav_eval::ErrorPlaces,
 }
 
 pub fn run(o: Options) -> Result<()> {
@@ -123,6 +138,7 @@ pub fn run(o: Options) -> Result<()> {
     let experience = evaluator.add_method("experience");
     let geometric = evaluator.add_method(GEOMETRIC);
     let mut scored = 0usize;
+    let mut last: Option<(u64, GridMap)> = None;
     reader.try_for_each(
         Some(&[TOPIC_GRID_MAP]),
         None,
@@ -145,30 +161,49 @@ pub fn run(o: Options) -> Result<()> {
             let geo = geometric_verdict(&map, &config.geometric)?;
             evaluator.observe(geometric, m.log_time_ns, &map, &geo, Some(coverage))?;
             scored += 1;
+            last = Some((m.log_time_ns, map));
             Ok(ControlFlow::Continue(()))
         },
     )?;
     let results = evaluator.results();
+    let mut error_places = Vec::new();
+    if let Some((stamp, map)) = &last {
+        let coverage = coverage(map)?;
+        let reach = error_reach(&config);
+        let geo = geometric_verdict(map, &config.geometric)?;
+        for (method, values) in [
+            ("experience", map.layer(TRAVERSABILITY)?.data()),
+            (GEOMETRIC, &geo[..]),
+        ] {
+            let places = evaluator.error_places(*stamp, map, values, Some(coverage), reach)?;
+            error_places.push(MethodErrors { method, places });
+        }
+    }
     if o.json {
         let out = Output {
             bag: &o.bag,
             maps,
             scored_maps: scored,
             results,
+            error_places,
         };
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         let mut out = std::io::stdout().lock();
+        let rows: Vec<(&str, trav_eval::ErrorPlaces)> =
+            error_places.iter().map(|e| (e.method, e.places)).collect();
         writeln!(
             out,
-            "{} maps of {} scored against {} (τ = {}):\n\nf0.5 at the end of each stage of the driven set:\n\n{}\nAt the end:\n\n{}\nTime to adapt:\n\n{}",
+            "{} maps of {} scored against {} (τ = {}):\n\nf0.5 at the end of each stage of the driven set:\n\n{}\nAt the end:\n\n{}\nTime to adapt:\n\n{}\nWhere the errors lie at the end (within {} cells, half a window, of the edge of the judged cells, of a class boundary, or elsewhere):\n\n{}",
             scored,
             maps.display(),
             o.bag.display(),
             config.traversability.tau,
             checkpoint_table(&results, &[]),
             final_table(&results),
-            adaptation_table(&results)
+            adaptation_table(&results),
+            error_reach(&config),
+            error_places_table(&rows)
         )?;
     }
     Ok(())

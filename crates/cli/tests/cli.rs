@@ -628,5 +628,32 @@ fn demo_scores_every_method_and_eval_of_trav_run_agrees() {
         experience["last"]["scores"]["confusion"], results[2]["last"]["scores"]["confusion"],
         "eval of trav run's last map vs the demo's VAE"
     );
+    // Where the errors lie: the same places in both, adding up to the confusion.
+    let (demo_places, eval_places) = (&report[0]["error_places"][2], &scored["error_places"][0]);
+    assert_eq!(demo_places[0], "VAE");
+    assert_eq!(eval_places["method"], "experience");
+    let confusion = &results[2]["last"]["scores"]["confusion"];
+    let field = |c: &serde_json::Value, k: &str| c[k].as_u64().unwrap();
+    let mut sums = [0u64; 4];
+    for place in ["near_edge", "near_boundary", "elsewhere"] {
+        assert_eq!(demo_places[1][place], eval_places[place], "{place}");
+        for (sum, k) in sums.iter_mut().zip([
+            "positives",
+            "false_negatives",
+            "negatives",
+            "false_positives",
+        ]) {
+            *sum += field(&eval_places[place], k);
+        }
+    }
+    assert_eq!(
+        sums,
+        [
+            field(confusion, "tp") + field(confusion, "fn"),
+            field(confusion, "fn"),
+            field(confusion, "tn") + field(confusion, "fp"),
+            field(confusion, "fp")
+        ]
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

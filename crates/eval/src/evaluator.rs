@@ -6,6 +6,7 @@
 use serde::{Deserialize, Serialize};
 use trav_gridmap::{GridMap, Index};
 
+use crate::errors::{error_places, CellTruth, ErrorPlaces};
 use crate::metrics::{Confusion, Scores};
 use crate::truth::{GroundTruth, MAX_CLASSES};
 use crate::EvalError;
@@ -123,6 +124,65 @@ impl<'a> Evaluator<'a> {
         values: &[f32],
         coverage: Option<&[f32]>,
     ) -> Result<&Sample, EvalError> {
+        let mut confusion = Confusion::default();
+        let mut class_cells = vec![(0u32, 0u32); MAX_CLASSES];
+        self.for_each_cell(stamp_ns, map, values, coverage, |_, cell| {
+            let Some((predicted, label)) = cell.verdict else {
+                return;
+            };
+            confusion.add(predicted, label);
+            if cell.classes.is_power_of_two() {
+                let c = &mut class_cells[cell.classes.trailing_zeros() as usize];
+                c.0 += 1;
+                c.1 += predicted as u32;
+            }
+        })?;
+        let sample = Sample {
+            t: self.seconds(stamp_ns),
+            stamp_ns,
+            stage: self.truth.timeline.stage(stamp_ns),
+            scores: confusion.scores(),
+            class_cells,
+        };
+        let track = &mut self.tracks[method];
+        track.samples.push(sample);
+        Ok(track.samples.last().expect("just pushed"))
+    }
+
+    /// Where the errors of `values` at `stamp_ns` lie (scored as [`observe`](Self::observe)
+    /// scores them): near the edge of the judged cells, near a class boundary, or
+    /// elsewhere; "near" is within `reach` cells.
+    pub fn error_places(
+        &self,
+        stamp_ns: u64,
+        map: &GridMap,
+        values: &[f32],
+        coverage: Option<&[f32]>,
+        reach: usize,
+    ) -> Result<ErrorPlaces, EvalError> {
+        let size = map.size();
+        let mut cells = vec![
+            CellTruth {
+                judged: false,
+                classes: 0,
+                verdict: None,
+            };
+            size.nx * size.ny
+        ];
+        self.for_each_cell(stamp_ns, map, values, coverage, |i, cell| cells[i] = cell)?;
+        Ok(error_places(size.nx, size.ny, &cells, reach))
+    }
+
+    /// Calls `f` with every cell of `map`: whether it is judged, its pillar's classes,
+    /// and for the scored ones (judged and observed) the prediction and the truth.
+    fn for_each_cell(
+        &self,
+        stamp_ns: u64,
+        map: &GridMap,
+        values: &[f32],
+        coverage: Option<&[f32]>,
+        mut f: impl FnMut(usize, CellTruth),
+    ) -> Result<(), EvalError> {
         let size = map.size();
         let n = size.nx * size.ny;
         if values.len() != n || coverage.is_some_and(|c| c.len() != n) {
@@ -137,42 +197,28 @@ impl<'a> Evaluator<'a> {
         let driven = self.truth.timeline.at(stamp_ns);
         let pillars = &self.truth.pillars;
         let geometry = map.geometry();
-        let mut confusion = Confusion::default();
-        let mut class_cells = vec![(0u32, 0u32); MAX_CLASSES];
         for iy in 0..size.ny {
             for ix in 0..size.nx {
                 let i = iy * size.nx + ix;
                 let v = values[i];
-                if coverage.map_or(v.is_nan(), |c| c[i].is_nan()) {
-                    continue;
-                }
-                let centre = geometry.cell_center(Index { ix, iy });
-                let Some(j) = pillars.cell_at(centre) else {
-                    continue;
-                };
-                let Some(label) = pillars.label(j, driven) else {
-                    continue;
-                };
-                let predicted = v >= self.tau;
-                confusion.add(predicted, label);
-                let classes = pillars.classes(j);
-                if classes.is_power_of_two() {
-                    let c = &mut class_cells[classes.trailing_zeros() as usize];
-                    c.0 += 1;
-                    c.1 += predicted as u32;
-                }
+                let judged = !coverage.map_or(v.is_nan(), |c| c[i].is_nan());
+                let pillar = pillars.cell_at(geometry.cell_center(Index { ix, iy }));
+                let classes = pillar.map_or(0, |j| pillars.classes(j));
+                let verdict = pillar
+                    .filter(|_| judged)
+                    .and_then(|j| pillars.label(j, driven))
+                    .map(|label| (v >= self.tau, label));
+                f(
+                    i,
+                    CellTruth {
+                        judged,
+                        classes,
+                        verdict,
+                    },
+                );
             }
         }
-        let sample = Sample {
-            t: self.seconds(stamp_ns),
-            stamp_ns,
-            stage: self.truth.timeline.stage(stamp_ns),
-            scores: confusion.scores(),
-            class_cells,
-        };
-        let track = &mut self.tracks[method];
-        track.samples.push(sample);
-        Ok(track.samples.last().expect("just pushed"))
+        Ok(())
     }
 
     pub fn results(&self) -> Vec<MethodResult> {

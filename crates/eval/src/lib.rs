@@ -4,12 +4,14 @@
 //! change of the driven set and over time, and the time a new class takes to be learned.
 
 pub mod bag_truth;
+pub mod errors;
 pub mod evaluator;
 pub mod metrics;
 pub mod report;
 pub mod truth;
 
 pub use bag_truth::{ground_truth_from_bag, DrivenGate, TruthOptions};
+pub use errors::{error_places, CellTruth, ErrorPlaces, PlaceCounts};
 pub use evaluator::{Adaptation, Checkpoint, Evaluator, MethodResult, Sample};
 pub use metrics::{Confusion, Scores};
 pub use truth::{DrivenTimeline, DrivenTracker, GroundTruth, Legend, PillarMap};

@@ -1,6 +1,7 @@
 //! Paper-style tables in Markdown: one row per checkpoint of the driven set, one
 //! column per method, the best f0.5 of each row in bold.
 
+use crate::errors::ErrorPlaces;
 use crate::evaluator::MethodResult;
 use crate::metrics::Scores;
 
@@ -114,6 +115,38 @@ pub fn adaptation_table(methods: &[MethodResult]) -> String {
                 .and_then(|a| a.seconds)
                 .map_or("not reached".into(), |s| format!("{s:.1} s"));
             out.push_str(&format!(" {text} |"));
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// Where each method's errors lie: per place (near the edge of the judged cells, near a
+/// class boundary, elsewhere), the scored cells there and each method's recall and
+/// false-alarm rate (false positives / truly non-traversable cells). The places, and
+/// so the cell counts, are the same for every method scored on the same coverage.
+pub fn error_places_table(methods: &[(&str, ErrorPlaces)]) -> String {
+    let Some((_, first)) = methods.first() else {
+        return String::new();
+    };
+    let mut out = String::from("| where | traversable cells | not traversable |");
+    for (name, _) in methods {
+        out.push_str(&format!(" {name}: recall, false alarms |"));
+    }
+    out.push_str("\n|---|---:|---:|");
+    for _ in methods {
+        out.push_str("---:|");
+    }
+    out.push('\n');
+    for (k, (label, p)) in first.places().into_iter().enumerate() {
+        out.push_str(&format!("| {label} | {} | {} |", p.positives, p.negatives));
+        for (_, e) in methods {
+            let c = e.places()[k].1;
+            out.push_str(&format!(
+                " {}, {} |",
+                fmt(c.recall()),
+                fmt(c.false_alarm_rate())
+            ));
         }
         out.push('\n');
     }
