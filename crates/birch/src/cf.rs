@@ -58,11 +58,23 @@ impl ClusteringFeature {
 
     /// Adds another feature unconditionally (CF additivity).
     pub(crate) fn update(&mut self, other: &ClusteringFeature) {
+        self.accumulate(other);
+        self.refresh_centroid();
+    }
+
+    /// Adds another feature's count and sums, leaving the centroid stale until
+    /// [`refresh_centroid`](Self::refresh_centroid): a run of updates whose
+    /// intermediate centroids nobody reads ends with the same bits as updating each time.
+    pub(crate) fn accumulate(&mut self, other: &ClusteringFeature) {
         self.n += other.n;
         for (a, b) in self.linear_sum.iter_mut().zip(&other.linear_sum) {
             *a += b;
         }
         self.squared_sum += other.squared_sum;
+    }
+
+    /// `centroid = linear_sum / n` and its squared norm, as scikit-learn's `update`.
+    pub(crate) fn refresh_centroid(&mut self) {
         let n = self.n as f64;
         for (c, l) in self.centroid.iter_mut().zip(&self.linear_sum) {
             *c = l / n;

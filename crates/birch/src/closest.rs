@@ -51,19 +51,21 @@ impl Mirror {
         self.norms[i]
     }
 
-    /// Dot products of `x` with the first `n` entries, into `out[..n]`.
-    pub fn dots(&self, n: usize, x: &[f64], out: &mut [f64]) {
+    /// Dot products of `x` with entries `from..n`, into `out[from..n]` (a split needs
+    /// only the upper triangle; each product has the same bits however many are asked
+    /// for, and `out` below `from` may be overwritten with others).
+    pub fn dots(&self, from: usize, n: usize, x: &[f64], out: &mut [f64]) {
         #[cfg(target_arch = "x86_64")]
         if crate::simd::selected() == Kernel::Avx512 {
             // SAFETY: `selected` returns Avx512 only when the CPU supports AVX-512F.
-            return unsafe { dots_avx512(self, n, x, out) };
+            return unsafe { dots_avx512(self, from, n, x, out) };
         }
         #[cfg(target_arch = "x86_64")]
         if crate::simd::selected() == Kernel::Avx2 {
             // SAFETY: `selected` returns Avx2 only when the CPU supports AVX2 and FMA.
-            return unsafe { dots_avx2(self, n, x, out) };
+            return unsafe { dots_avx2(self, from, n, x, out) };
         }
-        dots_by(self, n, x, out, |b, dots| {
+        dots_by(self, from, n, x, out, |b, dots| {
             *dots = block_dots_portable(self, b, x)
         });
     }
@@ -171,9 +173,9 @@ fn closest_avx2(m: &Mirror, n: usize, x: &[f64]) -> usize {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn dots_avx2(m: &Mirror, n: usize, x: &[f64], out: &mut [f64]) {
+fn dots_avx2(m: &Mirror, from: usize, n: usize, x: &[f64], out: &mut [f64]) {
     // SAFETY: as in `closest_avx2`.
-    dots_by(m, n, x, out, |b, dots| unsafe {
+    dots_by(m, from, n, x, out, |b, dots| unsafe {
         block_dots_avx2(m, b, x, dots)
     })
 }
@@ -204,11 +206,12 @@ fn closest_by(
     best.1
 }
 
-/// Dot products with the first `n` entries into `out[..n]`, with one kernel's block
-/// dot products (see [`closest_by`]).
+/// Dot products with the entries of the blocks from `from`'s to `n`'s into `out`, with
+/// one kernel's block dot products (see [`closest_by`]).
 #[inline(always)]
 fn dots_by(
     m: &Mirror,
+    from: usize,
     n: usize,
     x: &[f64],
     out: &mut [f64],
@@ -217,7 +220,7 @@ fn dots_by(
     let blocks = n.div_ceil(LANES);
     assert!(m.data.len() >= blocks * m.dim * LANES && x.len() >= m.dim && out.len() >= n);
     let mut dots = [0.0f64; LANES];
-    for b in 0..blocks {
+    for b in from / LANES..blocks {
         block_dots(b, &mut dots);
         let live = (n - b * LANES).min(LANES);
         out[b * LANES..b * LANES + live].copy_from_slice(&dots[..live]);
@@ -277,9 +280,9 @@ fn closest_avx512(m: &Mirror, n: usize, x: &[f64]) -> usize {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-fn dots_avx512(m: &Mirror, n: usize, x: &[f64], out: &mut [f64]) {
+fn dots_avx512(m: &Mirror, from: usize, n: usize, x: &[f64], out: &mut [f64]) {
     // SAFETY: as in `closest_avx512`.
-    dots_by(m, n, x, out, |b, dots| unsafe {
+    dots_by(m, from, n, x, out, |b, dots| unsafe {
         block_dots_avx512(m, b, x, dots)
     })
 }

@@ -78,6 +78,23 @@ pub(crate) struct CfTree {
     pub first_leaf: usize,
     /// Number of leaf entries (the subclusters).
     pub subclusters: usize,
+    /// The split's distance matrix and dot products, kept between splits (a leaf split
+    /// every few dozen inserts allocated, zeroed and freed ≈ 20 KB).
+    #[serde(skip)]
+    scratch: SplitScratch,
+}
+
+/// Buffers with no meaning between calls: equal whatever they hold.
+#[derive(Debug, Clone, Default)]
+struct SplitScratch {
+    matrix: Vec<f64>,
+    dots: Vec<f64>,
+}
+
+impl PartialEq for SplitScratch {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 impl CfTree {
@@ -90,6 +107,7 @@ impl CfTree {
             root: 0,
             first_leaf: 0,
             subclusters: 0,
+            scratch: SplitScratch::default(),
         }
     }
 
@@ -160,29 +178,43 @@ impl CfTree {
         // sklearn's matrix is symmetric up to BLAS rounding, so its first row-major
         // maximum is the pair with i < j, and mirroring the upper triangle makes that
         // choice independent of rounding. (The entries' `sq_norm`s are the row norms.)
+        // Only the upper triangle is stored (`matrix[i·n + j]`, i < j), and the farthest
+        // pair is looked for there: the full matrix's first row-major maximum is the
+        // upper cell unless every distance is 0, when it is the diagonal's (0, 0), where
+        // the search starts.
         let n = self.nodes[node].entries.len();
-        let mut matrix = vec![0.0; n * n];
-        let mut dots = vec![0.0; n];
+        let SplitScratch {
+            mut matrix,
+            mut dots,
+        } = std::mem::take(&mut self.scratch);
+        matrix.resize(n * n, 0.0);
+        dots.resize(n, 0.0);
+        let mut far = (0.0, 0, 0);
         {
             let this = &self.nodes[node];
             for i in 0..n {
-                this.mirror.dots(n, &this.entries[i].cf.centroid, &mut dots);
+                this.mirror
+                    .dots(i + 1, n, &this.entries[i].cf.centroid, &mut dots);
                 let ni = this.mirror.norm(i);
                 for j in i + 1..n {
                     let d = (-2.0 * dots[j] + ni + this.mirror.norm(j)).max(0.0);
                     matrix[i * n + j] = d;
-                    matrix[j * n + i] = d;
+                    if d > far.0 {
+                        far = (d, i, j);
+                    }
                 }
             }
         }
-        let entries = std::mem::take(&mut self.nodes[node].entries);
+        let distance = |i: usize, j: usize| match i.cmp(&j) {
+            std::cmp::Ordering::Less => matrix[i * n + j],
+            std::cmp::Ordering::Greater => matrix[j * n + i],
+            std::cmp::Ordering::Equal => 0.0,
+        };
+        let entries = std::mem::replace(
+            &mut self.nodes[node].entries,
+            Vec::with_capacity(self.branching_factor + 1),
+        );
         self.nodes[node].mirror.clear();
-        let mut far = (f64::NEG_INFINITY, 0, 0);
-        for (k, &d) in matrix.iter().enumerate() {
-            if d > far.0 {
-                far = (d, k / n, k % n);
-            }
-        }
         let (_, a, b) = far;
         let is_leaf = self.nodes[node].is_leaf;
         let second = self.nodes.len();
@@ -200,15 +232,20 @@ impl CfTree {
         let mut cf1 = ClusteringFeature::empty(self.dim);
         let mut cf2 = ClusteringFeature::empty(self.dim);
         for (idx, e) in entries.into_iter().enumerate() {
-            let to_first = idx == a || matrix[a * n + idx] < matrix[b * n + idx];
+            let to_first = idx == a || distance(a, idx) < distance(b, idx);
             let (target, cf) = if to_first {
                 (node, &mut cf1)
             } else {
                 (second, &mut cf2)
             };
-            cf.update(&e.cf);
+            cf.accumulate(&e.cf);
             self.nodes[target].push(e);
         }
+        // scikit-learn updates each half's centroid after every entry it absorbs; only
+        // the last of those survives, and it is this one.
+        cf1.refresh_centroid();
+        cf2.refresh_centroid();
+        self.scratch = SplitScratch { matrix, dots };
         (
             Entry {
                 cf: cf1,
