@@ -1,5 +1,5 @@
-//! The pinhole camera of `sensor_msgs/CameraInfo`: intrinsics, `plumb_bob` and
-//! `rational_polynomial` distortion, binning and region of interest, as ROS's
+//! The pinhole camera of `sensor_msgs/CameraInfo`: intrinsics, `plumb_bob`,
+//! `rational_polynomial` and `equidistant` (fisheye) distortion, binning and region of interest, as ROS's
 //! `image_geometry::PinholeCameraModel` interprets them.
 //!
 //! Points are projected into the **raw** (distorted) image the camera publishes: the
@@ -39,7 +39,7 @@ pub struct Roi {
 pub enum CameraError {
     #[error("camera info: {0}")]
     Invalid(String),
-    #[error("camera info: distortion model `{0}` is not supported (plumb_bob, rational_polynomial, or none)")]
+    #[error("camera info: distortion model `{0}` is not supported (plumb_bob, rational_polynomial, equidistant, or none)")]
     UnsupportedModel(String),
 }
 
@@ -51,6 +51,10 @@ pub enum Distortion {
     PlumbBob([f64; 5]),
     /// k1, k2, p1, p2, k3, k4, k5, k6.
     RationalPolynomial([f64; 8]),
+    /// k1, k2, k3, k4 of ROS's `equidistant` (OpenCV's fisheye model): a ray at angle θ
+    /// off the axis lands at radius θ·(1 + k1θ² + k2θ⁴ + k3θ⁶ + k4θ⁸) in normalised
+    /// coordinates.
+    Equidistant([f64; 4]),
 }
 
 impl Distortion {
@@ -58,6 +62,15 @@ impl Distortion {
     pub fn apply(&self, x: f64, y: f64) -> (f64, f64) {
         let (k, p1, p2) = match *self {
             Distortion::None => return (x, y),
+            Distortion::Equidistant(k) => {
+                let r = (x * x + y * y).sqrt();
+                if r < 1e-12 {
+                    return (x, y);
+                }
+                let theta = r.atan();
+                let scale = equidistant_radius(&k, theta) / r;
+                return (x * scale, y * scale);
+            }
             Distortion::PlumbBob(d) => ([d[0], d[1], d[4], 0.0, 0.0, 0.0], d[2], d[3]),
             Distortion::RationalPolynomial(d) => ([d[0], d[1], d[4], d[5], d[6], d[7]], d[2], d[3]),
         };
@@ -74,8 +87,10 @@ impl Distortion {
     /// Inverts [`apply`](Self::apply) by Newton's method (numerical Jacobian); `None`
     /// if it does not converge.
     pub fn remove(&self, xd: f64, yd: f64) -> Option<(f64, f64)> {
-        if *self == Distortion::None {
-            return Some((xd, yd));
+        match *self {
+            Distortion::None => return Some((xd, yd)),
+            Distortion::Equidistant(k) => return equidistant_remove(&k, xd, yd),
+            _ => {}
         }
         let (mut x, mut y) = (xd, yd);
         for _ in 0..50 {
@@ -98,6 +113,73 @@ impl Distortion {
         let (fx, fy) = self.apply(x, y);
         ((fx - xd).abs() < 1e-9 && (fy - yd).abs() < 1e-9).then_some((x, y))
     }
+}
+
+/// The distorted radius of a ray `theta` off the axis: θ·(1 + k1θ² + k2θ⁴ + k3θ⁶ + k4θ⁸).
+fn equidistant_radius(k: &[f64; 4], theta: f64) -> f64 {
+    let t2 = theta * theta;
+    theta * (1.0 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3]))))
+}
+
+/// The undistorted normalised point of (xd, yd) under the equidistant model: θ solved
+/// from the distorted radius (one unknown, where [`Distortion::remove`]'s general
+/// Newton needs two) by Newton's method kept inside a bracket that bisection shrinks;
+/// `None` when no ray in front of the camera (θ < 90°) lands there, or where the lens
+/// polynomial turns back (no unique ray).
+fn equidistant_remove(k: &[f64; 4], xd: f64, yd: f64) -> Option<(f64, f64)> {
+    let rd = (xd * xd + yd * yd).sqrt();
+    if rd < 1e-12 {
+        return Some((xd, yd));
+    }
+    let slope = |theta: f64| {
+        let t2 = theta * theta;
+        1.0 + t2 * (3.0 * k[0] + t2 * (5.0 * k[1] + t2 * (7.0 * k[2] + t2 * 9.0 * k[3])))
+    };
+    let (mut lo, mut hi) = (0.0, std::f64::consts::FRAC_PI_2 * (1.0 - 1e-9));
+    if equidistant_radius(k, hi) < rd {
+        return None;
+    }
+    let mut theta = rd.min(hi * 0.5);
+    for _ in 0..100 {
+        let f = equidistant_radius(k, theta) - rd;
+        if f.abs() < 1e-13 {
+            break;
+        }
+        if f > 0.0 {
+            hi = theta;
+        } else {
+            lo = theta;
+        }
+        let d = slope(theta);
+        let newton = theta - f / d;
+        theta = if d > 0.0 && newton > lo && newton < hi {
+            newton
+        } else {
+            0.5 * (lo + hi)
+        };
+    }
+    let converged = (equidistant_radius(k, theta) - rd).abs() < 1e-9;
+    (converged && slope(theta) > 0.0).then(|| {
+        let scale = theta.tan() / rd;
+        (xd * scale, yd * scale)
+    })
+}
+
+/// The largest |x/z| an equidistant lens can image without folding: tan θ at the first
+/// angle where its radius stops growing, at most 89.9°.
+fn equidistant_view_bound(k: &[f64; 4]) -> f64 {
+    let limit = 89.9f64.to_radians();
+    let steps = 4096;
+    let mut last = 0.0;
+    for i in 1..=steps {
+        let theta = limit * i as f64 / steps as f64;
+        let r = equidistant_radius(k, theta);
+        if r <= last {
+            return (limit * (i - 1) as f64 / steps as f64).tan();
+        }
+        last = r;
+    }
+    limit.tan()
 }
 
 /// A camera ready to project points.
@@ -163,6 +245,17 @@ impl CameraModel {
                 let d = coeff(8)?;
                 Distortion::RationalPolynomial([d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7]])
             }
+            "equidistant" => {
+                // Four coefficients; drivers that pad D to five or eight with zeros are
+                // read too.
+                if info.d.len() < 4 || info.d[4..].iter().any(|&v| v != 0.0) {
+                    return Err(bad(format!(
+                        "equidistant needs 4 distortion coefficients (k1..k4), D has {}",
+                        info.d.len()
+                    )));
+                }
+                Distortion::Equidistant([info.d[0], info.d[1], info.d[2], info.d[3]])
+            }
             "" | "none" => Distortion::None,
             other => return Err(CameraError::UnsupportedModel(other.into())),
         };
@@ -187,6 +280,10 @@ impl CameraModel {
             info.width as f64 * binning[0],
             info.height as f64 * binning[1],
         );
+        let fold = match distortion {
+            Distortion::Equidistant(k) => Some(equidistant_view_bound(&k)),
+            _ => None,
+        };
         let mut max_tan = [0.0f64; 2];
         for (u, v) in [
             (0.0, 0.0),
@@ -201,14 +298,22 @@ impl CameraModel {
             let (u, v) = (u + offset[0], v + offset[1]);
             let yd = (v - cy) / fy;
             let xd = (u - cx - skew * yd) / fx;
-            let Some((x, y)) = model.distortion.remove(xd, yd) else {
-                return Err(bad(
-                    "the distortion cannot be inverted at the image corners".into(),
-                ));
+            let (x, y) = match (model.distortion.remove(xd, yd), fold) {
+                (Some(p), _) => p,
+                // A fisheye's corners may lie beyond 90° (or outside its image circle).
+                (None, Some(bound)) => (bound, bound),
+                (None, None) => {
+                    return Err(bad(
+                        "the distortion cannot be inverted at the image corners".into(),
+                    ))
+                }
             };
             max_tan = [max_tan[0].max(x.abs()), max_tan[1].max(y.abs())];
         }
         model.max_tan = [max_tan[0] * 1.1 + 1e-3, max_tan[1] * 1.1 + 1e-3];
+        if let Some(bound) = fold {
+            model.max_tan = model.max_tan.map(|t| t.min(bound));
+        }
         Ok(model)
     }
 
@@ -249,6 +354,7 @@ impl CameraModel {
         let yd = (v - self.cy) / self.fy;
         let xd = (u - self.cx - self.skew * yd) / self.fx;
         let (x, y) = self.distortion.remove(xd, yd)?;
-        Some([x, y, 1.0])
+        // Only rays `project` accepts (a fisheye's last tenth of a degree before 90°).
+        (x.abs() <= self.max_tan[0] && y.abs() <= self.max_tan[1]).then_some([x, y, 1.0])
     }
 }

@@ -42,6 +42,59 @@ fn a_point_lands_on_the_hand_computed_pixel() {
 }
 
 #[test]
+fn a_fisheye_point_lands_where_the_equidistant_model_puts_it() {
+    // ROS's `equidistant` (OpenCV's fisheye model): x/z = 0.25, y/z = −0.125, so
+    // r = 0.2795, θ = atan r, θd = θ(1 + k1θ² + k2θ⁴ + k3θ⁶ + k4θ⁸), and the point moves
+    // to θd/r of its radius; the pixel, computed in Python from that formula, is
+    // (442.781503, 177.381434).
+    let d = vec![0.1, -0.02, 0.003, -0.0004];
+    let cam = CameraModel::new(&info("equidistant", d.clone())).unwrap();
+    let px = cam.project([0.5, -0.25, 2.0]).unwrap();
+    assert!(
+        (px[0] - 442.781_502_915_781_5).abs() < 1e-9
+            && (px[1] - 177.381_433_512_951_45).abs() < 1e-9,
+        "{px:?}"
+    );
+    // Drivers that pad D with zeros are read; other lengths are refused by name.
+    let mut padded = d.clone();
+    padded.push(0.0);
+    assert_eq!(
+        CameraModel::new(&info("equidistant", padded))
+            .unwrap()
+            .project([0.5, -0.25, 2.0]),
+        Some(px)
+    );
+    let e = CameraModel::new(&info("equidistant", vec![0.1, 0.0, 0.0]))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("equidistant needs 4"), "{e}");
+}
+
+/// A 640 × 480 fisheye whose image corners lie beyond 90° off the axis.
+fn wide_fisheye() -> CameraModel {
+    let mut i = info("equidistant", vec![-0.01, 0.004, -0.001, 0.0002]);
+    i.k = [180.0, 0.0, 320.0, 0.0, 180.0, 240.0, 0.0, 0.0, 1.0];
+    CameraModel::new(&i).unwrap()
+}
+
+#[test]
+fn a_wide_fisheye_images_points_far_off_axis_but_nothing_behind_it() {
+    let cam = wide_fisheye();
+    // 75° off axis to the right: inside the image, right of centre.
+    let a = 75f64.to_radians();
+    let px = cam
+        .project([a.sin(), 0.0, a.cos()])
+        .expect("75° is in view");
+    assert!(
+        px[0] > 500.0 && px[0] < 640.0 && (px[1] - 240.0).abs() < 1e-9,
+        "{px:?}"
+    );
+    assert_eq!(cam.project([1.0, 0.0, -0.2]), None, "behind the camera");
+    // The image corner lies beyond 90°: no ray in front of the camera lands there.
+    assert_eq!(cam.unproject([0.0, 0.0]), None);
+}
+
+#[test]
 fn binning_and_roi_map_full_resolution_pixels_into_the_delivered_image() {
     let mut i = info("plumb_bob", vec![0.0; 5]);
     i.binning_x = 2;
@@ -116,6 +169,24 @@ proptest! {
     #[test]
     fn plumb_bob_round_trips_within_a_hundredth_of_a_pixel(u in 0.5f64..639.5, v in 0.5f64..479.5) {
         round_trip("plumb_bob", vec![-0.28, 0.07, 0.0012, -0.0008, 0.0], u, v)?;
+    }
+
+    #[test]
+    fn equidistant_round_trips_within_a_hundredth_of_a_pixel(u in 0.5f64..639.5, v in 0.5f64..479.5) {
+        round_trip("equidistant", vec![0.1, -0.02, 0.003, -0.0004], u, v)?;
+    }
+
+    #[test]
+    fn a_wide_fisheye_round_trips_wherever_a_ray_lands(u in 0.5f64..639.5, v in 0.5f64..479.5) {
+        let cam = wide_fisheye();
+        // Inside the circle of radius θd(90°)·f every pixel has its ray; outside, none.
+        if let Some(ray) = cam.unproject([u, v]) {
+            let back = cam.project(ray).expect("in view");
+            prop_assert!((back[0] - u).abs() < 0.01 && (back[1] - v).abs() < 0.01, "{back:?}");
+        } else {
+            let rd = ((u - 320.0).powi(2) + (v - 240.0).powi(2)).sqrt() / 180.0;
+            prop_assert!(rd > 1.5, "({u}, {v}) at normalised radius {rd} should invert");
+        }
     }
 
     #[test]
