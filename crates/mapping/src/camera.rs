@@ -236,7 +236,8 @@ impl CameraModel {
             Ok(d)
         };
         let distortion = match info.distortion_model.as_str() {
-            _ if info.d.iter().all(|&v| v == 0.0) => Distortion::None,
+            // (Not for the fisheye: with D = 0 it is still r = θ, not the pinhole's tan θ.)
+            m if m != "equidistant" && info.d.iter().all(|&v| v == 0.0) => Distortion::None,
             "plumb_bob" => {
                 let d = coeff(5)?;
                 Distortion::PlumbBob([d[0], d[1], d[2], d[3], d[4]])

@@ -55,6 +55,13 @@ fn a_fisheye_point_lands_where_the_equidistant_model_puts_it() {
             && (px[1] - 177.381_433_512_951_45).abs() < 1e-9,
         "{px:?}"
     );
+    // An ideal fisheye (D = 0) is r = f·θ, not the pinhole's r = f·tan θ: a point 30°
+    // off axis lands 500 · π/6 px right of the centre (a pinhole: 500 · tan 30°).
+    let ideal = CameraModel::new(&info("equidistant", vec![0.0; 4])).unwrap();
+    let a = 30f64.to_radians();
+    let px30 = ideal.project([a.tan(), 0.0, 1.0]).unwrap();
+    let expected = 320.0 + 500.0 * std::f64::consts::FRAC_PI_6;
+    assert!((px30[0] - expected).abs() < 1e-9, "{px30:?}");
     // Drivers that pad D with zeros are read; other lengths are refused by name.
     let mut padded = d.clone();
     padded.push(0.0);
