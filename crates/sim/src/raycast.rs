@@ -626,6 +626,37 @@ struct GridPart<'a> {
     part: u16,
     center: [f64; 2],
     radius: f64,
+    /// Listed in more than one cell: a ray walking the grid may meet it again.
+    spans_cells: bool,
+}
+
+/// The parts spanning several cells that one ray has already tested (a canopy covers
+/// up to a dozen cells; a ray crossing it would test it in each). Testing a part again
+/// cannot change the answer: its hit, if any, is the same distance as before, and the
+/// best hit only gets nearer, while intersections are strict in their upper limit. So
+/// skipping repeats is exact; the last few are remembered, older ones merely retested.
+struct Tested {
+    ids: [u32; 8],
+    next: usize,
+}
+
+impl Tested {
+    fn new() -> Self {
+        Self {
+            ids: [u32::MAX; 8],
+            next: 0,
+        }
+    }
+
+    /// True if `id` was tested already; else remembers it.
+    fn check(&mut self, id: u32) -> bool {
+        if self.ids.contains(&id) {
+            return true;
+        }
+        self.ids[self.next] = id;
+        self.next = (self.next + 1) % self.ids.len();
+        false
+    }
 }
 
 /// Side of the cells of the obstacle grid (m).
@@ -697,6 +728,7 @@ impl<'a> NearbyParts<'a> {
                     part: part as u16,
                     center: c,
                     radius: r,
+                    spans_cells: x0 < x1 || y0 < y1,
                 });
                 for cy in y0 as usize..=y1 as usize {
                     for cx in x0 as usize..=x1 as usize {
@@ -709,7 +741,14 @@ impl<'a> NearbyParts<'a> {
         grid
     }
 
-    fn test_cell(&self, cell: usize, ray: &Ray, best: &mut Option<Hit>, t_max: f64) {
+    fn test_cell(
+        &self,
+        cell: usize,
+        ray: &Ray,
+        best: &mut Option<Hit>,
+        t_max: f64,
+        tested: &mut Tested,
+    ) {
         let h2 = ray.dir[0] * ray.dir[0] + ray.dir[1] * ray.dir[1];
         for &id in &self.cells[cell] {
             let GridPart {
@@ -719,11 +758,15 @@ impl<'a> NearbyParts<'a> {
                 part,
                 center: c,
                 radius: r,
+                spans_cells,
             } = self.parts[id as usize];
             // Cheap reject: the ray's line passes farther than the bounding circle.
             let (ox, oy) = (c[0] - ray.origin[0], c[1] - ray.origin[1]);
             let cross = ox * ray.dir[1] - oy * ray.dir[0];
             if h2 > 1e-18 && cross * cross > r * r * h2 {
+                continue;
+            }
+            if spans_cells && tested.check(id) {
                 continue;
             }
             let limit = best.map_or(t_max, |b| b.t);
@@ -763,7 +806,8 @@ impl<'a> NearbyParts<'a> {
         // Not `hypot`: a libm call, and a sizeable share of a whole camera frame.
         let horizontal = (ray.dir[0] * ray.dir[0] + ray.dir[1] * ray.dir[1]).sqrt();
         if horizontal < 1e-9 {
-            self.test_cell(cy as usize * self.nx + cx as usize, ray, &mut best, t_max);
+            let cell = cy as usize * self.nx + cx as usize;
+            self.test_cell(cell, ray, &mut best, t_max, &mut Tested::new());
             return best;
         }
         // Amanatides–Woo traversal in units of the 3-D ray parameter t.
@@ -793,6 +837,7 @@ impl<'a> NearbyParts<'a> {
         };
         let t_stop = t_max.min(t_ceiling.max(0.0)).min(self.leaves_extent(ray));
         let mut t_in = 0.0;
+        let mut tested = Tested::new();
         loop {
             let cell = cy as usize * self.nx + cx as usize;
             let t_next = lesser(t_x, t_y);
@@ -804,7 +849,7 @@ impl<'a> NearbyParts<'a> {
                 lesser(t_next, t_max)
             };
             if ray.origin[2] + ray.dir[2] * t_low <= self.tops[cell] + 1e-9 {
-                self.test_cell(cell, ray, &mut best, t_max);
+                self.test_cell(cell, ray, &mut best, t_max, &mut tested);
             }
             if best.is_some_and(|b| b.t <= t_next) || t_next > t_stop {
                 return best;
