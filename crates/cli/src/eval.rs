@@ -138,7 +138,8 @@ pub fn run(o: Options) -> Result<()> {
     let experience = evaluator.add_method("experience");
     let geometric = evaluator.add_method(GEOMETRIC);
     let mut scored = 0usize;
-    let mut last: Option<(u64, GridMap)> = None;
+    // The last map scored and its geometric verdict, for where the errors lie.
+    let mut last: Option<(u64, GridMap, Vec<f32>)> = None;
     reader.try_for_each(
         Some(&[TOPIC_GRID_MAP]),
         None,
@@ -161,16 +162,15 @@ pub fn run(o: Options) -> Result<()> {
             let geo = geometric_verdict(&map, &config.geometric)?;
             evaluator.observe(geometric, m.log_time_ns, &map, &geo, Some(coverage))?;
             scored += 1;
-            last = Some((m.log_time_ns, map));
+            last = Some((m.log_time_ns, map, geo));
             Ok(ControlFlow::Continue(()))
         },
     )?;
     let results = evaluator.results();
     let mut error_places = Vec::new();
-    if let Some((stamp, map)) = &last {
+    if let Some((stamp, map, geo)) = &last {
         let coverage = coverage(map)?;
         let reach = error_reach(&config);
-        let geo = geometric_verdict(map, &config.geometric)?;
         for (method, values) in [
             ("experience", map.layer(TRAVERSABILITY)?.data()),
             (GEOMETRIC, &geo[..]),
