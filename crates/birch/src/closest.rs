@@ -1,288 +1,581 @@
-//! The closest-entry search of insertion, the hot loop of [`crate::Birch::insert`].
+//! The closest-entry search of insertion, the hot loop of [`crate::Birch::insert`], and
+//! the dot products of a node split.
 //!
-//! Every node keeps a mirror of its entries' centroids (as scikit-learn keeps
-//! `init_centroids_`), here in f64 blocks of 8 entries, dimension-major, so one
-//! broadcast-multiply-add per dimension advances 8 dot products. Entries are ranked by
-//! `−2·c·x + ‖c‖²` like scikit-learn; the first minimum wins.
+//! Entries are ranked by `−2·c·x + ‖c‖²` in f64 like scikit-learn; the first minimum
+//! wins. Every node keeps a mirror of its entries' centroids (as scikit-learn keeps
+//! `init_centroids_`) in **f32**, blocks of 16 entries, dimension-major: a search ranks
+//! them all in f32 first (one broadcast-multiply-add per dimension advances 16
+//! scores), and only the entries the f32 ranking cannot tell apart from the best are
+//! scored in f64 — usually just one, which then needs no f64 work at all. The mirror
+//! is half the bytes of an f64 one and the search does half the multiply-adds; on an
+//! insertion-bound workload the mirror's memory traffic is most of the search's cost.
+//!
+//! The f64 scores are those of one fixed summation order per instruction set (four
+//! fused chains for AVX2 and AVX-512, two unfused ones for the portable code), the
+//! order the f64 block kernels of a split use lane by lane, so a tree is the same bit
+//! for bit whether its entries were ranked by a full f64 scan or by the prefilter.
 
 use crate::simd::Kernel;
 
-const LANES: usize = 8;
+/// Entries per block of the f32 mirror (two AVX2 registers, one AVX-512 register).
+const WIDE: usize = 16;
 
+/// Most entries the f32 prefilter ranks (its scores live on the stack); a node with
+/// more (a branching factor above 255) is ranked by the f64 scan alone.
+const PREFILTER_MAX: usize = 256;
+
+/// Most dimensions the prefilter takes (the f32 copy of `x` lives on the stack).
+const PREFILTER_MAX_DIM: usize = 256;
+
+/// Above this `max ‖c‖² + ‖x‖²` an f32 product could overflow: the f64 scan decides.
+const PREFILTER_NORM_LIMIT: f64 = 1e30;
+
+/// A node's entries as the closest-entry search reads them.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Mirror {
     dim: usize,
-    /// Per block: `dim × 8` values.
-    data: Vec<f64>,
-    /// `‖c‖²` per entry (padding: +∞).
+    /// Per block of [`WIDE`] entries: `dim × WIDE` centroid values in f32.
+    data32: Vec<f32>,
+    /// `‖c‖²` in f32 per entry (padding: +∞).
+    norms32: Vec<f32>,
+    /// `‖c‖²` per entry, as the f64 ranking uses it.
     norms: Vec<f64>,
+    /// At least every entry's `‖c‖²` (it only grows until [`clear`](Self::clear); a
+    /// larger bound only widens the prefilter's margin).
+    max_norm: f64,
 }
 
 impl Mirror {
-    pub fn new(dim: usize) -> Self {
+    /// A mirror with room for `entries` entries, so that filling a node never moves
+    /// its blocks.
+    pub fn with_capacity(dim: usize, entries: usize) -> Self {
+        let wide = entries.div_ceil(WIDE) * WIDE;
         Self {
             dim,
-            data: Vec::new(),
-            norms: Vec::new(),
+            data32: Vec::with_capacity(wide * dim),
+            norms32: Vec::with_capacity(wide),
+            norms: Vec::with_capacity(entries),
+            max_norm: 0.0,
         }
     }
 
     pub fn clear(&mut self) {
-        self.data.clear();
+        self.data32.clear();
+        self.norms32.clear();
         self.norms.clear();
+        self.max_norm = 0.0;
     }
 
-    /// Records entry `i`'s centroid and squared norm.
+    /// Records entry `i`'s centroid and squared norm (`i` at most the number recorded).
     pub fn set(&mut self, i: usize, centroid: &[f64], sq_norm: f64) {
-        let block = i / LANES;
-        if self.norms.len() <= block * LANES {
-            self.data.resize((block + 1) * self.dim * LANES, 0.0);
-            self.norms.resize((block + 1) * LANES, f64::INFINITY);
+        let dim = self.dim;
+        let block = i / WIDE;
+        if self.norms32.len() <= block * WIDE {
+            self.data32.resize((block + 1) * dim * WIDE, 0.0);
+            self.norms32.resize((block + 1) * WIDE, f32::INFINITY);
         }
-        let base = block * self.dim * LANES + i % LANES;
-        for (k, &c) in centroid.iter().enumerate() {
-            self.data[base + k * LANES] = c;
+        let column = &mut self.data32[block * dim * WIDE..(block + 1) * dim * WIDE];
+        for (row, &c) in column.chunks_exact_mut(WIDE).zip(&centroid[..dim]) {
+            row[i % WIDE] = c as f32;
         }
-        self.norms[i] = sq_norm;
+        self.norms32[i] = sq_norm as f32;
+        if i == self.norms.len() {
+            self.norms.push(sq_norm);
+        } else {
+            self.norms[i] = sq_norm;
+        }
+        self.max_norm = self.max_norm.max(sq_norm);
     }
 
-    /// Squared norm recorded for entry `i`.
-    pub fn norm(&self, i: usize) -> f64 {
-        self.norms[i]
-    }
-
-    /// Dot products of `x` with entries `from..n`, into `out[from..n]` (a split needs
-    /// only the upper triangle; each product has the same bits however many are asked
-    /// for, and `out` below `from` may be overwritten with others).
-    pub fn dots(&self, from: usize, n: usize, x: &[f64], out: &mut [f64]) {
-        #[cfg(target_arch = "x86_64")]
-        if crate::simd::selected() == Kernel::Avx512 {
-            // SAFETY: `selected` returns Avx512 only when the CPU supports AVX-512F.
-            return unsafe { dots_avx512(self, from, n, x, out) };
-        }
-        #[cfg(target_arch = "x86_64")]
-        if crate::simd::selected() == Kernel::Avx2 {
-            // SAFETY: `selected` returns Avx2 only when the CPU supports AVX2 and FMA.
-            return unsafe { dots_avx2(self, from, n, x, out) };
-        }
-        dots_by(self, from, n, x, out, |b, dots| {
-            *dots = block_dots_portable(self, b, x)
-        });
-    }
-
-    /// The closest of the first `n` entries to `x`.
-    pub fn closest(&self, n: usize, x: &[f64]) -> usize {
-        debug_assert!(n <= self.norms.len());
+    /// The closest of the first `n` entries to `x` (`x_sq_norm`: `‖x‖²`, which bounds
+    /// the f32 rounding; `centroid(i)`: entry `i`'s f64 centroid, for the f64 scores).
+    pub fn closest<'a>(
+        &self,
+        n: usize,
+        x: &[f64],
+        x_sq_norm: f64,
+        centroid: impl Fn(usize) -> &'a [f64],
+    ) -> usize {
+        assert!(n <= self.norms.len() && x.len() == self.dim);
         match crate::simd::selected() {
-            // SAFETY: `selected` returns a kernel only when the CPU supports it.
+            // SAFETY: `selected` returns a kernel only when the CPU supports it, and
+            // AVX-512F implies AVX2 and FMA (in Rust's feature model and in every CPU).
             #[cfg(target_arch = "x86_64")]
-            Kernel::Avx512 => unsafe { closest_avx512(self, n, x) },
-            // SAFETY: as above.
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => unsafe { closest_avx2(self, n, x) },
-            _ => closest_portable(self, n, x),
+            Kernel::Avx512 | Kernel::Avx2 => unsafe {
+                closest_avx2(self, n, x, x_sq_norm, &centroid)
+            },
+            _ => first_minimum(self, 0..n, |i| dot_portable(x, centroid(i))),
         }
     }
 }
 
-/// Picks the first minimum of `dot · −2 + norm` over a block's live lanes.
+/// The first `i` minimising `dot(i) · −2 + ‖cᵢ‖²` (the f64 ranking).
 #[inline(always)]
-fn rank(dots: &[f64; LANES], norms: &[f64], first: usize, n: usize, best: &mut (f64, usize)) {
-    for (lane, (&dot, &norm)) in dots.iter().zip(norms).enumerate().take(n - first) {
-        let d = dot * -2.0 + norm;
-        if d < best.0 {
-            *best = (d, first + lane);
-        }
-    }
-}
-
-#[inline(always)]
-fn block_dots_portable(m: &Mirror, b: usize, x: &[f64]) -> [f64; LANES] {
-    let dim = m.dim;
-    let block = &m.data[b * dim * LANES..(b + 1) * dim * LANES];
-    let mut chains = [[0.0f64; LANES]; 2];
-    for (k, &xk) in x.iter().enumerate() {
-        let row = &block[k * LANES..(k + 1) * LANES];
-        let chain = &mut chains[k & 1];
-        for lane in 0..LANES {
-            chain[lane] += xk * row[lane];
-        }
-    }
-    let mut dots = [0.0f64; LANES];
-    for lane in 0..LANES {
-        dots[lane] = chains[0][lane] + chains[1][lane];
-    }
-    dots
-}
-
-#[inline(always)]
-fn closest_portable(m: &Mirror, n: usize, x: &[f64]) -> usize {
-    closest_by(m, n, x, |b, dots| *dots = block_dots_portable(m, b, x))
-}
-
-/// Dot products of `x` with the 8 entries of block `b`: the AVX-512 kernel's four
-/// chains and operations, 8 lanes as two halves of 4, so both give the same bits. (The
-/// portable loop compiled for AVX2 kept its two chains in memory: a store and a reload
-/// per step, most of the insertion's search time on an AMD EPYC.)
-///
-/// # Safety
-/// AVX2 and FMA; block `b` lies inside `m.data` and `x` has `m.dim` values.
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-unsafe fn block_dots_avx2(m: &Mirror, b: usize, x: &[f64], out: &mut [f64; LANES]) {
-    use std::arch::x86_64::*;
-    let dim = m.dim;
-    // SAFETY: guaranteed by the caller.
-    unsafe {
-        let p = m.data.as_ptr().add(b * dim * LANES);
-        let mut chains = [[_mm256_setzero_pd(); 2]; 4];
-        let step = |k: usize, chain: &mut [__m256d; 2]| {
-            let xk = _mm256_set1_pd(*x.get_unchecked(k));
-            chain[0] = _mm256_fmadd_pd(xk, _mm256_loadu_pd(p.add(k * LANES)), chain[0]);
-            chain[1] = _mm256_fmadd_pd(xk, _mm256_loadu_pd(p.add(k * LANES + 4)), chain[1]);
-        };
-        let mut k = 0;
-        while k + 4 <= dim {
-            for (c, chain) in chains.iter_mut().enumerate() {
-                step(k + c, chain);
-            }
-            k += 4;
-        }
-        while k < dim {
-            step(k, &mut chains[0]);
-            k += 1;
-        }
-        let [c0, c1, c2, c3] = chains;
-        for (half, dst) in out.chunks_exact_mut(4).enumerate() {
-            let sum = _mm256_add_pd(
-                _mm256_add_pd(c0[half], c1[half]),
-                _mm256_add_pd(c2[half], c3[half]),
-            );
-            _mm256_storeu_pd(dst.as_mut_ptr(), sum);
-        }
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn closest_avx2(m: &Mirror, n: usize, x: &[f64]) -> usize {
-    // SAFETY (for the closure): blocks lie inside `data` (`closest_by` checks); AVX2
-    // and FMA are enabled here.
-    closest_by(m, n, x, |b, dots| unsafe { block_dots_avx2(m, b, x, dots) })
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn dots_avx2(m: &Mirror, from: usize, n: usize, x: &[f64], out: &mut [f64]) {
-    // SAFETY: as in `closest_avx2`.
-    dots_by(m, from, n, x, out, |b, dots| unsafe {
-        block_dots_avx2(m, b, x, dots)
-    })
-}
-
-/// The closest of the first `n` entries, block by block with one kernel's dot products
-/// (`block_dots(b, out)`); inlined into each kernel's `target_feature` function.
-#[inline(always)]
-fn closest_by(
+fn first_minimum(
     m: &Mirror,
-    n: usize,
-    x: &[f64],
-    mut block_dots: impl FnMut(usize, &mut [f64; LANES]),
+    entries: impl Iterator<Item = usize>,
+    dot: impl Fn(usize) -> f64,
 ) -> usize {
-    let blocks = n.div_ceil(LANES);
-    assert!(m.data.len() >= blocks * m.dim * LANES && x.len() >= m.dim);
     let mut best = (f64::INFINITY, 0);
-    let mut dots = [0.0f64; LANES];
-    for b in 0..blocks {
-        block_dots(b, &mut dots);
-        rank(
-            &dots,
-            &m.norms[b * LANES..(b + 1) * LANES],
-            b * LANES,
-            n,
-            &mut best,
-        );
+    for i in entries {
+        let d = dot(i) * -2.0 + m.norms[i];
+        if d < best.0 {
+            best = (d, i);
+        }
     }
     best.1
 }
 
-/// Dot products with the entries of the blocks from `from`'s to `n`'s into `out`, with
-/// one kernel's block dot products (see [`closest_by`]).
+/// `x·c` as the portable block kernel sums one lane: two unfused chains, even and odd
+/// dimensions.
 #[inline(always)]
-fn dots_by(
+fn dot_portable(x: &[f64], c: &[f64]) -> f64 {
+    let mut chains = [0.0f64; 2];
+    for (k, (&a, &b)) in x.iter().zip(c).enumerate() {
+        chains[k & 1] += a * b;
+    }
+    chains[0] + chains[1]
+}
+
+/// `x·c` as the AVX2 and AVX-512 block kernels sum one lane: four fused chains over
+/// dimensions `k ≡ 0, 1, 2, 3 (mod 4)`, a remainder into the first, `(c₀+c₁)+(c₂+c₃)`.
+/// Inlined into a function with FMA enabled, `mul_add` is one instruction.
+#[inline(always)]
+fn dot_fused4(x: &[f64], c: &[f64]) -> f64 {
+    let dim = x.len().min(c.len());
+    let (x, c) = (&x[..dim], &c[..dim]);
+    let mut chains = [0.0f64; 4];
+    let mut k = 0;
+    while k + 4 <= dim {
+        for (j, chain) in chains.iter_mut().enumerate() {
+            *chain = x[k + j].mul_add(c[k + j], *chain);
+        }
+        k += 4;
+    }
+    while k < dim {
+        chains[0] = x[k].mul_add(c[k], chains[0]);
+        k += 1;
+    }
+    (chains[0] + chains[1]) + (chains[2] + chains[3])
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn closest_avx2<'a>(
     m: &Mirror,
-    from: usize,
     n: usize,
     x: &[f64],
-    out: &mut [f64],
-    mut block_dots: impl FnMut(usize, &mut [f64; LANES]),
-) {
-    let blocks = n.div_ceil(LANES);
-    assert!(m.data.len() >= blocks * m.dim * LANES && x.len() >= m.dim && out.len() >= n);
-    let mut dots = [0.0f64; LANES];
-    for b in from / LANES..blocks {
-        block_dots(b, &mut dots);
-        let live = (n - b * LANES).min(LANES);
-        out[b * LANES..b * LANES + live].copy_from_slice(&dots[..live]);
+    x_sq_norm: f64,
+    centroid: &impl Fn(usize) -> &'a [f64],
+) -> usize {
+    let exact = |i: usize| dot_fused4(x, centroid(i));
+    // Uninitialised: filling 1 KB per search measured as 4 % of an insertion; only the
+    // first `n` scores, all written, are read.
+    let mut scores = [std::mem::MaybeUninit::<f32>::uninit(); PREFILTER_MAX];
+    let bound = m.max_norm + x_sq_norm;
+    let Some(best32) = (n <= PREFILTER_MAX
+        && m.dim <= PREFILTER_MAX_DIM
+        && bound <= PREFILTER_NORM_LIMIT)
+        .then(|| {
+            // SAFETY: AVX2 and FMA are enabled here; the sizes were checked above.
+            unsafe { scores_avx2(m, n, x, &mut scores) }
+        })
+    else {
+        return first_minimum(m, 0..n, exact);
+    };
+    // Rounding of `‖c‖² − 2·c·x` in f32 (centroid and sample rounded to f32 included)
+    // stays below (dim + 4)·u·(‖c‖² + ‖x‖²) with u = 2⁻²⁴; `margin` is 4× that. An
+    // entry more than 2·margin above the best f32 score has an f64 score above
+    // best32 + margin, while the best entry's is at most that: it cannot be the minimum.
+    let margin = 8.0 * (m.dim as f32 + 4.0) * f32::EPSILON * bound as f32 + f32::MIN_POSITIVE;
+    let limit = best32 + 2.0 * margin;
+    if !limit.is_finite() {
+        return first_minimum(m, 0..n, exact);
+    }
+    // SAFETY: `scores_avx2` wrote the scores of every block holding one of the `n`.
+    let scores = unsafe { &*(&scores[..n] as *const [std::mem::MaybeUninit<f32>] as *const [f32]) };
+    let mut candidates = (0..n).filter(|&i| scores[i] <= limit);
+    let Some(first) = candidates.next() else {
+        return first_minimum(m, 0..n, exact);
+    };
+    match candidates.next() {
+        None => first,
+        Some(second) => first_minimum(m, [first, second].into_iter().chain(candidates), exact),
     }
 }
 
-/// Dot products of `x` with the 8 entries of block `b`, in four chains so that
-/// consecutive multiply-adds do not wait on each other.
+/// The f32 scores `‖c‖² − 2·c·x` of the first `n` entries into `scores`, and their
+/// minimum.
 ///
 /// # Safety
-/// AVX-512F; block `b` lies inside `m.data` and `x` has `m.dim` values.
+/// AVX2 and FMA; `n ≤ PREFILTER_MAX`, `m.dim ≤ PREFILTER_MAX_DIM`, `x` has `m.dim`
+/// values and the mirror holds `n` entries.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-unsafe fn block_dots_avx512(m: &Mirror, b: usize, x: &[f64], out: &mut [f64; LANES]) {
+unsafe fn scores_avx2(
+    m: &Mirror,
+    n: usize,
+    x: &[f64],
+    scores: &mut [std::mem::MaybeUninit<f32>; PREFILTER_MAX],
+) -> f32 {
     use std::arch::x86_64::*;
     let dim = m.dim;
+    let blocks = n.div_ceil(WIDE);
+    assert!(
+        m.data32.len() >= blocks * dim * WIDE
+            && m.norms32.len() >= blocks * WIDE
+            && x.len() >= dim
+            && dim <= PREFILTER_MAX_DIM
+            && blocks * WIDE <= PREFILTER_MAX
+    );
+    let mut x32 = [std::mem::MaybeUninit::<f32>::uninit(); PREFILTER_MAX_DIM];
+    for (a, &b) in x32.iter_mut().zip(&x[..dim]) {
+        a.write(b as f32);
+    }
+    let x32 = x32.as_ptr() as *const f32;
+    let scores = scores.as_mut_ptr() as *mut f32;
+    // SAFETY: blocks lie inside `data32` and `norms32`, the first `dim` values of `x32`
+    // are written, `scores` has room for every block (all asserted above).
+    unsafe {
+        let mut low = _mm256_set1_ps(f32::INFINITY);
+        let minus_two = _mm256_set1_ps(-2.0);
+        for b in 0..blocks {
+            let dot = block_dot32(m.data32.as_ptr().add(b * dim * WIDE), x32, dim);
+            for (half, dot) in dot.into_iter().enumerate() {
+                let at = b * WIDE + half * 8;
+                let norms = _mm256_loadu_ps(m.norms32.as_ptr().add(at));
+                let score = _mm256_fmadd_ps(dot, minus_two, norms);
+                low = _mm256_min_ps(low, score);
+                _mm256_storeu_ps(scores.add(at), score);
+            }
+        }
+        let low = _mm_min_ps(_mm256_castps256_ps128(low), _mm256_extractf128_ps(low, 1));
+        let low = _mm_min_ps(low, _mm_movehl_ps(low, low));
+        let low = _mm_min_ss(low, _mm_shuffle_ps(low, low, 1));
+        _mm_cvtss_f32(low)
+    }
+}
+
+/// Dot products of `x32` (`dim` values) with the 16 entries of the f32 block at `p`,
+/// as two halves of 8, in four chains so that consecutive multiply-adds do not wait
+/// on each other.
+///
+/// # Safety
+/// AVX2 and FMA; `p` holds `dim × 16` values and `x32` `dim`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn block_dot32(
+    p: *const f32,
+    x32: *const f32,
+    dim: usize,
+) -> [std::arch::x86_64::__m256; 2] {
+    use std::arch::x86_64::*;
     // SAFETY: guaranteed by the caller.
     unsafe {
-        let p = m.data.as_ptr().add(b * dim * LANES);
-        let mut chains = [_mm512_setzero_pd(); 4];
+        let mut chains = [[_mm256_setzero_ps(); 2]; 4];
         let mut k = 0;
         while k + 4 <= dim {
             for (c, chain) in chains.iter_mut().enumerate() {
-                *chain = _mm512_fmadd_pd(
-                    _mm512_set1_pd(*x.get_unchecked(k + c)),
-                    _mm512_loadu_pd(p.add((k + c) * LANES)),
-                    *chain,
-                );
+                let xk = _mm256_set1_ps(*x32.add(k + c));
+                let row = p.add((k + c) * WIDE);
+                chain[0] = _mm256_fmadd_ps(xk, _mm256_loadu_ps(row), chain[0]);
+                chain[1] = _mm256_fmadd_ps(xk, _mm256_loadu_ps(row.add(8)), chain[1]);
             }
             k += 4;
         }
         while k < dim {
-            chains[0] = _mm512_fmadd_pd(
-                _mm512_set1_pd(*x.get_unchecked(k)),
-                _mm512_loadu_pd(p.add(k * LANES)),
-                chains[0],
-            );
+            let xk = _mm256_set1_ps(*x32.add(k));
+            let row = p.add(k * WIDE);
+            chains[0][0] = _mm256_fmadd_ps(xk, _mm256_loadu_ps(row), chains[0][0]);
+            chains[0][1] = _mm256_fmadd_ps(xk, _mm256_loadu_ps(row.add(8)), chains[0][1]);
             k += 1;
         }
-        let sum = _mm512_add_pd(
-            _mm512_add_pd(chains[0], chains[1]),
-            _mm512_add_pd(chains[2], chains[3]),
-        );
-        _mm512_storeu_pd(out.as_mut_ptr(), sum);
+        let [c0, c1, c2, c3] = chains;
+        [
+            _mm256_add_ps(_mm256_add_ps(c0[0], c1[0]), _mm256_add_ps(c2[0], c3[0])),
+            _mm256_add_ps(_mm256_add_ps(c0[1], c1[1]), _mm256_add_ps(c2[1], c3[1])),
+        ]
     }
 }
 
+impl Mirror {
+    /// The f64 squared distance of entries `i` and `j` as a split ranks them:
+    /// `(−2·cₗ·cₕ + ‖cₗ‖²) + ‖cₕ‖²` clamped at 0, with `l < h` the lower and higher of
+    /// the two (sklearn's `euclidean_distances(squared=True)` of the upper triangle),
+    /// 0 for `i == j`.
+    pub fn distance<'a>(&self, i: usize, j: usize, centroid: impl Fn(usize) -> &'a [f64]) -> f64 {
+        let (lo, hi) = (i.min(j), i.max(j));
+        if lo == hi {
+            return 0.0;
+        }
+        (-2.0 * exact_dot(centroid(lo), centroid(hi)) + self.norms[lo] + self.norms[hi]).max(0.0)
+    }
+
+    /// How a split divides the first `n` entries: the farthest pair `(a, b)`, `a < b`,
+    /// by [`distance`](Self::distance) — the first maximum of the upper triangle in
+    /// row-major order, or `(0, 0)` when every distance is 0 — and into `to_first`
+    /// whether each entry goes with `a` (it is `a`, or nearer to `a` than to `b`):
+    /// what f64 scans of the whole triangle decide. The triangle is computed in f32
+    /// (`triangle` holds it between splits); a pair whose f32 distance is more than
+    /// twice the rounding bound below the f32 maximum cannot be the farthest, and an
+    /// entry whose two f32 distances differ by more than that goes where they say, so
+    /// only the remaining, close cases are computed in f64.
+    pub fn split_halves<'a>(
+        &self,
+        n: usize,
+        centroid: impl Fn(usize) -> &'a [f64],
+        triangle: &mut Vec<f32>,
+        to_first: &mut Vec<bool>,
+    ) -> (usize, usize) {
+        assert!(n <= self.norms.len());
+        let mut far = (0.0, 0, 0);
+        let mut consider = |i: usize, j: usize| {
+            let d = self.distance(i, j, &centroid);
+            if d > far.0 {
+                far = (d, i, j);
+            }
+        };
+        let bound = 2.0 * self.max_norm;
+        to_first.clear();
+        if self.dim > PREFILTER_MAX_DIM || bound.is_nan() || bound > PREFILTER_NORM_LIMIT {
+            for i in 0..n {
+                for j in i + 1..n {
+                    consider(i, j);
+                }
+            }
+            let (_, a, b) = far;
+            to_first.extend((0..n).map(|i| {
+                i == a || self.distance(a, i, &centroid) < self.distance(b, i, &centroid)
+            }));
+            return (a, b);
+        }
+        let stride = n.div_ceil(WIDE) * WIDE;
+        // Every value read below is written first: no need to clear.
+        if triangle.len() < n * stride {
+            triangle.resize(n * stride, 0.0);
+        }
+        let mut max32 = 0.0f32;
+        for i in 0..n {
+            let row = &mut triangle[i * stride..(i + 1) * stride];
+            self.row_distances32(i, n, row);
+            max32 = row[i + 1..n]
+                .iter()
+                .fold(max32, |a, &b| if b > a { b } else { a });
+        }
+        // As in the closest-entry search, with ‖x‖² = ‖cᵢ‖² ≤ max_norm.
+        let margin =
+            8.0 * (self.dim as f32 + 4.0) * f32::EPSILON * bound as f32 + f32::MIN_POSITIVE;
+        let limit = max32 - 2.0 * margin;
+        for i in 0..n {
+            let row = &triangle[i * stride..(i + 1) * stride];
+            for (j, &d) in row.iter().enumerate().take(n).skip(i + 1) {
+                if d >= limit {
+                    consider(i, j);
+                }
+            }
+        }
+        let (_, a, b) = far;
+        let d32 = |i: usize, j: usize| triangle[i.min(j) * stride + i.max(j)];
+        to_first.extend((0..n).map(|i| {
+            if i == a || i == b {
+                return i == a;
+            }
+            let (da, db) = (d32(a, i), d32(b, i));
+            if da + 2.0 * margin < db {
+                true
+            } else if da > db + 2.0 * margin {
+                false
+            } else {
+                self.distance(a, i, &centroid) < self.distance(b, i, &centroid)
+            }
+        }));
+        (a, b)
+    }
+
+    /// f32 distances of entry `i` to the entries of the blocks from `i + 1`'s to `n`'s,
+    /// into `out` at their indices (`out` has a whole number of blocks' room).
+    fn row_distances32(&self, i: usize, n: usize, out: &mut [f32]) {
+        let (dim, blocks) = (self.dim, n.div_ceil(WIDE));
+        assert!(out.len() >= blocks * WIDE && dim <= PREFILTER_MAX_DIM && i < n);
+        // Uninitialised (zeroing 1 KB per row was a tenth of a split); the first `dim`
+        // values are written and only they are read.
+        let mut x32 = [std::mem::MaybeUninit::<f32>::uninit(); PREFILTER_MAX_DIM];
+        let column = &self.data32[(i / WIDE) * dim * WIDE..(i / WIDE + 1) * dim * WIDE];
+        for (x, row) in x32.iter_mut().zip(column.chunks_exact(WIDE)) {
+            x.write(row[i % WIDE]);
+        }
+        // SAFETY: the first `dim` values were written just above.
+        let x32 = unsafe { &*(&x32[..dim] as *const [std::mem::MaybeUninit<f32>] as *const [f32]) };
+        let ni = self.norms32[i];
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::selected() != Kernel::Portable {
+            // SAFETY: `selected` returns AVX2 or AVX-512 only when the CPU supports
+            // AVX2 and FMA (AVX-512F implies both); sizes asserted above.
+            return unsafe { row_distances32_avx2(self, (i + 1) / WIDE, blocks, x32, ni, out) };
+        }
+        for b in (i + 1) / WIDE..blocks {
+            let block = &self.data32[b * dim * WIDE..(b + 1) * dim * WIDE];
+            let mut dots = [0.0f32; WIDE];
+            for (&x, row) in x32.iter().zip(block.chunks_exact(WIDE)) {
+                for (d, &c) in dots.iter_mut().zip(row) {
+                    *d += x * c;
+                }
+            }
+            for (lane, dot) in dots.into_iter().enumerate() {
+                let nj = self.norms32[b * WIDE + lane];
+                out[b * WIDE + lane] = (-2.0 * dot + ni + nj).max(0.0);
+            }
+        }
+    }
+}
+
+/// [`Mirror::row_distances32`] with AVX2 and FMA.
+///
+/// # Safety
+/// AVX2 and FMA; blocks `from..to` lie inside the mirror, `out` holds `to × 16` values.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-fn closest_avx512(m: &Mirror, n: usize, x: &[f64]) -> usize {
-    // SAFETY (for the closure): blocks lie inside `data` (`closest_by` checks);
-    // AVX-512F is enabled here.
-    closest_by(m, n, x, |b, dots| unsafe {
-        block_dots_avx512(m, b, x, dots)
-    })
+#[target_feature(enable = "avx2,fma")]
+fn row_distances32_avx2(m: &Mirror, from: usize, to: usize, x32: &[f32], ni: f32, out: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let dim = m.dim;
+    assert!(
+        m.data32.len() >= to * dim * WIDE
+            && m.norms32.len() >= to * WIDE
+            && out.len() >= to * WIDE
+            && x32.len() >= dim
+    );
+    // SAFETY: sizes asserted above; AVX2 and FMA are enabled here.
+    unsafe {
+        let (minus_two, ni, zero) = (
+            _mm256_set1_ps(-2.0),
+            _mm256_set1_ps(ni),
+            _mm256_setzero_ps(),
+        );
+        for b in from..to {
+            let dot = block_dot32(m.data32.as_ptr().add(b * dim * WIDE), x32.as_ptr(), dim);
+            for (half, dot) in dot.into_iter().enumerate() {
+                let at = b * WIDE + half * 8;
+                let nj = _mm256_loadu_ps(m.norms32.as_ptr().add(at));
+                let d = _mm256_add_ps(_mm256_fmadd_ps(dot, minus_two, ni), nj);
+                _mm256_storeu_ps(out.as_mut_ptr().add(at), _mm256_max_ps(d, zero));
+            }
+        }
+    }
+}
+
+/// `x·c` in f64 as the selected kernel sums it ([`dot_fused4`] or [`dot_portable`]).
+fn exact_dot(x: &[f64], c: &[f64]) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if crate::simd::selected() != Kernel::Portable {
+        // SAFETY: as in `row_distances32`.
+        return unsafe { dot_fused4_fma(x, c) };
+    }
+    dot_portable(x, c)
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-fn dots_avx512(m: &Mirror, from: usize, n: usize, x: &[f64], out: &mut [f64]) {
-    // SAFETY: as in `closest_avx512`.
-    dots_by(m, from, n, x, out, |b, dots| unsafe {
-        block_dots_avx512(m, b, x, dots)
-    })
+#[target_feature(enable = "avx2,fma")]
+fn dot_fused4_fma(x: &[f64], c: &[f64]) -> f64 {
+    dot_fused4(x, c)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The f64 dot products have the bits of the f64 block kernels trav used before
+    /// the f32 mirror (so that trees did not change): four fused chains over
+    /// `k mod 4`, summed `(c₀+c₁)+(c₂+c₃)` — here checked on a case small enough to
+    /// sum by hand.
+    #[test]
+    fn the_fused_dot_sums_four_chains_in_its_order() {
+        let x = [1.0, 1e16, 1.0, -1e16, 1.0];
+        let c = [1.0, 1.0, 1.0, 1.0, 1.0];
+        // chains: (1 + 1), 1e16, 1, −1e16 → (2 + 1e16) + (1 − 1e16) = 1e16 + (−1e16 + 1)
+        let chains = [2.0f64, 1e16, 1.0, -1e16];
+        let want = (chains[0] + chains[1]) + (chains[2] + chains[3]);
+        assert_eq!(dot_fused4(&x, &c).to_bits(), want.to_bits());
+        assert_ne!(want, 3.0, "the case must be sensitive to the order");
+        // Two unfused chains, even and odd dimensions: (1 + 1 + 1) + (1e16 − 1e16).
+        assert_eq!(dot_portable(&x, &c), 3.0);
+    }
+
+    fn mirror_of(rows: &[Vec<f64>]) -> Mirror {
+        let mut m = Mirror::with_capacity(rows[0].len(), rows.len());
+        for (i, r) in rows.iter().enumerate() {
+            m.set(i, r, crate::cf::dot(r, r));
+        }
+        m
+    }
+
+    /// What the f32 prefilters must reproduce: f64 scans of every entry and pair.
+    fn full_scans(m: &Mirror, rows: &[Vec<f64>], x: &[f64]) -> (usize, (usize, usize), Vec<bool>) {
+        let closest = first_minimum(m, 0..rows.len(), |i| exact_dot(x, &rows[i]));
+        let n = rows.len();
+        let mut far = (0.0, 0, 0);
+        for i in 0..n {
+            for j in i + 1..n {
+                let d = m.distance(i, j, |k| &rows[k]);
+                if d > far.0 {
+                    far = (d, i, j);
+                }
+            }
+        }
+        let (_, a, b) = far;
+        let sides = (0..n)
+            .map(|i| i == a || m.distance(a, i, |k| &rows[k]) < m.distance(b, i, |k| &rows[k]))
+            .collect();
+        (closest, (a, b), sides)
+    }
+
+    /// Random data, near-ties below f32's resolution (entries a few ulps of f32 apart
+    /// around the sample, so the f64 scores decide), exact duplicates, magnitudes near
+    /// and past the f32 limit, more entries and dimensions than the prefilter takes:
+    /// the closest entry, the farthest pair and each entry's side are the full f64
+    /// scans', for every kernel.
+    #[test]
+    fn prefilters_decide_as_the_full_f64_scans() {
+        let mut rng = crate::synthetic::Rng::new(11);
+        let mut cases: Vec<(Vec<Vec<f64>>, Vec<f64>)> = Vec::new();
+        for &(n, dim, scale, jitter) in &[
+            (51usize, 32usize, 3.0f64, 1.0f64),
+            (51, 32, 3.0, 1e-6),
+            (51, 32, 3.0, 1e-9),
+            (17, 5, 1.0, 1e-7),
+            (3, 1, 1.0, 1e-8),
+            (40, 32, 1e7, 1e-3),
+            (40, 8, 1e16, 1.0),
+            (260, 4, 1.0, 1e-6),
+            (20, 300, 1.0, 1e-6),
+        ] {
+            for _ in 0..20 {
+                let x: Vec<f64> = (0..dim).map(|_| rng.normal() * scale).collect();
+                let rows: Vec<Vec<f64>> = (0..n)
+                    .map(|_| {
+                        x.iter()
+                            .map(|&v| v + rng.normal() * jitter * scale)
+                            .collect()
+                    })
+                    .collect();
+                cases.push((rows, x));
+            }
+        }
+        // Duplicates: every distance ties, and every entry ties for closest.
+        let row: Vec<f64> = (0..32).map(|k| k as f64 * 0.37 - 3.0).collect();
+        cases.push((vec![row.clone(); 33], row.iter().map(|v| v + 0.5).collect()));
+        for kernel in [Kernel::Portable, Kernel::Avx2, Kernel::Avx512] {
+            crate::simd::force(kernel);
+            for (rows, x) in &cases {
+                let m = mirror_of(rows);
+                let (closest, pair, sides) = full_scans(&m, rows, x);
+                let got = m.closest(rows.len(), x, crate::cf::dot(x, x), |k| &rows[k]);
+                assert_eq!(got, closest, "closest, {kernel:?}, n {}", rows.len());
+                let (mut triangle, mut to_first) = (Vec::new(), Vec::new());
+                let got = m.split_halves(rows.len(), |k| &rows[k], &mut triangle, &mut to_first);
+                assert_eq!(got, pair, "farthest pair, {kernel:?}, n {}", rows.len());
+                assert_eq!(to_first, sides, "sides, {kernel:?}, n {}", rows.len());
+            }
+        }
+        crate::simd::force(Kernel::Auto);
+    }
 }

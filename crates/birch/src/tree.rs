@@ -45,7 +45,7 @@ impl Node {
             entries: Vec::with_capacity(capacity),
             prev_leaf: None,
             next_leaf: None,
-            mirror: Mirror::new(dim),
+            mirror: Mirror::with_capacity(dim, capacity),
         }
     }
 
@@ -60,8 +60,8 @@ impl Node {
         self.mirror.set(i, &cf.centroid, cf.sq_norm);
     }
 
-    fn rebuild_mirror(&mut self, dim: usize) {
-        self.mirror = Mirror::new(dim);
+    fn rebuild_mirror(&mut self, dim: usize, capacity: usize) {
+        self.mirror = Mirror::with_capacity(dim, capacity.max(self.entries.len()));
         for i in 0..self.entries.len() {
             self.refresh(i);
         }
@@ -87,8 +87,10 @@ pub(crate) struct CfTree {
 /// Buffers with no meaning between calls: equal whatever they hold.
 #[derive(Debug, Clone, Default)]
 struct SplitScratch {
-    matrix: Vec<f64>,
-    dots: Vec<f64>,
+    /// The split's f32 distance triangle.
+    triangle: Vec<f32>,
+    /// Which entries go to the first half.
+    to_first: Vec<bool>,
 }
 
 impl PartialEq for SplitScratch {
@@ -125,9 +127,12 @@ impl CfTree {
 
     /// Index of the entry whose centroid is closest to `centroid`, ranking by
     /// `−2·c·x + ‖c‖²` as scikit-learn does (first minimum wins).
-    fn closest(&self, node: usize, centroid: &[f64]) -> usize {
+    fn closest(&self, node: usize, cf: &ClusteringFeature) -> usize {
         let node = &self.nodes[node];
-        node.mirror.closest(node.entries.len(), centroid)
+        node.mirror
+            .closest(node.entries.len(), &cf.centroid, cf.sq_norm, |i| {
+                &node.entries[i].cf.centroid
+            })
     }
 
     /// Returns true when `node` now holds more than `branching_factor` entries.
@@ -136,7 +141,7 @@ impl CfTree {
             self.append(node, cf.clone(), None);
             return false;
         }
-        let closest = self.closest(node, &cf.centroid);
+        let closest = self.closest(node, cf);
         if let Some(child) = self.nodes[node].entries[closest].child {
             if !self.insert_into(child, cf) {
                 self.nodes[node].entries[closest].cf.update(cf);
@@ -177,45 +182,28 @@ impl CfTree {
         // them, (−2·xᵢ·xⱼ + ‖xᵢ‖²) + ‖xⱼ‖² clamped at 0, but made exactly symmetric:
         // sklearn's matrix is symmetric up to BLAS rounding, so its first row-major
         // maximum is the pair with i < j, and mirroring the upper triangle makes that
-        // choice independent of rounding. (The entries' `sq_norm`s are the row norms.)
-        // Only the upper triangle is stored (`matrix[i·n + j]`, i < j), and the farthest
-        // pair is looked for there: the full matrix's first row-major maximum is the
-        // upper cell unless every distance is 0, when it is the diagonal's (0, 0), where
-        // the search starts.
+        // choice independent of rounding. The full matrix's first row-major maximum is
+        // the upper cell unless every distance is 0, when it is the diagonal's (0, 0).
+        // `Mirror::split_halves` finds that pair and each entry's side.
         let n = self.nodes[node].entries.len();
         let SplitScratch {
-            mut matrix,
-            mut dots,
+            mut triangle,
+            mut to_first,
         } = std::mem::take(&mut self.scratch);
-        matrix.resize(n * n, 0.0);
-        dots.resize(n, 0.0);
-        let mut far = (0.0, 0, 0);
         {
             let this = &self.nodes[node];
-            for i in 0..n {
-                this.mirror
-                    .dots(i + 1, n, &this.entries[i].cf.centroid, &mut dots);
-                let ni = this.mirror.norm(i);
-                for j in i + 1..n {
-                    let d = (-2.0 * dots[j] + ni + this.mirror.norm(j)).max(0.0);
-                    matrix[i * n + j] = d;
-                    if d > far.0 {
-                        far = (d, i, j);
-                    }
-                }
-            }
+            this.mirror.split_halves(
+                n,
+                |i| &this.entries[i].cf.centroid,
+                &mut triangle,
+                &mut to_first,
+            );
         }
-        let distance = |i: usize, j: usize| match i.cmp(&j) {
-            std::cmp::Ordering::Less => matrix[i * n + j],
-            std::cmp::Ordering::Greater => matrix[j * n + i],
-            std::cmp::Ordering::Equal => 0.0,
-        };
         let entries = std::mem::replace(
             &mut self.nodes[node].entries,
             Vec::with_capacity(self.branching_factor + 1),
         );
         self.nodes[node].mirror.clear();
-        let (_, a, b) = far;
         let is_leaf = self.nodes[node].is_leaf;
         let second = self.nodes.len();
         let mut node2 = Node::new(is_leaf, self.dim, self.branching_factor + 1);
@@ -232,8 +220,7 @@ impl CfTree {
         let mut cf1 = ClusteringFeature::empty(self.dim);
         let mut cf2 = ClusteringFeature::empty(self.dim);
         for (idx, e) in entries.into_iter().enumerate() {
-            let to_first = idx == a || distance(a, idx) < distance(b, idx);
-            let (target, cf) = if to_first {
+            let (target, cf) = if to_first[idx] {
                 (node, &mut cf1)
             } else {
                 (second, &mut cf2)
@@ -245,7 +232,7 @@ impl CfTree {
         // the last of those survives, and it is this one.
         cf1.refresh_centroid();
         cf2.refresh_centroid();
-        self.scratch = SplitScratch { matrix, dots };
+        self.scratch = SplitScratch { triangle, to_first };
         (
             Entry {
                 cf: cf1,
@@ -260,9 +247,9 @@ impl CfTree {
 
     /// Rebuilds the derived search mirrors (after loading a file).
     pub fn rebuild_mirrors(&mut self) {
-        let dim = self.dim;
+        let (dim, capacity) = (self.dim, self.branching_factor + 1);
         for node in &mut self.nodes {
-            node.rebuild_mirror(dim);
+            node.rebuild_mirror(dim, capacity);
         }
     }
 
