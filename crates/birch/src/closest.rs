@@ -192,9 +192,31 @@ fn closest_avx2<'a>(
     if !limit.is_finite() {
         return first_minimum(m, 0..n, exact);
     }
-    // SAFETY: `scores_avx2` wrote the scores of every block holding one of the `n`.
-    let scores = unsafe { &*(&scores[..n] as *const [std::mem::MaybeUninit<f32>] as *const [f32]) };
-    let mut candidates = (0..n).filter(|&i| scores[i] <= limit);
+    // The candidates as bits, 8 scores per comparison (a scalar filter was a quarter
+    // of the search). Padding lanes score +∞ and never qualify.
+    let words = n.div_ceil(WIDE) * WIDE / 64 + 1;
+    let mut bits = [0u64; PREFILTER_MAX / 64 + 1];
+    // SAFETY: `scores_avx2` wrote every block holding one of the `n`; AVX2 is enabled.
+    unsafe {
+        use std::arch::x86_64::*;
+        let limit = _mm256_set1_ps(limit);
+        let at = scores.as_ptr() as *const f32;
+        for chunk in 0..n.div_ceil(WIDE) * 2 {
+            let s = _mm256_loadu_ps(at.add(chunk * 8));
+            let le = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(s, limit)) as u64;
+            bits[chunk / 8] |= le << ((chunk % 8) * 8);
+        }
+    }
+    let mut candidates = bits[..words].iter().enumerate().flat_map(|(w, &word)| {
+        let mut word = word;
+        std::iter::from_fn(move || {
+            (word != 0).then(|| {
+                let bit = word.trailing_zeros() as usize;
+                word &= word - 1;
+                w * 64 + bit
+            })
+        })
+    });
     let Some(first) = candidates.next() else {
         return first_minimum(m, 0..n, exact);
     };
