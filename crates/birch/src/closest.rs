@@ -34,7 +34,11 @@ const PREFILTER_NORM_LIMIT: f64 = 1e30;
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Mirror {
     dim: usize,
-    /// Per block of [`WIDE`] entries: `dim × WIDE` centroid values in f32.
+    /// `dim` rounded up to 8, the length of a row.
+    pad: usize,
+    /// The centroids in f32, one row of `pad` values per entry (zeros past `dim`), in
+    /// blocks of [`WIDE`] rows: an update writes two cache lines (dimension-major
+    /// blocks took one line per dimension, 32 for 32-d).
     data32: Vec<f32>,
     /// `‖c‖²` in f32 per entry (padding: +∞).
     norms32: Vec<f32>,
@@ -50,9 +54,11 @@ impl Mirror {
     /// its blocks.
     pub fn with_capacity(dim: usize, entries: usize) -> Self {
         let wide = entries.div_ceil(WIDE) * WIDE;
+        let pad = dim.div_ceil(8) * 8;
         Self {
             dim,
-            data32: Vec::with_capacity(wide * dim),
+            pad,
+            data32: Vec::with_capacity(wide * pad),
             norms32: Vec::with_capacity(wide),
             norms: Vec::with_capacity(entries),
             max_norm: 0.0,
@@ -68,15 +74,14 @@ impl Mirror {
 
     /// Records entry `i`'s centroid and squared norm (`i` at most the number recorded).
     pub fn set(&mut self, i: usize, centroid: &[f64], sq_norm: f64) {
-        let dim = self.dim;
+        let (dim, pad) = (self.dim, self.pad);
         let block = i / WIDE;
         if self.norms32.len() <= block * WIDE {
-            self.data32.resize((block + 1) * dim * WIDE, 0.0);
+            self.data32.resize((block + 1) * pad * WIDE, 0.0);
             self.norms32.resize((block + 1) * WIDE, f32::INFINITY);
         }
-        let column = &mut self.data32[block * dim * WIDE..(block + 1) * dim * WIDE];
-        for (row, &c) in column.chunks_exact_mut(WIDE).zip(&centroid[..dim]) {
-            row[i % WIDE] = c as f32;
+        for (a, &c) in self.data32[i * pad..i * pad + dim].iter_mut().zip(&centroid[..dim]) {
+            *a = c as f32;
         }
         self.norms32[i] = sq_norm as f32;
         if i == self.norms.len() {
@@ -174,7 +179,7 @@ fn closest_avx2<'a>(
     let mut scores = [std::mem::MaybeUninit::<f32>::uninit(); PREFILTER_MAX];
     let bound = m.max_norm + x_sq_norm;
     let Some(best32) = (n <= PREFILTER_MAX
-        && m.dim <= PREFILTER_MAX_DIM
+        && m.pad <= PREFILTER_MAX_DIM
         && bound <= PREFILTER_NORM_LIMIT)
         .then(|| {
             // SAFETY: AVX2 and FMA are enabled here; the sizes were checked above.
@@ -241,28 +246,28 @@ unsafe fn scores_avx2(
     scores: &mut [std::mem::MaybeUninit<f32>; PREFILTER_MAX],
 ) -> f32 {
     use std::arch::x86_64::*;
-    let dim = m.dim;
+    let (dim, pad) = (m.dim, m.pad);
     let blocks = n.div_ceil(WIDE);
     assert!(
-        m.data32.len() >= blocks * dim * WIDE
+        m.data32.len() >= blocks * pad * WIDE
             && m.norms32.len() >= blocks * WIDE
             && x.len() >= dim
-            && dim <= PREFILTER_MAX_DIM
+            && pad <= PREFILTER_MAX_DIM
             && blocks * WIDE <= PREFILTER_MAX
     );
     let mut x32 = [std::mem::MaybeUninit::<f32>::uninit(); PREFILTER_MAX_DIM];
-    for (a, &b) in x32.iter_mut().zip(&x[..dim]) {
-        a.write(b as f32);
+    for (k, a) in x32[..pad].iter_mut().enumerate() {
+        a.write(x.get(k).map_or(0.0, |&v| v as f32));
     }
     let x32 = x32.as_ptr() as *const f32;
     let scores = scores.as_mut_ptr() as *mut f32;
-    // SAFETY: blocks lie inside `data32` and `norms32`, the first `dim` values of `x32`
+    // SAFETY: blocks lie inside `data32` and `norms32`, the first `pad` values of `x32`
     // are written, `scores` has room for every block (all asserted above).
     unsafe {
         let mut low = _mm256_set1_ps(f32::INFINITY);
         let minus_two = _mm256_set1_ps(-2.0);
         for b in 0..blocks {
-            let dot = block_dot32(m.data32.as_ptr().add(b * dim * WIDE), x32, dim);
+            let dot = block_dot32(m.data32.as_ptr().add(b * pad * WIDE), x32, pad);
             for (half, dot) in dot.into_iter().enumerate() {
                 let at = b * WIDE + half * 8;
                 let norms = _mm256_loadu_ps(m.norms32.as_ptr().add(at));
@@ -278,45 +283,51 @@ unsafe fn scores_avx2(
     }
 }
 
-/// Dot products of `x32` (`dim` values) with the 16 entries of the f32 block at `p`,
-/// as two halves of 8, in four chains so that consecutive multiply-adds do not wait
-/// on each other.
+/// Dot products of `x32` (`pad` values, a multiple of 8) with the 16 rows of the f32
+/// block at `p`, as two halves of 8 entries.
 ///
 /// # Safety
-/// AVX2 and FMA; `p` holds `dim × 16` values and `x32` `dim`.
+/// AVX2 and FMA; `p` holds `16 × pad` values and `x32` `pad`.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 unsafe fn block_dot32(
     p: *const f32,
     x32: *const f32,
-    dim: usize,
+    pad: usize,
 ) -> [std::arch::x86_64::__m256; 2] {
+    // SAFETY: guaranteed by the caller.
+    unsafe { [rows_dot8(p, x32, pad), rows_dot8(p.add(8 * pad), x32, pad)] }
+}
+
+/// Dot products of `x32` with 8 consecutive rows of `pad` values at `p`: one
+/// accumulator per row, 8 dimensions per multiply-add (8 independent chains), then the
+/// 8 horizontal sums at once.
+///
+/// # Safety
+/// AVX2 and FMA; `p` holds `8 × pad` values and `x32` `pad`, `pad` a multiple of 8.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn rows_dot8(p: *const f32, x32: *const f32, pad: usize) -> std::arch::x86_64::__m256 {
     use std::arch::x86_64::*;
     // SAFETY: guaranteed by the caller.
     unsafe {
-        let mut chains = [[_mm256_setzero_ps(); 2]; 4];
-        let mut k = 0;
-        while k + 4 <= dim {
-            for (c, chain) in chains.iter_mut().enumerate() {
-                let xk = _mm256_set1_ps(*x32.add(k + c));
-                let row = p.add((k + c) * WIDE);
-                chain[0] = _mm256_fmadd_ps(xk, _mm256_loadu_ps(row), chain[0]);
-                chain[1] = _mm256_fmadd_ps(xk, _mm256_loadu_ps(row.add(8)), chain[1]);
+        let mut acc = [_mm256_setzero_ps(); 8];
+        for k in (0..pad).step_by(8) {
+            let xv = _mm256_loadu_ps(x32.add(k));
+            for (r, a) in acc.iter_mut().enumerate() {
+                *a = _mm256_fmadd_ps(_mm256_loadu_ps(p.add(r * pad + k)), xv, *a);
             }
-            k += 4;
         }
-        while k < dim {
-            let xk = _mm256_set1_ps(*x32.add(k));
-            let row = p.add(k * WIDE);
-            chains[0][0] = _mm256_fmadd_ps(xk, _mm256_loadu_ps(row), chains[0][0]);
-            chains[0][1] = _mm256_fmadd_ps(xk, _mm256_loadu_ps(row.add(8)), chains[0][1]);
-            k += 1;
-        }
-        let [c0, c1, c2, c3] = chains;
-        [
-            _mm256_add_ps(_mm256_add_ps(c0[0], c1[0]), _mm256_add_ps(c2[0], c3[0])),
-            _mm256_add_ps(_mm256_add_ps(c0[1], c1[1]), _mm256_add_ps(c2[1], c3[1])),
-        ]
+        let t0 = _mm256_hadd_ps(acc[0], acc[1]);
+        let t1 = _mm256_hadd_ps(acc[2], acc[3]);
+        let t2 = _mm256_hadd_ps(acc[4], acc[5]);
+        let t3 = _mm256_hadd_ps(acc[6], acc[7]);
+        let u0 = _mm256_hadd_ps(t0, t1);
+        let u1 = _mm256_hadd_ps(t2, t3);
+        _mm256_add_ps(
+            _mm256_permute2f128_ps::<0x20>(u0, u1),
+            _mm256_permute2f128_ps::<0x31>(u0, u1),
+        )
     }
 }
 
@@ -359,7 +370,7 @@ impl Mirror {
         };
         let bound = 2.0 * self.max_norm;
         to_first.clear();
-        if self.dim > PREFILTER_MAX_DIM || bound.is_nan() || bound > PREFILTER_NORM_LIMIT {
+        if self.pad > PREFILTER_MAX_DIM || bound.is_nan() || bound > PREFILTER_NORM_LIMIT {
             for i in 0..n {
                 for j in i + 1..n {
                     consider(i, j);
@@ -417,17 +428,9 @@ impl Mirror {
     /// f32 distances of entry `i` to the entries of the blocks from `i + 1`'s to `n`'s,
     /// into `out` at their indices (`out` has a whole number of blocks' room).
     fn row_distances32(&self, i: usize, n: usize, out: &mut [f32]) {
-        let (dim, blocks) = (self.dim, n.div_ceil(WIDE));
-        assert!(out.len() >= blocks * WIDE && dim <= PREFILTER_MAX_DIM && i < n);
-        // Uninitialised (zeroing 1 KB per row was a tenth of a split); the first `dim`
-        // values are written and only they are read.
-        let mut x32 = [std::mem::MaybeUninit::<f32>::uninit(); PREFILTER_MAX_DIM];
-        let column = &self.data32[(i / WIDE) * dim * WIDE..(i / WIDE + 1) * dim * WIDE];
-        for (x, row) in x32.iter_mut().zip(column.chunks_exact(WIDE)) {
-            x.write(row[i % WIDE]);
-        }
-        // SAFETY: the first `dim` values were written just above.
-        let x32 = unsafe { &*(&x32[..dim] as *const [std::mem::MaybeUninit<f32>] as *const [f32]) };
+        let (pad, blocks) = (self.pad, n.div_ceil(WIDE));
+        assert!(out.len() >= blocks * WIDE && pad <= PREFILTER_MAX_DIM && i < n);
+        let x32 = &self.data32[i * pad..(i + 1) * pad];
         let ni = self.norms32[i];
         #[cfg(target_arch = "x86_64")]
         if crate::simd::selected() != Kernel::Portable {
@@ -435,18 +438,10 @@ impl Mirror {
             // AVX2 and FMA (AVX-512F implies both); sizes asserted above.
             return unsafe { row_distances32_avx2(self, (i + 1) / WIDE, blocks, x32, ni, out) };
         }
-        for b in (i + 1) / WIDE..blocks {
-            let block = &self.data32[b * dim * WIDE..(b + 1) * dim * WIDE];
-            let mut dots = [0.0f32; WIDE];
-            for (&x, row) in x32.iter().zip(block.chunks_exact(WIDE)) {
-                for (d, &c) in dots.iter_mut().zip(row) {
-                    *d += x * c;
-                }
-            }
-            for (lane, dot) in dots.into_iter().enumerate() {
-                let nj = self.norms32[b * WIDE + lane];
-                out[b * WIDE + lane] = (-2.0 * dot + ni + nj).max(0.0);
-            }
+        for j in (i + 1) / WIDE * WIDE..blocks * WIDE {
+            let row = &self.data32[j * pad..(j + 1) * pad];
+            let dot: f32 = x32.iter().zip(row).map(|(a, b)| a * b).sum();
+            out[j] = (-2.0 * dot + ni + self.norms32[j]).max(0.0);
         }
     }
 }
@@ -459,12 +454,12 @@ impl Mirror {
 #[target_feature(enable = "avx2,fma")]
 fn row_distances32_avx2(m: &Mirror, from: usize, to: usize, x32: &[f32], ni: f32, out: &mut [f32]) {
     use std::arch::x86_64::*;
-    let dim = m.dim;
+    let pad = m.pad;
     assert!(
-        m.data32.len() >= to * dim * WIDE
+        m.data32.len() >= to * pad * WIDE
             && m.norms32.len() >= to * WIDE
             && out.len() >= to * WIDE
-            && x32.len() >= dim
+            && x32.len() >= pad
     );
     // SAFETY: sizes asserted above; AVX2 and FMA are enabled here.
     unsafe {
@@ -474,7 +469,7 @@ fn row_distances32_avx2(m: &Mirror, from: usize, to: usize, x32: &[f32], ni: f32
             _mm256_setzero_ps(),
         );
         for b in from..to {
-            let dot = block_dot32(m.data32.as_ptr().add(b * dim * WIDE), x32.as_ptr(), dim);
+            let dot = block_dot32(m.data32.as_ptr().add(b * pad * WIDE), x32.as_ptr(), pad);
             for (half, dot) in dot.into_iter().enumerate() {
                 let at = b * WIDE + half * 8;
                 let nj = _mm256_loadu_ps(m.norms32.as_ptr().add(at));
