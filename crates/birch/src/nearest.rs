@@ -240,16 +240,22 @@ impl NearestIndex {
                 let rows = group_rows(&s.q2, dim, (t0..t0 + group).map(|t| t as u32));
                 // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
                 unsafe { K::score(&rows[..group], data, norms, &mut scores[..group]) };
-                for (j, sc) in scores[..group].iter().enumerate() {
+                // The group's bounds, then written leaf by leaf: each leaf's row gets
+                // `group` neighbouring values (one cache line), where writing query by
+                // query touched 16 lines per query (9 % of a search at 1 000 centres).
+                let mut lower = [[0.0f32; LANES]; GROUP];
+                for (j, (sc, lower)) in scores[..group].iter().zip(&mut lower).enumerate() {
                     let t = t0 + j;
                     let (qn, m) = (s.qn[t], s.margin[t]);
-                    let mut lower = [0.0f32; LANES];
                     // SAFETY: `dispatch` picked K for this CPU.
-                    let reach = unsafe { K::ball_bounds(sc, qn, m, radii, &mut lower) };
-                    for (lane, &lb) in lower.iter().enumerate().take(live) {
-                        s.bound[(b * LANES + lane) * n_queries + t] = lb;
-                    }
+                    let reach = unsafe { K::ball_bounds(sc, qn, m, radii, lower) };
                     s.upper[t] = s.upper[t].min(reach);
+                }
+                for lane in 0..live {
+                    let row = &mut s.bound[(b * LANES + lane) * n_queries + t0..][..group];
+                    for (dst, lower) in row.iter_mut().zip(&lower) {
+                        *dst = lower[lane];
+                    }
                 }
             }
         }
@@ -269,10 +275,8 @@ impl NearestIndex {
             let bounds = &s.bound[leaf * n_queries..(leaf + 1) * n_queries];
             s.members.clear();
             for (c, (b16, l16)) in bounds.chunks(LANES).zip(s.limit.chunks(LANES)).enumerate() {
-                let mut mask = 0u32;
-                for (i, (b, l)) in b16.iter().zip(l16).enumerate() {
-                    mask |= u32::from(b <= l) << i;
-                }
+                // SAFETY: `dispatch` picked K for this CPU.
+                let mut mask = unsafe { K::le_mask(b16, l16) };
                 while mask != 0 {
                     s.members.push((c * LANES) as u32 + mask.trailing_zeros());
                     mask &= mask - 1;
@@ -292,20 +296,26 @@ impl NearestIndex {
                         let t = members[j] as usize;
                         let m = s.margin[t];
                         // Padding lanes score +∞, so the block minimum needs no mask.
-                        let block_min = sc
-                            .iter()
-                            .fold(f32::INFINITY, |a, &b| if b < a { b } else { a });
+                        // SAFETY: `dispatch` picked K for this CPU.
+                        let block_min = unsafe { K::min16(sc) };
                         if block_min > s.best[t] + m {
                             continue;
                         }
                         let best = s.best[t].min(block_min);
                         s.best[t] = best;
                         s.limit[t] = s.limit[t].min(best + s.qn[t] + m);
-                        for (lane, &score) in sc.iter().enumerate().take(info.len) {
-                            if score <= best + m {
-                                s.candidates
-                                    .push((members[j], (info.first + lane) as u32, score));
-                            }
+                        let live = if info.len >= 32 {
+                            u32::MAX
+                        } else {
+                            (1u32 << info.len) - 1
+                        };
+                        // SAFETY: `dispatch` picked K for this CPU.
+                        let mut near = unsafe { K::le_mask(sc, &[best + m; LANES]) } & live;
+                        while near != 0 {
+                            let lane = near.trailing_zeros() as usize;
+                            near &= near - 1;
+                            s.candidates
+                                .push((members[j], (info.first + lane) as u32, sc[lane]));
                         }
                     }
                 }
@@ -379,6 +389,30 @@ mod kernels {
         /// length `d`, `data` holds at least `d · 16` values, `norms` at least 16, and
         /// `out` as many entries as `rows` (at most 8).
         unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]);
+
+        /// The smallest of 16 scores (none NaN).
+        ///
+        /// # Safety
+        /// The CPU must support the kernel's instruction set.
+        #[inline(always)]
+        unsafe fn min16(scores: &[f32; LANES]) -> f32 {
+            scores
+                .iter()
+                .fold(f32::INFINITY, |a, &b| if b < a { b } else { a })
+        }
+
+        /// Bit `i` set where `a[i] ≤ b[i]`, for the first 16 (or fewer) pairs.
+        ///
+        /// # Safety
+        /// The CPU must support the kernel's instruction set.
+        #[inline(always)]
+        unsafe fn le_mask(a: &[f32], b: &[f32]) -> u32 {
+            let mut mask = 0u32;
+            for (i, (x, y)) in a.iter().zip(b).enumerate().take(LANES) {
+                mask |= u32::from(x <= y) << i;
+            }
+            mask
+        }
 
         /// From the scores of 16 ball centres (`‖m‖² − 2q·m`), the lower bound
         /// `(‖q−m‖ − r)²` of the distance to the centres in each ball, and the smallest
@@ -538,6 +572,41 @@ mod kernels {
 
     #[cfg(target_arch = "x86_64")]
     impl Kernel for Avx2 {
+        #[inline(always)]
+        unsafe fn min16(scores: &[f32; LANES]) -> f32 {
+            use std::arch::x86_64::*;
+            // SAFETY: AVX2 guaranteed by the caller; 16 values.
+            unsafe {
+                let p = scores.as_ptr();
+                let v = _mm256_min_ps(_mm256_loadu_ps(p), _mm256_loadu_ps(p.add(8)));
+                let v = _mm_min_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+                let v = _mm_min_ps(v, _mm_movehl_ps(v, v));
+                _mm_cvtss_f32(_mm_min_ss(v, _mm_shuffle_ps::<1>(v, v)))
+            }
+        }
+
+        #[inline(always)]
+        unsafe fn le_mask(a: &[f32], b: &[f32]) -> u32 {
+            use std::arch::x86_64::*;
+            if a.len() < LANES || b.len() < LANES {
+                let mut mask = 0u32;
+                for (i, (x, y)) in a.iter().zip(b).enumerate() {
+                    mask |= u32::from(x <= y) << i;
+                }
+                return mask;
+            }
+            // SAFETY: AVX2 guaranteed by the caller; both hold 16 values.
+            unsafe {
+                let (pa, pb) = (a.as_ptr(), b.as_ptr());
+                let lo = _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_loadu_ps(pa), _mm256_loadu_ps(pb));
+                let hi = _mm256_cmp_ps::<_CMP_LE_OQ>(
+                    _mm256_loadu_ps(pa.add(8)),
+                    _mm256_loadu_ps(pb.add(8)),
+                );
+                (_mm256_movemask_ps(lo) as u32) | (_mm256_movemask_ps(hi) as u32) << 8
+            }
+        }
+
         // The portable loop compiled for AVX2 stayed scalar (each product stored back
         // to memory, measured at 81 % of a nearest search on an AMD EPYC): explicit
         // AVX2 + FMA here, 16 lanes as two halves of 8.
@@ -588,10 +657,10 @@ mod kernels {
                     _mm256_storeu_ps(lower.as_mut_ptr().add(at), lo);
                     _mm256_storeu_ps(upper.as_mut_ptr().add(at), hi);
                 }
+                // No bound is NaN (`max` with 0 above), so the vector minimum is the
+                // fold's.
+                Self::min16(&upper)
             }
-            upper
-                .iter()
-                .fold(f32::INFINITY, |a, &b| if b < a { b } else { a })
         }
     }
 
