@@ -80,7 +80,10 @@ impl Mirror {
             self.data32.resize((block + 1) * pad * WIDE, 0.0);
             self.norms32.resize((block + 1) * WIDE, f32::INFINITY);
         }
-        for (a, &c) in self.data32[i * pad..i * pad + dim].iter_mut().zip(&centroid[..dim]) {
+        for (a, &c) in self.data32[i * pad..i * pad + dim]
+            .iter_mut()
+            .zip(&centroid[..dim])
+        {
             *a = c as f32;
         }
         self.norms32[i] = sq_norm as f32;
@@ -438,10 +441,11 @@ impl Mirror {
             // AVX2 and FMA (AVX-512F implies both); sizes asserted above.
             return unsafe { row_distances32_avx2(self, (i + 1) / WIDE, blocks, x32, ni, out) };
         }
-        for j in (i + 1) / WIDE * WIDE..blocks * WIDE {
-            let row = &self.data32[j * pad..(j + 1) * pad];
+        let from = (i + 1) / WIDE * WIDE;
+        let rows = self.data32[from * pad..blocks * WIDE * pad].chunks_exact(pad);
+        for ((row, &nj), d) in rows.zip(&self.norms32[from..]).zip(&mut out[from..]) {
             let dot: f32 = x32.iter().zip(row).map(|(a, b)| a * b).sum();
-            out[j] = (-2.0 * dot + ni + self.norms32[j]).max(0.0);
+            *d = (-2.0 * dot + ni + nj).max(0.0);
         }
     }
 }
