@@ -36,6 +36,11 @@ impl Default for BirchParams {
     }
 }
 
+/// The largest branching factor accepted. Every node reserves room for this many
+/// entries and their f32 rows, so a larger one (or a corrupt file's) would ask for
+/// memory by the gigabyte per node; scikit-learn's default is 50.
+pub const MAX_BRANCHING_FACTOR: usize = 65_536;
+
 impl BirchParams {
     pub fn validate(&self) -> Result<(), BirchError> {
         let bad = |s: String| Err(BirchError::InvalidParameter(s));
@@ -45,9 +50,9 @@ impl BirchParams {
                 self.threshold
             ));
         }
-        if self.branching_factor < 2 {
+        if !(2..=MAX_BRANCHING_FACTOR).contains(&self.branching_factor) {
             return bad(format!(
-                "branching_factor must be at least 2, got {}",
+                "branching_factor must be between 2 and {MAX_BRANCHING_FACTOR}, got {}",
                 self.branching_factor
             ));
         }

@@ -22,7 +22,7 @@ pub mod simd;
 pub mod synthetic;
 mod tree;
 
-pub use birch::{Birch, BirchParams};
+pub use birch::{Birch, BirchParams, MAX_BRANCHING_FACTOR};
 pub use cf::ClusteringFeature;
 pub use error::BirchError;
 pub use nearest::NearestIndex;

@@ -60,8 +60,8 @@ impl Node {
         self.mirror.set(i, &cf.centroid, cf.sq_norm);
     }
 
-    fn rebuild_mirror(&mut self, dim: usize, capacity: usize) {
-        self.mirror = Mirror::with_capacity(dim, capacity.max(self.entries.len()));
+    fn rebuild_mirror(&mut self, dim: usize) {
+        self.mirror = Mirror::with_capacity(dim, self.entries.len());
         for i in 0..self.entries.len() {
             self.refresh(i);
         }
@@ -247,9 +247,9 @@ impl CfTree {
 
     /// Rebuilds the derived search mirrors (after loading a file).
     pub fn rebuild_mirrors(&mut self) {
-        let (dim, capacity) = (self.dim, self.branching_factor + 1);
+        let dim = self.dim;
         for node in &mut self.nodes {
-            node.rebuild_mirror(dim, capacity);
+            node.rebuild_mirror(dim);
         }
     }
 
@@ -276,7 +276,8 @@ impl CfTree {
         if self.root >= n || self.first_leaf >= n {
             return Err("root or first leaf outside the node table".into());
         }
-        if !(self.threshold.is_finite() && self.threshold > 0.0) || self.branching_factor < 2 {
+        let factor_ok = (2..=crate::birch::MAX_BRANCHING_FACTOR).contains(&self.branching_factor);
+        if !(self.threshold.is_finite() && self.threshold > 0.0 && factor_ok) {
             return Err("threshold or branching factor out of range".into());
         }
         let mut seen = vec![false; n];

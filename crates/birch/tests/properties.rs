@@ -86,6 +86,10 @@ fn bad_samples_are_refused_and_change_nothing() {
     assert!(Birch::new(0, BirchParams::default()).is_err());
     assert!(Birch::new(2, params(0.0, 50)).is_err());
     assert!(Birch::new(2, params(0.5, 1)).is_err());
+    // A branching factor so large that every node would reserve gigabytes.
+    let huge = Birch::new(2, params(0.5, trav_birch::MAX_BRANCHING_FACTOR + 1));
+    assert!(huge.is_err_and(|e| e.to_string().contains("branching_factor")));
+    assert!(Birch::new(2, params(0.5, trav_birch::MAX_BRANCHING_FACTOR)).is_ok());
     assert!(Birch::new(
         2,
         BirchParams {

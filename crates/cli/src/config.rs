@@ -498,8 +498,13 @@ impl TravConfig {
             bail!("[evaluation] clearance must be positive, min_driven_area and sample_period ≥ 0");
         }
         let e = &self.experience;
-        if !(e.threshold > 0.0 && e.threshold.is_finite()) || e.branching_factor < 2 {
-            bail!("[experience] threshold must be positive and branching_factor at least 2");
+        let max_factor = trav_birch::MAX_BRANCHING_FACTOR;
+        let factor_ok = (2..=max_factor).contains(&e.branching_factor);
+        if !(e.threshold > 0.0 && e.threshold.is_finite() && factor_ok) {
+            bail!(
+                "[experience] threshold must be positive and branching_factor between 2 and \
+                 {max_factor}"
+            );
         }
         let o = &self.output;
         if o.update_every == 0 || !(o.grid_map_period >= 0.0 && o.grid_map_period.is_finite()) {
@@ -580,6 +585,10 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("step"), "{err}");
+        let err = TravConfig::parse("[experience]\nbranching_factor = 100000000\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("branching_factor"), "{err}");
         let err = TravConfig::parse("[traversability]\nepsilon = 0.0\n")
             .unwrap_err()
             .to_string();
