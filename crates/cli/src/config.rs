@@ -127,6 +127,18 @@ pub enum Precision {
     F32,
 }
 
+impl ExperienceConfig {
+    /// The BIRCH parameters these settings give (the rest at their defaults); their
+    /// `validate` is the config's check.
+    pub fn birch_params(&self) -> trav_birch::BirchParams {
+        trav_birch::BirchParams {
+            threshold: self.threshold,
+            branching_factor: self.branching_factor,
+            ..trav_birch::BirchParams::default()
+        }
+    }
+}
+
 impl Default for ExperienceConfig {
     fn default() -> Self {
         ExperienceConfig {
@@ -497,14 +509,8 @@ impl TravConfig {
         {
             bail!("[evaluation] clearance must be positive, min_driven_area and sample_period ≥ 0");
         }
-        let e = &self.experience;
-        let max_factor = trav_birch::MAX_BRANCHING_FACTOR;
-        let factor_ok = (2..=max_factor).contains(&e.branching_factor);
-        if !(e.threshold > 0.0 && e.threshold.is_finite() && factor_ok) {
-            bail!(
-                "[experience] threshold must be positive and branching_factor between 2 and \
-                 {max_factor}"
-            );
+        if let Err(e) = self.experience.birch_params().validate() {
+            bail!("[experience] {e}");
         }
         let o = &self.output;
         if o.update_every == 0 || !(o.grid_map_period >= 0.0 && o.grid_map_period.is_finite()) {

@@ -8,7 +8,7 @@ use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 use indicatif::ProgressBar;
-use trav_birch::{Birch, BirchParams};
+use trav_birch::Birch;
 use trav_encoder::{Encoder, HandcraftedEncoder, QuantisedVae, VaeEncoder, VaeWeights};
 use trav_mapping::CameraConfig;
 use trav_node::{CameraTopics, Message, Routes};
@@ -190,14 +190,7 @@ pub fn build_pipeline(
     let model = match experience_in {
         Some(path) => Birch::load_with_dim(path, encoder.dim())
             .with_context(|| format!("cannot use experience {}", path.display()))?,
-        None => Birch::new(
-            encoder.dim(),
-            BirchParams {
-                threshold: config.experience.threshold,
-                branching_factor: config.experience.branching_factor,
-                ..BirchParams::default()
-            },
-        )?,
+        None => Birch::new(encoder.dim(), config.experience.birch_params())?,
     };
     let pipeline_config = PipelineConfig {
         map: config.map.clone(),
