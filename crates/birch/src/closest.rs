@@ -3,17 +3,18 @@
 //!
 //! Entries are ranked by `−2·c·x + ‖c‖²` in f64 like scikit-learn; the first minimum
 //! wins. Every node keeps a mirror of its entries' centroids (as scikit-learn keeps
-//! `init_centroids_`) in **f32**, blocks of 16 entries, dimension-major: a search ranks
-//! them all in f32 first (one broadcast-multiply-add per dimension advances 16
-//! scores), and only the entries the f32 ranking cannot tell apart from the best are
-//! scored in f64 — usually just one, which then needs no f64 work at all. The mirror
-//! is half the bytes of an f64 one and the search does half the multiply-adds; on an
-//! insertion-bound workload the mirror's memory traffic is most of the search's cost.
+//! `init_centroids_`) in **f32**, one padded row per entry, in blocks of 16 entries: a
+//! search ranks them all in f32 first (16 scores per block, 8 dimensions per
+//! multiply-add), and only the entries the f32 ranking cannot tell apart from the best
+//! are scored in f64 — usually just one, which then needs no f64 work at all. The
+//! mirror is half the bytes of an f64 one and the search does half the multiply-adds;
+//! on an insertion-bound workload the mirror's memory traffic is most of the search's
+//! cost. A split decides its farthest pair and each entry's side the same way.
 //!
 //! The f64 scores are those of one fixed summation order per instruction set (four
-//! fused chains for AVX2 and AVX-512, two unfused ones for the portable code), the
-//! order the f64 block kernels of a split use lane by lane, so a tree is the same bit
-//! for bit whether its entries were ranked by a full f64 scan or by the prefilter.
+//! fused chains for AVX2 and AVX-512, two unfused ones for the portable code) — the
+//! orders of the f64 block kernels trav used before the f32 mirror — so a decision is
+//! the same bit for bit whether f64 scanned every entry or only the prefilter's few.
 
 use crate::simd::Kernel;
 
@@ -29,6 +30,18 @@ const PREFILTER_MAX_DIM: usize = 256;
 
 /// Above this `max ‖c‖² + ‖x‖²` an f32 product could overflow: the f64 scan decides.
 const PREFILTER_NORM_LIMIT: f64 = 1e30;
+
+/// The rounding margin of the f32 scores `‖c‖² − 2·c·x` (and distances) against their
+/// f64 values, for vectors whose squared norms sum to at most `bound`; `None` when the
+/// f32 ranking cannot be used (too many dimensions for its stack buffers, or magnitudes
+/// where f32 could overflow). The rounding (centroid and sample rounded to f32
+/// included) stays below (dim + 4)·u·bound with u = 2⁻²⁴; the margin is 16× that. A
+/// candidate more than twice the margin behind the best f32 value cannot be the f64
+/// best: its f64 value is more than one margin behind, the best's at most one ahead.
+fn f32_margin(dim: usize, pad: usize, bound: f64) -> Option<f32> {
+    (pad <= PREFILTER_MAX_DIM && bound <= PREFILTER_NORM_LIMIT)
+        .then_some(8.0 * (dim as f32 + 4.0) * f32::EPSILON * bound as f32 + f32::MIN_POSITIVE)
+}
 
 /// A node's entries as the closest-entry search reads them.
 #[derive(Debug, Clone, Default)]
@@ -180,22 +193,13 @@ fn closest_avx2<'a>(
     // Uninitialised: filling 1 KB per search measured as 4 % of an insertion; only the
     // first `n` scores, all written, are read.
     let mut scores = [std::mem::MaybeUninit::<f32>::uninit(); PREFILTER_MAX];
-    let bound = m.max_norm + x_sq_norm;
-    let Some(best32) = (n <= PREFILTER_MAX
-        && m.pad <= PREFILTER_MAX_DIM
-        && bound <= PREFILTER_NORM_LIMIT)
-        .then(|| {
-            // SAFETY: AVX2 and FMA are enabled here; the sizes were checked above.
-            unsafe { scores_avx2(m, n, x, &mut scores) }
-        })
-    else {
+    let margin = f32_margin(m.dim, m.pad, m.max_norm + x_sq_norm);
+    let Some(margin) = margin.filter(|_| n <= PREFILTER_MAX) else {
         return first_minimum(m, 0..n, exact);
     };
-    // Rounding of `‖c‖² − 2·c·x` in f32 (centroid and sample rounded to f32 included)
-    // stays below (dim + 4)·u·(‖c‖² + ‖x‖²) with u = 2⁻²⁴; `margin` is 4× that. An
-    // entry more than 2·margin above the best f32 score has an f64 score above
-    // best32 + margin, while the best entry's is at most that: it cannot be the minimum.
-    let margin = 8.0 * (m.dim as f32 + 4.0) * f32::EPSILON * bound as f32 + f32::MIN_POSITIVE;
+    // SAFETY: AVX2 and FMA are enabled here; `f32_margin` and the filter checked the
+    // sizes.
+    let best32 = unsafe { scores_avx2(m, n, x, &mut scores) };
     let limit = best32 + 2.0 * margin;
     if !limit.is_finite() {
         return first_minimum(m, 0..n, exact);
@@ -238,7 +242,7 @@ fn closest_avx2<'a>(
 /// minimum.
 ///
 /// # Safety
-/// AVX2 and FMA; `n ≤ PREFILTER_MAX`, `m.dim ≤ PREFILTER_MAX_DIM`, `x` has `m.dim`
+/// AVX2 and FMA; `n ≤ PREFILTER_MAX`, `m.pad ≤ PREFILTER_MAX_DIM`, `x` has `m.dim`
 /// values and the mirror holds `n` entries.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
@@ -371,20 +375,22 @@ impl Mirror {
                 far = (d, i, j);
             }
         };
-        let bound = 2.0 * self.max_norm;
+        // The f64 rule for an entry's side, given the pair.
+        let nearer_a = |a: usize, b: usize, i: usize| {
+            i == a || self.distance(a, i, &centroid) < self.distance(b, i, &centroid)
+        };
         to_first.clear();
-        if self.pad > PREFILTER_MAX_DIM || bound.is_nan() || bound > PREFILTER_NORM_LIMIT {
+        // Both entries' squared norms are at most `max_norm`.
+        let Some(margin) = f32_margin(self.dim, self.pad, 2.0 * self.max_norm) else {
             for i in 0..n {
                 for j in i + 1..n {
                     consider(i, j);
                 }
             }
             let (_, a, b) = far;
-            to_first.extend((0..n).map(|i| {
-                i == a || self.distance(a, i, &centroid) < self.distance(b, i, &centroid)
-            }));
+            to_first.extend((0..n).map(|i| nearer_a(a, b, i)));
             return (a, b);
-        }
+        };
         let stride = n.div_ceil(WIDE) * WIDE;
         // Every value read below is written first: no need to clear.
         if triangle.len() < n * stride {
@@ -398,9 +404,6 @@ impl Mirror {
                 .iter()
                 .fold(max32, |a, &b| if b > a { b } else { a });
         }
-        // As in the closest-entry search, with ‖x‖² = ‖cᵢ‖² ≤ max_norm.
-        let margin =
-            8.0 * (self.dim as f32 + 4.0) * f32::EPSILON * bound as f32 + f32::MIN_POSITIVE;
         let limit = max32 - 2.0 * margin;
         for i in 0..n {
             let row = &triangle[i * stride..(i + 1) * stride];
@@ -422,7 +425,7 @@ impl Mirror {
             } else if da > db + 2.0 * margin {
                 false
             } else {
-                self.distance(a, i, &centroid) < self.distance(b, i, &centroid)
+                nearer_a(a, b, i)
             }
         }));
         (a, b)

@@ -407,11 +407,7 @@ mod kernels {
         /// The CPU must support the kernel's instruction set.
         #[inline(always)]
         unsafe fn le_mask(a: &[f32], b: &[f32]) -> u32 {
-            let mut mask = 0u32;
-            for (i, (x, y)) in a.iter().zip(b).enumerate().take(LANES) {
-                mask |= u32::from(x <= y) << i;
-            }
-            mask
+            le_mask_scalar(a, b)
         }
 
         /// From the scores of 16 ball centres (`‖m‖² − 2q·m`), the lower bound
@@ -439,6 +435,16 @@ mod kernels {
             }
             upper
         }
+    }
+
+    /// [`Kernel::le_mask`] one pair at a time.
+    #[inline(always)]
+    fn le_mask_scalar(a: &[f32], b: &[f32]) -> u32 {
+        let mut mask = 0u32;
+        for (i, (x, y)) in a.iter().zip(b).enumerate().take(LANES) {
+            mask |= u32::from(x <= y) << i;
+        }
+        mask
     }
 
     /// The lengths [`Kernel::score`] promises its vector kernels, checked once per call
@@ -589,11 +595,7 @@ mod kernels {
         unsafe fn le_mask(a: &[f32], b: &[f32]) -> u32 {
             use std::arch::x86_64::*;
             if a.len() < LANES || b.len() < LANES {
-                let mut mask = 0u32;
-                for (i, (x, y)) in a.iter().zip(b).enumerate() {
-                    mask |= u32::from(x <= y) << i;
-                }
-                return mask;
+                return le_mask_scalar(a, b);
             }
             // SAFETY: AVX2 guaranteed by the caller; both hold 16 values.
             unsafe {
