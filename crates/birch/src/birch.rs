@@ -110,6 +110,17 @@ fn check_vector(v: &[f32], dim: usize) -> Result<(), BirchError> {
     }
 }
 
+/// Whether every value is finite, in one vector pass (the first bad value's place is
+/// found by [`check_vector`] only when there is one): checking 60 000 queries element
+/// by element, with an early exit, took ≈ 8 % of a batched search at 1 000 centres.
+fn all_finite(values: &[f32]) -> bool {
+    // Finite ⇔ the exponent bits are not all ones ⇔ |bits| < bits of +∞.
+    let largest = values
+        .iter()
+        .fold(0u32, |m, x| m.max(x.to_bits() & 0x7fff_ffff));
+    largest < f32::INFINITY.to_bits()
+}
+
 impl Birch {
     pub fn new(dim: usize, params: BirchParams) -> Result<Self, BirchError> {
         params.validate()?;
@@ -315,8 +326,10 @@ impl Birch {
                 "nearest search on a model with no subclusters".into(),
             ));
         }
-        for q in queries.chunks_exact(dim) {
-            check_vector(q, dim)?;
+        if !all_finite(queries) {
+            for q in queries.chunks_exact(dim) {
+                check_vector(q, dim)?;
+            }
         }
         let index = self.index();
         let tile = index.tile_size();

@@ -39,6 +39,18 @@ struct Leaf {
     blocks: std::ops::Range<usize>,
 }
 
+/// Neighbouring leaves under one ball, so that a query far from all of them bounds
+/// none of their balls: at 10 000 subclusters in 324 leaves, bounding every leaf ball
+/// was 38 % of a search.
+#[derive(Debug, Clone)]
+struct Group {
+    /// Leaves of this group (contiguous in [`NearestIndex::leaves`]).
+    leaves: std::ops::Range<usize>,
+    /// Blocks of the leaves' balls: local leaf `i` is lane `i % 16` of block
+    /// `balls.start + i / 16`; lanes past the group's last leaf are padding.
+    balls: std::ops::Range<usize>,
+}
+
 /// The search structure over a model's subcluster centres, built once per model state.
 #[derive(Debug, Clone)]
 pub struct NearestIndex {
@@ -49,12 +61,19 @@ pub struct NearestIndex {
     /// Per block: `‖c‖²` of each lane (+∞ for padding).
     block_norms: Vec<f32>,
     blocks: Vec<Block>,
+    /// Leaves in group order (the centres keep the model's numbering through
+    /// [`Block::first`]).
     leaves: Vec<Leaf>,
-    /// Leaf ball centres, in blocks of 16 leaves like the centres.
+    groups: Vec<Group>,
+    /// Leaf balls in blocks of 16, each group's leaves in whole blocks of their own.
     ball_data: Vec<f32>,
     ball_norms: Vec<f32>,
-    /// Ball radii, padded to whole blocks (+∞ for padding).
+    /// Ball radii, one per lane (+∞ for padding).
     ball_radii: Vec<f32>,
+    /// Group balls (each holds its leaves' balls) in blocks of 16 groups.
+    group_data: Vec<f32>,
+    group_norms: Vec<f32>,
+    group_radii: Vec<f32>,
     /// Exact centres, row-major, for the f64 re-scoring.
     centers64: Vec<f64>,
     /// Largest ‖c‖² (sets the f32 rounding margin).
@@ -83,12 +102,148 @@ fn push_block<'a>(
     norms.extend_from_slice(&lane_norms);
 }
 
+/// A radius computed in f64, rounded up so that f32 bounds built on it stay safe.
+fn safe_radius(radius: f64) -> f32 {
+    (radius * (1.0 + 1e-6)) as f32 + f32::MIN_POSITIVE
+}
+
+/// Squared Euclidean distance in f64.
+fn dist2_f64(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
+
+/// `‖q‖²` in f32, in eight chains of sums (one chain waited on each addition). The
+/// margins cover any order of summation.
+#[inline(always)]
+fn sq_norm_f32(q: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let chunks = q.chunks_exact(8);
+    for (lane, &x) in chunks.remainder().iter().enumerate() {
+        acc[lane] += x * x;
+    }
+    for c in chunks {
+        for lane in 0..8 {
+            acc[lane] += c[lane] * c[lane];
+        }
+    }
+    acc.iter().sum()
+}
+
+/// Squared distance from an exact centre to a query in f64, in four chains of sums
+/// (dimensions `k ≡ 0, 1, 2, 3 mod 4`, then `(s0 + s1) + (s2 + s3)`): one chain waited
+/// on each addition, ≈ 10 % of a search at 1 000 centres.
+#[inline(always)]
+fn dist2_query_f64(c: &[f64], q: &[f32]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (c4, q4) = (c.chunks_exact(4), q.chunks_exact(4));
+    let (c_rest, q_rest) = (c4.remainder(), q4.remainder());
+    for (c, q) in c4.zip(q4) {
+        for lane in 0..4 {
+            let d = c[lane] - f64::from(q[lane]);
+            acc[lane] += d * d;
+        }
+    }
+    for (lane, (c, &q)) in c_rest.iter().zip(q_rest).enumerate() {
+        let d = c - f64::from(q);
+        acc[lane] += d * d;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
+}
+
+/// A ball around `points` (their mean; radius = the farthest, in f64).
+fn ball_of<'a>(dim: usize, points: impl Iterator<Item = &'a [f64]> + Clone) -> (Vec<f64>, f64) {
+    let mut center = vec![0.0f64; dim];
+    let mut n = 0usize;
+    for p in points.clone() {
+        n += 1;
+        for (c, x) in center.iter_mut().zip(p) {
+            *c += x;
+        }
+    }
+    let inv = 1.0 / n.max(1) as f64;
+    center.iter_mut().for_each(|c| *c *= inv);
+    let radius = points
+        .map(|p| dist2_f64(p, &center).sqrt())
+        .fold(0.0f64, f64::max);
+    (center, radius)
+}
+
+/// Leaves per group the grouping aims at: one block of balls each.
+const LEAVES_PER_GROUP: usize = LANES;
+
+/// Up to this many leaves, one group: a group layer would bound about as many balls as
+/// it saves.
+const UNGROUPED_LEAVES: usize = 4 * LANES;
+
+/// Splits the leaf balls into groups of neighbours by a few rounds of k-means seeded
+/// with farthest-point picks (deterministic); returns each leaf's group, the groups
+/// numbered densely from 0.
+fn group_leaves(dim: usize, centers: &[Vec<f64>]) -> Vec<usize> {
+    let n = centers.len();
+    if n <= UNGROUPED_LEAVES {
+        return vec![0; n];
+    }
+    let k = n.div_ceil(LEAVES_PER_GROUP);
+    // Farthest-point seeds, starting from leaf 0.
+    let mut seeds: Vec<Vec<f64>> = vec![centers[0].clone()];
+    let mut gap: Vec<f64> = centers.iter().map(|c| dist2_f64(c, &seeds[0])).collect();
+    while seeds.len() < k {
+        let far = (0..n).fold(0, |b, i| if gap[i] > gap[b] { i } else { b });
+        seeds.push(centers[far].clone());
+        let s = seeds.last().map(Vec::as_slice).unwrap_or_default();
+        for (g, c) in gap.iter_mut().zip(centers) {
+            *g = g.min(dist2_f64(c, s));
+        }
+    }
+    let mut of = vec![0usize; n];
+    for round in 0..4 {
+        for (o, c) in of.iter_mut().zip(centers) {
+            let mut nearest = (0, f64::INFINITY);
+            for (j, seed) in seeds.iter().enumerate() {
+                let d = dist2_f64(c, seed);
+                if d < nearest.1 {
+                    nearest = (j, d);
+                }
+            }
+            *o = nearest.0;
+        }
+        if round == 3 {
+            break;
+        }
+        let mut sums = vec![vec![0.0f64; dim]; k];
+        let mut counts = vec![0usize; k];
+        for (&g, c) in of.iter().zip(centers) {
+            counts[g] += 1;
+            for (s, x) in sums[g].iter_mut().zip(c) {
+                *s += x;
+            }
+        }
+        for ((seed, sum), &count) in seeds.iter_mut().zip(sums).zip(&counts) {
+            if count > 0 {
+                *seed = sum.into_iter().map(|s| s / count as f64).collect();
+            }
+        }
+    }
+    // Number the groups that kept leaves densely.
+    let mut renumber = vec![usize::MAX; k];
+    let mut next = 0;
+    for o in of.iter_mut() {
+        if renumber[*o] == usize::MAX {
+            renumber[*o] = next;
+            next += 1;
+        }
+        *o = renumber[*o];
+    }
+    of
+}
+
 impl NearestIndex {
     /// Builds the index from leaves given as lists of subclusters, in the model's order.
     pub(crate) fn build<'a>(
         dim: usize,
         leaves: impl Iterator<Item = Vec<&'a ClusteringFeature>>,
     ) -> Self {
+        let leaves: Vec<Vec<&ClusteringFeature>> = leaves.filter(|l| !l.is_empty()).collect();
         let mut index = NearestIndex {
             dim,
             len: 0,
@@ -96,70 +251,94 @@ impl NearestIndex {
             block_norms: Vec::new(),
             blocks: Vec::new(),
             leaves: Vec::new(),
+            groups: Vec::new(),
             ball_data: Vec::new(),
             ball_norms: Vec::new(),
             ball_radii: Vec::new(),
+            group_data: Vec::new(),
+            group_norms: Vec::new(),
+            group_radii: Vec::new(),
             centers64: Vec::new(),
             max_sq_norm: 0.0,
         };
-        let mut ball_centers: Vec<Vec<f64>> = Vec::new();
-        for leaf in leaves {
-            if leaf.is_empty() {
-                continue;
+        // The model's numbering: leaf by leaf in the given order.
+        let mut first_of = Vec::with_capacity(leaves.len());
+        for leaf in &leaves {
+            first_of.push(index.len);
+            for cf in leaf {
+                index.centers64.extend_from_slice(&cf.centroid);
+                index.max_sq_norm = index.max_sq_norm.max(cf.sq_norm as f32);
             }
-            let first_block = index.blocks.len();
-            for chunk in leaf.chunks(LANES) {
-                index.blocks.push(Block {
-                    first: index.len,
-                    len: chunk.len(),
+            index.len += leaf.len();
+        }
+        let balls: Vec<(Vec<f64>, f64)> = leaves
+            .iter()
+            .map(|leaf| ball_of(dim, leaf.iter().map(|cf| cf.centroid.as_slice())))
+            .collect();
+        let centers: Vec<Vec<f64>> = balls.iter().map(|(c, _)| c.clone()).collect();
+        let group_of = group_leaves(dim, &centers);
+        let n_groups = group_of.iter().map(|&g| g + 1).max().unwrap_or(0);
+        let mut members: Vec<Vec<usize>> = vec![Vec::new(); n_groups];
+        for (leaf, &g) in group_of.iter().enumerate() {
+            members[g].push(leaf);
+        }
+        let mut group_balls: Vec<Vec<f64>> = Vec::with_capacity(n_groups);
+        for group in &members {
+            let first_leaf = index.leaves.len();
+            let first_ball = index.ball_norms.len() / LANES;
+            for &leaf in group {
+                let first_block = index.blocks.len();
+                for (c, chunk) in leaves[leaf].chunks(LANES).enumerate() {
+                    index.blocks.push(Block {
+                        first: first_of[leaf] + c * LANES,
+                        len: chunk.len(),
+                    });
+                    push_block(
+                        &mut index.block_data,
+                        &mut index.block_norms,
+                        dim,
+                        chunk.iter().map(|cf| cf.centroid.as_slice()),
+                    );
+                }
+                index.leaves.push(Leaf {
+                    blocks: first_block..index.blocks.len(),
                 });
+            }
+            for chunk in group.chunks(LANES) {
                 push_block(
-                    &mut index.block_data,
-                    &mut index.block_norms,
+                    &mut index.ball_data,
+                    &mut index.ball_norms,
                     dim,
-                    chunk.iter().map(|cf| cf.centroid.as_slice()),
+                    chunk.iter().map(|&l| balls[l].0.as_slice()),
                 );
-                for cf in chunk {
-                    index.centers64.extend_from_slice(&cf.centroid);
-                    index.max_sq_norm = index.max_sq_norm.max(cf.sq_norm as f32);
+                let mut radii = [f32::INFINITY; LANES];
+                for (r, &l) in radii.iter_mut().zip(chunk) {
+                    *r = safe_radius(balls[l].1);
                 }
-                index.len += chunk.len();
+                index.ball_radii.extend_from_slice(&radii);
             }
-            // Ball: mean of the centres, radius = farthest centre (in f64, rounded up).
-            let mut center = vec![0.0f64; dim];
-            for cf in &leaf {
-                for (c, x) in center.iter_mut().zip(&cf.centroid) {
-                    *c += x;
-                }
-            }
-            let inv = 1.0 / leaf.len() as f64;
-            center.iter_mut().for_each(|c| *c *= inv);
-            let radius = leaf
-                .iter()
-                .map(|cf| {
-                    cf.centroid
-                        .iter()
-                        .zip(&center)
-                        .map(|(a, b)| (a - b) * (a - b))
-                        .sum::<f64>()
-                        .sqrt()
-                })
-                .fold(0.0f64, f64::max);
-            index.leaves.push(Leaf {
-                blocks: first_block..index.blocks.len(),
+            index.groups.push(Group {
+                leaves: first_leaf..index.leaves.len(),
+                balls: first_ball..index.ball_norms.len() / LANES,
             });
-            index
-                .ball_radii
-                .push((radius * (1.0 + 1e-6)) as f32 + f32::MIN_POSITIVE);
-            ball_centers.push(center);
+            // The group's ball holds every centre of its leaves (the farthest one sets
+            // the radius: tighter than the leaf balls' farthest reach).
+            let (center, radius) = ball_of(
+                dim,
+                group
+                    .iter()
+                    .flat_map(|&l| leaves[l].iter().map(|cf| cf.centroid.as_slice())),
+            );
+            index.group_radii.push(safe_radius(radius));
+            group_balls.push(center);
         }
         index
-            .ball_radii
-            .resize(index.leaves.len().div_ceil(LANES) * LANES, f32::INFINITY);
-        for chunk in ball_centers.chunks(LANES) {
+            .group_radii
+            .resize(n_groups.div_ceil(LANES) * LANES, f32::INFINITY);
+        for chunk in group_balls.chunks(LANES) {
             push_block(
-                &mut index.ball_data,
-                &mut index.ball_norms,
+                &mut index.group_data,
+                &mut index.group_norms,
                 dim,
                 chunk.iter().map(Vec::as_slice),
             );
@@ -180,10 +359,21 @@ impl NearestIndex {
         self.leaves.len()
     }
 
-    /// Queries per tile: enough to share each block load, few enough that the bounds
-    /// (queries × leaves) stay in cache.
+    /// Number of groups of leaves (one when there are few leaves).
+    pub fn groups(&self) -> usize {
+        self.groups.len()
+    }
+
+    /// Queries per tile: enough to fill the kernel's groups of queries leaf by leaf,
+    /// few enough that the bounds (queries × (groups + a group's leaves)) stay in cache.
     pub(crate) fn tile_size(&self) -> usize {
-        (65_536 / self.leaves.len().max(1)).clamp(8, 1024)
+        let per_query = self.groups.len() + self.leaves.len().div_ceil(self.groups.len().max(1));
+        (std::env::var("TILE")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(131_072)
+            / per_query.max(1))
+        .clamp(8, 4096)
     }
 
     /// Nearest centres to a tile of queries (row-major, each finite, `dim` long):
@@ -207,122 +397,213 @@ impl NearestIndex {
     ) {
         let dim = self.dim;
         let n_queries = queries.len() / dim;
-        let n_leaves = self.leaves.len();
+        let n_groups = self.groups.len();
         s.q2.clear();
         s.q2.extend(queries.iter().map(|x| -2.0 * x));
         s.qn.clear();
         s.margin.clear();
         for q in queries.chunks_exact(dim) {
-            let qn: f32 = q.iter().map(|x| x * x).sum();
+            let qn = sq_norm_f32(q);
             s.qn.push(qn);
             // Rounding of ‖c‖² − 2q·c in f32 stays below (dim + 2)·u·(‖q‖² + ‖c‖²)
-            // with the unit roundoff u = 2⁻²⁴; take 4× that.
+            // with the unit roundoff u = 2⁻²⁴; take 4× that. (It also covers rounding
+            // the balls' centres, means of centres, to f32: < 1 % of it.)
             s.margin.push(
                 4.0 * (dim as f32 + 4.0) * f32::EPSILON * (qn + self.max_sq_norm)
                     + f32::MIN_POSITIVE,
             );
         }
-
-        // 1. Bounds of every (query, leaf) pair from the leaf balls, stored leaf-major,
-        //    and for each query the smallest upper bound of its nearest distance.
-        s.bound.clear();
-        s.bound.resize(n_queries * n_leaves, 0.0);
         s.upper.clear();
         s.upper.resize(n_queries, f32::INFINITY);
-        let mut scores = [[0.0f32; LANES]; GROUP];
-        for b in 0..n_leaves.div_ceil(LANES) {
-            let data = &self.ball_data[b * dim * LANES..(b + 1) * dim * LANES];
-            let norms = &self.ball_norms[b * LANES..(b + 1) * LANES];
-            let radii = &self.ball_radii[b * LANES..(b + 1) * LANES];
-            let live = (n_leaves - b * LANES).min(LANES);
-            for t0 in (0..n_queries).step_by(GROUP) {
-                let group = (n_queries - t0).min(GROUP);
-                let rows = group_rows(&s.q2, dim, (t0..t0 + group).map(|t| t as u32));
-                // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
-                unsafe { K::score(&rows[..group], data, norms, &mut scores[..group]) };
-                // The group's bounds, then written leaf by leaf: each leaf's row gets
-                // `group` neighbouring values (one cache line), where writing query by
-                // query touched 16 lines per query (9 % of a search at 1 000 centres).
-                let mut lower = [[0.0f32; LANES]; GROUP];
-                for (j, (sc, lower)) in scores[..group].iter().zip(&mut lower).enumerate() {
-                    let t = t0 + j;
-                    let (qn, m) = (s.qn[t], s.margin[t]);
-                    // SAFETY: `dispatch` picked K for this CPU.
-                    let reach = unsafe { K::ball_bounds(sc, qn, m, radii, lower) };
-                    s.upper[t] = s.upper[t].min(reach);
-                }
-                for lane in 0..live {
-                    let row = &mut s.bound[(b * LANES + lane) * n_queries + t0..][..group];
-                    for (dst, lower) in row.iter_mut().zip(&lower) {
-                        *dst = lower[lane];
+        s.all.clear();
+        s.all.extend(0..n_queries as u32);
+        let mut lower = [[0.0f32; LANES]; GROUP];
+
+        // 1. With several groups, each (query, group) bound from the group balls,
+        //    stored group-major, and each query's upper bound from them.
+        if n_groups > 1 {
+            s.group_bound.clear();
+            s.group_bound.resize(n_groups * n_queries, 0.0);
+            for b in 0..n_groups.div_ceil(LANES) {
+                let data = &self.group_data[b * dim * LANES..(b + 1) * dim * LANES];
+                let norms = &self.group_norms[b * LANES..(b + 1) * LANES];
+                let radii = &self.group_radii[b * LANES..(b + 1) * LANES];
+                let live = (n_groups - b * LANES).min(LANES);
+                let all = std::mem::take(&mut s.all);
+                for chunk in all.chunks(GROUP) {
+                    let rows = group_rows(&s.q2, dim, chunk.iter().copied());
+                    bound_block::<K>(
+                        &rows[..chunk.len()],
+                        chunk,
+                        (data, norms, radii),
+                        &s.qn,
+                        &s.margin,
+                        &mut s.upper,
+                        &mut lower,
+                    );
+                    let t0 = chunk[0] as usize;
+                    for lane in 0..live {
+                        let row = &mut s.group_bound[(b * LANES + lane) * n_queries + t0..]
+                            [..chunk.len()];
+                        for (dst, lower) in row.iter_mut().zip(&lower) {
+                            *dst = lower[lane];
+                        }
                     }
                 }
+                s.all = all;
             }
         }
 
-        // 2. Leaf by leaf, score the queries whose nearest centre it may still hold,
-        //    8 at a time.
+        // 2. Group by group, the queries that may have their nearest centre in it, and
+        //    their bounds from its leaf balls, stored leaf-major per group.
+        s.members.clear();
+        s.leaf_bound.clear();
+        s.spans.clear();
+        for (g, group) in self.groups.iter().enumerate() {
+            let first_member = s.members.len();
+            if n_groups > 1 {
+                let bounds = &s.group_bound[g * n_queries..(g + 1) * n_queries];
+                for (c, (b16, u16)) in bounds.chunks(LANES).zip(s.upper.chunks(LANES)).enumerate() {
+                    // SAFETY: `dispatch` picked K for this CPU.
+                    let mut mask = unsafe { K::le_mask(b16, u16) };
+                    while mask != 0 {
+                        s.members.push((c * LANES) as u32 + mask.trailing_zeros());
+                        mask &= mask - 1;
+                    }
+                }
+            } else {
+                s.members.extend(0..n_queries as u32);
+            }
+            let count = s.members.len() - first_member;
+            let first_bound = s.leaf_bound.len();
+            let n_leaves = group.leaves.len();
+            s.leaf_bound.resize(first_bound + n_leaves * count, 0.0);
+            s.spans.push((first_member, count, first_bound));
+            let members = std::mem::take(&mut s.members);
+            for (c, chunk) in members[first_member..].chunks(GROUP).enumerate() {
+                let rows = group_rows(&s.q2, dim, chunk.iter().copied());
+                for (i, b) in group.balls.clone().enumerate() {
+                    let data = &self.ball_data[b * dim * LANES..(b + 1) * dim * LANES];
+                    let norms = &self.ball_norms[b * LANES..(b + 1) * LANES];
+                    let radii = &self.ball_radii[b * LANES..(b + 1) * LANES];
+                    bound_block::<K>(
+                        &rows[..chunk.len()],
+                        chunk,
+                        (data, norms, radii),
+                        &s.qn,
+                        &s.margin,
+                        &mut s.upper,
+                        &mut lower,
+                    );
+                    let live = (n_leaves - i * LANES).min(LANES);
+                    for lane in 0..live {
+                        let at = first_bound + (i * LANES + lane) * count + c * GROUP;
+                        let row = &mut s.leaf_bound[at..][..chunk.len()];
+                        for (dst, lower) in row.iter_mut().zip(&lower) {
+                            *dst = lower[lane];
+                        }
+                    }
+                }
+            }
+            s.members = members;
+        }
+
+        // 3. Leaf by leaf, score the members whose nearest centre it may still hold,
+        //    8 at a time. A group's members' limits are gathered into one row first,
+        //    so that picking the members a leaf needs is one vector comparison per 16.
         s.best.clear();
         s.best.resize(n_queries, f32::INFINITY);
         s.candidates.clear();
-        let mut members = [0u32; GROUP];
         s.limit.clear();
         s.limit.extend_from_slice(&s.upper);
-        for leaf in 0..n_leaves {
-            // The queries that still need this leaf: bound ≤ min(upper, best found + margin),
-            // tested 16 at a time without branches. Each query appears once per leaf, so
-            // its limit can only change while it is being scored below.
-            let bounds = &s.bound[leaf * n_queries..(leaf + 1) * n_queries];
-            s.members.clear();
-            for (c, (b16, l16)) in bounds.chunks(LANES).zip(s.limit.chunks(LANES)).enumerate() {
-                // SAFETY: `dispatch` picked K for this CPU.
-                let mut mask = unsafe { K::le_mask(b16, l16) };
-                while mask != 0 {
-                    s.members.push((c * LANES) as u32 + mask.trailing_zeros());
-                    mask &= mask - 1;
+        let mut scores = [[0.0f32; LANES]; GROUP];
+        let mut chosen = [0u32; GROUP];
+        // Apart, so that the compiler knows no store to one moves another.
+        let Scratch {
+            q2,
+            qn,
+            margin,
+            members: all_members,
+            spans,
+            leaf_bound,
+            best,
+            limit: query_limit,
+            member_limit,
+            picked,
+            candidates,
+            ..
+        } = s;
+        for (group, &(first_member, count, first_bound)) in self.groups.iter().zip(spans.iter()) {
+            let members = &all_members[first_member..first_member + count];
+            member_limit.clear();
+            member_limit.extend(members.iter().map(|&t| query_limit[t as usize]));
+            for (i, leaf) in group.leaves.clone().enumerate() {
+                // The members that still need this leaf: bound ≤ min(upper, best found
+                // + margin). Each member appears once per leaf, so its limit can only
+                // change while it is being scored below.
+                let bounds = &leaf_bound[first_bound + i * count..][..count];
+                picked.clear();
+                for (c, (b16, l16)) in bounds
+                    .chunks(LANES)
+                    .zip(member_limit.chunks(LANES))
+                    .enumerate()
+                {
+                    // SAFETY: `dispatch` picked K for this CPU.
+                    let mut mask = unsafe { K::le_mask(b16, l16) };
+                    while mask != 0 {
+                        picked.push((c * LANES) as u32 + mask.trailing_zeros());
+                        mask &= mask - 1;
+                    }
                 }
-            }
-            for chunk in s.members.chunks(GROUP) {
-                let group = chunk.len();
-                members[..group].copy_from_slice(chunk);
-                let rows = group_rows(&s.q2, dim, members[..group].iter().copied());
-                for block in self.leaves[leaf].blocks.clone() {
-                    let data = &self.block_data[block * dim * LANES..(block + 1) * dim * LANES];
-                    let norms = &self.block_norms[block * LANES..(block + 1) * LANES];
-                    // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
-                    unsafe { K::score(&rows[..group], data, norms, &mut scores[..group]) };
-                    let info = &self.blocks[block];
-                    for (j, sc) in scores[..group].iter().enumerate() {
-                        let t = members[j] as usize;
-                        let m = s.margin[t];
-                        // Padding lanes score +∞, so the block minimum needs no mask.
-                        // SAFETY: `dispatch` picked K for this CPU.
-                        let block_min = unsafe { K::min16(sc) };
-                        if block_min > s.best[t] + m {
-                            continue;
-                        }
-                        let best = s.best[t].min(block_min);
-                        s.best[t] = best;
-                        s.limit[t] = s.limit[t].min(best + s.qn[t] + m);
-                        let live = if info.len >= 32 {
-                            u32::MAX
-                        } else {
-                            (1u32 << info.len) - 1
-                        };
-                        // SAFETY: `dispatch` picked K for this CPU.
-                        let mut near = unsafe { K::le_mask(sc, &[best + m; LANES]) } & live;
-                        while near != 0 {
-                            let lane = near.trailing_zeros() as usize;
-                            near &= near - 1;
-                            s.candidates
-                                .push((members[j], (info.first + lane) as u32, sc[lane]));
+                for chunk in picked.chunks(GROUP) {
+                    let group = chunk.len();
+                    chosen[..group].copy_from_slice(chunk);
+                    let rows = group_rows(
+                        q2,
+                        dim,
+                        chosen[..group].iter().map(|&j| members[j as usize]),
+                    );
+                    for block in self.leaves[leaf].blocks.clone() {
+                        let data = &self.block_data[block * dim * LANES..(block + 1) * dim * LANES];
+                        let norms = &self.block_norms[block * LANES..(block + 1) * LANES];
+                        // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
+                        unsafe { K::score(&rows[..group], data, norms, &mut scores[..group]) };
+                        let info = &self.blocks[block];
+                        for (&j, sc) in chosen[..group].iter().zip(&scores[..group]) {
+                            let t = members[j as usize] as usize;
+                            let m = margin[t];
+                            // Padding lanes score +∞, so the block minimum needs no mask.
+                            // SAFETY: `dispatch` picked K for this CPU.
+                            let block_min = unsafe { K::min16(sc) };
+                            if block_min > best[t] + m {
+                                continue;
+                            }
+                            let now = best[t].min(block_min);
+                            best[t] = now;
+                            let limit = &mut member_limit[j as usize];
+                            *limit = limit.min(now + qn[t] + m);
+                            let live = if info.len >= 32 {
+                                u32::MAX
+                            } else {
+                                (1u32 << info.len) - 1
+                            };
+                            // SAFETY: `dispatch` picked K for this CPU.
+                            let mut near = unsafe { K::le_mask(sc, &[now + m; LANES]) } & live;
+                            while near != 0 {
+                                let lane = near.trailing_zeros() as usize;
+                                near &= near - 1;
+                                candidates.push((t as u32, (info.first + lane) as u32, sc[lane]));
+                            }
                         }
                     }
                 }
             }
+            for (&t, &limit) in members.iter().zip(member_limit.iter()) {
+                query_limit[t as usize] = limit;
+            }
         }
 
-        // 3. Exact re-scoring of the candidates that may still be the nearest.
+        // 4. Exact re-scoring of the candidates that may still be the nearest.
         for o in out.iter_mut() {
             *o = (usize::MAX, f64::INFINITY);
         }
@@ -333,11 +614,7 @@ impl NearestIndex {
             }
             let q = &queries[t * dim..(t + 1) * dim];
             let c = &self.centers64[idx * dim..(idx + 1) * dim];
-            let d: f64 = c
-                .iter()
-                .zip(q)
-                .map(|(a, &b)| (a - f64::from(b)) * (a - f64::from(b)))
-                .sum();
+            let d = dist2_query_f64(c, q);
             let (bi, bd) = out[t];
             if d < bd || (d == bd && idx < bi) {
                 out[t] = (idx, d);
@@ -346,6 +623,30 @@ impl NearestIndex {
         for o in out.iter_mut() {
             o.1 = o.1.sqrt();
         }
+    }
+}
+
+/// Bounds from 16 balls for a group of queries: the squared lower bound of each
+/// (query, ball) pair into `lower`, and each query's upper bound lowered.
+#[inline(always)]
+fn bound_block<K: kernels::Kernel>(
+    rows: &[&[f32]],
+    members: &[u32],
+    (data, norms, radii): (&[f32], &[f32], &[f32]),
+    qn: &[f32],
+    margin: &[f32],
+    upper: &mut [f32],
+    lower: &mut [[f32; LANES]; GROUP],
+) {
+    let mut scores = [[0.0f32; LANES]; GROUP];
+    let group = rows.len();
+    // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
+    unsafe { K::score(rows, data, norms, &mut scores[..group]) };
+    for (j, (sc, lower)) in scores[..group].iter().zip(lower.iter_mut()).enumerate() {
+        let t = members[j] as usize;
+        // SAFETY: `dispatch` picked K for this CPU.
+        let reach = unsafe { K::ball_bounds(sc, qn[t], margin[t], radii, lower) };
+        upper[t] = upper[t].min(reach);
     }
 }
 
@@ -369,12 +670,24 @@ pub(crate) struct Scratch {
     q2: Vec<f32>,
     qn: Vec<f32>,
     margin: Vec<f32>,
-    bound: Vec<f32>,
+    /// Every query of the tile, by number.
+    all: Vec<u32>,
+    /// `[group][query]`: lower bounds from the group balls.
+    group_bound: Vec<f32>,
     upper: Vec<f32>,
+    /// Per group, back to back: the queries that may need it.
+    members: Vec<u32>,
+    /// Per group: (first member, member count, first leaf bound).
+    spans: Vec<(usize, usize, usize)>,
+    /// Per group, `[leaf][member]`: lower bounds from the leaf balls.
+    leaf_bound: Vec<f32>,
     best: Vec<f32>,
     /// Per query: the largest leaf bound that can still matter.
     limit: Vec<f32>,
-    members: Vec<u32>,
+    /// The limits of the group being searched, by member.
+    member_limit: Vec<f32>,
+    /// The members a leaf needs, by position among the group's members.
+    picked: Vec<u32>,
     candidates: Vec<(u32, u32, f32)>,
 }
 

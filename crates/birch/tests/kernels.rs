@@ -28,6 +28,24 @@ fn all_kernels_agree_with_brute_force() {
         m
     };
     simd::force(Kernel::Auto);
+    // Enough leaves (many small blobs, small leaves) that the search groups them.
+    let many_blobs = blob_centers(&mut rng, 40, dim, 3.0);
+    let grouped_samples = blob_samples(&mut rng, &many_blobs, dim, 4000, 0.3);
+    let grouped_queries = blob_samples(&mut rng, &many_blobs, dim, 1500, 0.5);
+    let grouped = {
+        let mut m = Birch::new(
+            dim,
+            BirchParams {
+                threshold: 0.6,
+                branching_factor: 12,
+                ..BirchParams::default()
+            },
+        )
+        .unwrap();
+        m.insert_batch(&grouped_samples).unwrap();
+        m
+    };
+    assert!(grouped.index().groups() > 1);
     let reference = build();
     assert!(reference.len() > 100 && reference.index().leaves() > 5);
     for kernel in [Kernel::Portable, Kernel::Avx2, Kernel::Avx512] {
@@ -46,6 +64,18 @@ fn all_kernels_agree_with_brute_force() {
         {
             let (bi, bd) = common::brute_nearest(&centers, dim, q);
             assert_eq!(i as usize, bi, "{kernel:?}: wrong nearest");
+            assert!(
+                (f64::from(d) - bd.sqrt()).abs() < 1e-4,
+                "{kernel:?}: wrong distance"
+            );
+        }
+        let centers = grouped.centers();
+        for (q, (i, d)) in grouped_queries
+            .chunks(dim)
+            .zip(grouped.nearest_batch(&grouped_queries).unwrap())
+        {
+            let (bi, bd) = common::brute_nearest(&centers, dim, q);
+            assert_eq!(i as usize, bi, "{kernel:?}: wrong nearest among groups");
             assert!(
                 (f64::from(d) - bd.sqrt()).abs() < 1e-4,
                 "{kernel:?}: wrong distance"

@@ -272,3 +272,74 @@ fn nearest_is_exact_across_leaf_borders() {
         );
     }
 }
+
+/// Enough leaves for the search to put them in groups (blobs in 32-d, as latents are):
+/// queries in the blobs, between two blobs, far outside all of them and exactly at
+/// centres get the exhaustive search's answer (every kernel: tests/kernels.rs).
+#[test]
+fn nearest_is_exact_with_grouped_leaves() {
+    use trav_birch::synthetic::{blob_centers, blob_samples, Rng};
+    let dim = 32;
+    let mut rng = Rng::new(7);
+    let blobs = blob_centers(&mut rng, 20, dim, 3.0);
+    let samples = blob_samples(&mut rng, &blobs, dim, 6_000, 0.3);
+    let mut queries = blob_samples(&mut rng, &blobs, dim, 3_000, 0.3);
+    for i in 0..400 {
+        let (a, b) = (i % 20, (i * 7 + 3) % 20);
+        let w = (i % 11) as f64 / 10.0;
+        queries.extend(
+            (0..dim).map(|k| (blobs[a * dim + k] * w + blobs[b * dim + k] * (1.0 - w)) as f32),
+        );
+        queries.extend((0..dim).map(|_| (rng.normal() * 30.0) as f32));
+    }
+    let mut m = Birch::new(dim, params(1.35, 50)).unwrap();
+    m.insert_batch(&samples).unwrap();
+    assert!(
+        m.index().groups() > 1,
+        "{} leaves in one group",
+        m.index().leaves()
+    );
+    queries.extend(m.centers().iter().take(dim * 300).map(|&c| c as f32));
+    let centers = m.centers();
+    for (q, (i, d)) in queries.chunks(dim).zip(m.nearest_batch(&queries).unwrap()) {
+        let (bi, bd) = common::brute_nearest(&centers, dim, q);
+        let c = &centers[i as usize * dim..(i as usize + 1) * dim];
+        let got: f64 = c
+            .iter()
+            .zip(q)
+            .map(|(a, &b)| (a - f64::from(b)).powi(2))
+            .sum();
+        assert!(
+            i as usize == bi || got == bd,
+            "got {i} at {got}, nearest is {bi} at {bd}"
+        );
+        assert!((f64::from(d) - bd.sqrt()).abs() <= 1e-5 * (1.0 + bd.sqrt()));
+    }
+}
+
+/// Subclusters along a line, so that a group of leaves is long and its neighbours'
+/// leaves are short: a query at a centre on a group's rim has a tight upper bound from
+/// the next group, and a group ball 20 % too small drops the centre itself. (Near
+/// the origin: the f32 rounding margin grows with the norms.)
+#[test]
+fn nearest_is_exact_at_group_rims() {
+    let mut m = Birch::new(2, params(0.0003, 3)).unwrap();
+    let data: Vec<f32> = (0..4000u32)
+        .flat_map(|i| {
+            let jitter = (i.wrapping_mul(2_654_435_761) % 1000) as f32 * 2e-7;
+            [(i as f32 - 2000.0) * 0.001 + jitter, 0.05]
+        })
+        .collect();
+    m.insert_batch(&data).unwrap();
+    assert!(m.index().groups() > 10, "{} groups", m.index().groups());
+    let queries: Vec<f32> = m.centers().iter().map(|&c| c as f32 + 1e-6).collect();
+    for (q, (i, _)) in queries.chunks(2).zip(m.nearest_batch(&queries).unwrap()) {
+        let (bi, bd) = brute_nearest(&m, q);
+        let c = &m.centers()[i as usize * 2..i as usize * 2 + 2];
+        let d = (c[0] - f64::from(q[0])).powi(2) + (c[1] - f64::from(q[1])).powi(2);
+        assert!(
+            i as usize == bi || d == bd,
+            "query {q:?}: got {i} at {d}, nearest is {bi} at {bd}"
+        );
+    }
+}

@@ -1,0 +1,72 @@
+//! Times the batched nearest search on the bench's data files (or seeded blobs), one
+//! threshold at a time, so a profiler sees only the search.
+//!
+//! `cargo run --release -p trav-birch --example nearest_speed -- [DIR] [THRESHOLD] [REPEATS]`
+
+use std::time::Instant;
+use trav_birch::synthetic::{blob_centers, blob_samples, Rng};
+use trav_birch::{Birch, BirchParams};
+
+type Error = Box<dyn std::error::Error>;
+
+fn read_f32(path: &std::path::Path) -> Result<Vec<f32>, Error> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect())
+}
+
+fn main() -> Result<(), Error> {
+    let args: Vec<String> = std::env::args().collect();
+    let dim = 32;
+    let (samples, queries) = match args.get(1).filter(|a| a.as_str() != "-") {
+        Some(dir) => {
+            let dir = std::path::Path::new(dir);
+            (
+                read_f32(&dir.join("samples.f32"))?,
+                read_f32(&dir.join("queries.f32"))?,
+            )
+        }
+        None => {
+            let mut rng = Rng::new(0);
+            let centers = blob_centers(&mut rng, 20, dim, 3.0);
+            let s = blob_samples(&mut rng, &centers, dim, 20_000, 0.3);
+            let q = blob_samples(&mut rng, &centers, dim, 60_000, 0.3);
+            (s, q)
+        }
+    };
+    let threshold: f64 = args.get(2).map_or(Ok(1.35), |a| a.parse())?;
+    let repeats: usize = args.get(3).map_or(Ok(20), |a| a.parse())?.max(1);
+    let params = BirchParams {
+        threshold,
+        ..BirchParams::default()
+    };
+    let mut model = Birch::new(dim, params)?;
+    model.insert_batch(&samples)?;
+    let started = Instant::now();
+    model.index();
+    let build_ms = started.elapsed().as_secs_f64() * 1e3;
+    let mut times = Vec::new();
+    let mut check = 0u64;
+    for _ in 0..repeats {
+        let t = Instant::now();
+        let out = model.nearest_batch(&queries)?;
+        times.push(t.elapsed().as_secs_f64());
+        check = out.iter().fold(0u64, |h, &(i, d)| {
+            (h ^ u64::from(i) ^ u64::from(d.to_bits()) << 32).wrapping_mul(0x100_0000_01b3)
+        });
+    }
+    times.sort_by(f64::total_cmp);
+    let median = times[times.len() / 2];
+    println!(
+        "threshold {threshold}: {} subclusters, {} leaves in {} groups, {} queries: median {:.2} ms ({:.3e} /s), answers {check:016x}, index built in {build_ms:.2} ms",
+        model.len(),
+        model.index().leaves(),
+        model.index().groups(),
+        queries.len() / dim,
+        median * 1e3,
+        (queries.len() / dim) as f64 / median
+    );
+    Ok(())
+}
