@@ -25,11 +25,10 @@ use crate::cf::ClusteringFeature;
 
 const LANES: usize = 16;
 
-/// One block of up to 16 centres of one leaf.
+/// One block of up to 16 centres of one leaf (their numbers: [`NearestIndex::ids`]).
 #[derive(Debug, Clone)]
 struct Block {
-    /// Global index of lane 0; lanes past `len` are padding.
-    first: usize,
+    /// Live lanes; lanes past `len` are padding.
     len: usize,
 }
 
@@ -61,6 +60,8 @@ pub struct NearestIndex {
     /// Per block: `‖c‖²` of each lane (+∞ for padding).
     block_norms: Vec<f32>,
     blocks: Vec<Block>,
+    /// Per block, 16 lanes: the model's number of the centre in each lane.
+    ids: Vec<u32>,
     /// Leaves in group order (the centres keep the model's numbering through
     /// [`Block::first`]).
     leaves: Vec<Leaf>,
@@ -168,6 +169,44 @@ fn ball_of<'a>(dim: usize, points: impl Iterator<Item = &'a [f64]> + Clone) -> (
     (center, radius)
 }
 
+/// Splits `leaf` in two around its farthest pair while the halves' balls are less than
+/// half as wide as the whole, appending the parts to `out`. (A leaf inside one cluster
+/// of latents is not split: in many dimensions its halves are nearly as wide.)
+fn split_loose<'a>(
+    dim: usize,
+    leaf: Vec<(u32, &'a ClusteringFeature)>,
+    out: &mut Vec<Vec<(u32, &'a ClusteringFeature)>>,
+) {
+    if leaf.len() < 4 {
+        out.push(leaf);
+        return;
+    }
+    let point = |i: usize| leaf[i].1.centroid.as_slice();
+    let (center, radius) = ball_of(dim, leaf.iter().map(|(_, cf)| cf.centroid.as_slice()));
+    let farthest = |from: &[f64]| {
+        let d: Vec<f64> = (0..leaf.len()).map(|i| dist2_f64(point(i), from)).collect();
+        (0..leaf.len()).fold(0, |b, i| if d[i] > d[b] { i } else { b })
+    };
+    let a = farthest(&center);
+    let b = farthest(point(a));
+    let (pa, pb) = (point(a).to_vec(), point(b).to_vec());
+    let (left, right): (Vec<_>, Vec<_>) = leaf
+        .into_iter()
+        .partition(|(_, cf)| dist2_f64(&cf.centroid, &pb) >= dist2_f64(&cf.centroid, &pa));
+    let width = |part: &[(u32, &'a ClusteringFeature)]| {
+        ball_of(dim, part.iter().map(|(_, cf)| cf.centroid.as_slice())).1
+    };
+    if right.is_empty() || width(&left).max(width(&right)) >= 0.5 * radius {
+        let mut whole = left;
+        whole.extend(right);
+        whole.sort_unstable_by_key(|&(number, _)| number);
+        out.push(whole);
+        return;
+    }
+    split_loose(dim, left, out);
+    split_loose(dim, right, out);
+}
+
 /// Leaves per group the grouping aims at: one block of balls each.
 const LEAVES_PER_GROUP: usize = LANES;
 
@@ -250,6 +289,7 @@ impl NearestIndex {
             block_data: Vec::new(),
             block_norms: Vec::new(),
             blocks: Vec::new(),
+            ids: Vec::new(),
             leaves: Vec::new(),
             groups: Vec::new(),
             ball_data: Vec::new(),
@@ -262,18 +302,30 @@ impl NearestIndex {
             max_sq_norm: 0.0,
         };
         // The model's numbering: leaf by leaf in the given order.
-        let mut first_of = Vec::with_capacity(leaves.len());
+        let mut numbered: Vec<Vec<(u32, &ClusteringFeature)>> = Vec::with_capacity(leaves.len());
         for leaf in &leaves {
-            first_of.push(index.len);
+            let first = index.len;
             for cf in leaf {
                 index.centers64.extend_from_slice(&cf.centroid);
                 index.max_sq_norm = index.max_sq_norm.max(cf.sq_norm as f32);
             }
             index.len += leaf.len();
+            numbered.push(
+                leaf.iter()
+                    .enumerate()
+                    .map(|(i, &cf)| ((first + i) as u32, cf))
+                    .collect(),
+            );
+        }
+        // A leaf holding centres of separate clusters (BIRCH's splits can leave one)
+        // has a ball that every query near any of them must open: split it.
+        let mut leaves: Vec<Vec<(u32, &ClusteringFeature)>> = Vec::with_capacity(numbered.len());
+        for leaf in numbered {
+            split_loose(dim, leaf, &mut leaves);
         }
         let balls: Vec<(Vec<f64>, f64)> = leaves
             .iter()
-            .map(|leaf| ball_of(dim, leaf.iter().map(|cf| cf.centroid.as_slice())))
+            .map(|leaf| ball_of(dim, leaf.iter().map(|(_, cf)| cf.centroid.as_slice())))
             .collect();
         let centers: Vec<Vec<f64>> = balls.iter().map(|(c, _)| c.clone()).collect();
         let group_of = group_leaves(dim, &centers);
@@ -288,16 +340,18 @@ impl NearestIndex {
             let first_ball = index.ball_norms.len() / LANES;
             for &leaf in group {
                 let first_block = index.blocks.len();
-                for (c, chunk) in leaves[leaf].chunks(LANES).enumerate() {
-                    index.blocks.push(Block {
-                        first: first_of[leaf] + c * LANES,
-                        len: chunk.len(),
-                    });
+                for chunk in leaves[leaf].chunks(LANES) {
+                    index.blocks.push(Block { len: chunk.len() });
+                    let mut ids = [u32::MAX; LANES];
+                    for (id, &(number, _)) in ids.iter_mut().zip(chunk) {
+                        *id = number;
+                    }
+                    index.ids.extend_from_slice(&ids);
                     push_block(
                         &mut index.block_data,
                         &mut index.block_norms,
                         dim,
-                        chunk.iter().map(|cf| cf.centroid.as_slice()),
+                        chunk.iter().map(|(_, cf)| cf.centroid.as_slice()),
                     );
                 }
                 index.leaves.push(Leaf {
@@ -327,7 +381,7 @@ impl NearestIndex {
                 dim,
                 group
                     .iter()
-                    .flat_map(|&l| leaves[l].iter().map(|cf| cf.centroid.as_slice())),
+                    .flat_map(|&l| leaves[l].iter().map(|(_, cf)| cf.centroid.as_slice())),
             );
             index.group_radii.push(safe_radius(radius));
             group_balls.push(center);
@@ -516,7 +570,6 @@ impl NearestIndex {
         s.candidates.clear();
         s.limit.clear();
         s.limit.extend_from_slice(&s.upper);
-        let mut scores = [[0.0f32; LANES]; GROUP];
         let mut chosen = [0u32; GROUP];
         // Apart, so that the compiler knows no store to one moves another.
         let Scratch {
@@ -530,6 +583,7 @@ impl NearestIndex {
             limit: query_limit,
             member_limit,
             picked,
+            leaf_scores,
             candidates,
             ..
         } = s;
@@ -555,6 +609,8 @@ impl NearestIndex {
                         mask &= mask - 1;
                     }
                 }
+                let blocks = self.leaves[leaf].blocks.clone();
+                leaf_scores.resize(blocks.len() * GROUP, [0.0; LANES]);
                 for chunk in picked.chunks(GROUP) {
                     let group = chunk.len();
                     chosen[..group].copy_from_slice(chunk);
@@ -563,25 +619,32 @@ impl NearestIndex {
                         dim,
                         chosen[..group].iter().map(|&j| members[j as usize]),
                     );
-                    for block in self.leaves[leaf].blocks.clone() {
+                    // Every block of the leaf first, then one decision per query for
+                    // the whole leaf (per block, the minimum and the test were ≈ a
+                    // third of the scoring's time).
+                    for (b, block) in blocks.clone().enumerate() {
                         let data = &self.block_data[block * dim * LANES..(block + 1) * dim * LANES];
                         let norms = &self.block_norms[block * LANES..(block + 1) * LANES];
+                        let out = &mut leaf_scores[b * GROUP..b * GROUP + group];
                         // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
-                        unsafe { K::score(&rows[..group], data, norms, &mut scores[..group]) };
-                        let info = &self.blocks[block];
-                        for (&j, sc) in chosen[..group].iter().zip(&scores[..group]) {
-                            let t = members[j as usize] as usize;
-                            let m = margin[t];
-                            // Padding lanes score +∞, so the block minimum needs no mask.
-                            // SAFETY: `dispatch` picked K for this CPU.
-                            let block_min = unsafe { K::min16(sc) };
-                            if block_min > best[t] + m {
-                                continue;
-                            }
-                            let now = best[t].min(block_min);
-                            best[t] = now;
-                            let limit = &mut member_limit[j as usize];
-                            *limit = limit.min(now + qn[t] + m);
+                        unsafe { K::score(&rows[..group], data, norms, out) };
+                    }
+                    for (jj, &j) in chosen[..group].iter().enumerate() {
+                        let t = members[j as usize] as usize;
+                        let m = margin[t];
+                        // Padding lanes score +∞, so the minimum needs no mask.
+                        // SAFETY: `dispatch` picked K for this CPU.
+                        let leaf_min = unsafe { K::min_strided(leaf_scores, jj, GROUP) };
+                        if leaf_min > best[t] + m {
+                            continue;
+                        }
+                        let now = best[t].min(leaf_min);
+                        best[t] = now;
+                        let limit = &mut member_limit[j as usize];
+                        *limit = limit.min(now + qn[t] + m);
+                        for (b, block) in blocks.clone().enumerate() {
+                            let info = &self.blocks[block];
+                            let sc = &leaf_scores[b * GROUP + jj];
                             let live = if info.len >= 32 {
                                 u32::MAX
                             } else {
@@ -592,7 +655,11 @@ impl NearestIndex {
                             while near != 0 {
                                 let lane = near.trailing_zeros() as usize;
                                 near &= near - 1;
-                                candidates.push((t as u32, (info.first + lane) as u32, sc[lane]));
+                                candidates.push((
+                                    t as u32,
+                                    self.ids[block * LANES + lane],
+                                    sc[lane],
+                                ));
                             }
                         }
                     }
@@ -651,7 +718,7 @@ fn bound_block<K: kernels::Kernel>(
 }
 
 /// Queries scored together against one block.
-const GROUP: usize = 8;
+const GROUP: usize = 12;
 
 /// The `-2·q` rows of the given queries of a tile.
 #[inline(always)]
@@ -688,6 +755,8 @@ pub(crate) struct Scratch {
     member_limit: Vec<f32>,
     /// The members a leaf needs, by position among the group's members.
     picked: Vec<u32>,
+    /// `[block of the leaf][query of the group]`: the scores of one leaf.
+    leaf_scores: Vec<[f32; LANES]>,
     candidates: Vec<(u32, u32, f32)>,
 }
 
@@ -711,6 +780,21 @@ mod kernels {
         unsafe fn min16(scores: &[f32; LANES]) -> f32 {
             scores
                 .iter()
+                .fold(f32::INFINITY, |a, &b| if b < a { b } else { a })
+        }
+
+        /// The smallest score of rows `first`, `first + stride`, … of `scores` (none
+        /// NaN).
+        ///
+        /// # Safety
+        /// The CPU must support the kernel's instruction set.
+        #[inline(always)]
+        unsafe fn min_strided(scores: &[[f32; LANES]], first: usize, stride: usize) -> f32 {
+            scores
+                .iter()
+                .skip(first)
+                .step_by(stride)
+                .flatten()
                 .fold(f32::INFINITY, |a, &b| if b < a { b } else { a })
         }
 
@@ -798,20 +882,35 @@ mod kernels {
     #[cfg(target_arch = "x86_64")]
     impl Kernel for Avx512 {
         #[inline(always)]
+        unsafe fn min_strided(scores: &[[f32; LANES]], first: usize, stride: usize) -> f32 {
+            use std::arch::x86_64::*;
+            // SAFETY: AVX-512F guaranteed by the caller; each row holds 16 values.
+            unsafe {
+                let mut v = _mm512_set1_ps(f32::INFINITY);
+                for row in scores.iter().skip(first).step_by(stride) {
+                    v = _mm512_min_ps(v, _mm512_loadu_ps(row.as_ptr()));
+                }
+                _mm512_reduce_min_ps(v)
+            }
+        }
+
+        #[inline(always)]
         unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]) {
             check_score_shapes(rows, data, norms, out);
-            // SAFETY: lengths checked above; AVX-512F guaranteed by the caller.
-            unsafe {
-                match rows.len() {
-                    8 => group_avx512::<8>(rows, data, norms, out),
-                    7 => group_avx512::<7>(rows, data, norms, out),
-                    6 => group_avx512::<6>(rows, data, norms, out),
-                    5 => group_avx512::<5>(rows, data, norms, out),
-                    4 => group_avx512::<4>(rows, data, norms, out),
-                    3 => group_avx512::<3>(rows, data, norms, out),
-                    2 => group_avx512::<2>(rows, data, norms, out),
-                    1 => group_avx512::<1>(rows, data, norms, out),
-                    _ => {}
+            for (rows, out) in rows.chunks(AVX512_GROUP).zip(out.chunks_mut(AVX512_GROUP)) {
+                // SAFETY: lengths checked above; AVX-512F guaranteed by the caller.
+                unsafe {
+                    match rows.len() {
+                        8 => group_avx512::<8>(rows, data, norms, out),
+                        7 => group_avx512::<7>(rows, data, norms, out),
+                        6 => group_avx512::<6>(rows, data, norms, out),
+                        5 => group_avx512::<5>(rows, data, norms, out),
+                        4 => group_avx512::<4>(rows, data, norms, out),
+                        3 => group_avx512::<3>(rows, data, norms, out),
+                        2 => group_avx512::<2>(rows, data, norms, out),
+                        1 => group_avx512::<1>(rows, data, norms, out),
+                        _ => {}
+                    }
                 }
             }
         }
@@ -887,10 +986,33 @@ mod kernels {
     /// Queries per pass of the AVX2 kernel: 4 × 2 accumulators, 2 block rows and a
     /// broadcast fit AVX2's 16 registers (8 queries spilled them).
     #[cfg(target_arch = "x86_64")]
-    const AVX2_GROUP: usize = 4;
+    const AVX2_GROUP: usize = 6;
+
+    /// Queries per pass of the AVX-512 kernel.
+    #[cfg(target_arch = "x86_64")]
+    const AVX512_GROUP: usize = 8;
 
     #[cfg(target_arch = "x86_64")]
     impl Kernel for Avx2 {
+        #[inline(always)]
+        unsafe fn min_strided(scores: &[[f32; LANES]], first: usize, stride: usize) -> f32 {
+            use std::arch::x86_64::*;
+            // SAFETY: AVX2 guaranteed by the caller; each row holds 16 values.
+            unsafe {
+                let mut v = _mm256_set1_ps(f32::INFINITY);
+                for row in scores.iter().skip(first).step_by(stride) {
+                    let p = row.as_ptr();
+                    v = _mm256_min_ps(
+                        v,
+                        _mm256_min_ps(_mm256_loadu_ps(p), _mm256_loadu_ps(p.add(8))),
+                    );
+                }
+                let v = _mm_min_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+                let v = _mm_min_ps(v, _mm_movehl_ps(v, v));
+                _mm_cvtss_f32(_mm_min_ss(v, _mm_shuffle_ps::<1>(v, v)))
+            }
+        }
+
         #[inline(always)]
         unsafe fn min16(scores: &[f32; LANES]) -> f32 {
             use std::arch::x86_64::*;
@@ -932,6 +1054,8 @@ mod kernels {
                 // SAFETY: lengths checked above; AVX2 and FMA guaranteed by the caller.
                 unsafe {
                     match rows.len() {
+                        6 => group_avx2::<6>(rows, data, norms, out),
+                        5 => group_avx2::<5>(rows, data, norms, out),
                         4 => group_avx2::<4>(rows, data, norms, out),
                         3 => group_avx2::<3>(rows, data, norms, out),
                         2 => group_avx2::<2>(rows, data, norms, out),
