@@ -332,7 +332,11 @@ impl Birch {
             }
         }
         let index = self.index();
-        let tile = index.tile_size();
+        // At least two tiles per thread, so that a small batch still uses every core.
+        let tile = index
+            .tile_size()
+            .min(n.div_ceil(2 * rayon::current_num_threads()))
+            .max(1);
         let mut out = vec![(0u32, 0.0f32); n];
         out.par_chunks_mut(tile)
             .zip(queries.par_chunks(tile * dim))

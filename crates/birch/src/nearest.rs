@@ -422,12 +422,7 @@ impl NearestIndex {
     /// few enough that the bounds (queries × (groups + a group's leaves)) stay in cache.
     pub(crate) fn tile_size(&self) -> usize {
         let per_query = self.groups.len() + self.leaves.len().div_ceil(self.groups.len().max(1));
-        (std::env::var("TILE")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(131_072)
-            / per_query.max(1))
-        .clamp(8, 4096)
+        (40_000 / per_query.max(1)).clamp(8, 4096)
     }
 
     /// Nearest centres to a tile of queries (row-major, each finite, `dim` long):
