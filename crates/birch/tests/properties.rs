@@ -343,3 +343,19 @@ fn nearest_is_exact_at_group_rims() {
         );
     }
 }
+
+/// One wide leaf of points at doubling distances: the search's index splits it once per
+/// point, and still answers as the exhaustive search.
+#[test]
+fn nearest_is_exact_in_a_leaf_of_doubling_distances() {
+    let mut m = Birch::new(2, params(1e-3, 1000)).unwrap();
+    let data: Vec<f32> = (0..50).flat_map(|i| [2f32.powi(i), 1.0]).collect();
+    m.insert_batch(&data).unwrap();
+    assert_eq!(m.len(), 50);
+    assert!(m.index().leaves() > 40, "{} leaves", m.index().leaves());
+    let queries: Vec<f32> = data.iter().map(|x| x * 1.01).collect();
+    for (q, (i, _)) in queries.chunks(2).zip(m.nearest_batch(&queries).unwrap()) {
+        let (bi, _) = brute_nearest(&m, q);
+        assert_eq!(i as usize, bi, "query {q:?}");
+    }
+}
