@@ -181,29 +181,31 @@ fn ball_of<'a>(dim: usize, points: impl Iterator<Item = &'a [f64]> + Clone) -> (
     (center, radius)
 }
 
+/// Centres of one leaf of the index, each with its number in the model.
+type Part<'a> = Vec<(u32, &'a ClusteringFeature)>;
+
+/// A ball: centre and radius (f64, not yet rounded up).
+type Ball = (Vec<f64>, f64);
+
 /// Splits `leaf` in two around its farthest pair while the halves' balls are less than
 /// half as wide as the whole, appending the parts to `out`. (A leaf inside one cluster
 /// of latents is not split: in many dimensions its halves are nearly as wide.) A work
 /// list, not recursion: a leaf of points at ever doubling distances splits once per
 /// point.
-fn split_loose<'a>(
-    dim: usize,
-    leaf: Vec<(u32, &'a ClusteringFeature)>,
-    out: &mut Vec<Vec<(u32, &'a ClusteringFeature)>>,
-) {
-    let centroids = |part: &[(u32, &'a ClusteringFeature)]| {
+fn split_loose<'a>(dim: usize, leaf: Part<'a>, out: &mut Vec<(Part<'a>, Ball)>) {
+    let centroids = |part: &Part<'a>| {
         part.iter()
             .map(|(_, cf)| cf.centroid.as_slice())
             .collect::<Vec<_>>()
     };
     let mut pending = vec![leaf];
     while let Some(part) = pending.pop() {
-        if part.len() < 4 {
-            out.push(part);
-            continue;
-        }
         let points = centroids(&part);
         let (center, radius) = ball_of(dim, points.iter().copied());
+        if part.len() < 4 {
+            out.push((part, (center, radius)));
+            continue;
+        }
         let farthest = |from: &[f64]| {
             let d: Vec<f64> = points.iter().map(|p| dist2_f64(p, from)).collect();
             (0..d.len()).fold(0, |b, i| if d[i] > d[b] { i } else { b })
@@ -226,7 +228,7 @@ fn split_loose<'a>(
             ball_of(dim, side.iter().map(|(_, cf)| cf.centroid.as_slice())).1
         };
         if right.is_empty() || width(&left).max(width(&right)) >= 0.5 * radius {
-            out.push(part);
+            out.push((part, (center, radius)));
         } else {
             pending.push(right);
             pending.push(left);
@@ -236,6 +238,9 @@ fn split_loose<'a>(
 
 /// Leaves per group the grouping aims at: one block of balls each.
 const LEAVES_PER_GROUP: usize = LANES;
+
+/// Leaves grouped by one k-means (see [`NearestIndex::build`]).
+const KMEANS_LEAVES: usize = 2048;
 
 /// Up to this many leaves, one group: a group layer would bound about as many balls as
 /// it saves.
@@ -330,6 +335,9 @@ impl NearestIndex {
             centers64: Vec::new(),
             max_sq_norm: 0.0,
         };
+        index
+            .centers64
+            .reserve_exact(leaves.iter().map(Vec::len).sum::<usize>() * dim);
         // The model's numbering: leaf by leaf in the given order.
         let mut numbered: Vec<Vec<(u32, &ClusteringFeature)>> = Vec::with_capacity(leaves.len());
         for leaf in &leaves {
@@ -348,16 +356,25 @@ impl NearestIndex {
         }
         // A leaf holding centres of separate clusters (BIRCH's splits can leave one)
         // has a ball that every query near any of them must open: split it.
-        let mut leaves: Vec<Vec<(u32, &ClusteringFeature)>> = Vec::with_capacity(numbered.len());
+        let mut parts = Vec::with_capacity(numbered.len());
         for leaf in numbered {
-            split_loose(dim, leaf, &mut leaves);
+            split_loose(dim, leaf, &mut parts);
         }
-        let balls: Vec<(Vec<f64>, f64)> = leaves
-            .iter()
-            .map(|leaf| ball_of(dim, leaf.iter().map(|(_, cf)| cf.centroid.as_slice())))
-            .collect();
+        let (leaves, balls): (Vec<Part>, Vec<Ball>) = parts.into_iter().unzip();
+        let n_blocks: usize = leaves.iter().map(|l| l.len().div_ceil(LANES)).sum();
+        index.blocks.reserve_exact(n_blocks);
+        index.ids.reserve_exact(n_blocks * LANES);
+        index.block_data.reserve_exact(n_blocks * LANES * dim);
+        index.block_norms.reserve_exact(n_blocks * LANES);
         let centers: Vec<Vec<f64>> = balls.iter().map(|(c, _)| c.clone()).collect();
-        let group_of = group_leaves(dim, &centers);
+        // k-means costs leaves × groups; beyond a few thousand leaves it runs on runs
+        // of consecutive leaves of the chain (near one another in the CF-tree), so
+        // building stays linear in the model's size.
+        let mut group_of = Vec::with_capacity(centers.len());
+        for run in centers.chunks(KMEANS_LEAVES) {
+            let offset = group_of.iter().map(|&g| g + 1).max().unwrap_or(0);
+            group_of.extend(group_leaves(dim, run).into_iter().map(|g| g + offset));
+        }
         let n_groups = group_of.iter().map(|&g| g + 1).max().unwrap_or(0);
         let mut members: Vec<Vec<usize>> = vec![Vec::new(); n_groups];
         for (leaf, &g) in group_of.iter().enumerate() {
