@@ -75,7 +75,9 @@ pub struct NearestIndex {
     group_data: Vec<f32>,
     group_norms: Vec<f32>,
     group_radii: Vec<f32>,
-    /// Exact centres, row-major, for the f64 re-scoring.
+    /// Exact centres for the f64 re-scoring, row-major, one row per lane of each block
+    /// (zeros in padding lanes): the centres a query's candidates come from were
+    /// scored together and lie together.
     centers64: Vec<f64>,
     /// Largest ‖c‖² (sets the f32 rounding margin).
     max_sq_norm: f32,
@@ -335,15 +337,11 @@ impl NearestIndex {
             centers64: Vec::new(),
             max_sq_norm: 0.0,
         };
-        index
-            .centers64
-            .reserve_exact(leaves.iter().map(Vec::len).sum::<usize>() * dim);
         // The model's numbering: leaf by leaf in the given order.
         let mut numbered: Vec<Vec<(u32, &ClusteringFeature)>> = Vec::with_capacity(leaves.len());
         for leaf in &leaves {
             let first = index.len;
             for cf in leaf {
-                index.centers64.extend_from_slice(&cf.centroid);
                 index.max_sq_norm = index.max_sq_norm.max(cf.sq_norm as f32);
             }
             index.len += leaf.len();
@@ -366,6 +364,7 @@ impl NearestIndex {
         index.ids.reserve_exact(n_blocks * LANES);
         index.block_data.reserve_exact(n_blocks * LANES * dim);
         index.block_norms.reserve_exact(n_blocks * LANES);
+        index.centers64.reserve_exact(n_blocks * LANES * dim);
         let centers: Vec<Vec<f64>> = balls.iter().map(|(c, _)| c.clone()).collect();
         // k-means costs leaves × groups; beyond a few thousand leaves it runs on runs
         // of consecutive leaves of the chain (near one another in the CF-tree), so
@@ -393,6 +392,11 @@ impl NearestIndex {
                         *id = number;
                     }
                     index.ids.extend_from_slice(&ids);
+                    for (_, cf) in chunk {
+                        index.centers64.extend_from_slice(&cf.centroid);
+                    }
+                    let padded = index.blocks.len() * LANES * dim;
+                    index.centers64.resize(padded, 0.0);
                     push_block(
                         &mut index.block_data,
                         &mut index.block_norms,
@@ -611,6 +615,9 @@ impl NearestIndex {
         s.candidates.clear();
         s.limit.clear();
         s.limit.extend_from_slice(&s.upper);
+        for o in out.iter_mut() {
+            *o = (usize::MAX, f64::INFINITY);
+        }
         let mut chosen = [0u32; GROUP];
         // Apart, so that the compiler knows no store to one moves another.
         let Scratch {
@@ -698,7 +705,7 @@ impl NearestIndex {
                                 near &= near - 1;
                                 candidates.push((
                                     t as u32,
-                                    self.ids[block * LANES + lane],
+                                    (block * LANES + lane) as u32,
                                     sc[lane],
                                 ));
                             }
@@ -709,25 +716,26 @@ impl NearestIndex {
             for (&t, &limit) in members.iter().zip(member_limit.iter()) {
                 query_limit[t as usize] = limit;
             }
+            // 4. Exact re-scoring of this group's candidates that may still be the
+            //    nearest, while their centres are still in cache. (A later group can
+            //    only lower a best score, so a candidate dropped here stays dropped.)
+            for &(t, at, score) in candidates.iter() {
+                let (t, at) = (t as usize, at as usize);
+                if score > best[t] + margin[t] {
+                    continue;
+                }
+                let q = &queries[t * dim..(t + 1) * dim];
+                let c = &self.centers64[at * dim..(at + 1) * dim];
+                let d = dist2_query_f64(c, q);
+                let idx = self.ids[at] as usize;
+                let (bi, bd) = out[t];
+                if d < bd || (d == bd && idx < bi) {
+                    out[t] = (idx, d);
+                }
+            }
+            candidates.clear();
         }
 
-        // 4. Exact re-scoring of the candidates that may still be the nearest.
-        for o in out.iter_mut() {
-            *o = (usize::MAX, f64::INFINITY);
-        }
-        for &(t, idx, score) in &s.candidates {
-            let (t, idx) = (t as usize, idx as usize);
-            if score > s.best[t] + s.margin[t] {
-                continue;
-            }
-            let q = &queries[t * dim..(t + 1) * dim];
-            let c = &self.centers64[idx * dim..(idx + 1) * dim];
-            let d = dist2_query_f64(c, q);
-            let (bi, bd) = out[t];
-            if d < bd || (d == bd && idx < bi) {
-                out[t] = (idx, d);
-            }
-        }
         for o in out.iter_mut() {
             o.1 = o.1.sqrt();
         }
