@@ -359,3 +359,31 @@ fn nearest_is_exact_in_a_leaf_of_doubling_distances() {
         assert_eq!(i as usize, bi, "query {q:?}");
     }
 }
+
+/// Centres so large that their squared norms overflow f32: the f32 scores carry no
+/// information, and the search must still answer as the exhaustive f64 search (every
+/// centre becomes a candidate), with grouped leaves.
+#[test]
+fn nearest_is_exact_past_the_f32_range() {
+    let mut m = Birch::new(2, params(1e17, 3)).unwrap();
+    let data: Vec<f32> = (0..2000u32)
+        .flat_map(|i| {
+            let h = i.wrapping_mul(2_654_435_761);
+            [(h % 1000) as f32 * 1e18, ((h / 1000) % 1000) as f32 * 1e18]
+        })
+        .collect();
+    m.insert_batch(&data).unwrap();
+    assert!(m.index().groups() > 1);
+    let queries: Vec<f32> = (0..600u32)
+        .map(|i| (i.wrapping_mul(40_503) % 10_007) as f32 * 1e17)
+        .collect();
+    for (q, (i, _)) in queries.chunks(2).zip(m.nearest_batch(&queries).unwrap()) {
+        let (bi, bd) = brute_nearest(&m, q);
+        let c = &m.centers()[i as usize * 2..i as usize * 2 + 2];
+        let d = (c[0] - f64::from(q[0])).powi(2) + (c[1] - f64::from(q[1])).powi(2);
+        assert!(
+            i as usize == bi || d == bd,
+            "query {q:?}: got {i} at {d}, nearest is {bi} at {bd}"
+        );
+    }
+}
