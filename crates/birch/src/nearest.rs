@@ -7,13 +7,16 @@
 //!    it from below and above. A query opens only the leaves whose lower bound is
 //!    within the smallest upper bound and, as the search goes, within the best found
 //!    (branch and bound). On clustered data, as latent vectors of terrain are, most
-//!    leaves are never opened.
+//!    leaves are never opened. Two refinements: leaves are put in groups of
+//!    neighbours under balls of their own, so a query bounds only the leaf balls of
+//!    the groups near it; and a leaf that holds separate clusters is split in the
+//!    index, so that its ball does not cover the space between them.
 //! 2. **A block kernel without horizontal sums.** Centres are stored in blocks of 16,
 //!    dimension-major (`block[k][lane]`), so one broadcast-multiply-add per dimension
 //!    scores 16 centres at once as `‖c‖² − 2·q·c` in f32.
 //! 3. **Queries in tiles.** A tile of queries is scored leaf by leaf, up to 8 queries
 //!    per pass over a block, so each load of centre data feeds 8 multiply-adds (the
-//!    register blocking of a matrix product; 4 per pass with AVX2's fewer registers).
+//!    register blocking of a matrix product; 6 per pass with AVX2's fewer registers).
 //!    The kernels are written for AVX-512 and AVX2+FMA, with a portable loop for any
 //!    other target, and picked at run time.
 //!
