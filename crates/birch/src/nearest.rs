@@ -66,7 +66,7 @@ pub struct NearestIndex {
     /// Per block, 16 lanes: the model's number of the centre in each lane.
     ids: Vec<u32>,
     /// Leaves in group order (the centres keep the model's numbering through
-    /// [`Block::first`]).
+    /// [`NearestIndex::ids`]).
     leaves: Vec<Leaf>,
     groups: Vec<Group>,
     /// Leaf balls in blocks of 16, each group's leaves in whole blocks of their own.
@@ -611,7 +611,7 @@ impl NearestIndex {
         }
 
         // 3. Leaf by leaf, score the members whose nearest centre it may still hold,
-        //    8 at a time. A group's members' limits are gathered into one row first,
+        //    12 at a time. A group's members' limits are gathered into one row first,
         //    so that picking the members a leaf needs is one vector comparison per 16.
         s.best.clear();
         s.best.resize(n_queries, f32::INFINITY);
@@ -769,7 +769,8 @@ fn bound_block<K: kernels::Kernel>(
     }
 }
 
-/// Queries scored together against one block.
+/// Queries scored together against one block (two passes of AVX2's 6; AVX-512 takes
+/// 8 and 4).
 const GROUP: usize = 12;
 
 /// The `-2·q` rows of the given queries of a tile.
@@ -821,7 +822,7 @@ mod kernels {
         /// # Safety
         /// The CPU must support the kernel's instruction set; every row has the same
         /// length `d`, `data` holds at least `d · 16` values, `norms` at least 16, and
-        /// `out` as many entries as `rows` (at most 8).
+        /// `out` as many entries as `rows` (at most [`GROUP`]).
         unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]);
 
         /// The smallest of 16 scores (none NaN).
