@@ -113,6 +113,7 @@ fn check_vector(v: &[f32], dim: usize) -> Result<(), BirchError> {
 /// Whether every value is finite, in one vector pass (the first bad value's place is
 /// found by [`check_vector`] only when there is one): checking 60 000 queries element
 /// by element, with an early exit, took ≈ 8 % of a batched search at 1 000 centres.
+/// Batches of samples and of queries are both checked this way.
 fn all_finite(values: &[f32]) -> bool {
     // Finite ⇔ the exponent bits are not all ones ⇔ |bits| < bits of +∞.
     let largest = values
@@ -228,8 +229,10 @@ impl Birch {
                 got: samples.len() % dim,
             });
         }
-        for row in samples.chunks_exact(dim) {
-            check_vector(row, dim)?;
+        if !all_finite(samples) {
+            for row in samples.chunks_exact(dim) {
+                check_vector(row, dim)?;
+            }
         }
         for row in samples.chunks_exact(dim) {
             self.insert_sample(row);

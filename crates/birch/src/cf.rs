@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 /// `Σ term(k)` for `k < len`, summed in four interleaved lanes: fast, and the same
 /// rounding for a given length however the terms are produced.
 #[inline(always)]
-fn sum4(len: usize, term: impl Fn(usize) -> f64) -> f64 {
+pub(crate) fn sum4(len: usize, term: impl Fn(usize) -> f64) -> f64 {
     let mut acc = [0.0f64; 4];
     let chunks = len / 4 * 4;
     for base in (0..chunks).step_by(4) {

@@ -24,7 +24,7 @@
 //! rounding margin of the best is re-scored exactly in f64, and ties go to the lowest
 //! index, so the answer equals an exhaustive f64 search.
 
-use crate::cf::ClusteringFeature;
+use crate::cf::{sum4, ClusteringFeature};
 
 const LANES: usize = 16;
 
@@ -117,17 +117,7 @@ fn safe_radius(radius: f64) -> f32 {
 /// computes many: one chain waited on each addition). Only bounds rest on it, and the
 /// radii's slack covers any order of summation.
 fn dist2_f64(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0f64; 4];
-    let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
-    for (lane, (x, y)) in a4.remainder().iter().zip(b4.remainder()).enumerate() {
-        acc[lane] += (x - y) * (x - y);
-    }
-    for (x, y) in a4.zip(b4) {
-        for lane in 0..4 {
-            acc[lane] += (x[lane] - y[lane]) * (x[lane] - y[lane]);
-        }
-    }
-    (acc[0] + acc[1]) + (acc[2] + acc[3])
+    sum4(a.len().min(b.len()), |k| (a[k] - b[k]) * (a[k] - b[k]))
 }
 
 /// `‖q‖²` in f32, in eight chains of sums (one chain waited on each addition). The
@@ -152,20 +142,10 @@ fn sq_norm_f32(q: &[f32]) -> f32 {
 /// on each addition, ≈ 10 % of a search at 1 000 centres.
 #[inline(always)]
 fn dist2_query_f64(c: &[f64], q: &[f32]) -> f64 {
-    let mut acc = [0.0f64; 4];
-    let (c4, q4) = (c.chunks_exact(4), q.chunks_exact(4));
-    let (c_rest, q_rest) = (c4.remainder(), q4.remainder());
-    for (c, q) in c4.zip(q4) {
-        for lane in 0..4 {
-            let d = c[lane] - f64::from(q[lane]);
-            acc[lane] += d * d;
-        }
-    }
-    for (lane, (c, &q)) in c_rest.iter().zip(q_rest).enumerate() {
-        let d = c - f64::from(q);
-        acc[lane] += d * d;
-    }
-    (acc[0] + acc[1]) + (acc[2] + acc[3])
+    sum4(c.len().min(q.len()), |k| {
+        let d = c[k] - f64::from(q[k]);
+        d * d
+    })
 }
 
 /// A ball around `points` (their mean; radius = the farthest, in f64).
@@ -831,9 +811,8 @@ mod kernels {
         /// The CPU must support the kernel's instruction set.
         #[inline(always)]
         unsafe fn min16(scores: &[f32; LANES]) -> f32 {
-            scores
-                .iter()
-                .fold(f32::INFINITY, |a, &b| if b < a { b } else { a })
+            // SAFETY: passed on from the caller.
+            unsafe { Self::min_strided(std::slice::from_ref(scores), 0, 1) }
         }
 
         /// The smallest score of rows `first`, `first + stride`, … of `scores` (none
@@ -1060,19 +1039,6 @@ mod kernels {
                         _mm256_min_ps(_mm256_loadu_ps(p), _mm256_loadu_ps(p.add(8))),
                     );
                 }
-                let v = _mm_min_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
-                let v = _mm_min_ps(v, _mm_movehl_ps(v, v));
-                _mm_cvtss_f32(_mm_min_ss(v, _mm_shuffle_ps::<1>(v, v)))
-            }
-        }
-
-        #[inline(always)]
-        unsafe fn min16(scores: &[f32; LANES]) -> f32 {
-            use std::arch::x86_64::*;
-            // SAFETY: AVX2 guaranteed by the caller; 16 values.
-            unsafe {
-                let p = scores.as_ptr();
-                let v = _mm256_min_ps(_mm256_loadu_ps(p), _mm256_loadu_ps(p.add(8)));
                 let v = _mm_min_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
                 let v = _mm_min_ps(v, _mm_movehl_ps(v, v));
                 _mm_cvtss_f32(_mm_min_ss(v, _mm_shuffle_ps::<1>(v, v)))

@@ -246,6 +246,22 @@ proptest! {
     }
 }
 
+/// Every answer of `nearest_batch` is the exhaustive f64 search's (the same subcluster,
+/// or one exactly as near), with its distance.
+fn assert_nearest_exact(m: &Birch, queries: &[f32]) {
+    let (dim, centers) = (m.dim(), m.centers());
+    for (q, (i, d)) in queries.chunks(dim).zip(m.nearest_batch(queries).unwrap()) {
+        let (bi, bd) = common::brute_nearest(&centers, dim, q);
+        let got = &centers[i as usize * dim..(i as usize + 1) * dim];
+        let (_, got) = common::brute_nearest(got, dim, q);
+        assert!(
+            i as usize == bi || got == bd,
+            "query {q:?}: got {i} at {got}, nearest is {bi} at {bd}"
+        );
+        assert!((f64::from(d) - bd.sqrt()).abs() <= 1e-5 * (1.0 + bd.sqrt()));
+    }
+}
+
 /// Many small leaves in 2-D: queries near leaf borders need the branch-and-bound to
 /// open the right neighbours.
 #[test]
@@ -262,15 +278,7 @@ fn nearest_is_exact_across_leaf_borders() {
     let queries: Vec<f32> = (0..4000u32)
         .map(|i| (i.wrapping_mul(40_503) % 10_007) as f32 * 0.001)
         .collect();
-    for (q, (i, _)) in queries.chunks(2).zip(m.nearest_batch(&queries).unwrap()) {
-        let (bi, bd) = brute_nearest(&m, q);
-        let c = &m.centers()[i as usize * 2..i as usize * 2 + 2];
-        let d = (c[0] - f64::from(q[0])).powi(2) + (c[1] - f64::from(q[1])).powi(2);
-        assert!(
-            i as usize == bi || d == bd,
-            "query {q:?}: got {i} at {d}, nearest is {bi} at {bd}"
-        );
-    }
+    assert_nearest_exact(&m, &queries);
 }
 
 /// Enough leaves for the search to put them in groups (blobs in 32-d, as latents are):
@@ -300,21 +308,7 @@ fn nearest_is_exact_with_grouped_leaves() {
         m.index().leaves()
     );
     queries.extend(m.centers().iter().take(dim * 300).map(|&c| c as f32));
-    let centers = m.centers();
-    for (q, (i, d)) in queries.chunks(dim).zip(m.nearest_batch(&queries).unwrap()) {
-        let (bi, bd) = common::brute_nearest(&centers, dim, q);
-        let c = &centers[i as usize * dim..(i as usize + 1) * dim];
-        let got: f64 = c
-            .iter()
-            .zip(q)
-            .map(|(a, &b)| (a - f64::from(b)).powi(2))
-            .sum();
-        assert!(
-            i as usize == bi || got == bd,
-            "got {i} at {got}, nearest is {bi} at {bd}"
-        );
-        assert!((f64::from(d) - bd.sqrt()).abs() <= 1e-5 * (1.0 + bd.sqrt()));
-    }
+    assert_nearest_exact(&m, &queries);
 }
 
 /// Subclusters along a line, so that a group of leaves is long and its neighbours'
@@ -333,15 +327,7 @@ fn nearest_is_exact_at_group_rims() {
     m.insert_batch(&data).unwrap();
     assert!(m.index().groups() > 10, "{} groups", m.index().groups());
     let queries: Vec<f32> = m.centers().iter().map(|&c| c as f32 + 1e-6).collect();
-    for (q, (i, _)) in queries.chunks(2).zip(m.nearest_batch(&queries).unwrap()) {
-        let (bi, bd) = brute_nearest(&m, q);
-        let c = &m.centers()[i as usize * 2..i as usize * 2 + 2];
-        let d = (c[0] - f64::from(q[0])).powi(2) + (c[1] - f64::from(q[1])).powi(2);
-        assert!(
-            i as usize == bi || d == bd,
-            "query {q:?}: got {i} at {d}, nearest is {bi} at {bd}"
-        );
-    }
+    assert_nearest_exact(&m, &queries);
 }
 
 /// One wide leaf of points at doubling distances: the search's index splits it once per
@@ -377,13 +363,5 @@ fn nearest_is_exact_past_the_f32_range() {
     let queries: Vec<f32> = (0..600u32)
         .map(|i| (i.wrapping_mul(40_503) % 10_007) as f32 * 1e17)
         .collect();
-    for (q, (i, _)) in queries.chunks(2).zip(m.nearest_batch(&queries).unwrap()) {
-        let (bi, bd) = brute_nearest(&m, q);
-        let c = &m.centers()[i as usize * 2..i as usize * 2 + 2];
-        let d = (c[0] - f64::from(q[0])).powi(2) + (c[1] - f64::from(q[1])).powi(2);
-        assert!(
-            i as usize == bi || d == bd,
-            "query {q:?}: got {i} at {d}, nearest is {bi} at {bd}"
-        );
-    }
+    assert_nearest_exact(&m, &queries);
 }
