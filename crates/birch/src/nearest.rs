@@ -523,14 +523,13 @@ impl NearestIndex {
                         &mut s.upper,
                         &mut lower,
                     );
-                    let t0 = chunk[0] as usize;
-                    for lane in 0..live {
-                        let row = &mut s.group_bound[(b * LANES + lane) * n_queries + t0..]
-                            [..chunk.len()];
-                        for (dst, lower) in row.iter_mut().zip(&lower) {
-                            *dst = lower[lane];
-                        }
-                    }
+                    let at = b * LANES * n_queries + chunk[0] as usize;
+                    store_by_lane(
+                        &lower[..chunk.len()],
+                        live,
+                        &mut s.group_bound[at..],
+                        n_queries,
+                    );
                 }
                 s.all = all;
             }
@@ -578,13 +577,8 @@ impl NearestIndex {
                         &mut lower,
                     );
                     let live = (n_leaves - i * LANES).min(LANES);
-                    for lane in 0..live {
-                        let at = first_bound + (i * LANES + lane) * count + c * GROUP;
-                        let row = &mut s.leaf_bound[at..][..chunk.len()];
-                        for (dst, lower) in row.iter_mut().zip(&lower) {
-                            *dst = lower[lane];
-                        }
-                    }
+                    let at = first_bound + i * LANES * count + c * GROUP;
+                    store_by_lane(&lower[..chunk.len()], live, &mut s.leaf_bound[at..], count);
                 }
             }
             s.members = members;
@@ -746,6 +740,19 @@ fn bound_block<K: kernels::Kernel>(
         // SAFETY: `dispatch` picked K for this CPU.
         let reach = unsafe { K::ball_bounds(sc, qn[t], margin[t], radii, lower) };
         upper[t] = upper[t].min(reach);
+    }
+}
+
+/// Writes lane `lane < live` of each query's bounds into row `lane` of `bounds` (rows
+/// `stride` apart, one value per query): each ball's row gets neighbouring values, one
+/// cache line, where writing query by query touched 16 lines per query.
+#[inline(always)]
+fn store_by_lane(lower: &[[f32; LANES]], live: usize, bounds: &mut [f32], stride: usize) {
+    for lane in 0..live {
+        let row = &mut bounds[lane * stride..][..lower.len()];
+        for (dst, lower) in row.iter_mut().zip(lower) {
+            *dst = lower[lane];
+        }
     }
 }
 
