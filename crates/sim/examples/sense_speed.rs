@@ -1,7 +1,10 @@
 //! Time spent sensing a built-in scenario, LiDAR and camera apart, on one thread:
 //! `cargo run --release -p trav-sim --example sense_speed -- park 20`
-//! (scenario, seconds of drive; one scan and one frame per second of drive).
+//! (scenario, seconds of drive; one scan and one frame per second of drive). It also
+//! prints a hash of every point and pixel sensed: a speed change that should alter
+//! nothing must leave it as it was.
 
+use std::hash::{DefaultHasher, Hash, Hasher};
 use std::time::Instant;
 
 use trav_sim::rig::{camera_mount, lidar_mount};
@@ -21,6 +24,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let camera = &spec.sensors.camera;
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
     let (mut t_lidar, mut t_camera) = (Vec::new(), Vec::new());
+    let (mut lidar_hash, mut camera_hash) = (DefaultHasher::new(), DefaultHasher::new());
     pool.install(|| {
         for s in 0..seconds.min(trajectory.duration() as usize) {
             let base = trajectory.base_pose(s as f64, &scene.ground, &spec.robot);
@@ -33,11 +37,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 1,
             );
             t_lidar.push(t.elapsed().as_secs_f64());
-            std::hint::black_box(points);
+            for p in &points {
+                p.xyz.map(f32::to_bits).hash(&mut lidar_hash);
+                (p.intensity.to_bits(), p.ring, p.class, p.instance).hash(&mut lidar_hash);
+            }
             let t = Instant::now();
             let img = renderer.render(camera, &base.compose(&camera_mount(&spec.robot)));
             t_camera.push(t.elapsed().as_secs_f64());
-            std::hint::black_box(img);
+            img.hash(&mut camera_hash);
         }
     });
     let sum = |v: &[f64]| v.iter().sum::<f64>();
@@ -52,6 +59,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         sum(&t_lidar),
         med(&mut t_camera.clone()) * 1e3,
         sum(&t_camera)
+    );
+    println!(
+        "hashes: LiDAR {:016x}, camera {:016x}",
+        lidar_hash.finish(),
+        camera_hash.finish()
     );
     Ok(())
 }

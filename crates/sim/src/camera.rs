@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::horizon::SunClearance;
 use crate::lidar::Pose;
 use crate::obstacles::Ray;
-use crate::raycast::{Hit, NearbyParts, Sight, SurfaceRaster, LANES};
+use crate::raycast::{Clearance, Hit, NearbyParts, Sight, SurfaceRaster, LANES};
 use crate::scene::Scene;
 use crate::world::{ObstacleKind, WorldError};
 
@@ -265,6 +265,26 @@ impl<'a> Renderer<'a> {
         [0.78 - 0.4 * t, 0.84 - 0.28 * t, 0.92 - 0.05 * t]
     }
 
+    /// The colour of a pixel whose ray met `hit` (the sky if nothing).
+    fn shade(
+        &self,
+        parts: &NearbyParts,
+        spec: &CameraSpec,
+        ray: &Ray,
+        hit: Option<Hit>,
+    ) -> [u8; 3] {
+        let colour = match hit {
+            Some(hit) => {
+                let a = self.albedo(&hit);
+                let l = self.illumination(parts, hit.point, hit.normal) * spec.exposure;
+                [a[0] * l, a[1] * l, a[2] * l]
+            }
+            None => Self::sky(ray.dir),
+        };
+        // In [0.5, 255.5]: truncation rounds halves up, as `round` did.
+        colour.map(|c| (c.clamp(0.0, 1.0) * 255.0 + 0.5) as u8)
+    }
+
     /// An `rgb8` image (row-major, top row first) seen from `pose` (optical frame →
     /// world).
     pub fn render(&self, spec: &CameraSpec, pose: &Pose) -> Vec<u8> {
@@ -273,53 +293,87 @@ impl<'a> Renderer<'a> {
             [pose.position[0], pose.position[1]],
             spec.max_range + 60.0,
         );
-        let k = spec.k();
         let (w, h) = (spec.width as usize, spec.height as usize);
         let sight = Sight::new(self.surface, &parts, pose.position);
-        let mut img = vec![0u8; w * h * 3];
-        img.par_chunks_mut(w * 3).enumerate().for_each(|(v, row)| {
-            let ray_at = |u: usize| {
-                let d = [
-                    (u as f64 + 0.5 - k[2]) / k[0],
-                    (v as f64 + 0.5 - k[5]) / k[4],
-                    1.0,
-                ];
-                let n = (d[0] * d[0] + d[1] * d[1] + 1.0).sqrt();
-                Ray {
-                    origin: pose.position,
-                    dir: pose.rotate([d[0] / n, d[1] / n, d[2] / n]),
-                }
-            };
-            let mut shade = |u: usize, ray: &Ray, hit: Option<Hit>| {
-                let colour = match hit {
-                    Some(hit) => {
-                        let a = self.albedo(&hit);
-                        let l = self.illumination(&parts, hit.point, hit.normal) * spec.exposure;
-                        [a[0] * l, a[1] * l, a[2] * l]
+        let view = View {
+            renderer: self,
+            parts: &parts,
+            sight: &sight,
+            spec,
+            pose,
+            k: spec.k(),
+        };
+        // Strips of LANES columns, each rendered bottom row first: a pixel's ground
+        // march starts where the pixel below found the ground still beneath it, and
+        // the strip's columns march together (interleaved).
+        let strips: Vec<(usize, Vec<u8>)> = (0..w.div_ceil(LANES))
+            .into_par_iter()
+            .map(|s| {
+                let first = s * LANES;
+                let n = LANES.min(w - first);
+                let mut strip = vec![0u8; n * h * 3];
+                if n == LANES {
+                    view.strip::<LANES>(first, &mut strip, n);
+                } else {
+                    for k in 0..n {
+                        view.strip::<1>(first + k, &mut strip[k * 3..], n);
                     }
-                    None => Self::sky(ray.dir),
-                };
-                for c in 0..3 {
-                    // In [0.5, 255.5]: truncation rounds halves up, as `round` did.
-                    row[u * 3 + c] = (colour[c].clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
                 }
-            };
-            // Neighbouring pixels a group at a time: their ground marches interleave.
-            let mut u = 0;
-            while u + LANES <= w {
-                let rays: [Ray; LANES] = std::array::from_fn(|j| ray_at(u + j));
-                let hits = sight.cast_lanes(&rays, spec.max_range);
-                for (j, (ray, hit)) in rays.iter().zip(hits).enumerate() {
-                    shade(u + j, ray, hit);
-                }
-                u += LANES;
+                (first, strip)
+            })
+            .collect();
+        let mut img = vec![0u8; w * h * 3];
+        for (first, strip) in strips {
+            let n = strip.len() / (h * 3);
+            for (v, row) in strip.chunks_exact(n * 3).enumerate() {
+                let at = (v * w + first) * 3;
+                img[at..at + n * 3].copy_from_slice(row);
             }
-            for u in u..w {
-                let ray = ray_at(u);
-                shade(u, &ray, sight.cast(&ray, spec.max_range));
-            }
-        });
+        }
         img
+    }
+}
+
+/// One frame's rendering state: what its rays are cast through and shaded by.
+struct View<'r, 'a> {
+    renderer: &'r Renderer<'a>,
+    parts: &'r NearbyParts<'a>,
+    sight: &'r Sight<'r>,
+    spec: &'r CameraSpec,
+    pose: &'r Pose,
+    k: [f64; 9],
+}
+
+impl View<'_, '_> {
+    fn ray_at(&self, u: usize, v: usize) -> Ray {
+        let k = &self.k;
+        let d = [
+            (u as f64 + 0.5 - k[2]) / k[0],
+            (v as f64 + 0.5 - k[5]) / k[4],
+            1.0,
+        ];
+        let n = (d[0] * d[0] + d[1] * d[1] + 1.0).sqrt();
+        Ray {
+            origin: self.pose.position,
+            dir: self.pose.rotate([d[0] / n, d[1] / n, d[2] / n]),
+        }
+    }
+
+    /// Renders columns `first..first + N`, bottom row first, into `out` (rows of
+    /// `stride` pixels, this strip's first column at the start of each).
+    fn strip<const N: usize>(&self, first: usize, out: &mut [u8], stride: usize) {
+        let (spec, h) = (self.spec, self.spec.height as usize);
+        let mut after: [Option<Clearance>; N] = [None; N];
+        for v in (0..h).rev() {
+            let rays: [Ray; N] = std::array::from_fn(|j| self.ray_at(first + j, v));
+            let found = self.sight.cast_lanes_after(&rays, &after, spec.max_range);
+            for (j, (ray, (hit, clearance))) in rays.iter().zip(found).enumerate() {
+                let at = (v * stride + j) * 3;
+                let rgb = self.renderer.shade(self.parts, spec, ray, hit);
+                out[at..at + 3].copy_from_slice(&rgb);
+                after[j] = clearance;
+            }
+        }
     }
 }
 

@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::obstacles::Ray;
-use crate::raycast::{NearbyParts, Sight, SurfaceRaster, LANES};
+use crate::raycast::{Clearance, Hit, NearbyParts, Sight, SurfaceRaster, LANES};
 use crate::scene::Scene;
 
 /// Sensor parameters.
@@ -215,66 +215,98 @@ pub fn scan(
     let elevations: Vec<(f64, f64)> = (0..spec.beams)
         .map(|b| spec.elevation(b).sin_cos())
         .collect();
-    let columns: Vec<Vec<LidarPoint>> = (0..spec.columns)
+    let azimuths: Vec<(f64, f64)> = (0..spec.columns)
+        .map(|c| (std::f64::consts::TAU * c as f64 / spec.columns as f64).sin_cos())
+        .collect();
+    let beam_ray = |c: usize, b: usize| {
+        let (az_sin, az_cos) = azimuths[c];
+        let (el_sin, el_cos) = elevations[b];
+        let local = [el_cos * az_cos, el_cos * az_sin, el_sin];
+        let ray = Ray {
+            origin: pose.position,
+            dir: pose.rotate(local),
+        };
+        (local, ray)
+    };
+    // Columns a group of LANES at a time, each beam of the group's columns cast
+    // together (their ground marches interleave), lowest beam first: a beam starts
+    // its march where the beam below it found the ground still beneath it.
+    let groups: Vec<Vec<LidarPoint>> = (0..spec.columns.div_ceil(LANES))
         .into_par_iter()
-        .map(|c| {
-            let mut rng =
-                Pcg64Mcg::seed_from_u64(seed ^ (c as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-            let az = std::f64::consts::TAU * c as f64 / spec.columns as f64;
-            let (az_sin, az_cos) = az.sin_cos();
-            let time = (c as f64 / spec.columns as f64 / spec.rate_hz) as f32;
-            let mut out = Vec::with_capacity(spec.beams);
-            let beam = |b: usize| {
-                let (el_sin, el_cos) = elevations[b];
-                let local = [el_cos * az_cos, el_cos * az_sin, el_sin];
-                let ray = Ray {
-                    origin: pose.position,
-                    dir: pose.rotate(local),
-                };
-                (local, ray)
+        .map(|g| {
+            let first = g * LANES;
+            let casts = if first + LANES <= spec.columns {
+                cast_columns::<LANES>(&sight, spec, first, &beam_ray)
+            } else {
+                (first..spec.columns)
+                    .flat_map(|c| cast_columns::<1>(&sight, spec, c, &beam_ray))
+                    .collect()
             };
-            // Beams a group of LANES at a time (their ground marches interleave), then
-            // one by one in beam order, so the noise draws come in the same order.
-            let mut hits = Vec::with_capacity(spec.beams);
-            let mut b = 0;
-            while b + LANES <= spec.beams {
-                let beams: [([f64; 3], Ray); LANES] = std::array::from_fn(|j| beam(b + j));
-                let rays = beams.map(|(_, r)| r);
-                let found = sight.cast_lanes(&rays, spec.max_range);
-                hits.extend(beams.into_iter().zip(found).map(|((l, r), h)| (l, r, h)));
-                b += LANES;
-            }
-            for b in b..spec.beams {
-                let (local, ray) = beam(b);
-                hits.push((local, ray, sight.cast(&ray, spec.max_range)));
-            }
-            for (b, (local, ray, hit)) in hits.into_iter().enumerate() {
-                let Some(hit) = hit else {
-                    continue;
-                };
-                let dropped = rng.random::<f64>() < spec.dropout;
-                let noise = spec.range_noise * gaussian(&mut rng);
-                let range = hit.t + noise;
-                if dropped || range < spec.min_range || range > spec.max_range {
-                    continue;
-                }
-                let cos_inc = -(hit.normal[0] * ray.dir[0]
-                    + hit.normal[1] * ray.dir[1]
-                    + hit.normal[2] * ray.dir[2]);
-                let r = [local[0] * range, local[1] * range, local[2] * range];
-                out.push(LidarPoint {
-                    xyz: [r[0] as f32, r[1] as f32, r[2] as f32],
-                    intensity: (100.0 * cos_inc.clamp(0.05, 1.0) / (1.0 + 0.01 * range)) as f32,
-                    ring: b as u16,
-                    class: hit.class,
-                    instance: hit.instance,
-                    time,
-                });
-            }
-            out
+            casts
+                .into_iter()
+                .enumerate()
+                .flat_map(|(k, hits)| column_points(spec, seed, first + k, hits))
+                .collect()
         })
         .collect();
-    columns.into_iter().flatten().collect()
+    groups.into_iter().flatten().collect()
+}
+
+/// The returns of column `c` from its casts: noise and dropouts drawn beam by beam,
+/// in beam order, from the column's own seed.
+fn column_points(spec: &LidarSpec, seed: u64, c: usize, hits: Vec<Cast>) -> Vec<LidarPoint> {
+    let mut rng = Pcg64Mcg::seed_from_u64(seed ^ (c as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let time = (c as f64 / spec.columns as f64 / spec.rate_hz) as f32;
+    let mut out = Vec::with_capacity(spec.beams);
+    // Noise drawn beam by beam, in beam order.
+    for (b, (local, ray, hit)) in hits.into_iter().enumerate() {
+        let Some(hit) = hit else {
+            continue;
+        };
+        let dropped = rng.random::<f64>() < spec.dropout;
+        let noise = spec.range_noise * gaussian(&mut rng);
+        let range = hit.t + noise;
+        if dropped || range < spec.min_range || range > spec.max_range {
+            continue;
+        }
+        let cos_inc =
+            -(hit.normal[0] * ray.dir[0] + hit.normal[1] * ray.dir[1] + hit.normal[2] * ray.dir[2]);
+        let r = [local[0] * range, local[1] * range, local[2] * range];
+        out.push(LidarPoint {
+            xyz: [r[0] as f32, r[1] as f32, r[2] as f32],
+            intensity: (100.0 * cos_inc.clamp(0.05, 1.0) / (1.0 + 0.01 * range)) as f32,
+            ring: b as u16,
+            class: hit.class,
+            instance: hit.instance,
+            time,
+        });
+    }
+    out
+}
+
+/// A beam's local direction, its ray, and what it hit.
+type Cast = ([f64; 3], Ray, Option<Hit>);
+
+/// Casts every beam of columns `first..first + N`, beam by beam from the lowest, each
+/// column a chain of [`Clearance`]s; one list of casts per column, in beam order.
+fn cast_columns<const N: usize>(
+    sight: &Sight,
+    spec: &LidarSpec,
+    first: usize,
+    beam_ray: &impl Fn(usize, usize) -> ([f64; 3], Ray),
+) -> Vec<Vec<Cast>> {
+    let mut columns: Vec<Vec<Cast>> = (0..N).map(|_| Vec::with_capacity(spec.beams)).collect();
+    let mut after: [Option<Clearance>; N] = [None; N];
+    for b in 0..spec.beams {
+        let beams: [([f64; 3], Ray); N] = std::array::from_fn(|k| beam_ray(first + k, b));
+        let rays = beams.map(|(_, r)| r);
+        let found = sight.cast_lanes_after(&rays, &after, spec.max_range);
+        for (k, ((local, ray), (hit, clearance))) in beams.into_iter().zip(found).enumerate() {
+            columns[k].push((local, ray, hit));
+            after[k] = clearance;
+        }
+    }
+    columns
 }
 
 /// A standard normal (Box–Muller).

@@ -261,6 +261,15 @@ impl Primitive {
     }
 
     /// Horizontal bounds (min, max) and top height.
+    /// The lowest point of the shape.
+    pub fn bottom(&self) -> f64 {
+        match *self {
+            Primitive::Cylinder { z0, .. } | Primitive::Cuboid { z0, .. } => z0,
+            Primitive::Ellipsoid { center, radii, .. } => center[2] - radii[2],
+            Primitive::Log { radius, z, .. } => z - radius,
+        }
+    }
+
     pub fn bounds(&self) -> (P2, P2, f64) {
         match *self {
             Primitive::Cylinder {

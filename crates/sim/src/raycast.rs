@@ -48,6 +48,9 @@ pub struct SurfaceRaster {
     block_slope: Vec<f32>,
     /// The highest ground anywhere: a ray above it going up hits no ground.
     global_max: f64,
+    /// The largest of the block slopes: a bound on the ground's gradient anywhere,
+    /// for comparing the ground under two neighbouring rays ([`Clearance`]).
+    max_slope: f64,
     /// Max-height levels, coarsest first: a ray high above the ground (a camera's
     /// far rows, a LiDAR's upper beams) skips 6.4 m at a time, one grazing rough
     /// ground 0.2 m at a time.
@@ -309,6 +312,7 @@ impl SurfaceRaster {
         let mid = fine.coarser(LEVEL_CELLS[1] / LEVEL_CELLS[2]);
         let coarse = mid.coarser(LEVEL_CELLS[0] / LEVEL_CELLS[1]);
         let global_max = coarse.max.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
+        let max_slope = block_slope.iter().copied().fold(0.0f32, f32::max) as f64;
         SurfaceRaster {
             origin: e.min,
             levels: vec![coarse, mid, fine],
@@ -320,6 +324,7 @@ impl SurfaceRaster {
             bx,
             by,
             global_max,
+            max_slope,
             block_slope,
         }
     }
@@ -364,7 +369,7 @@ impl SurfaceRaster {
     /// all ground from `t_clear` on: the same march, stopped there (its later samples
     /// would all lie above the ground).
     pub(crate) fn hits_before(&self, ray: &Ray, t_max: f64, t_clear: f64) -> bool {
-        let Some(mut march) = self.march(ray, t_max) else {
+        let Some(mut march) = self.march(ray, t_max, 0.0) else {
             return false;
         };
         loop {
@@ -405,7 +410,7 @@ impl SurfaceRaster {
 
     /// First ground hit along the ray within `t_max`.
     pub fn cast(&self, ray: &Ray, t_max: f64) -> Option<Hit> {
-        let mut march = self.march(ray, t_max)?;
+        let mut march = self.march(ray, t_max, 0.0)?;
         loop {
             if let Some(result) = self.step(&mut march) {
                 return result;
@@ -423,10 +428,31 @@ impl SurfaceRaster {
         active: [bool; N],
         t_max: f64,
     ) -> [Option<Hit>; N] {
-        let mut out = [None; N];
+        self.trace_lanes(rays, active, [0.0; N], t_max)
+            .map(|(hit, _)| hit)
+    }
+
+    /// [`cast_lanes`](Self::cast_lanes), each lane's march begun at ray length
+    /// `starts[k]` (where the ray is known to lie above all ground: a [`Clearance`]),
+    /// and reporting with each result how far along the ray the march found it above
+    /// the ground (0 for a lane not marched).
+    pub(crate) fn trace_lanes<const N: usize>(
+        &self,
+        rays: &[Ray; N],
+        active: [bool; N],
+        starts: [f64; N],
+        t_max: f64,
+    ) -> [(Option<Hit>, f64); N] {
+        let mut out = [(None, 0.0); N];
         let mut lanes: [Option<March>; N] = std::array::from_fn(|k| {
             if active[k] {
-                self.march(&rays[k], t_max)
+                let march = self.march(&rays[k], t_max, starts[k]);
+                if march.is_none() {
+                    // Past its start the ray leaves the raster or its length: it lies
+                    // above the ground wherever there is ground under it.
+                    out[k].1 = self.raster_exit(&rays[k]).min(t_max);
+                }
+                march
             } else {
                 None
             }
@@ -435,24 +461,82 @@ impl SurfaceRaster {
             for (lane, out) in lanes.iter_mut().zip(&mut out) {
                 if let Some(march) = lane {
                     if let Some(result) = self.step(march) {
-                        *out = result;
+                        *out = (result, march.above);
                         *lane = None;
                     }
                 }
             }
         }
+        // A clearance compares the ground under two tracks from the viewpoint on;
+        // from a viewpoint off the raster there is none to compare near it.
+        for (ray, out) in rays.iter().zip(&mut out) {
+            if !self.over_raster(ray.origin) {
+                out.1 = 0.0;
+            }
+        }
         out
     }
 
-    /// A march along `ray` clipped to the raster; `None` if the ray misses it.
-    #[inline(always)]
-    fn march(&self, ray: &Ray, t_max: f64) -> Option<March> {
+    /// Where a falling ray along `dir` from the viewpoint of `prev` can begin its
+    /// march: the ray length up to which it surely lies above the ground, or 0.
+    ///
+    /// Why it holds: at horizontal distance s the two rays' tracks lie at most
+    /// s·|a − b| apart (a, b their unit horizontal directions), so the ground under
+    /// this one is at most `max_slope`·s·|a − b| higher than under `prev`; if this ray
+    /// descends more gently than `prev` by at least that much per metre, it is
+    /// above `prev` by more than the ground can differ, wherever `prev` was above the
+    /// ground. (The image row below, the beam below in a LiDAR column: nearly the same
+    /// azimuth, a steeper descent; the march then skips the stretch the neighbour
+    /// already crossed.)
+    pub(crate) fn start_after(&self, prev: &Clearance, dir: &[f64; 3]) -> f64 {
+        let hp = (prev.dir[0] * prev.dir[0] + prev.dir[1] * prev.dir[1]).sqrt();
+        let hn = (dir[0] * dir[0] + dir[1] * dir[1]).sqrt();
+        if hp < 1e-9 || hn < 1e-9 || prev.t <= 0.0 {
+            return 0.0;
+        }
+        let chord = ((prev.dir[0] / hp - dir[0] / hn).powi(2)
+            + (prev.dir[1] / hp - dir[1] / hn).powi(2))
+        .sqrt();
+        let gentler = dir[2] / hn - prev.dir[2] / hp;
+        if gentler < self.max_slope * chord + CLEARANCE_MARGIN {
+            return 0.0;
+        }
+        // The same horizontal distance along this ray, less a margin for rounding.
+        (prev.t * hp / hn - CLEARANCE_MARGIN).max(0.0)
+    }
+
+    /// The raster's corners.
+    fn bounds(&self) -> ([f64; 2], [f64; 2]) {
         let lo = self.origin;
         let hi = [
             lo[0] + (self.nx - 1) as f64 * self.resolution,
             lo[1] + (self.ny - 1) as f64 * self.resolution,
         ];
+        (lo, hi)
+    }
+
+    fn over_raster(&self, p: [f64; 3]) -> bool {
+        let (lo, hi) = self.bounds();
+        (0..2).all(|k| p[k] >= lo[k] && p[k] <= hi[k])
+    }
+
+    /// The ray length at which the ray's track leaves the raster (0 if it never
+    /// crosses it).
+    fn raster_exit(&self, ray: &Ray) -> f64 {
+        let (lo, hi) = self.bounds();
+        match track_in_rect(ray, lo, hi) {
+            Some((t0, t1)) if t0 <= t1 => t1,
+            _ => 0.0,
+        }
+    }
+
+    /// A march along `ray` clipped to the raster, begun no earlier than `start`;
+    /// `None` if the ray misses it.
+    #[inline(always)]
+    fn march(&self, ray: &Ray, t_max: f64, start: f64) -> Option<March> {
+        let (lo, hi) = self.bounds();
         let (t0, t1) = track_in_rect(ray, lo, hi)?;
+        let t0 = greater(t0, start);
         let t1 = t1.min(t_max);
         if t0 >= t1 {
             return None;
@@ -463,6 +547,7 @@ impl SurfaceRaster {
             ray: *ray,
             t: t0,
             t1,
+            above: t0,
             prev: None,
             inv_dir: [recip(ray.dir[0]), recip(ray.dir[1])],
             inv_down: if ray.dir[2] < 0.0 {
@@ -509,6 +594,7 @@ impl SurfaceRaster {
                 if next > t + step {
                     m.prev = None;
                     m.t = next;
+                    m.above = next;
                     return None;
                 }
             }
@@ -536,6 +622,7 @@ impl SurfaceRaster {
             }));
         }
         m.prev = Some((t, f));
+        m.above = t;
         // Stride as far as the ground can rise to meet the ray (never past the block,
         // whose bound is local), at least a cell.
         let (bi, bj) = (ui / BLOCK, vi / BLOCK);
@@ -599,6 +686,19 @@ impl SurfaceRaster {
     }
 }
 
+/// What a chained cast ([`Sight::cast_lanes_after`]) hands the next ray of its chain:
+/// a falling ray's direction, and the ray length up to which its ground march found it
+/// above the ground.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Clearance {
+    dir: [f64; 3],
+    t: f64,
+}
+
+/// Slack in [`SurfaceRaster::start_after`]'s comparison of descents (per metre) and in
+/// the start it gives (m): far above the rounding of the arithmetic.
+const CLEARANCE_MARGIN: f64 = 1e-6;
+
 /// Rays whose ground marches [`cast_lanes`] interleaves, for the camera and the
 /// LiDAR (8 measured faster than 2 and 4, by 2–4 % and 0–4 %).
 pub const LANES: usize = 8;
@@ -609,6 +709,9 @@ struct March {
     ray: Ray,
     t: f64,
     t1: f64,
+    /// How far along the ray it is known to lie above the ground: where the last skip
+    /// landed or the last sample found it above.
+    above: f64,
     /// (t, ray z − ground) at the last sample, to refine a hit between the two.
     prev: Option<(f64, f64)>,
     /// Reciprocals of the horizontal direction, and of the descent rate.
@@ -626,6 +729,9 @@ struct GridPart<'a> {
     part: u16,
     center: [f64; 2],
     radius: f64,
+    /// Its lowest and highest points.
+    bottom: f64,
+    top: f64,
     /// Listed in more than one cell: a ray walking the grid may meet it again.
     spans_cells: bool,
 }
@@ -701,6 +807,7 @@ impl<'a> NearbyParts<'a> {
         for o in &scene.obstacles {
             for (part, p) in o.parts.iter().enumerate() {
                 let (lo, hi, top) = p.bounds();
+                let bottom = p.bottom();
                 let to_cell = |v: f64, k: usize| ((v - origin[k]) / PART_CELL).floor();
                 let (x0, x1) = (
                     to_cell(lo[0], 0).max(0.0),
@@ -728,6 +835,8 @@ impl<'a> NearbyParts<'a> {
                     part: part as u16,
                     center: c,
                     radius: r,
+                    bottom,
+                    top,
                     spans_cells: x0 < x1 || y0 < y1,
                 });
                 for cy in y0 as usize..=y1 as usize {
@@ -741,6 +850,12 @@ impl<'a> NearbyParts<'a> {
         grid
     }
 
+    /// Tests the parts of `cell` that the ray, between heights `z_span` while inside
+    /// the cell, could meet there. Why the heights: a ray under the canopies (a
+    /// camera's ground rows in a wood) passes every canopy's circle; below a part's
+    /// bottom it cannot meet the part in this cell, and a part spanning cells is then
+    /// tested (and only then remembered as tested) in the cell where the ray reaches
+    /// its heights — where its nearest hit, if any, lies.
     fn test_cell(
         &self,
         cell: usize,
@@ -748,6 +863,7 @@ impl<'a> NearbyParts<'a> {
         best: &mut Option<Hit>,
         t_max: f64,
         tested: &mut Tested,
+        z_span: (f64, f64),
     ) {
         let h2 = ray.dir[0] * ray.dir[0] + ray.dir[1] * ray.dir[1];
         for &id in &self.cells[cell] {
@@ -758,8 +874,13 @@ impl<'a> NearbyParts<'a> {
                 part,
                 center: c,
                 radius: r,
+                bottom,
+                top,
                 spans_cells,
             } = self.parts[id as usize];
+            if z_span.1 < bottom - 1e-9 || z_span.0 > top + 1e-9 {
+                continue;
+            }
             // Cheap reject: the ray's line passes farther than the bounding circle.
             let (ox, oy) = (c[0] - ray.origin[0], c[1] - ray.origin[1]);
             let cross = ox * ray.dir[1] - oy * ray.dir[0];
@@ -807,7 +928,9 @@ impl<'a> NearbyParts<'a> {
         let horizontal = (ray.dir[0] * ray.dir[0] + ray.dir[1] * ray.dir[1]).sqrt();
         if horizontal < 1e-9 {
             let cell = cy as usize * self.nx + cx as usize;
-            self.test_cell(cell, ray, &mut best, t_max, &mut Tested::new());
+            let ends = [ray.origin[2], ray.origin[2] + ray.dir[2] * t_max];
+            let z_span = (lesser(ends[0], ends[1]), greater(ends[0], ends[1]));
+            self.test_cell(cell, ray, &mut best, t_max, &mut Tested::new(), z_span);
             return best;
         }
         // Amanatides–Woo traversal in units of the 3-D ray parameter t.
@@ -843,13 +966,16 @@ impl<'a> NearbyParts<'a> {
             let t_next = lesser(t_x, t_y);
             // The ray is lowest where it enters the cell if rising, where it leaves
             // (or ends) if falling.
-            let t_low = if ray.dir[2] > 0.0 {
-                t_in
+            let t_out = lesser(t_next, t_max);
+            let (t_low, t_high) = if ray.dir[2] > 0.0 {
+                (t_in, t_out)
             } else {
-                lesser(t_next, t_max)
+                (t_out, t_in)
             };
-            if ray.origin[2] + ray.dir[2] * t_low <= self.tops[cell] + 1e-9 {
-                self.test_cell(cell, ray, &mut best, t_max, &mut tested);
+            let z_low = ray.origin[2] + ray.dir[2] * t_low;
+            if z_low <= self.tops[cell] + 1e-9 {
+                let z_high = ray.origin[2] + ray.dir[2] * t_high;
+                self.test_cell(cell, ray, &mut best, t_max, &mut tested, (z_low, z_high));
             }
             if best.is_some_and(|b| b.t <= t_next) || t_next > t_stop {
                 return best;
@@ -945,7 +1071,7 @@ pub fn cast_lanes<const N: usize>(
     rays: &[Ray; N],
     t_max: f64,
 ) -> [Option<Hit>; N] {
-    cast_lanes_from(surface, parts, None, rays, t_max)
+    cast_lanes_from(surface, parts, None, rays, &[None; N], t_max).map(|(hit, _)| hit)
 }
 
 /// [`cast`], where a rising ray the horizon clears skips the ground march (it would
@@ -969,24 +1095,34 @@ fn cast_from(
     }
 }
 
-/// [`cast_lanes`] with [`cast_from`]'s horizon.
+/// [`cast_lanes`] with [`cast_from`]'s horizon; a falling ray with a [`Clearance`]
+/// from its neighbour begins its ground march where that allows, and every falling
+/// ray reports its own.
 fn cast_lanes_from<const N: usize>(
     surface: &SurfaceRaster,
     parts: &NearbyParts,
     horizon: Option<&Horizon>,
     rays: &[Ray; N],
+    after: &[Option<Clearance>; N],
     t_max: f64,
-) -> [Option<Hit>; N] {
+) -> [(Option<Hit>, Option<Clearance>); N] {
     let falling = rays.each_ref().map(|r| r.dir[2] < 0.0);
-    let ground = surface.cast_lanes(rays, falling, t_max);
+    let starts = std::array::from_fn(|k| match after[k] {
+        Some(c) if falling[k] => surface.start_after(&c, &rays[k].dir),
+        _ => 0.0,
+    });
+    let ground = surface.trace_lanes(rays, falling, starts, t_max);
     std::array::from_fn(|k| {
         if falling[k] {
-            nearer(
-                ground[k],
-                parts.cast(&rays[k], ground[k].map_or(t_max, |h| h.t)),
-            )
+            let (hit, clear) = ground[k];
+            let obstacle = parts.cast(&rays[k], hit.map_or(t_max, |h| h.t));
+            let clearance = Clearance {
+                dir: rays[k].dir,
+                t: clear,
+            };
+            (nearer(hit, obstacle), Some(clearance))
         } else {
-            cast_from(surface, parts, horizon, &rays[k], t_max)
+            (cast_from(surface, parts, horizon, &rays[k], t_max), None)
         }
     })
 }
@@ -1019,8 +1155,25 @@ impl<'a> Sight<'a> {
 
     /// [`cast_lanes`] of rays from the viewpoint.
     pub fn cast_lanes<const N: usize>(&self, rays: &[Ray; N], t_max: f64) -> [Option<Hit>; N] {
+        self.cast_lanes_after(rays, &[None; N], t_max)
+            .map(|(hit, _)| hit)
+    }
+
+    /// [`cast_lanes`](Self::cast_lanes) of chains of rays: each falling ray given the
+    /// [`Clearance`] of the ray before it in its chain (a pixel's neighbour one row
+    /// down, a beam's neighbour one step lower) skips the ground that one found it
+    /// above, and returns its own for the next. The hits are the ground's first under
+    /// the ray, as the march from the viewpoint finds it, but marched from another
+    /// start: they can differ from [`cast`]'s by the march's own sampling (< a cell).
+    pub fn cast_lanes_after<const N: usize>(
+        &self,
+        rays: &[Ray; N],
+        after: &[Option<Clearance>; N],
+        t_max: f64,
+    ) -> [(Option<Hit>, Option<Clearance>); N] {
         debug_assert!(rays.iter().all(|r| r.origin == self.horizon.viewpoint()));
-        cast_lanes_from(self.surface, self.parts, Some(&self.horizon), rays, t_max)
+        let horizon = Some(&self.horizon);
+        cast_lanes_from(self.surface, self.parts, horizon, rays, after, t_max)
     }
 }
 

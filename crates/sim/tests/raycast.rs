@@ -4,7 +4,7 @@ mod common;
 
 use common::uniform_from;
 use trav_sim::raycast::{cast, cast_lanes, NearbyParts, LANES};
-use trav_sim::{Ray, Scene, SurfaceRaster, WorldSpec};
+use trav_sim::{Hit, Ray, Scene, SurfaceRaster, WorldSpec};
 
 const WORLD: &str = r#"
 name = "lanes"
@@ -108,4 +108,96 @@ fn obstacle_walk_finds_the_nearest_part_of_all() {
         }
     }
     assert!(hits > 500, "{hits} hits");
+}
+
+/// Chains of rays as a camera's strip casts them (bottom row first, each ray's march
+/// begun after its lower neighbour's clearance) find what each ray cast alone from
+/// the viewpoint finds: the same surface, at the same distance up to the march's
+/// own sampling.
+#[test]
+fn chained_casts_find_what_lone_casts_find() {
+    use trav_sim::raycast::{Clearance, Sight};
+    let scene = Scene::build(&WorldSpec::from_toml(WORLD, "lanes").unwrap()).unwrap();
+    let surface = SurfaceRaster::new(&scene, 0.05);
+    let mut uniform = uniform_from(0xd1b5_4a32_d192_ed03u64);
+    let (mut ground, mut total, mut started, mut far) = (0usize, 0usize, 0usize, 0usize);
+    let mut swapped = 0usize;
+    let mut worst: f64 = 0.0;
+    let mut diffs = Vec::new();
+    for _ in 0..40 {
+        let (x, y) = (5.0 + 50.0 * uniform(), 5.0 + 50.0 * uniform());
+        let z = surface.height_at(x, y).unwrap() + 0.4 + 1.5 * uniform();
+        let parts = NearbyParts::gather(&scene, [x, y], 100.0);
+        let sight = Sight::new(&surface, &parts, [x, y, z]);
+        let az0 = std::f64::consts::TAU * uniform();
+        // A tilted camera: along a column the azimuth drifts with the elevation. And
+        // every other viewpoint zigzags, each ray 0.3 rad off the one before: there
+        // the ground under the two differs too much for a clearance to carry over.
+        let tilt = 0.4 * (uniform() - 0.5);
+        let zigzag = if uniform() < 0.5 { 0.3 } else { 0.0 };
+        let mut row = 0;
+        let mut after: [Option<Clearance>; LANES] = [None; LANES];
+        let mut el = -1.2;
+        while el < 0.1 {
+            let rays: [Ray; LANES] = std::array::from_fn(|j| {
+                let az = az0 + 0.003 * j as f64 + tilt * el + zigzag * (row % 2) as f64;
+                Ray {
+                    origin: [x, y, z],
+                    dir: [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()],
+                }
+            });
+            let found = sight.cast_lanes_after(&rays, &after, 80.0);
+            for (j, (ray, (got, clearance))) in rays.iter().zip(found).enumerate() {
+                let want = cast(&surface, &parts, ray, 80.0);
+                total += 1;
+                started += usize::from(after[j].is_some());
+                after[j] = clearance;
+                // At the raster's edge a march may step off it before the ground it
+                // would meet there: compare hits inside the world only.
+                let at_edge = |h: &Option<Hit>| {
+                    h.is_some_and(|h| h.point[..2].iter().any(|&c| !(1.0..=59.0).contains(&c)))
+                };
+                if at_edge(&got) || at_edge(&want) {
+                    continue;
+                }
+                match (got, want) {
+                    (Some(g), Some(w)) if g.instance == w.instance => {
+                        if w.instance == 0 {
+                            ground += 1;
+                            let d = (g.t - w.t).abs();
+                            diffs.push(d);
+                            worst = worst.max(d);
+                            far += usize::from(d > 0.05);
+                        } else {
+                            assert_eq!(g, w, "ray {ray:?}");
+                        }
+                    }
+                    (None, None) => {}
+                    // Where the ground meets a trunk or a rock, the march's sampling
+                    // decides which of two nearly equal distances is nearer.
+                    (Some(g), Some(w)) if (g.t - w.t).abs() < 0.05 => swapped += 1,
+                    (g, w) => panic!("ray {ray:?}: chained {g:?}, alone {w:?}"),
+                }
+            }
+            el += 0.003;
+            row += 1;
+        }
+    }
+    diffs.sort_by(f64::total_cmp);
+    eprintln!(
+        "{ground} ground hits of {total}; {started} chained; median {:.2e}, 99% {:.2e}, worst {worst:.3} m; {far} > 5 cm; {swapped} swapped",
+        diffs[diffs.len() / 2],
+        diffs[diffs.len() * 99 / 100]
+    );
+    assert!(
+        ground > total / 2 && started > total / 2,
+        "{ground} {started} {total}"
+    );
+    // Either march can step over a ridge thinner than its stride (a rough world:
+    // 0.1 m bumps every 2 m); that, and only rarely, is where they part.
+    assert!(diffs[diffs.len() / 2] < 1e-3 && diffs[diffs.len() * 99 / 100] < 5e-3);
+    assert!(
+        far * 2000 < ground && swapped * 2000 < total,
+        "{far} {swapped}"
+    );
 }
