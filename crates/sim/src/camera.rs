@@ -6,11 +6,11 @@ use std::path::Path;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::horizon::SunClearance;
 use crate::lidar::Pose;
 use crate::obstacles::Ray;
 use crate::raycast::{Clearance, Hit, NearbyParts, Sight, SurfaceRaster, LANES};
 use crate::scene::Scene;
+use crate::sunlight::SunlitGround;
 use crate::world::{ObstacleKind, WorldError};
 
 /// Intrinsics and exposure. The optical frame is ROS's: z forward, x right, y down.
@@ -154,13 +154,13 @@ pub struct Renderer<'a> {
     surface: &'a SurfaceRaster,
     textures: Vec<Texture>,
     sun: [f64; 3],
-    /// Spares most shadow rays their march over far ground (the same answers).
-    sunlight: SunClearance,
+    /// Which ground the sun reaches, and the shadow rays of everything else.
+    sunlit: SunlitGround<'a>,
     ambient: f64,
 }
 
 /// How far a shadow ray looks for what hides the sun (m).
-const SHADOW_REACH: f64 = 60.0;
+pub const SHADOW_REACH: f64 = 60.0;
 
 impl<'a> Renderer<'a> {
     /// Loads every material's texture (an unreadable one is an error naming it).
@@ -191,7 +191,7 @@ impl<'a> Renderer<'a> {
             surface,
             textures,
             sun,
-            sunlight: SunClearance::new(surface, sun, SHADOW_REACH),
+            sunlit: SunlitGround::new(scene, surface, sun, SHADOW_REACH),
             ambient: spec.sun.ambient,
         })
     }
@@ -202,31 +202,26 @@ impl<'a> Renderer<'a> {
     }
 
     /// Light reaching a surface point with normal `n`: ambient sky light plus direct
-    /// sun unless something lies between the point and the sun.
+    /// sun unless something lies between the point and the sun (a shadow ray; `parts`
+    /// must hold everything within [`SHADOW_REACH`] of the point).
     pub fn illumination(&self, parts: &NearbyParts, point: [f64; 3], n: [f64; 3]) -> f64 {
         let cos = n[0] * self.sun[0] + n[1] * self.sun[1] + n[2] * self.sun[2];
-        if cos <= 0.0 {
-            return self.ambient;
-        }
-        let origin = [
-            point[0] + n[0] * 0.02,
-            point[1] + n[1] * 0.02,
-            point[2] + n[2] * 0.02,
-        ];
-        let shadow = Ray {
-            origin,
-            dir: self.sun,
-        };
-        // Obstacles first (as for any rising ray), then the ground.
-        let blocked = parts.cast(&shadow, SHADOW_REACH).is_some()
-            || self
-                .sunlight
-                .ground_hides(self.surface, &shadow, SHADOW_REACH);
-        if blocked {
+        if cos <= 0.0 || self.sunlit.hidden_from(parts, point, n) {
             self.ambient
         } else {
             self.ambient + (1.0 - self.ambient) * cos
         }
+    }
+
+    /// [`illumination`](Self::illumination) of the ground at `point` (normal `n`),
+    /// with the sun's share from the world's [`SunlitGround`] instead of a shadow ray.
+    pub fn ground_illumination(&self, point: [f64; 3], n: [f64; 3]) -> f64 {
+        let cos = n[0] * self.sun[0] + n[1] * self.sun[1] + n[2] * self.sun[2];
+        if cos <= 0.0 {
+            return self.ambient;
+        }
+        let lit = self.sunlit.fraction(point[0], point[1]);
+        self.ambient + (1.0 - self.ambient) * cos * lit
     }
 
     fn albedo(&self, hit: &Hit) -> [f64; 3] {
@@ -276,7 +271,12 @@ impl<'a> Renderer<'a> {
         let colour = match hit {
             Some(hit) => {
                 let a = self.albedo(&hit);
-                let l = self.illumination(parts, hit.point, hit.normal) * spec.exposure;
+                let light = if hit.instance == 0 {
+                    self.ground_illumination(hit.point, hit.normal)
+                } else {
+                    self.illumination(parts, hit.point, hit.normal)
+                };
+                let l = light * spec.exposure;
                 [a[0] * l, a[1] * l, a[2] * l]
             }
             None => Self::sky(ray.dir),

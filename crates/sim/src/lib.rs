@@ -22,6 +22,7 @@ pub mod rig;
 pub mod scenarios;
 pub mod scene;
 pub mod shapes;
+pub mod sunlight;
 pub mod terrain;
 pub mod trajectory;
 pub mod world;

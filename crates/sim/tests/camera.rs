@@ -107,6 +107,61 @@ fn shadows_fall_on_the_side_away_from_the_sun() {
     );
     let direct = 0.3 + 0.7 * 45f64.to_radians().sin();
     assert!((sunny - direct).abs() < 1e-9 && (beyond - direct).abs() < 1e-9);
+    // The ground's light from the world's sun-visibility raster says the same.
+    for (x, want) in [(-1.0, 0.3), (1.0, direct), (-3.0, direct)] {
+        let got = r.ground_illumination([x, 0.0, 0.0], up);
+        assert!((got - want).abs() < 1e-9, "x = {x}: {got} against {want}");
+    }
+}
+
+/// The sun-visibility raster answers at its vertices as their own shadow rays do, and
+/// between them differs from a point's own shadow ray only along shadow edges.
+#[test]
+fn sunlit_ground_agrees_with_shadow_rays() {
+    let s = scene(
+        "[[classes]]\nname = \"tree\"\nobstacle = true\n\
+         [[scatter]]\nkind = \"tree\"\ndensity = 3.0\neverywhere = true\n\
+         [[obstacles]]\nkind = \"wall\"\nposition = [5.0, 5.0]\nyaw = 30.0\nlength = 12.0\n\
+         [terrain]\nhills = [{ center = [-15.0, -15.0], radius = 6.0, height = 6.0 }]",
+    );
+    let surface = SurfaceRaster::new(&s, 0.05);
+    let r = Renderer::new(&s, &surface).unwrap();
+    let parts = NearbyParts::gather(&s, [0.0, 0.0], 100.0);
+    let mut k = 0x9e37_79b9_7f4a_7c15u64;
+    let mut uniform = move || {
+        k ^= k << 13;
+        k ^= k >> 7;
+        k ^= k << 17;
+        (k >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (mut shaded, mut apart, mut total) = (0, 0, 0);
+    for _ in 0..4000 {
+        let (x, y) = (-25.0 + 50.0 * uniform(), -25.0 + 50.0 * uniform());
+        // A vertex, and a point inside a cell.
+        let vertex = [(x / 0.05).round() * 0.05, (y / 0.05).round() * 0.05];
+        for (p, at_vertex) in [(vertex, true), ([x, y], false)] {
+            let point = [p[0], p[1], surface.height_at(p[0], p[1]).unwrap()];
+            let n = surface.normal_at(p[0], p[1]);
+            let ray = r.illumination(&parts, point, n);
+            let raster = r.ground_illumination(point, n);
+            if at_vertex {
+                assert!(
+                    (ray - raster).abs() < 1e-9,
+                    "{point:?}: {ray} against {raster}"
+                );
+            } else {
+                total += 1;
+                shaded += usize::from(ray < 0.3 + 1e-9);
+                apart += usize::from((ray - raster).abs() > 1e-6);
+            }
+        }
+    }
+    // Trees and the wall shade a good share of the ground; the two part on few points.
+    assert!(
+        shaded * 10 > total && shaded * 10 < total * 9,
+        "{shaded} of {total}"
+    );
+    assert!(apart * 50 < total, "{apart} of {total} apart");
 }
 
 #[test]
