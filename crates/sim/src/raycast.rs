@@ -824,6 +824,10 @@ pub struct NearbyParts<'a> {
     /// cell is above it passes the cell untested. (A camera's sky rows walk dozens of
     /// cells under tree-top height: testing every part there was a third of a frame.)
     tops: Vec<f64>,
+    /// The lowest point of any part in each cell: a ray whose highest point inside a
+    /// cell is below it passes the cell untested (a camera's ground rows under the
+    /// canopies of a wood).
+    bottoms: Vec<f64>,
     /// The highest point of any gathered part: a rising ray above it hits nothing.
     ceiling: f64,
     /// The horizontal bounds of every gathered part: past them a ray meets nothing
@@ -844,6 +848,7 @@ impl<'a> NearbyParts<'a> {
             ny: n,
             cells: vec![Vec::new(); n * n],
             tops: vec![f64::NEG_INFINITY; n * n],
+            bottoms: vec![f64::INFINITY; n * n],
             ceiling: f64::NEG_INFINITY,
             extent: ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
         };
@@ -886,6 +891,7 @@ impl<'a> NearbyParts<'a> {
                     for cx in x0 as usize..=x1 as usize {
                         grid.cells[cy * n + cx].push(id);
                         grid.tops[cy * n + cx] = grid.tops[cy * n + cx].max(top);
+                        grid.bottoms[cy * n + cx] = grid.bottoms[cy * n + cx].min(bottom);
                     }
                 }
             }
@@ -1016,8 +1022,8 @@ impl<'a> NearbyParts<'a> {
                 (t_out, t_in)
             };
             let z_low = ray.origin[2] + ray.dir[2] * t_low;
-            if z_low <= self.tops[cell] + 1e-9 {
-                let z_high = ray.origin[2] + ray.dir[2] * t_high;
+            let z_high = ray.origin[2] + ray.dir[2] * t_high;
+            if z_low <= self.tops[cell] + 1e-9 && z_high >= self.bottoms[cell] - 1e-9 {
                 self.test_cell(cell, ray, &mut best, t_max, &mut tested, (z_low, z_high));
             }
             if best.is_some_and(|b| b.t <= t_next) || t_next > t_stop {
@@ -1130,12 +1136,32 @@ fn cast_from(
         let ground = surface.cast(ray, t_max);
         nearer(ground, parts.cast(ray, ground.map_or(t_max, |h| h.t)))
     } else {
-        let obstacle = parts.cast(ray, t_max);
-        if horizon.is_some_and(|h| h.clears(&ray.dir)) {
-            return obstacle;
-        }
-        nearer(surface.cast(ray, obstacle.map_or(t_max, |h| h.t)), obstacle)
+        rising(surface, parts, horizon, ray, 0.0, t_max).0
     }
+}
+
+/// A rising ray's cast ([`cast_from`]'s): obstacles first, then the ground up to the
+/// nearest of them, its march begun at `start`; with the ray's [`Clearance`] when the
+/// ground was marched.
+fn rising(
+    surface: &SurfaceRaster,
+    parts: &NearbyParts,
+    horizon: Option<&Horizon>,
+    ray: &Ray,
+    start: f64,
+    t_max: f64,
+) -> (Option<Hit>, Option<Clearance>) {
+    let obstacle = parts.cast(ray, t_max);
+    if horizon.is_some_and(|h| h.clears(&ray.dir)) {
+        return (obstacle, None);
+    }
+    let limit = obstacle.map_or(t_max, |h| h.t);
+    let [(ground, clear)] = surface.trace_lanes(&[*ray], [true], [start], limit);
+    let clearance = Clearance {
+        dir: ray.dir,
+        t: clear,
+    };
+    (nearer(ground, obstacle), Some(clearance))
 }
 
 /// [`cast_lanes`] with [`cast_from`]'s horizon; a falling ray with a [`Clearance`]
@@ -1150,9 +1176,9 @@ fn cast_lanes_from<const N: usize>(
     t_max: f64,
 ) -> [(Option<Hit>, Option<Clearance>); N] {
     let falling = rays.each_ref().map(|r| r.dir[2] < 0.0);
-    let starts = std::array::from_fn(|k| match after[k] {
-        Some(c) if falling[k] => surface.start_after(&c, &rays[k].dir),
-        _ => 0.0,
+    let starts: [f64; N] = std::array::from_fn(|k| match after[k] {
+        Some(c) => surface.start_after(&c, &rays[k].dir),
+        None => 0.0,
     });
     let ground = surface.trace_lanes(rays, falling, starts, t_max);
     std::array::from_fn(|k| {
@@ -1165,7 +1191,7 @@ fn cast_lanes_from<const N: usize>(
             };
             (nearer(hit, obstacle), Some(clearance))
         } else {
-            (cast_from(surface, parts, horizon, &rays[k], t_max), None)
+            rising(surface, parts, horizon, &rays[k], starts[k], t_max)
         }
     })
 }

@@ -121,6 +121,7 @@ fn chained_casts_find_what_lone_casts_find() {
     let surface = SurfaceRaster::new(&scene, 0.05);
     let mut uniform = uniform_from(0xd1b5_4a32_d192_ed03u64);
     let (mut ground, mut total, mut started, mut far) = (0usize, 0usize, 0usize, 0usize);
+    let mut rising_ground = 0usize;
     let mut swapped = 0usize;
     let mut worst: f64 = 0.0;
     let mut diffs = Vec::new();
@@ -129,7 +130,12 @@ fn chained_casts_find_what_lone_casts_find() {
         let z = surface.height_at(x, y).unwrap() + 0.4 + 1.5 * uniform();
         let parts = NearbyParts::gather(&scene, [x, y], 100.0);
         let sight = Sight::new(&surface, &parts, [x, y, z]);
-        let az0 = std::f64::consts::TAU * uniform();
+        // Half of them face the hill, whose slopes rising rays meet.
+        let az0 = if uniform() < 0.5 {
+            (40.0 - y).atan2(40.0 - x)
+        } else {
+            std::f64::consts::TAU * uniform()
+        };
         // A tilted camera: along a column the azimuth drifts with the elevation. And
         // every other viewpoint zigzags, each ray 0.3 rad off the one before: there
         // the ground under the two differs too much for a clearance to carry over.
@@ -138,7 +144,8 @@ fn chained_casts_find_what_lone_casts_find() {
         let mut row = 0;
         let mut after: [Option<Clearance>; LANES] = [None; LANES];
         let mut el = -1.2;
-        while el < 0.1 {
+        // Up past the horizon: rising rays meet the hill and carry clearances too.
+        while el < 0.4 {
             let rays: [Ray; LANES] = std::array::from_fn(|j| {
                 let az = az0 + 0.003 * j as f64 + tilt * el + zigzag * (row % 2) as f64;
                 Ray {
@@ -150,7 +157,8 @@ fn chained_casts_find_what_lone_casts_find() {
             for (j, (ray, (got, clearance))) in rays.iter().zip(found).enumerate() {
                 let want = cast(&surface, &parts, ray, 80.0);
                 total += 1;
-                started += usize::from(after[j].is_some());
+                let chained = after[j].is_some();
+                started += usize::from(chained);
                 after[j] = clearance;
                 // At the raster's edge a march may step off it before the ground it
                 // would meet there: compare hits inside the world only.
@@ -164,6 +172,7 @@ fn chained_casts_find_what_lone_casts_find() {
                     (Some(g), Some(w)) if g.instance == w.instance => {
                         if w.instance == 0 {
                             ground += 1;
+                            rising_ground += usize::from(ray.dir[2] > 0.0 && chained);
                             let d = (g.t - w.t).abs();
                             diffs.push(d);
                             worst = worst.max(d);
@@ -185,13 +194,17 @@ fn chained_casts_find_what_lone_casts_find() {
     }
     diffs.sort_by(f64::total_cmp);
     eprintln!(
-        "{ground} ground hits of {total}; {started} chained; median {:.2e}, 99% {:.2e}, worst {worst:.3} m; {far} > 5 cm; {swapped} swapped",
+        "{ground} ground hits of {total}; {started} chained; median {:.2e}, 99% {:.2e}, worst {worst:.3} m; {far} > 5 cm; {swapped} swapped; {rising_ground} rising ground hits chained",
         diffs[diffs.len() / 2],
         diffs[diffs.len() * 99 / 100]
     );
     assert!(
         ground > total / 2 && started > total / 2,
         "{ground} {started} {total}"
+    );
+    assert!(
+        rising_ground > 1000,
+        "{rising_ground} chained rising rays met the ground"
     );
     // Either march can step over a ridge thinner than its stride (a rough world:
     // 0.1 m bumps every 2 m); that, and only rarely, is where they part.
