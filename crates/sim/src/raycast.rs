@@ -4,7 +4,9 @@
 //! max-height levels over squares of 128, 16 and 4 cells; a ray skips, at the coarsest
 //! level it can, every square it passes above, and elsewhere strides as far as the
 //! ground's slope bound in its [`BLOCK`] × [`BLOCK`] block allows (at least a cell),
-//! the hit refined linearly between the last two samples.
+//! the hit refined linearly between the last two samples. Neighbouring rays from one
+//! viewpoint can be cast as chains ([`Sight::cast_lanes_after`]): each begins its march
+//! where the one before found the ground still beneath it ([`Clearance`]).
 
 use rayon::prelude::*;
 
