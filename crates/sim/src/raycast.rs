@@ -522,17 +522,17 @@ impl SurfaceRaster {
         out
     }
 
-    /// Where a falling ray along `dir` from the viewpoint of `prev` can begin its
-    /// march: the ray length up to which it surely lies above the ground, or 0.
+    /// Where a ray along `dir` from the viewpoint of `prev` can begin its march: the
+    /// ray length up to which it surely lies above the ground, or 0.
     ///
     /// Why it holds: at horizontal distance s the two rays' tracks lie at most
     /// s·|a − b| apart (a, b their unit horizontal directions), so the ground under
     /// this one is at most `max_slope`·s·|a − b| higher than under `prev`; if this ray
-    /// descends more gently than `prev` by at least that much per metre, it is
-    /// above `prev` by more than the ground can differ, wherever `prev` was above the
-    /// ground. (The image row below, the beam below in a LiDAR column: nearly the same
-    /// azimuth, a steeper descent; the march then skips the stretch the neighbour
-    /// already crossed.)
+    /// descends more gently (or climbs more steeply) than `prev` by at least that much
+    /// per metre, it is above `prev` by more than the ground can differ, wherever
+    /// `prev` was above the ground. (The image row below, the beam below in a LiDAR
+    /// column: nearly the same azimuth, a steeper descent; the march then skips the
+    /// stretch the neighbour already crossed.)
     pub(crate) fn start_after(&self, prev: &Clearance, dir: &[f64; 3]) -> f64 {
         let hp = (prev.dir[0] * prev.dir[0] + prev.dir[1] * prev.dir[1]).sqrt();
         let hn = (dir[0] * dir[0] + dir[1] * dir[1]).sqrt();
@@ -732,8 +732,8 @@ impl SurfaceRaster {
 }
 
 /// What a chained cast ([`Sight::cast_lanes_after`]) hands the next ray of its chain:
-/// a falling ray's direction, and the ray length up to which its ground march found it
-/// above the ground.
+/// a ray's direction, and the ray length up to which its ground march found it above
+/// the ground.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Clearance {
     dir: [f64; 3],
@@ -1166,9 +1166,9 @@ fn rising(
     (nearer(ground, obstacle), Some(clearance))
 }
 
-/// [`cast_lanes`] with [`cast_from`]'s horizon; a falling ray with a [`Clearance`]
-/// from its neighbour begins its ground march where that allows, and every falling
-/// ray reports its own.
+/// [`cast_lanes`] with [`cast_from`]'s horizon; a ray with a [`Clearance`] from its
+/// neighbour begins its ground march where that allows, and every ray whose ground
+/// was marched reports its own.
 fn cast_lanes_from<const N: usize>(
     surface: &SurfaceRaster,
     parts: &NearbyParts,
@@ -1230,12 +1230,14 @@ impl<'a> Sight<'a> {
             .map(|(hit, _)| hit)
     }
 
-    /// [`cast_lanes`](Self::cast_lanes) of chains of rays: each falling ray given the
+    /// [`cast_lanes`](Self::cast_lanes) of chains of rays: each ray given the
     /// [`Clearance`] of the ray before it in its chain (a pixel's neighbour one row
     /// down, a beam's neighbour one step lower) skips the ground that one found it
     /// above, and returns its own for the next. The hits are the ground's first under
     /// the ray, as the march from the viewpoint finds it, but marched from another
-    /// start: they can differ from [`cast`]'s by the march's own sampling (< a cell).
+    /// start: they can differ from [`cast`]'s by the march's own sampling (by
+    /// micrometres as a rule; rarely by more, where one march or the other steps over
+    /// a ridge thinner than its stride — `tests/raycast.rs` measures both).
     pub fn cast_lanes_after<const N: usize>(
         &self,
         rays: &[Ray; N],
