@@ -312,13 +312,7 @@ impl<'a> Renderer<'a> {
                 let first = s * LANES;
                 let n = LANES.min(w - first);
                 let mut strip = vec![0u8; n * h * 3];
-                if n == LANES {
-                    view.strip::<LANES>(first, &mut strip, n);
-                } else {
-                    for k in 0..n {
-                        view.strip::<1>(first + k, &mut strip[k * 3..], n);
-                    }
-                }
+                view.strip(first, n, &mut strip);
                 (first, strip)
             })
             .collect();
@@ -359,16 +353,18 @@ impl View<'_, '_> {
         }
     }
 
-    /// Renders columns `first..first + N`, bottom row first, into `out` (rows of
-    /// `stride` pixels, this strip's first column at the start of each).
-    fn strip<const N: usize>(&self, first: usize, out: &mut [u8], stride: usize) {
+    /// Renders the `n` (≤ LANES) columns from `first`, bottom row first, into `out`
+    /// (rows of `n` pixels). A strip at the image's right edge narrower than LANES casts
+    /// its missing lanes too, past the edge, and drops them: the lanes are independent,
+    /// so every strip runs the same code.
+    fn strip(&self, first: usize, n: usize, out: &mut [u8]) {
         let (spec, h) = (self.spec, self.spec.height as usize);
-        let mut after: [Option<Clearance>; N] = [None; N];
+        let mut after: [Option<Clearance>; LANES] = [None; LANES];
         for v in (0..h).rev() {
-            let rays: [Ray; N] = std::array::from_fn(|j| self.ray_at(first + j, v));
+            let rays: [Ray; LANES] = std::array::from_fn(|j| self.ray_at(first + j, v));
             let found = self.sight.cast_lanes_after(&rays, &after, spec.max_range);
-            for (j, (ray, (hit, clearance))) in rays.iter().zip(found).enumerate() {
-                let at = (v * stride + j) * 3;
+            for (j, (ray, (hit, clearance))) in rays.iter().zip(found).enumerate().take(n) {
+                let at = (v * n + j) * 3;
                 let rgb = self.renderer.shade(self.parts, spec, ray, hit);
                 out[at..at + 3].copy_from_slice(&rgb);
                 after[j] = clearance;

@@ -89,6 +89,41 @@ fn a_known_point_lands_on_the_pixel_k_predicts() {
     assert_eq!((k[2], k[5], k[0]), (160.0, 120.0, k[4]));
 }
 
+/// An image whose width is not a multiple of the camera's strips (8 columns): its
+/// last, narrower strip still shows what K predicts there.
+#[test]
+fn the_last_narrow_strip_shows_what_k_predicts() {
+    // The post near the right edge of a 90° view, 327 = 40 × 8 + 7 pixels wide.
+    let s = scene("[[obstacles]]\nkind = \"lamp_post\"\nposition = [8.0, -7.8]");
+    let surface = SurfaceRaster::new(&s, 0.05);
+    let r = Renderer::new(&s, &surface).unwrap();
+    let spec = CameraSpec {
+        width: 327,
+        height: 240,
+        hfov: 90.0,
+        ..CameraSpec::default()
+    };
+    let img = r.render(&spec, &forward_pose());
+    let px = |u: usize, v: usize| &img[(v * 327 + u) * 3..(v * 327 + u) * 3 + 3];
+    // The pole's axis at 2.5 m high, its near face (radius 0.07 m) towards the camera.
+    let (d, axis) = ((8.0f64).hypot(7.8), [7.8, -1.5, 8.0]);
+    let near = 1.0 - 0.07 / d;
+    let [u, v] = spec
+        .project([axis[0] * near, axis[1], axis[2] * near])
+        .unwrap();
+    let (u, v) = (u as usize, v as usize);
+    assert!((320..327).contains(&u), "u = {u}: not in the last strip");
+    let pole = px(u, v);
+    assert!(
+        (pole[0] as i32 - pole[2] as i32).abs() < 12,
+        "pole pixel {pole:?}"
+    );
+    assert_ne!(px(u - 6, v), pole);
+    // Beside it, in the same strip's rows above the horizon: sky.
+    let sky = px(u, 20);
+    assert!(sky[2] > sky[0], "sky {sky:?}");
+}
+
 #[test]
 fn shadows_fall_on_the_side_away_from_the_sun() {
     // Sun from +x at 45°: a 1.5 m wall across x = 0 shades the ground at x < 0.
