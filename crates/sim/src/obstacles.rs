@@ -260,7 +260,6 @@ impl Primitive {
         }
     }
 
-    /// Horizontal bounds (min, max) and top height.
     /// The lowest point of the shape.
     pub fn bottom(&self) -> f64 {
         match *self {
@@ -270,6 +269,7 @@ impl Primitive {
         }
     }
 
+    /// Horizontal bounds (min, max) and top height.
     pub fn bounds(&self) -> (P2, P2, f64) {
         match *self {
             Primitive::Cylinder {

@@ -409,6 +409,7 @@ impl SurfaceRaster {
 
     /// The cell under (x, y), as [`height_at`](Self::height_at) finds it: its lower
     /// corner's vertex and the point's place in it (each in [0, 1]); `None` outside.
+    #[inline(always)]
     pub fn cell_at(&self, x: f64, y: f64) -> Option<(usize, usize, f64, f64)> {
         let u = (x - self.origin[0]) * self.inv_resolution;
         let v = (y - self.origin[1]) * self.inv_resolution;
@@ -429,13 +430,7 @@ impl SurfaceRaster {
     /// a frame (`height_at` ≈ 16 % of a `forest` recording's perf samples).
     #[inline(always)]
     fn bilinear(&self, x: f64, y: f64) -> Option<f64> {
-        let u = (x - self.origin[0]) * self.inv_resolution;
-        let v = (y - self.origin[1]) * self.inv_resolution;
-        if !(u >= 0.0 && v >= 0.0 && u <= (self.nx - 1) as f64 && v <= (self.ny - 1) as f64) {
-            return None;
-        }
-        let (i, j) = ((u as usize).min(self.nx - 2), (v as usize).min(self.ny - 2));
-        let (fu, fv) = (u - i as f64, v - j as f64);
+        let (i, j, fu, fv) = self.cell_at(x, y)?;
         let at = |a: usize, b: usize| self.vertices.height(a, b) as f64;
         Some(
             (at(i, j) * (1.0 - fu) + at(i + 1, j) * fu) * (1.0 - fv)

@@ -22,7 +22,7 @@ const TILE: usize = 64;
 
 /// How far above a surface point its shadow ray starts, along the normal (m): clear
 /// of the surface it leaves.
-pub(crate) const SHADOW_OFFSET: f64 = 0.02;
+const SHADOW_OFFSET: f64 = 0.02;
 
 /// Sun visibility at every vertex of a [`SurfaceRaster`], computed a tile at a time on
 /// first use (from any thread; each tile once).
