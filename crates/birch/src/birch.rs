@@ -1,5 +1,6 @@
 //! The public model: parameters, insertion, the memory bound, merging, queries.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::OnceLock;
 
 use rayon::prelude::*;
@@ -329,11 +330,6 @@ impl Birch {
                 "nearest search on a model with no subclusters".into(),
             ));
         }
-        if !all_finite(queries) {
-            for q in queries.chunks_exact(dim) {
-                check_vector(q, dim)?;
-            }
-        }
         let index = self.index();
         // At least two tiles per thread, so that a small batch still uses every core.
         let tile = index
@@ -341,11 +337,18 @@ impl Birch {
             .min(n.div_ceil(2 * rayon::current_num_threads()))
             .max(1);
         let mut out = vec![(0u32, 0.0f32); n];
+        // Each tile checks its own queries, in parallel and while it reads them anyway
+        // (checked up front, in one thread, they were ≈ 5 % of a search).
+        let non_finite = AtomicBool::new(false);
         out.par_chunks_mut(tile)
             .zip(queries.par_chunks(tile * dim))
             .for_each_init(
                 || (Scratch::default(), Vec::new()),
                 |(scratch, found), (out, qs)| {
+                    if !all_finite(qs) {
+                        non_finite.store(true, Ordering::Relaxed);
+                        return;
+                    }
                     found.resize(out.len(), (0, 0.0));
                     index.nearest_tile(qs, found, scratch);
                     for (o, &(i, d)) in out.iter_mut().zip(found.iter()) {
@@ -353,6 +356,11 @@ impl Birch {
                     }
                 },
             );
+        if non_finite.load(Ordering::Relaxed) {
+            for q in queries.chunks_exact(dim) {
+                check_vector(q, dim)?;
+            }
+        }
         Ok(out)
     }
 }

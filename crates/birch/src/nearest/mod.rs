@@ -1,6 +1,6 @@
 //! Exact nearest-subcluster search: the hot loop of the traversability layer.
 //!
-//! Three ideas make it fast:
+//! Four ideas make it fast:
 //! 1. **The CF-tree's leaves are a spatial index.** Each leaf holds up to
 //!    `branching_factor` subclusters that BIRCH placed together; a ball (centre,
 //!    radius) around each leaf bounds the distance from a query to every subcluster in
@@ -19,12 +19,28 @@
 //!    register blocking of a matrix product; 6 per pass with AVX2's fewer registers).
 //!    The kernels are written for AVX-512 and AVX2+FMA, with a portable loop for any
 //!    other target, and picked at run time.
+//! 4. **Cells.** For each leaf, the blocks that can hold the nearest centre of any
+//!    query near the leaf's centre are listed when the index is built; a query that
+//!    lies near a leaf's centre (almost every query on clustered data) scores that
+//!    list with the other queries of the same leaf and bounds nothing ([`cells`]).
+//!    The rest take the branch and bound of 1.
 //!
 //! f32 scores only select candidates: every centre whose score is within a rigorous
 //! rounding margin of the best is re-scored exactly in f64, and ties go to the lowest
 //! index, so the answer equals an exhaustive f64 search.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use crate::cf::{sum4, ClusteringFeature};
+
+static CELLS_ON: AtomicBool = AtomicBool::new(true);
+
+/// Switches the cell search off (`false`) or back on for the whole process, so that
+/// tests and benchmarks can compare it with the general search alone.
+#[doc(hidden)]
+pub fn use_cells(on: bool) {
+    CELLS_ON.store(on, Ordering::Relaxed);
+}
 
 const LANES: usize = 16;
 
@@ -84,9 +100,14 @@ pub struct NearestIndex {
     centers64: Vec<f64>,
     /// Largest ‖c‖² (sets the f32 rounding margin).
     max_sq_norm: f32,
+    /// Per leaf, the blocks that any query near its centre needs ([`cells`]).
+    cells: cells::Cells,
 }
 
-/// Fills `data`/`norms` with one block of up to 16 vectors, dimension-major.
+/// Fills `data`/`norms` with one block of up to 16 vectors, dimension-major, stored as
+/// `−2·v` (exact in floating point) so that the kernels score the query rows as they
+/// are: `‖v‖² + q·(−2v)` rounds as `‖v‖² − 2q·v` did, without a scaled copy of every
+/// query (writing one was ≈ 3 % of a search).
 fn push_block<'a>(
     data: &mut Vec<f32>,
     norms: &mut Vec<f32>,
@@ -100,7 +121,7 @@ fn push_block<'a>(
         let mut sq = 0.0f32;
         for (k, &x) in v.iter().enumerate() {
             let x = x as f32;
-            data[base + k * LANES + lane] = x;
+            data[base + k * LANES + lane] = -2.0 * x;
             sq += x * x;
         }
         lane_norms[lane] = sq;
@@ -137,15 +158,27 @@ fn sq_norm_f32(q: &[f32]) -> f32 {
     acc.iter().sum()
 }
 
-/// Squared distance from an exact centre to a query in f64, in four chains of sums
-/// (dimensions `k ≡ 0, 1, 2, 3 mod 4`, then `(s0 + s1) + (s2 + s3)`): one chain waited
-/// on each addition, ≈ 10 % of a search at 1 000 centres.
+/// Squared distance from an exact centre to a query in f64, in eight chains of sums
+/// (dimension `k` into chain `k mod 8`, then a fixed tree over the chains): the same
+/// rounding on every kernel, and one vector of AVX-512 per eight dimensions (scalar
+/// in four chains, this was 18 % of a search at 1 066 centres).
 #[inline(always)]
 fn dist2_query_f64(c: &[f64], q: &[f32]) -> f64 {
-    sum4(c.len().min(q.len()), |k| {
-        let d = c[k] - f64::from(q[k]);
-        d * d
-    })
+    let len = c.len().min(q.len());
+    let (c, q) = (&c[..len], &q[..len]);
+    let mut acc = [0.0f64; 8];
+    let (cc, qc) = (c.chunks_exact(8), q.chunks_exact(8));
+    for (lane, (&a, &b)) in cc.remainder().iter().zip(qc.remainder()).enumerate() {
+        let d = a - f64::from(b);
+        acc[lane] = d * d;
+    }
+    for (c8, q8) in cc.zip(qc) {
+        for lane in 0..8 {
+            let d = c8[lane] - f64::from(q8[lane]);
+            acc[lane] += d * d;
+        }
+    }
+    ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]))
 }
 
 /// A ball around `points` (their mean; radius = the farthest, in f64).
@@ -319,6 +352,7 @@ impl NearestIndex {
             group_radii: Vec::new(),
             centers64: Vec::new(),
             max_sq_norm: 0.0,
+            cells: cells::Cells::default(),
         };
         // The model's numbering: leaf by leaf in the given order.
         let mut numbered: Vec<Vec<(u32, &ClusteringFeature)>> = Vec::with_capacity(leaves.len());
@@ -430,6 +464,7 @@ impl NearestIndex {
                 chunk.iter().map(Vec::as_slice),
             );
         }
+        index.cells = cells::Cells::build(&index);
         index
     }
 
@@ -446,6 +481,17 @@ impl NearestIndex {
         self.leaves.len()
     }
 
+    /// Number of leaves whose cell takes queries ([`cells`]).
+    #[doc(hidden)]
+    pub fn leaves_taking_queries(&self) -> usize {
+        self.cells.taking()
+    }
+
+    /// Whether the cell search runs: some cell takes queries and it is not switched off.
+    fn cells_on(&self) -> bool {
+        self.cells.taking() > 0 && CELLS_ON.load(Ordering::Relaxed)
+    }
+
     /// Number of groups of leaves (one when there are few leaves).
     pub fn groups(&self) -> usize {
         self.groups.len()
@@ -454,6 +500,16 @@ impl NearestIndex {
     /// Queries per tile: enough to fill the kernel's groups of queries leaf by leaf,
     /// few enough that the bounds (queries × (groups + a group's leaves)) stay in cache.
     pub(crate) fn tile_size(&self) -> usize {
+        if self.cells_on() {
+            // Queries of one cell are scored together: the more a tile holds, the
+            // fuller their groups.
+            return CELL_TILE;
+        }
+        self.general_tile_size()
+    }
+
+    /// [`NearestIndex::tile_size`] of the general search.
+    fn general_tile_size(&self) -> usize {
         let per_query = self.groups.len() + self.leaves.len().div_ceil(self.groups.len().max(1));
         (40_000 / per_query.max(1)).clamp(8, 4096)
     }
@@ -469,7 +525,46 @@ impl NearestIndex {
         kernels::dispatch(self, queries, out, scratch)
     }
 
-    /// The search, inlined into one function per instruction set.
+    /// The search, inlined into one function per instruction set: the queries that
+    /// lie in a cell there, the others by the general search, in tiles of its size.
+    #[inline(always)]
+    fn search<K: kernels::Kernel>(
+        &self,
+        queries: &[f32],
+        out: &mut [(usize, f64)],
+        s: &mut Scratch,
+    ) {
+        if !self.cells_on() {
+            return self.search_tile::<K>(queries, out, s);
+        }
+        let dim = self.dim;
+        prepare(self, queries, s);
+        self.search_cells::<K>(queries, out, s);
+        if s.rest.is_empty() {
+            return;
+        }
+        let rest = std::mem::take(&mut s.rest);
+        let mut rows = std::mem::take(&mut s.rest_rows);
+        let mut found = std::mem::take(&mut s.rest_out);
+        rows.clear();
+        for &t in &rest {
+            rows.extend_from_slice(&queries[t as usize * dim..(t as usize + 1) * dim]);
+        }
+        found.clear();
+        found.resize(rest.len(), (0, 0.0));
+        let tile = self.general_tile_size();
+        for (qs, found) in rows.chunks(tile * dim).zip(found.chunks_mut(tile)) {
+            self.search_tile::<K>(qs, found, s);
+        }
+        for (&t, &f) in rest.iter().zip(&found) {
+            out[t as usize] = f;
+        }
+        s.rest = rest;
+        s.rest_rows = rows;
+        s.rest_out = found;
+    }
+
+    /// The general search: branch and bound over group and leaf balls.
     #[inline(always)]
     fn search_tile<K: kernels::Kernel>(
         &self,
@@ -480,21 +575,7 @@ impl NearestIndex {
         let dim = self.dim;
         let n_queries = queries.len() / dim;
         let n_groups = self.groups.len();
-        s.q2.clear();
-        s.q2.extend(queries.iter().map(|x| -2.0 * x));
-        s.qn.clear();
-        s.margin.clear();
-        for q in queries.chunks_exact(dim) {
-            let qn = sq_norm_f32(q);
-            s.qn.push(qn);
-            // Rounding of ‖c‖² − 2q·c in f32 stays below (dim + 2)·u·(‖q‖² + ‖c‖²)
-            // with the unit roundoff u = 2⁻²⁴; take 4× that. (It also covers rounding
-            // the balls' centres, means of centres, to f32: < 1 % of it.)
-            s.margin.push(
-                4.0 * (dim as f32 + 4.0) * f32::EPSILON * (qn + self.max_sq_norm)
-                    + f32::MIN_POSITIVE,
-            );
-        }
+        prepare(self, queries, s);
         s.upper.clear();
         s.upper.resize(n_queries, f32::INFINITY);
         s.all.clear();
@@ -513,7 +594,7 @@ impl NearestIndex {
                 let live = (n_groups - b * LANES).min(LANES);
                 let all = std::mem::take(&mut s.all);
                 for chunk in all.chunks(GROUP) {
-                    let rows = group_rows(&s.q2, dim, chunk.iter().copied());
+                    let rows = group_rows::<GROUP>(queries, dim, chunk.iter().copied());
                     bound_block::<K>(
                         &rows[..chunk.len()],
                         chunk,
@@ -562,7 +643,7 @@ impl NearestIndex {
             s.spans.push((first_member, count, first_bound));
             let members = std::mem::take(&mut s.members);
             for (c, chunk) in members[first_member..].chunks(GROUP).enumerate() {
-                let rows = group_rows(&s.q2, dim, chunk.iter().copied());
+                let rows = group_rows::<GROUP>(queries, dim, chunk.iter().copied());
                 for (i, b) in group.balls.clone().enumerate() {
                     let data = &self.ball_data[b * dim * LANES..(b + 1) * dim * LANES];
                     let norms = &self.ball_norms[b * LANES..(b + 1) * LANES];
@@ -598,7 +679,6 @@ impl NearestIndex {
         let mut chosen = [0u32; GROUP];
         // Apart, so that the compiler knows no store to one moves another.
         let Scratch {
-            q2,
             qn,
             margin,
             members: all_members,
@@ -639,8 +719,8 @@ impl NearestIndex {
                 for chunk in picked.chunks(GROUP) {
                     let group = chunk.len();
                     chosen[..group].copy_from_slice(chunk);
-                    let rows = group_rows(
-                        q2,
+                    let rows = group_rows::<GROUP>(
+                        queries,
                         dim,
                         chosen[..group].iter().map(|&j| members[j as usize]),
                     );
@@ -703,7 +783,8 @@ impl NearestIndex {
                 }
                 let q = &queries[t * dim..(t + 1) * dim];
                 let c = &self.centers64[at * dim..(at + 1) * dim];
-                let d = dist2_query_f64(c, q);
+                // SAFETY: `dispatch` picked K for this CPU.
+                let d = unsafe { K::dist2(c, q) };
                 let idx = self.ids[at] as usize;
                 let (bi, bd) = out[t];
                 if d < bd || (d == bd && idx < bi) {
@@ -760,13 +841,45 @@ fn store_by_lane(lower: &[[f32; LANES]], live: usize, bounds: &mut [f32], stride
 /// 8 and 4).
 const GROUP: usize = 12;
 
-/// The `-2·q` rows of the given queries of a tile.
+/// The most queries one call of a kernel scores.
+const MAX_ROWS: usize = if GROUP > cells::CELL_ROWS {
+    GROUP
+} else {
+    cells::CELL_ROWS
+};
+
+/// Queries per tile when cells take queries.
+const CELL_TILE: usize = 4096;
+
+/// The `‖q‖²` and rounding margin of each query of a tile into `s`.
 #[inline(always)]
-fn group_rows(q2: &[f32], dim: usize, members: impl Iterator<Item = u32>) -> [&[f32]; GROUP] {
-    let mut rows: [&[f32]; GROUP] = [&[]; GROUP];
+fn prepare(index: &NearestIndex, queries: &[f32], s: &mut Scratch) {
+    let dim = index.dim;
+    s.qn.clear();
+    s.margin.clear();
+    for q in queries.chunks_exact(dim) {
+        let qn = sq_norm_f32(q);
+        s.qn.push(qn);
+        // Rounding of ‖c‖² − 2q·c in f32 stays below (dim + 2)·u·(‖q‖² + ‖c‖²)
+        // with the unit roundoff u = 2⁻²⁴; take 4× that. (It also covers rounding
+        // the balls' centres, means of centres, to f32: < 1 % of it.)
+        s.margin.push(
+            4.0 * (dim as f32 + 4.0) * f32::EPSILON * (qn + index.max_sq_norm) + f32::MIN_POSITIVE,
+        );
+    }
+}
+
+/// The rows of the given queries of a tile (at most `N`).
+#[inline(always)]
+fn group_rows<const N: usize>(
+    queries: &[f32],
+    dim: usize,
+    members: impl Iterator<Item = u32>,
+) -> [&[f32]; N] {
+    let mut rows: [&[f32]; N] = [&[]; N];
     for (row, t) in rows.iter_mut().zip(members) {
         let t = t as usize;
-        *row = &q2[t * dim..(t + 1) * dim];
+        *row = &queries[t * dim..(t + 1) * dim];
     }
     rows
 }
@@ -774,7 +887,6 @@ fn group_rows(q2: &[f32], dim: usize, members: impl Iterator<Item = u32>) -> [&[
 /// Per-thread buffers, so a tile allocates nothing once warm.
 #[derive(Debug, Default)]
 pub(crate) struct Scratch {
-    q2: Vec<f32>,
     qn: Vec<f32>,
     margin: Vec<f32>,
     /// Every query of the tile, by number.
@@ -798,405 +910,19 @@ pub(crate) struct Scratch {
     /// `[block of the leaf][query of the group]`: the scores of one leaf.
     leaf_scores: Vec<[f32; LANES]>,
     candidates: Vec<(u32, u32, f32)>,
+    /// Per query: the group whose ball centre is nearest ([`cells`]).
+    group_of: Vec<u32>,
+    /// Per query: the leaf whose cell takes it (`u32::MAX`: none).
+    cell_of: Vec<u32>,
+    /// Queries sorted by group, then by cell, with each bucket's start.
+    order: Vec<u32>,
+    starts: Vec<u32>,
+    next: Vec<u32>,
+    /// The queries no cell takes, their rows and their answers.
+    rest: Vec<u32>,
+    rest_rows: Vec<f32>,
+    rest_out: Vec<(usize, f64)>,
 }
 
-mod kernels {
-    use super::{NearestIndex, Scratch, GROUP, LANES};
-
-    /// Scores one block for a group of queries:
-    /// `out[j][lane] = norms[lane] + Σ_k rows[j][k] · data[k·16 + lane]`.
-    pub(super) trait Kernel {
-        /// # Safety
-        /// The CPU must support the kernel's instruction set; every row has the same
-        /// length `d`, `data` holds at least `d · 16` values, `norms` at least 16, and
-        /// `out` as many entries as `rows` (at most [`GROUP`]).
-        unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]);
-
-        /// The smallest of 16 scores (none NaN).
-        ///
-        /// # Safety
-        /// The CPU must support the kernel's instruction set.
-        #[inline(always)]
-        unsafe fn min16(scores: &[f32; LANES]) -> f32 {
-            // SAFETY: passed on from the caller.
-            unsafe { Self::min_strided(std::slice::from_ref(scores), 0, 1) }
-        }
-
-        /// The smallest score of rows `first`, `first + stride`, … of `scores` (none
-        /// NaN).
-        ///
-        /// # Safety
-        /// The CPU must support the kernel's instruction set.
-        #[inline(always)]
-        unsafe fn min_strided(scores: &[[f32; LANES]], first: usize, stride: usize) -> f32 {
-            scores
-                .iter()
-                .skip(first)
-                .step_by(stride)
-                .flatten()
-                .fold(f32::INFINITY, |a, &b| if b < a { b } else { a })
-        }
-
-        /// Bit `i` set where `a[i] ≤ b[i]`, for the first 16 (or fewer) pairs.
-        ///
-        /// # Safety
-        /// The CPU must support the kernel's instruction set.
-        #[inline(always)]
-        unsafe fn le_mask(a: &[f32], b: &[f32]) -> u32 {
-            le_mask_scalar(a, b)
-        }
-
-        /// From the scores of 16 ball centres (`‖m‖² − 2q·m`), the lower bound
-        /// `(‖q−m‖ − r)²` of the distance to the centres in each ball, and the smallest
-        /// upper bound `(‖q−m‖ + r)²` over the 16 balls of the distance to the nearest
-        /// centre; rounding-safe (`margin`: the score's rounding bound).
-        ///
-        /// # Safety
-        /// The CPU must support the kernel's instruction set; `radii` has 16 values.
-        #[inline(always)]
-        unsafe fn ball_bounds(
-            scores: &[f32; LANES],
-            qn: f32,
-            margin: f32,
-            radii: &[f32],
-            lower: &mut [f32; LANES],
-        ) -> f32 {
-            let mut upper = f32::INFINITY;
-            for lane in 0..LANES {
-                let d2 = scores[lane] + qn;
-                let gap = ((d2 - margin).max(0.0).sqrt() - radii[lane]).max(0.0);
-                lower[lane] = gap * gap * (1.0 - 1e-6);
-                let r = (d2 + margin).max(0.0).sqrt() + radii[lane];
-                upper = upper.min(r * r * (1.0 + 1e-6));
-            }
-            upper
-        }
-    }
-
-    /// [`Kernel::le_mask`] one pair at a time.
-    #[inline(always)]
-    fn le_mask_scalar(a: &[f32], b: &[f32]) -> u32 {
-        let mut mask = 0u32;
-        for (i, (x, y)) in a.iter().zip(b).enumerate().take(LANES) {
-            mask |= u32::from(x <= y) << i;
-        }
-        mask
-    }
-
-    /// The lengths [`Kernel::score`] promises its vector kernels, checked once per call
-    /// (they index past slice bounds).
-    #[cfg(target_arch = "x86_64")]
-    #[inline(always)]
-    fn check_score_shapes(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &[[f32; LANES]]) {
-        let d = rows.first().map_or(0, |r| r.len());
-        assert!(
-            rows.len() <= GROUP
-                && out.len() >= rows.len()
-                && data.len() >= d * LANES
-                && norms.len() >= LANES
-        );
-        assert!(rows.iter().all(|r| r.len() == d));
-    }
-
-    /// Portable code for any target.
-    pub(super) struct Portable;
-
-    impl Kernel for Portable {
-        #[inline(always)]
-        unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]) {
-            for (row, o) in rows.iter().zip(out.iter_mut()) {
-                o.copy_from_slice(&norms[..LANES]);
-                for (k, &q) in row.iter().enumerate() {
-                    for (acc, &x) in o.iter_mut().zip(&data[k * LANES..(k + 1) * LANES]) {
-                        *acc += q * x;
-                    }
-                }
-            }
-        }
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    pub(super) struct Avx512;
-
-    #[cfg(target_arch = "x86_64")]
-    impl Kernel for Avx512 {
-        #[inline(always)]
-        unsafe fn min_strided(scores: &[[f32; LANES]], first: usize, stride: usize) -> f32 {
-            use std::arch::x86_64::*;
-            // SAFETY: AVX-512F guaranteed by the caller; each row holds 16 values.
-            unsafe {
-                let mut v = _mm512_set1_ps(f32::INFINITY);
-                for row in scores.iter().skip(first).step_by(stride) {
-                    v = _mm512_min_ps(v, _mm512_loadu_ps(row.as_ptr()));
-                }
-                _mm512_reduce_min_ps(v)
-            }
-        }
-
-        #[inline(always)]
-        unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]) {
-            check_score_shapes(rows, data, norms, out);
-            for (rows, out) in rows.chunks(AVX512_GROUP).zip(out.chunks_mut(AVX512_GROUP)) {
-                // SAFETY: lengths checked above; AVX-512F guaranteed by the caller.
-                unsafe {
-                    match rows.len() {
-                        8 => group_avx512::<8>(rows, data, norms, out),
-                        7 => group_avx512::<7>(rows, data, norms, out),
-                        6 => group_avx512::<6>(rows, data, norms, out),
-                        5 => group_avx512::<5>(rows, data, norms, out),
-                        4 => group_avx512::<4>(rows, data, norms, out),
-                        3 => group_avx512::<3>(rows, data, norms, out),
-                        2 => group_avx512::<2>(rows, data, norms, out),
-                        1 => group_avx512::<1>(rows, data, norms, out),
-                        _ => {}
-                    }
-                }
-            }
-        }
-
-        // The portable loop stays scalar (f32::max's NaN rule): explicit AVX-512 here.
-        #[inline(always)]
-        unsafe fn ball_bounds(
-            scores: &[f32; LANES],
-            qn: f32,
-            margin: f32,
-            radii: &[f32],
-            lower: &mut [f32; LANES],
-        ) -> f32 {
-            use std::arch::x86_64::*;
-            assert!(radii.len() >= LANES);
-            // SAFETY: lengths checked above; AVX-512F guaranteed by the caller.
-            unsafe {
-                let zero = _mm512_setzero_ps();
-                let d2 = _mm512_add_ps(_mm512_loadu_ps(scores.as_ptr()), _mm512_set1_ps(qn));
-                let m = _mm512_set1_ps(margin);
-                let r = _mm512_loadu_ps(radii.as_ptr());
-                let near = _mm512_sqrt_ps(_mm512_max_ps(_mm512_sub_ps(d2, m), zero));
-                let gap = _mm512_max_ps(_mm512_sub_ps(near, r), zero);
-                let lo = _mm512_mul_ps(_mm512_mul_ps(gap, gap), _mm512_set1_ps(1.0 - 1e-6));
-                let far =
-                    _mm512_add_ps(_mm512_sqrt_ps(_mm512_max_ps(_mm512_add_ps(d2, m), zero)), r);
-                let hi = _mm512_mul_ps(_mm512_mul_ps(far, far), _mm512_set1_ps(1.0 + 1e-6));
-                _mm512_storeu_ps(lower.as_mut_ptr(), lo);
-                _mm512_reduce_min_ps(hi)
-            }
-        }
-    }
-
-    /// `Q` queries against one block: each load of a block row feeds `Q` independent
-    /// multiply-adds (with the query component broadcast from memory).
-    ///
-    /// # Safety
-    /// AVX-512F and the lengths of [`Kernel::score`], with `rows.len() == Q`.
-    #[cfg(target_arch = "x86_64")]
-    #[inline(always)]
-    unsafe fn group_avx512<const Q: usize>(
-        rows: &[&[f32]],
-        data: &[f32],
-        norms: &[f32],
-        out: &mut [[f32; LANES]],
-    ) {
-        use std::arch::x86_64::*;
-        let d = rows[0].len();
-        // SAFETY: guaranteed by the caller.
-        unsafe {
-            let init = _mm512_loadu_ps(norms.as_ptr());
-            let mut acc = [init; Q];
-            let mut q = [std::ptr::null::<f32>(); Q];
-            for (p, r) in q.iter_mut().zip(rows) {
-                *p = r.as_ptr();
-            }
-            let p = data.as_ptr();
-            for k in 0..d {
-                let row = _mm512_loadu_ps(p.add(k * LANES));
-                for j in 0..Q {
-                    acc[j] = _mm512_fmadd_ps(_mm512_set1_ps(*q[j].add(k)), row, acc[j]);
-                }
-            }
-            for (o, a) in out.iter_mut().zip(&acc) {
-                _mm512_storeu_ps(o.as_mut_ptr(), *a);
-            }
-        }
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    pub(super) struct Avx2;
-
-    /// Queries per pass of the AVX2 kernel: 4 × 2 accumulators, 2 block rows and a
-    /// broadcast fit AVX2's 16 registers (8 queries spilled them).
-    #[cfg(target_arch = "x86_64")]
-    const AVX2_GROUP: usize = 6;
-
-    /// Queries per pass of the AVX-512 kernel.
-    #[cfg(target_arch = "x86_64")]
-    const AVX512_GROUP: usize = 8;
-
-    #[cfg(target_arch = "x86_64")]
-    impl Kernel for Avx2 {
-        #[inline(always)]
-        unsafe fn min_strided(scores: &[[f32; LANES]], first: usize, stride: usize) -> f32 {
-            use std::arch::x86_64::*;
-            // SAFETY: AVX2 guaranteed by the caller; each row holds 16 values.
-            unsafe {
-                let mut v = _mm256_set1_ps(f32::INFINITY);
-                for row in scores.iter().skip(first).step_by(stride) {
-                    let p = row.as_ptr();
-                    v = _mm256_min_ps(
-                        v,
-                        _mm256_min_ps(_mm256_loadu_ps(p), _mm256_loadu_ps(p.add(8))),
-                    );
-                }
-                let v = _mm_min_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
-                let v = _mm_min_ps(v, _mm_movehl_ps(v, v));
-                _mm_cvtss_f32(_mm_min_ss(v, _mm_shuffle_ps::<1>(v, v)))
-            }
-        }
-
-        #[inline(always)]
-        unsafe fn le_mask(a: &[f32], b: &[f32]) -> u32 {
-            use std::arch::x86_64::*;
-            if a.len() < LANES || b.len() < LANES {
-                return le_mask_scalar(a, b);
-            }
-            // SAFETY: AVX2 guaranteed by the caller; both hold 16 values.
-            unsafe {
-                let (pa, pb) = (a.as_ptr(), b.as_ptr());
-                let lo = _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_loadu_ps(pa), _mm256_loadu_ps(pb));
-                let hi = _mm256_cmp_ps::<_CMP_LE_OQ>(
-                    _mm256_loadu_ps(pa.add(8)),
-                    _mm256_loadu_ps(pb.add(8)),
-                );
-                (_mm256_movemask_ps(lo) as u32) | (_mm256_movemask_ps(hi) as u32) << 8
-            }
-        }
-
-        // The portable loop compiled for AVX2 stayed scalar (each product stored back
-        // to memory, measured at 81 % of a nearest search on an AMD EPYC): explicit
-        // AVX2 + FMA here, 16 lanes as two halves of 8.
-        #[inline(always)]
-        unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]) {
-            check_score_shapes(rows, data, norms, out);
-            for (rows, out) in rows.chunks(AVX2_GROUP).zip(out.chunks_mut(AVX2_GROUP)) {
-                // SAFETY: lengths checked above; AVX2 and FMA guaranteed by the caller.
-                unsafe {
-                    match rows.len() {
-                        6 => group_avx2::<6>(rows, data, norms, out),
-                        5 => group_avx2::<5>(rows, data, norms, out),
-                        4 => group_avx2::<4>(rows, data, norms, out),
-                        3 => group_avx2::<3>(rows, data, norms, out),
-                        2 => group_avx2::<2>(rows, data, norms, out),
-                        1 => group_avx2::<1>(rows, data, norms, out),
-                        _ => {}
-                    }
-                }
-            }
-        }
-
-        #[inline(always)]
-        unsafe fn ball_bounds(
-            scores: &[f32; LANES],
-            qn: f32,
-            margin: f32,
-            radii: &[f32],
-            lower: &mut [f32; LANES],
-        ) -> f32 {
-            use std::arch::x86_64::*;
-            assert!(radii.len() >= LANES);
-            let mut upper = [0.0f32; LANES];
-            // SAFETY: lengths checked above; AVX2 guaranteed by the caller. The
-            // operations and operand orders are those of the AVX-512 kernel (`max`
-            // returns its second operand for NaN), so both give the same bounds.
-            unsafe {
-                let zero = _mm256_setzero_ps();
-                let (qn, m) = (_mm256_set1_ps(qn), _mm256_set1_ps(margin));
-                for half in 0..2 {
-                    let at = half * 8;
-                    let d2 = _mm256_add_ps(_mm256_loadu_ps(scores.as_ptr().add(at)), qn);
-                    let r = _mm256_loadu_ps(radii.as_ptr().add(at));
-                    let near = _mm256_sqrt_ps(_mm256_max_ps(_mm256_sub_ps(d2, m), zero));
-                    let gap = _mm256_max_ps(_mm256_sub_ps(near, r), zero);
-                    let lo = _mm256_mul_ps(_mm256_mul_ps(gap, gap), _mm256_set1_ps(1.0 - 1e-6));
-                    let far =
-                        _mm256_add_ps(_mm256_sqrt_ps(_mm256_max_ps(_mm256_add_ps(d2, m), zero)), r);
-                    let hi = _mm256_mul_ps(_mm256_mul_ps(far, far), _mm256_set1_ps(1.0 + 1e-6));
-                    _mm256_storeu_ps(lower.as_mut_ptr().add(at), lo);
-                    _mm256_storeu_ps(upper.as_mut_ptr().add(at), hi);
-                }
-                // No bound is NaN (`max` with 0 above), so the vector minimum is the
-                // fold's.
-                Self::min16(&upper)
-            }
-        }
-    }
-
-    /// `Q` queries against one block with AVX2 + FMA (see [`group_avx512`]).
-    ///
-    /// # Safety
-    /// AVX2 and FMA, and the lengths of [`Kernel::score`], with `rows.len() == Q`.
-    #[cfg(target_arch = "x86_64")]
-    #[inline(always)]
-    unsafe fn group_avx2<const Q: usize>(
-        rows: &[&[f32]],
-        data: &[f32],
-        norms: &[f32],
-        out: &mut [[f32; LANES]],
-    ) {
-        use std::arch::x86_64::*;
-        let d = rows[0].len();
-        // SAFETY: guaranteed by the caller.
-        unsafe {
-            let init = [
-                _mm256_loadu_ps(norms.as_ptr()),
-                _mm256_loadu_ps(norms.as_ptr().add(8)),
-            ];
-            let mut acc = [init; Q];
-            let mut q = [std::ptr::null::<f32>(); Q];
-            for (p, r) in q.iter_mut().zip(rows) {
-                *p = r.as_ptr();
-            }
-            let p = data.as_ptr();
-            for k in 0..d {
-                let lo = _mm256_loadu_ps(p.add(k * LANES));
-                let hi = _mm256_loadu_ps(p.add(k * LANES + 8));
-                for j in 0..Q {
-                    let x = _mm256_set1_ps(*q[j].add(k));
-                    acc[j][0] = _mm256_fmadd_ps(x, lo, acc[j][0]);
-                    acc[j][1] = _mm256_fmadd_ps(x, hi, acc[j][1]);
-                }
-            }
-            for (o, a) in out.iter_mut().zip(&acc) {
-                _mm256_storeu_ps(o.as_mut_ptr(), a[0]);
-                _mm256_storeu_ps(o.as_mut_ptr().add(8), a[1]);
-            }
-        }
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    fn search_avx512(index: &NearestIndex, q: &[f32], out: &mut [(usize, f64)], s: &mut Scratch) {
-        index.search_tile::<Avx512>(q, out, s)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    fn search_avx2(index: &NearestIndex, q: &[f32], out: &mut [(usize, f64)], s: &mut Scratch) {
-        index.search_tile::<Avx2>(q, out, s)
-    }
-
-    pub(super) fn dispatch(
-        index: &NearestIndex,
-        q: &[f32],
-        out: &mut [(usize, f64)],
-        s: &mut Scratch,
-    ) {
-        match crate::simd::selected() {
-            // SAFETY: `selected` returns a kernel only when the CPU supports it.
-            #[cfg(target_arch = "x86_64")]
-            crate::simd::Kernel::Avx512 => unsafe { search_avx512(index, q, out, s) },
-            // SAFETY: as above.
-            #[cfg(target_arch = "x86_64")]
-            crate::simd::Kernel::Avx2 => unsafe { search_avx2(index, q, out, s) },
-            _ => index.search_tile::<Portable>(q, out, s),
-        }
-    }
-}
+mod cells;
+mod kernels;

@@ -1,0 +1,336 @@
+//! Queries that lie inside a cell, scored without per-query bounds.
+//!
+//! On clustered data the branch and bound of [`NearestIndex::search_tile`] spends about
+//! as long bounding leaf balls, query by query, as scoring the leaves it then opens (at
+//! 1 066 centres: 2.3 ms against 3.7 ms of 8). But which blocks can hold a query's
+//! nearest centre depends on the query only through where it lies: for every query `q`
+//! within `R` of a leaf's ball centre `m`, the leaf's centre nearest to `m` (at `d`) is
+//! within `R + d` of `q`, so `q`'s nearest centre is too, and lies within `2R + d` of
+//! `m`. Those blocks are listed once per leaf when the index is built (the leaf's
+//! *cell*). A query then only finds the leaf whose ball centre is nearest (among the
+//! leaves of the group whose centre is nearest), checks that it lies within that
+//! leaf's `R`, and scores the cell's blocks with no bound at all, with the queries of
+//! the same cell together. The others take the general search.
+//!
+//! Exact as the general search is: the f32 check `‖q − m‖² ≤ R²` carries the scores'
+//! rounding margin, the lists are built in f64 from the exact centres with slack, and
+//! every centre within the margin of the best f32 score is re-scored in f64 (ties to
+//! the lowest index).
+
+use super::kernels::Kernel;
+use super::{dist2_f64, group_rows, NearestIndex, Scratch, LANES};
+
+/// A leaf takes the queries within this many times its centres' reach (from its ball
+/// centre): the queries of its cluster, mostly, while its cell stays that cluster.
+const REACH_FACTOR: f64 = 1.5;
+
+/// Queries scored together against a cell's blocks.
+pub(super) const CELL_ROWS: usize = 16;
+
+/// Per leaf of the index: the ball of queries it takes and the blocks they need.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Cells {
+    /// Per leaf: `R²` rounded down to f32, or −∞ where the leaf takes no queries (its
+    /// cell would be too large to be worth it, or it holds one centre).
+    reach2: Vec<f32>,
+    /// Per leaf: its range in `blocks`.
+    spans: Vec<(u32, u32)>,
+    /// Numbers of blocks, cell after cell.
+    blocks: Vec<u32>,
+    /// Number of leaves that take queries.
+    taking: usize,
+}
+
+/// The vector in lane `lane` of block `block` of a dimension-major block array (stored
+/// as `−2·v`, see [`super::push_block`]), in f64 (exact).
+fn lane_vector(data: &[f32], dim: usize, block: usize, lane: usize) -> Vec<f64> {
+    (0..dim)
+        .map(|k| -0.5 * f64::from(data[block * dim * LANES + k * LANES + lane]))
+        .collect()
+}
+
+impl Cells {
+    /// The cells of every leaf of `index` (built but for its cells).
+    pub(super) fn build(index: &NearestIndex) -> Cells {
+        let dim = index.dim;
+        // A cell larger than this is left to the general search, which bounds its
+        // leaves query by query.
+        let cap = (index.blocks.len() / 4).max(16);
+        let groups: Vec<(Vec<f64>, f64)> = (0..index.groups.len())
+            .map(|g| {
+                let ball = lane_vector(&index.group_data, dim, g / LANES, g % LANES);
+                (ball, f64::from(index.group_radii[g]))
+            })
+            .collect();
+        let mut balls: Vec<(Vec<f64>, f64)> = vec![(Vec::new(), 0.0); index.leaves.len()];
+        for group in &index.groups {
+            for (i, leaf) in group.leaves.clone().enumerate() {
+                let (block, lane) = (group.balls.start + i / LANES, i % LANES);
+                balls[leaf] = (
+                    lane_vector(&index.ball_data, dim, block, lane),
+                    f64::from(index.ball_radii[block * LANES + lane]),
+                );
+            }
+        }
+        let center = |block: usize, lane: usize| {
+            let at = (block * LANES + lane) * dim;
+            &index.centers64[at..at + dim]
+        };
+        let mut cells = Cells {
+            reach2: Vec::with_capacity(index.leaves.len()),
+            spans: Vec::with_capacity(index.leaves.len()),
+            blocks: Vec::new(),
+            taking: 0,
+        };
+        for (leaf, (m, _)) in index.leaves.iter().zip(&balls) {
+            let (mut near, mut far) = (f64::INFINITY, 0.0f64);
+            for block in leaf.blocks.clone() {
+                for lane in 0..index.blocks[block].len {
+                    let d = dist2_f64(m, center(block, lane)).sqrt();
+                    near = near.min(d);
+                    far = far.max(d);
+                }
+            }
+            let radius = REACH_FACTOR * far;
+            let reach = (2.0 * radius + near) * (1.0 + 1e-9);
+            // Balls skip only when clearly out of reach: their centres were rounded
+            // to f32 after their radii were taken.
+            let out_of_reach = |(c, r): &(Vec<f64>, f64)| {
+                let d = dist2_f64(m, c).sqrt();
+                d - r > reach + 1e-5 * (d + r + reach)
+            };
+            let start = cells.blocks.len();
+            let mut fits = radius > 0.0;
+            'groups: for (group, ball) in index.groups.iter().zip(&groups) {
+                if !fits {
+                    break;
+                }
+                if out_of_reach(ball) {
+                    continue;
+                }
+                for other in group.leaves.clone() {
+                    if out_of_reach(&balls[other]) {
+                        continue;
+                    }
+                    for block in index.leaves[other].blocks.clone() {
+                        let within = (0..index.blocks[block].len)
+                            .any(|lane| dist2_f64(m, center(block, lane)).sqrt() <= reach);
+                        if within {
+                            cells.blocks.push(block as u32);
+                            if cells.blocks.len() - start > cap {
+                                fits = false;
+                                continue 'groups;
+                            }
+                        }
+                    }
+                }
+            }
+            if fits {
+                let r2 = radius * radius * (1.0 - 1e-6);
+                cells.reach2.push(r2 as f32 * (1.0 - 1e-6));
+            } else {
+                cells.blocks.truncate(start);
+                cells.reach2.push(f32::NEG_INFINITY);
+            }
+            cells.spans.push((start as u32, cells.blocks.len() as u32));
+        }
+        cells.taking = cells.reach2.iter().filter(|&&r| r > 0.0).count();
+        cells
+    }
+
+    /// Number of leaves that take queries.
+    pub(super) fn taking(&self) -> usize {
+        self.taking
+    }
+}
+
+/// Lowers `best` (score, number) to the smallest of 16 scores, numbered from `base`,
+/// if it is smaller (the first lane on ties).
+#[inline(always)]
+fn arg_min<K: Kernel>(scores: &[f32; LANES], best: &mut (f32, u32), base: u32) {
+    // SAFETY: the caller's kernel runs on this CPU (see `dispatch`).
+    let m = unsafe { K::min16(scores) };
+    if m < best.0 {
+        // SAFETY: as above.
+        let lane = unsafe { K::le_mask(scores, &[m; LANES]) }.trailing_zeros();
+        *best = (m, base + lane);
+    }
+}
+
+impl NearestIndex {
+    /// Answers the queries of a tile that lie in a cell into `out` (distances already
+    /// square-rooted) and lists the others in `s.rest`. `s.qn` and `s.margin`
+    /// must hold the tile's.
+    #[inline(always)]
+    pub(super) fn search_cells<K: Kernel>(
+        &self,
+        queries: &[f32],
+        out: &mut [(usize, f64)],
+        s: &mut Scratch,
+    ) {
+        let dim = self.dim;
+        let n_queries = queries.len() / dim;
+        let cells = &self.cells;
+        s.rest.clear();
+        let mut scores = [[0.0f32; LANES]; CELL_ROWS];
+
+        // 1. Each query's group: the one whose ball centre is nearest.
+        s.group_of.clear();
+        if self.groups.len() > 1 {
+            for first in (0..n_queries).step_by(CELL_ROWS) {
+                let n = CELL_ROWS.min(n_queries - first);
+                let rows = group_rows::<CELL_ROWS>(queries, dim, first as u32..(first + n) as u32);
+                let mut best = [(f32::INFINITY, 0u32); CELL_ROWS];
+                for b in 0..self.groups.len().div_ceil(LANES) {
+                    let data = &self.group_data[b * dim * LANES..(b + 1) * dim * LANES];
+                    let norms = &self.group_norms[b * LANES..(b + 1) * LANES];
+                    // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
+                    unsafe { K::score(&rows[..n], data, norms, &mut scores[..n]) };
+                    for (sc, best) in scores[..n].iter().zip(best.iter_mut()) {
+                        arg_min::<K>(sc, best, (b * LANES) as u32);
+                    }
+                }
+                s.group_of.extend(best[..n].iter().map(|&(_, g)| g));
+            }
+        } else {
+            s.group_of.resize(n_queries, 0);
+        }
+        bucket(
+            &s.group_of,
+            self.groups.len(),
+            &mut s.order,
+            &mut s.starts,
+            &mut s.next,
+        );
+
+        // 2. Within its group, the leaf whose ball centre is nearest; the query stays
+        //    in the leaf's cell if it lies within the leaf's reach.
+        s.cell_of.clear();
+        s.cell_of.resize(n_queries, u32::MAX);
+        for (g, group) in self.groups.iter().enumerate() {
+            let members = &s.order[s.starts[g] as usize..s.starts[g + 1] as usize];
+            for chunk in members.chunks(CELL_ROWS) {
+                let n = chunk.len();
+                let rows = group_rows::<CELL_ROWS>(queries, dim, chunk.iter().copied());
+                let mut best = [(f32::INFINITY, 0u32); CELL_ROWS];
+                for (i, b) in group.balls.clone().enumerate() {
+                    let data = &self.ball_data[b * dim * LANES..(b + 1) * dim * LANES];
+                    let norms = &self.ball_norms[b * LANES..(b + 1) * LANES];
+                    // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
+                    unsafe { K::score(&rows[..n], data, norms, &mut scores[..n]) };
+                    for (sc, best) in scores[..n].iter().zip(best.iter_mut()) {
+                        arg_min::<K>(sc, best, (i * LANES) as u32);
+                    }
+                }
+                for (&t, &(score, local)) in chunk.iter().zip(&best[..n]) {
+                    let leaf = group.leaves.start + local as usize;
+                    let t = t as usize;
+                    if score + s.qn[t] + s.margin[t] <= cells.reach2[leaf] {
+                        s.cell_of[t] = leaf as u32;
+                    }
+                }
+            }
+        }
+        for (t, &c) in s.cell_of.iter().enumerate() {
+            if c == u32::MAX {
+                s.rest.push(t as u32);
+            }
+        }
+        bucket(
+            &s.cell_of,
+            self.leaves.len(),
+            &mut s.order,
+            &mut s.starts,
+            &mut s.next,
+        );
+
+        // 3. Cell by cell, its queries against all its blocks; the f32 minimum of each
+        //    query picks the candidates re-scored in f64.
+        for leaf in 0..self.leaves.len() {
+            let members = &s.order[s.starts[leaf] as usize..s.starts[leaf + 1] as usize];
+            if members.is_empty() {
+                continue;
+            }
+            let (from, to) = cells.spans[leaf];
+            let blocks = &cells.blocks[from as usize..to as usize];
+            s.leaf_scores.resize(blocks.len() * CELL_ROWS, [0.0; LANES]);
+            for chunk in members.chunks(CELL_ROWS) {
+                let n = chunk.len();
+                let rows = group_rows::<CELL_ROWS>(queries, dim, chunk.iter().copied());
+                for (i, &block) in blocks.iter().enumerate() {
+                    let block = block as usize;
+                    let data = &self.block_data[block * dim * LANES..(block + 1) * dim * LANES];
+                    let norms = &self.block_norms[block * LANES..(block + 1) * LANES];
+                    let out = &mut s.leaf_scores[i * CELL_ROWS..i * CELL_ROWS + n];
+                    // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
+                    unsafe { K::score(&rows[..n], data, norms, out) };
+                }
+                for (j, &t) in chunk.iter().enumerate() {
+                    let t = t as usize;
+                    // Padding lanes score +∞, so the minimum needs no mask.
+                    // SAFETY: `dispatch` picked K for this CPU.
+                    let min = unsafe { K::min_strided(&s.leaf_scores, j, CELL_ROWS) };
+                    let limit = [min + s.margin[t]; LANES];
+                    let q = &queries[t * dim..(t + 1) * dim];
+                    let mut found = (usize::MAX, f64::INFINITY);
+                    for (i, &block) in blocks.iter().enumerate() {
+                        let block = block as usize;
+                        let len = self.blocks[block].len;
+                        let live = if len >= 32 {
+                            u32::MAX
+                        } else {
+                            (1u32 << len) - 1
+                        };
+                        let sc = &s.leaf_scores[i * CELL_ROWS + j];
+                        // SAFETY: `dispatch` picked K for this CPU.
+                        let mut near = unsafe { K::le_mask(sc, &limit) } & live;
+                        while near != 0 {
+                            let lane = near.trailing_zeros() as usize;
+                            near &= near - 1;
+                            let at = block * LANES + lane;
+                            let c = &self.centers64[at * dim..(at + 1) * dim];
+                            // SAFETY: `dispatch` picked K for this CPU.
+                            let d = unsafe { K::dist2(c, q) };
+                            let idx = self.ids[at] as usize;
+                            if d < found.1 || (d == found.1 && idx < found.0) {
+                                found = (idx, d);
+                            }
+                        }
+                    }
+                    out[t] = (found.0, found.1.sqrt());
+                }
+            }
+        }
+    }
+}
+
+/// Counting sort: the numbers `t` with `key[t] < buckets`, bucket by bucket, into
+/// `order`, with bucket `b` at `order[starts[b]..starts[b + 1]]`.
+fn bucket(
+    key: &[u32],
+    buckets: usize,
+    order: &mut Vec<u32>,
+    starts: &mut Vec<u32>,
+    next: &mut Vec<u32>,
+) {
+    starts.clear();
+    starts.resize(buckets + 1, 0);
+    for &k in key {
+        if (k as usize) < buckets {
+            starts[k as usize + 1] += 1;
+        }
+    }
+    for b in 0..buckets {
+        starts[b + 1] += starts[b];
+    }
+    order.clear();
+    order.resize(starts[buckets] as usize, 0);
+    next.clear();
+    next.extend_from_slice(&starts[..buckets]);
+    for (t, &k) in key.iter().enumerate() {
+        if (k as usize) < buckets {
+            order[next[k as usize] as usize] = t as u32;
+            next[k as usize] += 1;
+        }
+    }
+}

@@ -1,0 +1,445 @@
+//! The block kernels: one scoring routine per instruction set, picked at run time.
+
+use super::{dist2_query_f64, NearestIndex, Scratch, LANES, MAX_ROWS};
+
+/// Scores one block for a group of queries:
+/// `out[j][lane] = norms[lane] + Σ_k rows[j][k] · data[k·16 + lane]`.
+pub(super) trait Kernel {
+    /// # Safety
+    /// The CPU must support the kernel's instruction set; every row has the same
+    /// length `d`, `data` holds at least `d · 16` values, `norms` at least 16, and
+    /// `out` as many entries as `rows` (at most [`MAX_ROWS`]).
+    unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]);
+
+    /// The smallest of 16 scores (none NaN).
+    ///
+    /// # Safety
+    /// The CPU must support the kernel's instruction set.
+    #[inline(always)]
+    unsafe fn min16(scores: &[f32; LANES]) -> f32 {
+        // SAFETY: passed on from the caller.
+        unsafe { Self::min_strided(std::slice::from_ref(scores), 0, 1) }
+    }
+
+    /// The smallest score of rows `first`, `first + stride`, … of `scores` (none
+    /// NaN).
+    ///
+    /// # Safety
+    /// The CPU must support the kernel's instruction set.
+    #[inline(always)]
+    unsafe fn min_strided(scores: &[[f32; LANES]], first: usize, stride: usize) -> f32 {
+        scores
+            .iter()
+            .skip(first)
+            .step_by(stride)
+            .flatten()
+            .fold(f32::INFINITY, |a, &b| if b < a { b } else { a })
+    }
+
+    /// [`dist2_query_f64`]: the same chains of sums, the same rounding.
+    ///
+    /// # Safety
+    /// The CPU must support the kernel's instruction set.
+    #[inline(always)]
+    unsafe fn dist2(c: &[f64], q: &[f32]) -> f64 {
+        dist2_query_f64(c, q)
+    }
+
+    /// Bit `i` set where `a[i] ≤ b[i]`, for the first 16 (or fewer) pairs.
+    ///
+    /// # Safety
+    /// The CPU must support the kernel's instruction set.
+    #[inline(always)]
+    unsafe fn le_mask(a: &[f32], b: &[f32]) -> u32 {
+        le_mask_scalar(a, b)
+    }
+
+    /// From the scores of 16 ball centres (`‖m‖² − 2q·m`), the lower bound
+    /// `(‖q−m‖ − r)²` of the distance to the centres in each ball, and the smallest
+    /// upper bound `(‖q−m‖ + r)²` over the 16 balls of the distance to the nearest
+    /// centre; rounding-safe (`margin`: the score's rounding bound).
+    ///
+    /// # Safety
+    /// The CPU must support the kernel's instruction set; `radii` has 16 values.
+    #[inline(always)]
+    unsafe fn ball_bounds(
+        scores: &[f32; LANES],
+        qn: f32,
+        margin: f32,
+        radii: &[f32],
+        lower: &mut [f32; LANES],
+    ) -> f32 {
+        let mut upper = f32::INFINITY;
+        for lane in 0..LANES {
+            let d2 = scores[lane] + qn;
+            let gap = ((d2 - margin).max(0.0).sqrt() - radii[lane]).max(0.0);
+            lower[lane] = gap * gap * (1.0 - 1e-6);
+            let r = (d2 + margin).max(0.0).sqrt() + radii[lane];
+            upper = upper.min(r * r * (1.0 + 1e-6));
+        }
+        upper
+    }
+}
+
+/// [`Kernel::le_mask`] one pair at a time.
+#[inline(always)]
+fn le_mask_scalar(a: &[f32], b: &[f32]) -> u32 {
+    let mut mask = 0u32;
+    for (i, (x, y)) in a.iter().zip(b).enumerate().take(LANES) {
+        mask |= u32::from(x <= y) << i;
+    }
+    mask
+}
+
+/// The lengths [`Kernel::score`] promises its vector kernels, checked once per call
+/// (they index past slice bounds).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn check_score_shapes(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &[[f32; LANES]]) {
+    let d = rows.first().map_or(0, |r| r.len());
+    assert!(
+        rows.len() <= MAX_ROWS
+            && out.len() >= rows.len()
+            && data.len() >= d * LANES
+            && norms.len() >= LANES
+    );
+    assert!(rows.iter().all(|r| r.len() == d));
+}
+
+/// Portable code for any target.
+pub(super) struct Portable;
+
+impl Kernel for Portable {
+    #[inline(always)]
+    unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]) {
+        for (row, o) in rows.iter().zip(out.iter_mut()) {
+            o.copy_from_slice(&norms[..LANES]);
+            for (k, &q) in row.iter().enumerate() {
+                for (acc, &x) in o.iter_mut().zip(&data[k * LANES..(k + 1) * LANES]) {
+                    *acc += q * x;
+                }
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub(super) struct Avx512;
+
+#[cfg(target_arch = "x86_64")]
+impl Kernel for Avx512 {
+    #[inline(always)]
+    unsafe fn min_strided(scores: &[[f32; LANES]], first: usize, stride: usize) -> f32 {
+        use std::arch::x86_64::*;
+        // SAFETY: AVX-512F guaranteed by the caller; each row holds 16 values.
+        unsafe {
+            let mut v = _mm512_set1_ps(f32::INFINITY);
+            for row in scores.iter().skip(first).step_by(stride) {
+                v = _mm512_min_ps(v, _mm512_loadu_ps(row.as_ptr()));
+            }
+            _mm512_reduce_min_ps(v)
+        }
+    }
+
+    #[inline(always)]
+    unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]) {
+        check_score_shapes(rows, data, norms, out);
+        for (rows, out) in rows.chunks(AVX512_GROUP).zip(out.chunks_mut(AVX512_GROUP)) {
+            // SAFETY: lengths checked above; AVX-512F guaranteed by the caller.
+            unsafe {
+                match rows.len() {
+                    8 => group_avx512::<8>(rows, data, norms, out),
+                    7 => group_avx512::<7>(rows, data, norms, out),
+                    6 => group_avx512::<6>(rows, data, norms, out),
+                    5 => group_avx512::<5>(rows, data, norms, out),
+                    4 => group_avx512::<4>(rows, data, norms, out),
+                    3 => group_avx512::<3>(rows, data, norms, out),
+                    2 => group_avx512::<2>(rows, data, norms, out),
+                    1 => group_avx512::<1>(rows, data, norms, out),
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    #[inline(always)]
+    unsafe fn le_mask(a: &[f32], b: &[f32]) -> u32 {
+        use std::arch::x86_64::*;
+        if a.len() < LANES || b.len() < LANES {
+            return le_mask_scalar(a, b);
+        }
+        // SAFETY: AVX-512F guaranteed by the caller; both hold 16 values.
+        unsafe {
+            let (a, b) = (_mm512_loadu_ps(a.as_ptr()), _mm512_loadu_ps(b.as_ptr()));
+            u32::from(_mm512_cmp_ps_mask::<_CMP_LE_OQ>(a, b))
+        }
+    }
+
+    // The portable code stayed scalar (one conversion, subtraction, product and sum
+    // per dimension, ≈ 20 % of a search at 1 066 centres): the chains as one vector.
+    #[inline(always)]
+    unsafe fn dist2(c: &[f64], q: &[f32]) -> f64 {
+        use std::arch::x86_64::*;
+        let len = c.len().min(q.len());
+        let rem = len % 8;
+        let mut acc = [0.0f64; 8];
+        // SAFETY: AVX-512F guaranteed by the caller; loads stay within `len`.
+        unsafe {
+            let mut sum = _mm512_setzero_pd();
+            if rem > 0 {
+                // The last `rem` dimensions into lanes 0.., zeros after them.
+                let (mut qt, mut ct) = ([0.0f32; 8], [0.0f64; 8]);
+                qt[..rem].copy_from_slice(&q[len - rem..len]);
+                ct[..rem].copy_from_slice(&c[len - rem..len]);
+                let qv = _mm512_cvtps_pd(_mm256_loadu_ps(qt.as_ptr()));
+                let d = _mm512_sub_pd(_mm512_loadu_pd(ct.as_ptr()), qv);
+                sum = _mm512_mul_pd(d, d);
+            }
+            for base in (0..len - rem).step_by(8) {
+                let qv = _mm512_cvtps_pd(_mm256_loadu_ps(q.as_ptr().add(base)));
+                let d = _mm512_sub_pd(_mm512_loadu_pd(c.as_ptr().add(base)), qv);
+                // A product then a sum, not fused: the portable code's rounding.
+                sum = _mm512_add_pd(sum, _mm512_mul_pd(d, d));
+            }
+            _mm512_storeu_pd(acc.as_mut_ptr(), sum);
+        }
+        ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]))
+    }
+
+    // The portable loop stays scalar (f32::max's NaN rule): explicit AVX-512 here.
+    #[inline(always)]
+    unsafe fn ball_bounds(
+        scores: &[f32; LANES],
+        qn: f32,
+        margin: f32,
+        radii: &[f32],
+        lower: &mut [f32; LANES],
+    ) -> f32 {
+        use std::arch::x86_64::*;
+        assert!(radii.len() >= LANES);
+        // SAFETY: lengths checked above; AVX-512F guaranteed by the caller.
+        unsafe {
+            let zero = _mm512_setzero_ps();
+            let d2 = _mm512_add_ps(_mm512_loadu_ps(scores.as_ptr()), _mm512_set1_ps(qn));
+            let m = _mm512_set1_ps(margin);
+            let r = _mm512_loadu_ps(radii.as_ptr());
+            let near = _mm512_sqrt_ps(_mm512_max_ps(_mm512_sub_ps(d2, m), zero));
+            let gap = _mm512_max_ps(_mm512_sub_ps(near, r), zero);
+            let lo = _mm512_mul_ps(_mm512_mul_ps(gap, gap), _mm512_set1_ps(1.0 - 1e-6));
+            let far = _mm512_add_ps(_mm512_sqrt_ps(_mm512_max_ps(_mm512_add_ps(d2, m), zero)), r);
+            let hi = _mm512_mul_ps(_mm512_mul_ps(far, far), _mm512_set1_ps(1.0 + 1e-6));
+            _mm512_storeu_ps(lower.as_mut_ptr(), lo);
+            _mm512_reduce_min_ps(hi)
+        }
+    }
+}
+
+/// `Q` queries against one block: each load of a block row feeds `Q` independent
+/// multiply-adds (with the query component broadcast from memory).
+///
+/// # Safety
+/// AVX-512F and the lengths of [`Kernel::score`], with `rows.len() == Q`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn group_avx512<const Q: usize>(
+    rows: &[&[f32]],
+    data: &[f32],
+    norms: &[f32],
+    out: &mut [[f32; LANES]],
+) {
+    use std::arch::x86_64::*;
+    let d = rows[0].len();
+    // SAFETY: guaranteed by the caller.
+    unsafe {
+        let init = _mm512_loadu_ps(norms.as_ptr());
+        let mut acc = [init; Q];
+        let mut q = [std::ptr::null::<f32>(); Q];
+        for (p, r) in q.iter_mut().zip(rows) {
+            *p = r.as_ptr();
+        }
+        let p = data.as_ptr();
+        for k in 0..d {
+            let row = _mm512_loadu_ps(p.add(k * LANES));
+            for j in 0..Q {
+                acc[j] = _mm512_fmadd_ps(_mm512_set1_ps(*q[j].add(k)), row, acc[j]);
+            }
+        }
+        for (o, a) in out.iter_mut().zip(&acc) {
+            _mm512_storeu_ps(o.as_mut_ptr(), *a);
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub(super) struct Avx2;
+
+/// Queries per pass of the AVX2 kernel: 4 × 2 accumulators, 2 block rows and a
+/// broadcast fit AVX2's 16 registers (8 queries spilled them).
+#[cfg(target_arch = "x86_64")]
+const AVX2_GROUP: usize = 6;
+
+/// Queries per pass of the AVX-512 kernel.
+#[cfg(target_arch = "x86_64")]
+const AVX512_GROUP: usize = 8;
+
+#[cfg(target_arch = "x86_64")]
+impl Kernel for Avx2 {
+    #[inline(always)]
+    unsafe fn min_strided(scores: &[[f32; LANES]], first: usize, stride: usize) -> f32 {
+        use std::arch::x86_64::*;
+        // SAFETY: AVX2 guaranteed by the caller; each row holds 16 values.
+        unsafe {
+            let mut v = _mm256_set1_ps(f32::INFINITY);
+            for row in scores.iter().skip(first).step_by(stride) {
+                let p = row.as_ptr();
+                v = _mm256_min_ps(
+                    v,
+                    _mm256_min_ps(_mm256_loadu_ps(p), _mm256_loadu_ps(p.add(8))),
+                );
+            }
+            let v = _mm_min_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+            let v = _mm_min_ps(v, _mm_movehl_ps(v, v));
+            _mm_cvtss_f32(_mm_min_ss(v, _mm_shuffle_ps::<1>(v, v)))
+        }
+    }
+
+    #[inline(always)]
+    unsafe fn le_mask(a: &[f32], b: &[f32]) -> u32 {
+        use std::arch::x86_64::*;
+        if a.len() < LANES || b.len() < LANES {
+            return le_mask_scalar(a, b);
+        }
+        // SAFETY: AVX2 guaranteed by the caller; both hold 16 values.
+        unsafe {
+            let (pa, pb) = (a.as_ptr(), b.as_ptr());
+            let lo = _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_loadu_ps(pa), _mm256_loadu_ps(pb));
+            let hi =
+                _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_loadu_ps(pa.add(8)), _mm256_loadu_ps(pb.add(8)));
+            (_mm256_movemask_ps(lo) as u32) | (_mm256_movemask_ps(hi) as u32) << 8
+        }
+    }
+
+    // The portable loop compiled for AVX2 stayed scalar (each product stored back
+    // to memory, measured at 81 % of a nearest search on an AMD EPYC): explicit
+    // AVX2 + FMA here, 16 lanes as two halves of 8.
+    #[inline(always)]
+    unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]) {
+        check_score_shapes(rows, data, norms, out);
+        for (rows, out) in rows.chunks(AVX2_GROUP).zip(out.chunks_mut(AVX2_GROUP)) {
+            // SAFETY: lengths checked above; AVX2 and FMA guaranteed by the caller.
+            unsafe {
+                match rows.len() {
+                    6 => group_avx2::<6>(rows, data, norms, out),
+                    5 => group_avx2::<5>(rows, data, norms, out),
+                    4 => group_avx2::<4>(rows, data, norms, out),
+                    3 => group_avx2::<3>(rows, data, norms, out),
+                    2 => group_avx2::<2>(rows, data, norms, out),
+                    1 => group_avx2::<1>(rows, data, norms, out),
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    #[inline(always)]
+    unsafe fn ball_bounds(
+        scores: &[f32; LANES],
+        qn: f32,
+        margin: f32,
+        radii: &[f32],
+        lower: &mut [f32; LANES],
+    ) -> f32 {
+        use std::arch::x86_64::*;
+        assert!(radii.len() >= LANES);
+        let mut upper = [0.0f32; LANES];
+        // SAFETY: lengths checked above; AVX2 guaranteed by the caller. The
+        // operations and operand orders are those of the AVX-512 kernel (`max`
+        // returns its second operand for NaN), so both give the same bounds.
+        unsafe {
+            let zero = _mm256_setzero_ps();
+            let (qn, m) = (_mm256_set1_ps(qn), _mm256_set1_ps(margin));
+            for half in 0..2 {
+                let at = half * 8;
+                let d2 = _mm256_add_ps(_mm256_loadu_ps(scores.as_ptr().add(at)), qn);
+                let r = _mm256_loadu_ps(radii.as_ptr().add(at));
+                let near = _mm256_sqrt_ps(_mm256_max_ps(_mm256_sub_ps(d2, m), zero));
+                let gap = _mm256_max_ps(_mm256_sub_ps(near, r), zero);
+                let lo = _mm256_mul_ps(_mm256_mul_ps(gap, gap), _mm256_set1_ps(1.0 - 1e-6));
+                let far =
+                    _mm256_add_ps(_mm256_sqrt_ps(_mm256_max_ps(_mm256_add_ps(d2, m), zero)), r);
+                let hi = _mm256_mul_ps(_mm256_mul_ps(far, far), _mm256_set1_ps(1.0 + 1e-6));
+                _mm256_storeu_ps(lower.as_mut_ptr().add(at), lo);
+                _mm256_storeu_ps(upper.as_mut_ptr().add(at), hi);
+            }
+            // No bound is NaN (`max` with 0 above), so the vector minimum is the
+            // fold's.
+            Self::min16(&upper)
+        }
+    }
+}
+
+/// `Q` queries against one block with AVX2 + FMA (see [`group_avx512`]).
+///
+/// # Safety
+/// AVX2 and FMA, and the lengths of [`Kernel::score`], with `rows.len() == Q`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn group_avx2<const Q: usize>(
+    rows: &[&[f32]],
+    data: &[f32],
+    norms: &[f32],
+    out: &mut [[f32; LANES]],
+) {
+    use std::arch::x86_64::*;
+    let d = rows[0].len();
+    // SAFETY: guaranteed by the caller.
+    unsafe {
+        let init = [
+            _mm256_loadu_ps(norms.as_ptr()),
+            _mm256_loadu_ps(norms.as_ptr().add(8)),
+        ];
+        let mut acc = [init; Q];
+        let mut q = [std::ptr::null::<f32>(); Q];
+        for (p, r) in q.iter_mut().zip(rows) {
+            *p = r.as_ptr();
+        }
+        let p = data.as_ptr();
+        for k in 0..d {
+            let lo = _mm256_loadu_ps(p.add(k * LANES));
+            let hi = _mm256_loadu_ps(p.add(k * LANES + 8));
+            for j in 0..Q {
+                let x = _mm256_set1_ps(*q[j].add(k));
+                acc[j][0] = _mm256_fmadd_ps(x, lo, acc[j][0]);
+                acc[j][1] = _mm256_fmadd_ps(x, hi, acc[j][1]);
+            }
+        }
+        for (o, a) in out.iter_mut().zip(&acc) {
+            _mm256_storeu_ps(o.as_mut_ptr(), a[0]);
+            _mm256_storeu_ps(o.as_mut_ptr().add(8), a[1]);
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn search_avx512(index: &NearestIndex, q: &[f32], out: &mut [(usize, f64)], s: &mut Scratch) {
+    index.search::<Avx512>(q, out, s)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn search_avx2(index: &NearestIndex, q: &[f32], out: &mut [(usize, f64)], s: &mut Scratch) {
+    index.search::<Avx2>(q, out, s)
+}
+
+pub(super) fn dispatch(index: &NearestIndex, q: &[f32], out: &mut [(usize, f64)], s: &mut Scratch) {
+    match crate::simd::selected() {
+        // SAFETY: `selected` returns a kernel only when the CPU supports it.
+        #[cfg(target_arch = "x86_64")]
+        crate::simd::Kernel::Avx512 => unsafe { search_avx512(index, q, out, s) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        crate::simd::Kernel::Avx2 => unsafe { search_avx2(index, q, out, s) },
+        _ => index.search::<Portable>(q, out, s),
+    }
+}

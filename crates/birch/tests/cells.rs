@@ -1,0 +1,105 @@
+//! The cell search (queries that lie near a leaf scored against that leaf's list of
+//! blocks, without bounds) answers as the exhaustive search, on every kernel, and as
+//! the general search does without it. (One test in its own binary: forcing a kernel
+//! or switching the cells off is process-wide.)
+
+mod common;
+
+use trav_birch::nearest;
+use trav_birch::simd::{self, Kernel};
+use trav_birch::synthetic::{blob_centers, blob_samples, Rng};
+use trav_birch::{Birch, BirchParams};
+
+/// Every answer is the exhaustive search's nearest (or as near, on a tie) at its
+/// distance.
+fn assert_exact(what: &str, m: &Birch, queries: &[f32]) -> Vec<(u32, f32)> {
+    let (dim, centers) = (m.dim(), m.centers());
+    let answers = m.nearest_batch(queries).unwrap();
+    for (q, &(i, d)) in queries.chunks(dim).zip(&answers) {
+        let (bi, bd) = common::brute_nearest(&centers, dim, q);
+        let got = &centers[i as usize * dim..(i as usize + 1) * dim];
+        let (_, got) = common::brute_nearest(got, dim, q);
+        assert!(
+            i as usize == bi || got == bd,
+            "{what}: got {i} at {got}, nearest is {bi} at {bd}"
+        );
+        assert!((f64::from(d) - bd.sqrt()).abs() <= 1e-5 * (1.0 + bd.sqrt()));
+    }
+    answers
+}
+
+#[test]
+fn cells_answer_as_the_exhaustive_search() {
+    // Overlapping blobs: a query's nearest centre often lies in a neighbouring blob,
+    // so a cell must list the blocks of other leaves too.
+    let dim = 16;
+    let mut rng = Rng::new(11);
+    let blobs = blob_centers(&mut rng, 30, dim, 1.5);
+    let samples = blob_samples(&mut rng, &blobs, dim, 8_000, 0.5);
+    let mut queries = blob_samples(&mut rng, &blobs, dim, 3_000, 0.5);
+    queries.extend(blob_samples(&mut rng, &blobs, dim, 2_000, 1.0));
+    for i in 0..500 {
+        let (a, b) = (i % 30, (i * 7 + 3) % 30);
+        let w = (i % 11) as f64 / 10.0;
+        queries.extend(
+            (0..dim).map(|k| (blobs[a * dim + k] * w + blobs[b * dim + k] * (1.0 - w)) as f32),
+        );
+    }
+    let params = BirchParams {
+        threshold: 0.7,
+        branching_factor: 16,
+        ..BirchParams::default()
+    };
+    let mut m = Birch::new(dim, params).unwrap();
+    m.insert_batch(&samples).unwrap();
+    queries.extend(m.centers().iter().take(dim * 300).map(|&c| c as f32 + 1e-6));
+    let index = m.index();
+    assert!(index.groups() > 1, "{} leaves in one group", index.leaves());
+    assert!(
+        index.leaves_taking_queries() * 4 > index.leaves(),
+        "only {} of {} leaves take queries",
+        index.leaves_taking_queries(),
+        index.leaves()
+    );
+
+    // Many small leaves in 2-D, queries anywhere: in few dimensions a query at the rim
+    // of a leaf's reach does have its nearest centre up to 2R + d from the leaf's
+    // centre (in 16 the bound is rarely approached).
+    let mut flat = Birch::new(
+        2,
+        BirchParams {
+            threshold: 0.02,
+            branching_factor: 3,
+            ..BirchParams::default()
+        },
+    )
+    .unwrap();
+    let data: Vec<f32> = (0..3000u32)
+        .flat_map(|i| {
+            let h = i.wrapping_mul(2_654_435_761);
+            [(h % 1000) as f32 * 0.01, ((h / 1000) % 1000) as f32 * 0.01]
+        })
+        .collect();
+    flat.insert_batch(&data).unwrap();
+    assert!(flat.index().leaves_taking_queries() * 4 > flat.index().leaves());
+    let flat_queries: Vec<f32> = (0..8000u32)
+        .map(|i| (i.wrapping_mul(40_503) % 10_007) as f32 * 0.001)
+        .collect();
+
+    for (name, m, queries) in [("blobs", &m, &queries), ("flat", &flat, &flat_queries)] {
+        let mut reference = None;
+        for kernel in [Kernel::Auto, Kernel::Avx2, Kernel::Portable] {
+            simd::force(kernel);
+            for cells in [true, false] {
+                nearest::use_cells(cells);
+                let what = format!("{name}, {kernel:?}, cells {cells}");
+                let answers = assert_exact(&what, m, queries);
+                // The same answers, bit for bit, whichever path and kernel.
+                let reference = reference.get_or_insert_with(|| answers.clone());
+                assert_eq!(&answers, reference, "{what}");
+            }
+        }
+    }
+    nearest::use_cells(true);
+    simd::force(Kernel::Auto);
+}
