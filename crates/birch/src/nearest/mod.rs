@@ -22,7 +22,7 @@
 //! 4. **Cells.** For each leaf, the blocks that can hold the nearest centre of any
 //!    query near the leaf's centre are listed when the index is built; a query that
 //!    lies near a leaf's centre (almost every query on clustered data) scores that
-//!    list with the other queries of the same leaf and bounds nothing ([`cells`]).
+//!    list with the other queries of the same leaf and bounds nothing (`cells.rs`).
 //!    The rest take the branch and bound of 1.
 //!
 //! f32 scores only select candidates: every centre whose score is within a rigorous
@@ -481,7 +481,7 @@ impl NearestIndex {
         self.leaves.len()
     }
 
-    /// Number of leaves whose cell takes queries ([`cells`]).
+    /// Number of leaves whose cell takes queries (`cells.rs`).
     #[doc(hidden)]
     pub fn leaves_taking_queries(&self) -> usize {
         self.cells.taking()
