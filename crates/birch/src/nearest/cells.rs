@@ -144,19 +144,6 @@ impl Cells {
     }
 }
 
-/// Lowers `best` (score, number) to the smallest of 16 scores, numbered from `base`,
-/// if it is smaller (the first lane on ties).
-#[inline(always)]
-fn arg_min<K: Kernel>(scores: &[f32; LANES], best: &mut (f32, u32), base: u32) {
-    // SAFETY: the caller's kernel runs on this CPU (see `dispatch`).
-    let m = unsafe { K::min16(scores) };
-    if m < best.0 {
-        // SAFETY: as above.
-        let lane = unsafe { K::le_mask(scores, &[m; LANES]) }.trailing_zeros();
-        *best = (m, base + lane);
-    }
-}
-
 impl NearestIndex {
     /// Answers the queries of a tile that lie in a cell into `out` (distances already
     /// square-rooted) and lists the others in `s.rest`. `s.qn` and `s.margin`
@@ -172,7 +159,6 @@ impl NearestIndex {
         let n_queries = queries.len() / dim;
         let cells = &self.cells;
         s.rest.clear();
-        let mut scores = [[0.0f32; LANES]; CELL_ROWS];
 
         // 1. Each query's group: the one whose ball centre is nearest.
         s.group_of.clear();
@@ -181,15 +167,10 @@ impl NearestIndex {
                 let n = CELL_ROWS.min(n_queries - first);
                 let rows = group_rows::<CELL_ROWS>(queries, dim, first as u32..(first + n) as u32);
                 let mut best = [(f32::INFINITY, 0u32); CELL_ROWS];
-                for b in 0..self.groups.len().div_ceil(LANES) {
-                    let data = &self.group_data[b * dim * LANES..(b + 1) * dim * LANES];
-                    let norms = &self.group_norms[b * LANES..(b + 1) * LANES];
-                    // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
-                    unsafe { K::score(&rows[..n], data, norms, &mut scores[..n]) };
-                    for (sc, best) in scores[..n].iter().zip(best.iter_mut()) {
-                        arg_min::<K>(sc, best, (b * LANES) as u32);
-                    }
-                }
+                // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
+                unsafe {
+                    K::arg_min_blocks(&rows[..n], &self.group_data, &self.group_norms, &mut best)
+                };
                 s.group_of.extend(best[..n].iter().map(|&(_, g)| g));
             }
         } else {
@@ -213,15 +194,11 @@ impl NearestIndex {
                 let n = chunk.len();
                 let rows = group_rows::<CELL_ROWS>(queries, dim, chunk.iter().copied());
                 let mut best = [(f32::INFINITY, 0u32); CELL_ROWS];
-                for (i, b) in group.balls.clone().enumerate() {
-                    let data = &self.ball_data[b * dim * LANES..(b + 1) * dim * LANES];
-                    let norms = &self.ball_norms[b * LANES..(b + 1) * LANES];
-                    // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
-                    unsafe { K::score(&rows[..n], data, norms, &mut scores[..n]) };
-                    for (sc, best) in scores[..n].iter().zip(best.iter_mut()) {
-                        arg_min::<K>(sc, best, (i * LANES) as u32);
-                    }
-                }
+                let balls = group.balls.clone();
+                let data = &self.ball_data[balls.start * dim * LANES..balls.end * dim * LANES];
+                let norms = &self.ball_norms[balls.start * LANES..balls.end * LANES];
+                // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
+                unsafe { K::arg_min_blocks(&rows[..n], data, norms, &mut best) };
                 for (&t, &(score, local)) in chunk.iter().zip(&best[..n]) {
                     let leaf = group.leaves.start + local as usize;
                     let t = t as usize;
@@ -257,20 +234,23 @@ impl NearestIndex {
             for chunk in members.chunks(CELL_ROWS) {
                 let n = chunk.len();
                 let rows = group_rows::<CELL_ROWS>(queries, dim, chunk.iter().copied());
-                for (i, &block) in blocks.iter().enumerate() {
-                    let block = block as usize;
-                    let data = &self.block_data[block * dim * LANES..(block + 1) * dim * LANES];
-                    let norms = &self.block_norms[block * LANES..(block + 1) * LANES];
-                    let out = &mut s.leaf_scores[i * CELL_ROWS..i * CELL_ROWS + n];
-                    // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
-                    unsafe { K::score(&rows[..n], data, norms, out) };
-                }
+                let mut mins = [0.0f32; CELL_ROWS];
+                // Padding lanes score +∞, so the minima need no mask.
+                // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values,
+                // `leaf_scores` CELL_ROWS rows per block of the cell.
+                unsafe {
+                    K::score_list(
+                        &rows[..n],
+                        blocks,
+                        (&self.block_data, &self.block_norms),
+                        &mut s.leaf_scores,
+                        CELL_ROWS,
+                        &mut mins,
+                    )
+                };
                 for (j, &t) in chunk.iter().enumerate() {
                     let t = t as usize;
-                    // Padding lanes score +∞, so the minimum needs no mask.
-                    // SAFETY: `dispatch` picked K for this CPU.
-                    let min = unsafe { K::min_strided(&s.leaf_scores, j, CELL_ROWS) };
-                    let limit = [min + s.margin[t]; LANES];
+                    let limit = [mins[j] + s.margin[t]; LANES];
                     let q = &queries[t * dim..(t + 1) * dim];
                     let mut found = (usize::MAX, f64::INFINITY);
                     for (i, &block) in blocks.iter().enumerate() {

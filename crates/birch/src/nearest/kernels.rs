@@ -11,6 +11,64 @@ pub(super) trait Kernel {
     /// `out` as many entries as `rows` (at most [`MAX_ROWS`]).
     unsafe fn score(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [[f32; LANES]]);
 
+    /// Scores the blocks numbered in `list` (block `b`: `data[b·d·16..]`,
+    /// `norms[b·16..]`) for the rows: row `j`'s scores of entry `i` of the list into
+    /// `scores[i · stride + j]`, and row `j`'s smallest score into `mins[j]`.
+    ///
+    /// # Safety
+    /// As [`Kernel::score`], for every listed block; `scores` holds `list.len() ·
+    /// stride` rows, `stride ≥ rows.len()`, and `mins` `rows.len()` values.
+    #[inline(always)]
+    unsafe fn score_list(
+        rows: &[&[f32]],
+        list: &[u32],
+        (data, norms): (&[f32], &[f32]),
+        scores: &mut [[f32; LANES]],
+        stride: usize,
+        mins: &mut [f32],
+    ) {
+        let d = rows.first().map_or(0, |r| r.len());
+        let n = rows.len();
+        for (i, &b) in list.iter().enumerate() {
+            let b = b as usize;
+            let out = &mut scores[i * stride..i * stride + n];
+            // SAFETY: passed on from the caller.
+            unsafe { Self::score(rows, &data[b * d * LANES..], &norms[b * LANES..], out) };
+        }
+        for (j, m) in mins[..n].iter_mut().enumerate() {
+            // SAFETY: passed on from the caller.
+            *m = unsafe { Self::min_strided(&scores[..list.len() * stride], j, stride) };
+        }
+    }
+
+    /// For each row, the smallest score over consecutive blocks (`data` and `norms`
+    /// hold `norms.len() / 16` of them) and its lane, numbered across the blocks
+    /// (`block · 16 + lane`), into `out` (which lane on ties is the kernel's choice).
+    ///
+    /// # Safety
+    /// As [`Kernel::score`], for every block.
+    #[inline(always)]
+    unsafe fn arg_min_blocks(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [(f32, u32)]) {
+        let d = rows.first().map_or(0, |r| r.len());
+        let mut scores = [[0.0f32; LANES]; MAX_ROWS];
+        let n = rows.len().min(MAX_ROWS);
+        for o in out.iter_mut() {
+            *o = (f32::INFINITY, 0);
+        }
+        for b in 0..norms.len() / LANES {
+            let block = &data[b * d * LANES..(b + 1) * d * LANES];
+            // SAFETY: passed on from the caller.
+            unsafe { Self::score(&rows[..n], block, &norms[b * LANES..], &mut scores[..n]) };
+            for (sc, best) in scores[..n].iter().zip(out.iter_mut()) {
+                for (lane, &x) in sc.iter().enumerate() {
+                    if x < best.0 {
+                        *best = (x, (b * LANES + lane) as u32);
+                    }
+                }
+            }
+        }
+    }
+
     /// The smallest of 16 scores (none NaN).
     ///
     /// # Safety
@@ -175,6 +233,77 @@ impl Kernel for Avx512 {
         }
     }
 
+    // The minima kept in registers while the scores are stored, not read back.
+    #[inline(always)]
+    unsafe fn score_list(
+        rows: &[&[f32]],
+        list: &[u32],
+        (data, norms): (&[f32], &[f32]),
+        scores: &mut [[f32; LANES]],
+        stride: usize,
+        mins: &mut [f32],
+    ) {
+        let d = rows.first().map_or(0, |r| r.len());
+        let blocks = norms.len() / LANES;
+        assert!(
+            rows.iter().all(|r| r.len() == d)
+                && data.len() >= blocks * d * LANES
+                && list.iter().all(|&b| (b as usize) < blocks)
+                && stride >= rows.len()
+                && scores.len() >= list.len() * stride
+                && mins.len() >= rows.len()
+        );
+        for (c, rows) in rows.chunks(AVX512_GROUP).enumerate() {
+            let first = c * AVX512_GROUP;
+            let mins = &mut mins[first..];
+            // SAFETY: lengths checked above; AVX-512F guaranteed by the caller.
+            unsafe {
+                let at = (&mut *scores, first, stride);
+                match rows.len() {
+                    8 => list_avx512::<8>(rows, list, (data, norms), at, mins),
+                    7 => list_avx512::<7>(rows, list, (data, norms), at, mins),
+                    6 => list_avx512::<6>(rows, list, (data, norms), at, mins),
+                    5 => list_avx512::<5>(rows, list, (data, norms), at, mins),
+                    4 => list_avx512::<4>(rows, list, (data, norms), at, mins),
+                    3 => list_avx512::<3>(rows, list, (data, norms), at, mins),
+                    2 => list_avx512::<2>(rows, list, (data, norms), at, mins),
+                    1 => list_avx512::<1>(rows, list, (data, norms), at, mins),
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    // Scoring block by block and taking each block's minimum through memory, with a
+    // branch per block, cost twice the multiply-adds: the minima here stay in
+    // registers, lane by lane, and each query takes one horizontal minimum at the end.
+    #[inline(always)]
+    unsafe fn arg_min_blocks(rows: &[&[f32]], data: &[f32], norms: &[f32], out: &mut [(f32, u32)]) {
+        let d = rows.first().map_or(0, |r| r.len());
+        let blocks = norms.len() / LANES;
+        assert!(
+            rows.iter().all(|r| r.len() == d)
+                && data.len() >= blocks * d * LANES
+                && out.len() >= rows.len()
+        );
+        for (rows, out) in rows.chunks(AVX512_GROUP).zip(out.chunks_mut(AVX512_GROUP)) {
+            // SAFETY: lengths checked above; AVX-512F guaranteed by the caller.
+            unsafe {
+                match rows.len() {
+                    8 => arg_min_avx512::<8>(rows, data, norms, out),
+                    7 => arg_min_avx512::<7>(rows, data, norms, out),
+                    6 => arg_min_avx512::<6>(rows, data, norms, out),
+                    5 => arg_min_avx512::<5>(rows, data, norms, out),
+                    4 => arg_min_avx512::<4>(rows, data, norms, out),
+                    3 => arg_min_avx512::<3>(rows, data, norms, out),
+                    2 => arg_min_avx512::<2>(rows, data, norms, out),
+                    1 => arg_min_avx512::<1>(rows, data, norms, out),
+                    _ => {}
+                }
+            }
+        }
+    }
+
     // The portable code stayed scalar (one conversion, subtraction, product and sum
     // per dimension, ≈ 20 % of a search at 1 066 centres): the chains as one vector.
     #[inline(always)]
@@ -266,6 +395,105 @@ unsafe fn group_avx512<const Q: usize>(
         }
         for (o, a) in out.iter_mut().zip(&acc) {
             _mm512_storeu_ps(o.as_mut_ptr(), *a);
+        }
+    }
+}
+
+/// [`Kernel::score_list`] for `Q` queries, rows `first..first + Q` of each entry's
+/// stride in `scores`.
+///
+/// # Safety
+/// AVX-512F and the lengths checked by [`Avx512::score_list`], `rows.len() == Q`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn list_avx512<const Q: usize>(
+    rows: &[&[f32]],
+    list: &[u32],
+    (data, norms): (&[f32], &[f32]),
+    (scores, first, stride): (&mut [[f32; LANES]], usize, usize),
+    mins: &mut [f32],
+) {
+    use std::arch::x86_64::*;
+    let d = rows[0].len();
+    // SAFETY: guaranteed by the caller.
+    unsafe {
+        let mut low = [_mm512_set1_ps(f32::INFINITY); Q];
+        let mut q = [std::ptr::null::<f32>(); Q];
+        for (p, r) in q.iter_mut().zip(rows) {
+            *p = r.as_ptr();
+        }
+        for (i, &b) in list.iter().enumerate() {
+            let b = b as usize;
+            let p = data.as_ptr().add(b * d * LANES);
+            let init = _mm512_loadu_ps(norms.as_ptr().add(b * LANES));
+            let mut acc = [init; Q];
+            for k in 0..d {
+                let row = _mm512_loadu_ps(p.add(k * LANES));
+                for j in 0..Q {
+                    acc[j] = _mm512_fmadd_ps(_mm512_set1_ps(*q[j].add(k)), row, acc[j]);
+                }
+            }
+            let out = scores.as_mut_ptr().add(i * stride + first);
+            for j in 0..Q {
+                _mm512_storeu_ps((*out.add(j)).as_mut_ptr(), acc[j]);
+                low[j] = _mm512_min_ps(low[j], acc[j]);
+            }
+        }
+        for j in 0..Q {
+            mins[j] = _mm512_reduce_min_ps(low[j]);
+        }
+    }
+}
+
+/// [`Kernel::arg_min_blocks`] for `Q` queries: per query a vector of lane minima and
+/// one of the blocks they came from (the first block on ties), then the first lane of
+/// the smallest.
+///
+/// # Safety
+/// AVX-512F and the lengths checked by [`Avx512::arg_min_blocks`], `rows.len() == Q`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn arg_min_avx512<const Q: usize>(
+    rows: &[&[f32]],
+    data: &[f32],
+    norms: &[f32],
+    out: &mut [(f32, u32)],
+) {
+    use std::arch::x86_64::*;
+    let d = rows[0].len();
+    // SAFETY: guaranteed by the caller.
+    unsafe {
+        let mut best = [_mm512_set1_ps(f32::INFINITY); Q];
+        let mut from = [_mm512_setzero_si512(); Q];
+        let mut q = [std::ptr::null::<f32>(); Q];
+        for (p, r) in q.iter_mut().zip(rows) {
+            *p = r.as_ptr();
+        }
+        for b in 0..norms.len() / LANES {
+            let p = data.as_ptr().add(b * d * LANES);
+            let init = _mm512_loadu_ps(norms.as_ptr().add(b * LANES));
+            let mut acc = [init; Q];
+            for k in 0..d {
+                let row = _mm512_loadu_ps(p.add(k * LANES));
+                for j in 0..Q {
+                    acc[j] = _mm512_fmadd_ps(_mm512_set1_ps(*q[j].add(k)), row, acc[j]);
+                }
+            }
+            let here = _mm512_set1_epi32(b as i32);
+            for j in 0..Q {
+                let lower = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(acc[j], best[j]);
+                best[j] = _mm512_mask_mov_ps(best[j], lower, acc[j]);
+                from[j] = _mm512_mask_mov_epi32(from[j], lower, here);
+            }
+        }
+        for j in 0..Q {
+            let m = _mm512_reduce_min_ps(best[j]);
+            let lane = _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(best[j], _mm512_set1_ps(m))
+                .trailing_zeros()
+                .min(LANES as u32 - 1);
+            let mut blocks = [0u32; LANES];
+            _mm512_storeu_si512(blocks.as_mut_ptr().cast(), from[j]);
+            out[j] = (m, blocks[lane as usize] * LANES as u32 + lane);
         }
     }
 }
