@@ -331,11 +331,12 @@ impl Birch {
             ));
         }
         let index = self.index();
-        // At least two tiles per thread, so that a small batch still uses every core.
-        let tile = index
-            .tile_size()
-            .min(n.div_ceil(2 * rayon::current_num_threads()))
-            .max(1);
+        // At least two tiles per thread, so that a small batch still uses every core,
+        // and whole rounds of tiles, so that no thread is left with one more tile than
+        // the others at the end (60 000 queries in tiles of 4 096 are 15 tiles).
+        let threads = rayon::current_num_threads().max(1);
+        let tile = index.tile_size().min(n.div_ceil(2 * threads)).max(1);
+        let tile = n.div_ceil(n.div_ceil(tile).next_multiple_of(threads)).max(1);
         let mut out = vec![(0u32, 0.0f32); n];
         // Each tile checks its own queries, in parallel and while it reads them anyway
         // (checked up front, in one thread, they were ≈ 5 % of a search).

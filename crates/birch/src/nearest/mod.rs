@@ -849,7 +849,7 @@ const MAX_ROWS: usize = if GROUP > cells::CELL_ROWS {
 };
 
 /// Queries per tile when cells take queries.
-const CELL_TILE: usize = 4096;
+const CELL_TILE: usize = 2048;
 
 /// The `‖q‖²` and rounding margin of each query of a tile into `s`.
 #[inline(always)]
