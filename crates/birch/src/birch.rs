@@ -305,7 +305,9 @@ impl Birch {
             return Ok(None);
         }
         let mut out = [(0, 0.0)];
-        self.index()
+        // Finite: checked above.
+        let _ = self
+            .index()
             .nearest_tile(query, &mut out, &mut Scratch::default());
         Ok(Some((out[0].0, out[0].1 as f32)))
     }
@@ -336,7 +338,9 @@ impl Birch {
         // the others at the end (60 000 queries in tiles of 4 096 are 15 tiles).
         let threads = rayon::current_num_threads().max(1);
         let tile = index.tile_size().min(n.div_ceil(2 * threads)).max(1);
-        let tile = n.div_ceil(n.div_ceil(tile).next_multiple_of(threads)).max(1);
+        let tile = n
+            .div_ceil(n.div_ceil(tile).next_multiple_of(threads))
+            .max(1);
         let mut out = vec![(0u32, 0.0f32); n];
         // Each tile checks its own queries, in parallel and while it reads them anyway
         // (checked up front, in one thread, they were ≈ 5 % of a search).
@@ -346,12 +350,11 @@ impl Birch {
             .for_each_init(
                 || (Scratch::default(), Vec::new()),
                 |(scratch, found), (out, qs)| {
-                    if !all_finite(qs) {
+                    found.resize(out.len(), (0, 0.0));
+                    if !index.nearest_tile(qs, found, scratch) {
                         non_finite.store(true, Ordering::Relaxed);
                         return;
                     }
-                    found.resize(out.len(), (0, 0.0));
-                    index.nearest_tile(qs, found, scratch);
                     for (o, &(i, d)) in out.iter_mut().zip(found.iter()) {
                         *o = (i as u32, d as f32);
                     }

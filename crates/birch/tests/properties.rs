@@ -83,6 +83,20 @@ fn bad_samples_are_refused_and_change_nothing() {
     assert_eq!(m, before, "a refused batch inserts nothing");
     assert!(m.nearest(&[0.0, f32::NAN, 0.0]).is_err());
     assert!(m.nearest_batch(&[0.0; 5]).is_err());
+    // A bad row deep in a batch of many tiles (each tile checks its own rows), and a
+    // finite row whose squared norm overflows f32, which is a valid query.
+    let mut batch = vec![0.5f32; 3 * 9000];
+    batch[3 * 8321 + 2] = f32::NAN;
+    assert!(matches!(
+        m.nearest_batch(&batch),
+        Err(BirchError::NonFinite { index: 2, .. })
+    ));
+    batch[3 * 8321 + 2] = f32::NEG_INFINITY;
+    assert!(m.nearest_batch(&batch).is_err());
+    batch[3 * 8321 + 2] = 3e19;
+    let answers = m.nearest_batch(&batch).unwrap();
+    assert!(answers.iter().all(|&(i, _)| i == 0));
+    assert!(answers[8321].1 > 2.9e19);
     assert!(Birch::new(0, BirchParams::default()).is_err());
     assert!(Birch::new(2, params(0.0, 50)).is_err());
     assert!(Birch::new(2, params(0.5, 1)).is_err());

@@ -173,16 +173,19 @@ impl NearestIndex {
                 };
                 s.group_of.extend(best[..n].iter().map(|&(_, g)| g));
             }
+            bucket(
+                &s.group_of,
+                self.groups.len(),
+                &mut s.order,
+                &mut s.starts,
+                &mut s.next,
+            );
         } else {
-            s.group_of.resize(n_queries, 0);
+            s.order.clear();
+            s.order.extend(0..n_queries as u32);
+            s.starts.clear();
+            s.starts.extend([0, n_queries as u32]);
         }
-        bucket(
-            &s.group_of,
-            self.groups.len(),
-            &mut s.order,
-            &mut s.starts,
-            &mut s.next,
-        );
 
         // 2. Within its group, the leaf whose ball centre is nearest; the query stays
         //    in the leaf's cell if it lies within the leaf's reach.

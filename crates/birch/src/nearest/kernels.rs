@@ -650,17 +650,27 @@ unsafe fn group_avx2<const Q: usize>(
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-fn search_avx512(index: &NearestIndex, q: &[f32], out: &mut [(usize, f64)], s: &mut Scratch) {
+fn search_avx512(
+    index: &NearestIndex,
+    q: &[f32],
+    out: &mut [(usize, f64)],
+    s: &mut Scratch,
+) -> bool {
     index.search::<Avx512>(q, out, s)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn search_avx2(index: &NearestIndex, q: &[f32], out: &mut [(usize, f64)], s: &mut Scratch) {
+fn search_avx2(index: &NearestIndex, q: &[f32], out: &mut [(usize, f64)], s: &mut Scratch) -> bool {
     index.search::<Avx2>(q, out, s)
 }
 
-pub(super) fn dispatch(index: &NearestIndex, q: &[f32], out: &mut [(usize, f64)], s: &mut Scratch) {
+pub(super) fn dispatch(
+    index: &NearestIndex,
+    q: &[f32],
+    out: &mut [(usize, f64)],
+    s: &mut Scratch,
+) -> bool {
     match crate::simd::selected() {
         // SAFETY: `selected` returns a kernel only when the CPU supports it.
         #[cfg(target_arch = "x86_64")]

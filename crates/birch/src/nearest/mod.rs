@@ -514,14 +514,17 @@ impl NearestIndex {
         (40_000 / per_query.max(1)).clamp(8, 4096)
     }
 
-    /// Nearest centres to a tile of queries (row-major, each finite, `dim` long):
-    /// `out[t]` = (index, Euclidean distance). The index must not be empty.
+    /// Nearest centres to a tile of queries (row-major, `dim` long): `out[t]` =
+    /// (index, Euclidean distance). The index must not be empty. `false`, with `out`
+    /// left as it was, when a query is not finite (checked here, where the tile is
+    /// read anyway: a separate pass over the batch was ≈ 5 % of a search).
+    #[must_use]
     pub(crate) fn nearest_tile(
         &self,
         queries: &[f32],
         out: &mut [(usize, f64)],
         scratch: &mut Scratch,
-    ) {
+    ) -> bool {
         kernels::dispatch(self, queries, out, scratch)
     }
 
@@ -533,15 +536,18 @@ impl NearestIndex {
         queries: &[f32],
         out: &mut [(usize, f64)],
         s: &mut Scratch,
-    ) {
+    ) -> bool {
+        if !prepare(self, queries, s) {
+            return false;
+        }
         if !self.cells_on() {
-            return self.search_tile::<K>(queries, out, s);
+            self.search_tile::<K>(queries, out, s);
+            return true;
         }
         let dim = self.dim;
-        prepare(self, queries, s);
         self.search_cells::<K>(queries, out, s);
         if s.rest.is_empty() {
-            return;
+            return true;
         }
         let rest = std::mem::take(&mut s.rest);
         let mut rows = std::mem::take(&mut s.rest_rows);
@@ -562,6 +568,7 @@ impl NearestIndex {
         s.rest = rest;
         s.rest_rows = rows;
         s.rest_out = found;
+        true
     }
 
     /// The general search: branch and bound over group and leaf balls.
@@ -851,14 +858,19 @@ const MAX_ROWS: usize = if GROUP > cells::CELL_ROWS {
 /// Queries per tile when cells take queries.
 const CELL_TILE: usize = 2048;
 
-/// The `‖q‖²` and rounding margin of each query of a tile into `s`.
+/// The `‖q‖²` and rounding margin of each query of a tile into `s`; `false` if a
+/// query is not finite (then `‖q‖²` is not either, or overflowed).
 #[inline(always)]
-fn prepare(index: &NearestIndex, queries: &[f32], s: &mut Scratch) {
+fn prepare(index: &NearestIndex, queries: &[f32], s: &mut Scratch) -> bool {
     let dim = index.dim;
     s.qn.clear();
     s.margin.clear();
+    let mut finite = true;
     for q in queries.chunks_exact(dim) {
         let qn = sq_norm_f32(q);
+        if !qn.is_finite() {
+            finite &= q.iter().all(|x| x.is_finite());
+        }
         s.qn.push(qn);
         // Rounding of ‖c‖² − 2q·c in f32 stays below (dim + 2)·u·(‖q‖² + ‖c‖²)
         // with the unit roundoff u = 2⁻²⁴; take 4× that. (It also covers rounding
@@ -867,6 +879,7 @@ fn prepare(index: &NearestIndex, queries: &[f32], s: &mut Scratch) {
             4.0 * (dim as f32 + 4.0) * f32::EPSILON * (qn + index.max_sq_norm) + f32::MIN_POSITIVE,
         );
     }
+    finite
 }
 
 /// The rows of the given queries of a tile (at most `N`).
