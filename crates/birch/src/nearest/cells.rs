@@ -17,6 +17,8 @@
 //! every centre within the margin of the best f32 score is re-scored in f64 (ties to
 //! the lowest index).
 
+use rayon::prelude::*;
+
 use super::kernels::Kernel;
 use super::{dist2_f64, group_rows, NearestIndex, Scratch, LANES};
 
@@ -59,80 +61,66 @@ impl Cells {
         let groups: Vec<(Vec<f64>, f64)> = (0..index.groups.len())
             .map(|g| {
                 let ball = lane_vector(&index.group_data, dim, g / LANES, g % LANES);
-                (ball, f64::from(index.group_radii[g]))
+                stored_ball(ball, index.group_radii[g])
             })
             .collect();
         let mut balls: Vec<(Vec<f64>, f64)> = vec![(Vec::new(), 0.0); index.leaves.len()];
         for group in &index.groups {
             for (i, leaf) in group.leaves.clone().enumerate() {
                 let (block, lane) = (group.balls.start + i / LANES, i % LANES);
-                balls[leaf] = (
+                balls[leaf] = stored_ball(
                     lane_vector(&index.ball_data, dim, block, lane),
-                    f64::from(index.ball_radii[block * LANES + lane]),
+                    index.ball_radii[block * LANES + lane],
                 );
             }
         }
-        let center = |block: usize, lane: usize| {
-            let at = (block * LANES + lane) * dim;
-            &index.centers64[at..at + dim]
-        };
         let mut cells = Cells {
             reach2: Vec::with_capacity(index.leaves.len()),
             spans: Vec::with_capacity(index.leaves.len()),
             blocks: Vec::new(),
             taking: 0,
         };
-        for (leaf, (m, _)) in index.leaves.iter().zip(&balls) {
-            let (mut near, mut far) = (f64::INFINITY, 0.0f64);
-            for block in leaf.blocks.clone() {
-                for lane in 0..index.blocks[block].len {
-                    let d = dist2_f64(m, center(block, lane)).sqrt();
-                    near = near.min(d);
-                    far = far.max(d);
-                }
-            }
-            let radius = REACH_FACTOR * far;
-            let reach = (2.0 * radius + near) * (1.0 + 1e-9);
-            // Balls skip only when clearly out of reach: their centres were rounded
-            // to f32 after their radii were taken.
-            let out_of_reach = |(c, r): &(Vec<f64>, f64)| {
-                let d = dist2_f64(m, c).sqrt();
-                d - r > reach + 1e-5 * (d + r + reach)
-            };
-            let start = cells.blocks.len();
-            let mut fits = radius > 0.0;
-            'groups: for (group, ball) in index.groups.iter().zip(&groups) {
-                if !fits {
-                    break;
-                }
-                if out_of_reach(ball) {
-                    continue;
-                }
-                for other in group.leaves.clone() {
-                    if out_of_reach(&balls[other]) {
-                        continue;
-                    }
-                    for block in index.leaves[other].blocks.clone() {
-                        let within = (0..index.blocks[block].len)
-                            .any(|lane| dist2_f64(m, center(block, lane)).sqrt() <= reach);
-                        if within {
-                            cells.blocks.push(block as u32);
-                            if cells.blocks.len() - start > cap {
-                                fits = false;
-                                continue 'groups;
-                            }
-                        }
-                    }
-                }
-            }
-            if fits {
-                let r2 = radius * radius * (1.0 - 1e-6);
-                cells.reach2.push(r2 as f32 * (1.0 - 1e-6));
-            } else {
-                cells.blocks.truncate(start);
-                cells.reach2.push(f32::NEG_INFINITY);
-            }
-            cells.spans.push((start as u32, cells.blocks.len() as u32));
+        // In parallel: at 300 000 subclusters in 9 476 leaves and 593 groups the cells
+        // are half of building the index. First each leaf's reach, then the groups
+        // that some leaf of each group can reach (so that a leaf looks at the balls of
+        // those only), then each leaf's cell.
+        let shapes: Vec<Shape> = (0..index.leaves.len())
+            .into_par_iter()
+            .map(|leaf| Shape::of(index, leaf, &balls[leaf].0))
+            .collect();
+        let near_groups: Vec<Vec<usize>> = index
+            .groups
+            .par_iter()
+            .zip(&groups)
+            .map(|(group, (c, r))| {
+                let most = shapes[group.leaves.clone()]
+                    .iter()
+                    .fold(0.0f64, |a, s| a.max(s.reach));
+                (0..groups.len())
+                    .filter(|&h| {
+                        let (ch, rh) = &groups[h];
+                        let d = dist2_f64(c, ch).sqrt();
+                        d - r - rh <= most + 1e-5 * (d + r + rh + most)
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut group_of = vec![0usize; index.leaves.len()];
+        for (g, group) in index.groups.iter().enumerate() {
+            group_of[group.leaves.clone()].fill(g);
+        }
+        let lists: Vec<(f32, Vec<u32>)> = (0..index.leaves.len())
+            .into_par_iter()
+            .map(|leaf| {
+                let near = &near_groups[group_of[leaf]];
+                cell_of(index, leaf, shapes[leaf], near, &groups, &balls, cap)
+            })
+            .collect();
+        for (reach2, list) in lists {
+            let start = cells.blocks.len() as u32;
+            cells.blocks.extend_from_slice(&list);
+            cells.reach2.push(reach2);
+            cells.spans.push((start, cells.blocks.len() as u32));
         }
         cells.taking = cells.reach2.iter().filter(|&&r| r > 0.0).count();
         cells
@@ -142,6 +130,98 @@ impl Cells {
     pub(super) fn taking(&self) -> usize {
         self.taking
     }
+}
+
+/// A ball as the index stores it (centre rounded to f32 after its radius was taken),
+/// its radius grown by the rounding, so that it still holds every centre it held.
+fn stored_ball(centre: Vec<f64>, radius: f32) -> (Vec<f64>, f64) {
+    let norm = dist2_f64(&centre, &vec![0.0; centre.len()]).sqrt();
+    (centre, f64::from(radius) + norm * f64::from(f32::EPSILON))
+}
+
+/// Exact centre `lane` of block `block` of `index`.
+fn centre(index: &NearestIndex, block: usize, lane: usize) -> &[f64] {
+    let at = (block * LANES + lane) * index.dim;
+    &index.centers64[at..at + index.dim]
+}
+
+/// A leaf's ball of queries `R` and how far from its ball centre the nearest centre of
+/// any of them can lie.
+#[derive(Debug, Clone, Copy)]
+struct Shape {
+    radius: f64,
+    reach: f64,
+}
+
+impl Shape {
+    /// `R` is [`REACH_FACTOR`] times the leaf's farthest centre from `m`; the reach is
+    /// `2R + d`, `d` the nearest.
+    fn of(index: &NearestIndex, leaf: usize, m: &[f64]) -> Shape {
+        let (mut near, mut far) = (f64::INFINITY, 0.0f64);
+        for block in index.leaves[leaf].blocks.clone() {
+            for lane in 0..index.blocks[block].len {
+                let d = dist2_f64(m, centre(index, block, lane)).sqrt();
+                near = near.min(d);
+                far = far.max(d);
+            }
+        }
+        let radius = REACH_FACTOR * far;
+        Shape {
+            radius,
+            reach: (2.0 * radius + near) * (1.0 + 1e-9),
+        }
+    }
+}
+
+/// The cell of leaf `leaf`: `R²` (−∞ when it takes no queries) and its blocks, from
+/// the groups `near` (the only ones its leaves can reach).
+fn cell_of(
+    index: &NearestIndex,
+    leaf: usize,
+    Shape { radius, reach }: Shape,
+    near: &[usize],
+    groups: &[(Vec<f64>, f64)],
+    balls: &[(Vec<f64>, f64)],
+    cap: usize,
+) -> (f32, Vec<u32>) {
+    if radius <= 0.0 {
+        return (f32::NEG_INFINITY, Vec::new());
+    }
+    let m = &balls[leaf].0;
+    // Room for the rounding of the f64 distances.
+    let slack = |d: f64, r: f64| 1e-5 * (d + r + reach);
+    let out_of_reach = |(c, r): &(Vec<f64>, f64)| {
+        let d = dist2_f64(m, c).sqrt();
+        d - r > reach + slack(d, *r)
+    };
+    let mut list = Vec::new();
+    for &g in near {
+        if out_of_reach(&groups[g]) {
+            continue;
+        }
+        for other in index.groups[g].leaves.clone() {
+            let (c, r) = &balls[other];
+            let d = dist2_f64(m, c).sqrt();
+            if d - r > reach + slack(d, *r) {
+                continue;
+            }
+            // A leaf wholly within reach needs no look at its centres.
+            let whole = d + r + slack(d, *r) <= reach;
+            for block in index.leaves[other].blocks.clone() {
+                let within = whole
+                    || (0..index.blocks[block].len)
+                        .any(|lane| dist2_f64(m, centre(index, block, lane)).sqrt() <= reach);
+                if within {
+                    list.push(block as u32);
+                    if list.len() > cap {
+                        return (f32::NEG_INFINITY, Vec::new());
+                    }
+                }
+            }
+        }
+    }
+    let r2 = radius * radius * (1.0 - 1e-6);
+    (r2 as f32 * (1.0 - 1e-6), list)
 }
 
 impl NearestIndex {
