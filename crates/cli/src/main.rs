@@ -242,6 +242,11 @@ fn init_dds_log() {
     }
 }
 
+/// mimalloc rather than the system allocator: BIRCH insertion allocates and frees per
+/// subcluster (glibc's malloc and free were ≈ 14 % of an insertion, and page faults 5 %).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     init_dds_log();
     let cli = Cli::parse();
