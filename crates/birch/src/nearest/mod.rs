@@ -74,7 +74,7 @@ struct Group {
 pub struct NearestIndex {
     dim: usize,
     len: usize,
-    /// Per block: `dim × LANES` values, dimension-major.
+    /// Per block: `dim × LANES` values `−2·c`, dimension-major ([`push_block`]).
     block_data: Vec<f32>,
     /// Per block: `‖c‖²` of each lane (+∞ for padding).
     block_norms: Vec<f32>,
