@@ -10,24 +10,6 @@ use trav_birch::simd::{self, Kernel};
 use trav_birch::synthetic::{blob_centers, blob_samples, Rng};
 use trav_birch::{Birch, BirchParams};
 
-/// Every answer is the exhaustive search's nearest (or as near, on a tie) at its
-/// distance.
-fn assert_exact(what: &str, m: &Birch, queries: &[f32]) -> Vec<(u32, f32)> {
-    let (dim, centers) = (m.dim(), m.centers());
-    let answers = m.nearest_batch(queries).unwrap();
-    for (q, &(i, d)) in queries.chunks(dim).zip(&answers) {
-        let (bi, bd) = common::brute_nearest(&centers, dim, q);
-        let got = &centers[i as usize * dim..(i as usize + 1) * dim];
-        let (_, got) = common::brute_nearest(got, dim, q);
-        assert!(
-            i as usize == bi || got == bd,
-            "{what}: got {i} at {got}, nearest is {bi} at {bd}"
-        );
-        assert!((f64::from(d) - bd.sqrt()).abs() <= 1e-5 * (1.0 + bd.sqrt()));
-    }
-    answers
-}
-
 #[test]
 fn cells_answer_as_the_exhaustive_search() {
     // Overlapping blobs: a query's nearest centre often lies in a neighbouring blob,
@@ -93,7 +75,7 @@ fn cells_answer_as_the_exhaustive_search() {
             for cells in [true, false] {
                 nearest::use_cells(cells);
                 let what = format!("{name}, {kernel:?}, cells {cells}");
-                let answers = assert_exact(&what, m, queries);
+                let answers = common::assert_nearest_exact(&what, m, queries);
                 // The same answers, bit for bit, whichever path and kernel.
                 let reference = reference.get_or_insert_with(|| answers.clone());
                 assert_eq!(&answers, reference, "{what}");

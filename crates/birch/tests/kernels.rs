@@ -19,23 +19,6 @@ fn fit(dim: usize, samples: &[f32], threshold: f64, branching_factor: usize) -> 
     m
 }
 
-/// Every answer of `model` (searched with `kernel`) is the exhaustive search's nearest,
-/// with its distance.
-fn assert_nearest_exact(kernel: Kernel, model: &Birch, queries: &[f32]) {
-    let (dim, centers) = (model.dim(), model.centers());
-    for (q, (i, d)) in queries
-        .chunks(dim)
-        .zip(model.nearest_batch(queries).unwrap())
-    {
-        let (bi, bd) = common::brute_nearest(&centers, dim, q);
-        assert_eq!(i as usize, bi, "{kernel:?}: wrong nearest");
-        assert!(
-            (f64::from(d) - bd.sqrt()).abs() < 1e-4,
-            "{kernel:?}: wrong distance"
-        );
-    }
-}
-
 #[test]
 fn all_kernels_agree_with_brute_force() {
     let mut rng = Rng::new(7);
@@ -62,8 +45,8 @@ fn all_kernels_agree_with_brute_force() {
             "{kernel:?} (selected {:?}) builds another tree",
             simd::selected()
         );
-        assert_nearest_exact(kernel, &model, &queries);
-        assert_nearest_exact(kernel, &grouped, &grouped_queries);
+        common::assert_nearest_exact(&format!("{kernel:?}"), &model, &queries);
+        common::assert_nearest_exact(&format!("{kernel:?}"), &grouped, &grouped_queries);
     }
     simd::force(Kernel::Auto);
 }

@@ -263,17 +263,7 @@ proptest! {
 /// Every answer of `nearest_batch` is the exhaustive f64 search's (the same subcluster,
 /// or one exactly as near), with its distance.
 fn assert_nearest_exact(m: &Birch, queries: &[f32]) {
-    let (dim, centers) = (m.dim(), m.centers());
-    for (q, (i, d)) in queries.chunks(dim).zip(m.nearest_batch(queries).unwrap()) {
-        let (bi, bd) = common::brute_nearest(&centers, dim, q);
-        let got = &centers[i as usize * dim..(i as usize + 1) * dim];
-        let (_, got) = common::brute_nearest(got, dim, q);
-        assert!(
-            i as usize == bi || got == bd,
-            "query {q:?}: got {i} at {got}, nearest is {bi} at {bd}"
-        );
-        assert!((f64::from(d) - bd.sqrt()).abs() <= 1e-5 * (1.0 + bd.sqrt()));
-    }
+    common::assert_nearest_exact("", m, queries);
 }
 
 /// Many small leaves in 2-D: queries near leaf borders need the branch-and-bound to

@@ -2,6 +2,25 @@
 
 use super::{dist2_query_f64, NearestIndex, Scratch, LANES, MAX_ROWS};
 
+/// `f::<Q>(args)` for `Q` = `n` from 1 to 8 (nothing for any other `n`): each kernel
+/// is compiled for every number of queries a pass can hold, so that its
+/// accumulators stay in registers.
+macro_rules! unrolled {
+    ($n:expr, $f:ident($($arg:expr),*)) => {
+        match $n {
+            8 => $f::<8>($($arg),*),
+            7 => $f::<7>($($arg),*),
+            6 => $f::<6>($($arg),*),
+            5 => $f::<5>($($arg),*),
+            4 => $f::<4>($($arg),*),
+            3 => $f::<3>($($arg),*),
+            2 => $f::<2>($($arg),*),
+            1 => $f::<1>($($arg),*),
+            _ => {}
+        }
+    };
+}
+
 /// Scores one block for a group of queries:
 /// `out[j][lane] = norms[lane] + Σ_k rows[j][k] · data[k·16 + lane]`.
 pub(super) trait Kernel {
@@ -204,19 +223,7 @@ impl Kernel for Avx512 {
         check_score_shapes(rows, data, norms, out);
         for (rows, out) in rows.chunks(AVX512_GROUP).zip(out.chunks_mut(AVX512_GROUP)) {
             // SAFETY: lengths checked above; AVX-512F guaranteed by the caller.
-            unsafe {
-                match rows.len() {
-                    8 => group_avx512::<8>(rows, data, norms, out),
-                    7 => group_avx512::<7>(rows, data, norms, out),
-                    6 => group_avx512::<6>(rows, data, norms, out),
-                    5 => group_avx512::<5>(rows, data, norms, out),
-                    4 => group_avx512::<4>(rows, data, norms, out),
-                    3 => group_avx512::<3>(rows, data, norms, out),
-                    2 => group_avx512::<2>(rows, data, norms, out),
-                    1 => group_avx512::<1>(rows, data, norms, out),
-                    _ => {}
-                }
-            }
+            unsafe { unrolled!(rows.len(), group_avx512(rows, data, norms, out)) }
         }
     }
 
@@ -259,17 +266,7 @@ impl Kernel for Avx512 {
             // SAFETY: lengths checked above; AVX-512F guaranteed by the caller.
             unsafe {
                 let at = (&mut *scores, first, stride);
-                match rows.len() {
-                    8 => list_avx512::<8>(rows, list, (data, norms), at, mins),
-                    7 => list_avx512::<7>(rows, list, (data, norms), at, mins),
-                    6 => list_avx512::<6>(rows, list, (data, norms), at, mins),
-                    5 => list_avx512::<5>(rows, list, (data, norms), at, mins),
-                    4 => list_avx512::<4>(rows, list, (data, norms), at, mins),
-                    3 => list_avx512::<3>(rows, list, (data, norms), at, mins),
-                    2 => list_avx512::<2>(rows, list, (data, norms), at, mins),
-                    1 => list_avx512::<1>(rows, list, (data, norms), at, mins),
-                    _ => {}
-                }
+                unrolled!(rows.len(), list_avx512(rows, list, (data, norms), at, mins))
             }
         }
     }
@@ -288,19 +285,7 @@ impl Kernel for Avx512 {
         );
         for (rows, out) in rows.chunks(AVX512_GROUP).zip(out.chunks_mut(AVX512_GROUP)) {
             // SAFETY: lengths checked above; AVX-512F guaranteed by the caller.
-            unsafe {
-                match rows.len() {
-                    8 => arg_min_avx512::<8>(rows, data, norms, out),
-                    7 => arg_min_avx512::<7>(rows, data, norms, out),
-                    6 => arg_min_avx512::<6>(rows, data, norms, out),
-                    5 => arg_min_avx512::<5>(rows, data, norms, out),
-                    4 => arg_min_avx512::<4>(rows, data, norms, out),
-                    3 => arg_min_avx512::<3>(rows, data, norms, out),
-                    2 => arg_min_avx512::<2>(rows, data, norms, out),
-                    1 => arg_min_avx512::<1>(rows, data, norms, out),
-                    _ => {}
-                }
-            }
+            unsafe { unrolled!(rows.len(), arg_min_avx512(rows, data, norms, out)) }
         }
     }
 
@@ -555,17 +540,7 @@ impl Kernel for Avx2 {
         check_score_shapes(rows, data, norms, out);
         for (rows, out) in rows.chunks(AVX2_GROUP).zip(out.chunks_mut(AVX2_GROUP)) {
             // SAFETY: lengths checked above; AVX2 and FMA guaranteed by the caller.
-            unsafe {
-                match rows.len() {
-                    6 => group_avx2::<6>(rows, data, norms, out),
-                    5 => group_avx2::<5>(rows, data, norms, out),
-                    4 => group_avx2::<4>(rows, data, norms, out),
-                    3 => group_avx2::<3>(rows, data, norms, out),
-                    2 => group_avx2::<2>(rows, data, norms, out),
-                    1 => group_avx2::<1>(rows, data, norms, out),
-                    _ => {}
-                }
-            }
+            unsafe { unrolled!(rows.len(), group_avx2(rows, data, norms, out)) }
         }
     }
 
