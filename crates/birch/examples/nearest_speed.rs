@@ -60,10 +60,11 @@ fn main() -> Result<(), Error> {
     times.sort_by(f64::total_cmp);
     let median = times[times.len() / 2];
     println!(
-        "threshold {threshold}: {} subclusters, {} leaves in {} groups, {} queries: median {:.2} ms ({:.3e} /s), answers {check:016x}, index built in {build_ms:.2} ms",
+        "threshold {threshold}: {} subclusters, {} leaves in {} groups (scan {}), {} queries: median {:.2} ms ({:.3e} /s), answers {check:016x}, index built in {build_ms:.2} ms",
         model.len(),
         model.index().leaves(),
         model.index().groups(),
+        model.index().scans_every_block(),
         queries.len() / dim,
         median * 1e3,
         (queries.len() / dim) as f64 / median

@@ -1,6 +1,7 @@
 //! The cell search (queries that lie near a leaf scored against that leaf's list of
-//! blocks, without bounds) answers as the exhaustive search, on every kernel, and as
-//! the general search does without it. (One test in its own binary: forcing a kernel
+//! blocks, without bounds) and the scan of every block (where balls prune little)
+//! answer as the exhaustive search, on every kernel, and as the branch and bound does
+//! without them. (One test in its own binary: forcing a kernel
 //! or switching the cells off is process-wide.)
 
 mod common;
@@ -68,13 +69,41 @@ fn cells_answer_as_the_exhaustive_search() {
         .map(|i| (i.wrapping_mul(40_503) % 10_007) as f32 * 0.001)
         .collect();
 
-    for (name, m, queries) in [("blobs", &m, &queries), ("flat", &flat, &flat_queries)] {
+    // Uniform in 32-d: the balls prune little, so the queries no cell takes score every
+    // block (scan.rs) instead of the branch and bound.
+    let uniform = |n: usize, rng: &mut Rng| -> Vec<f32> {
+        (0..n * 32).map(|_| rng.uniform() as f32).collect()
+    };
+    let mut spread = Birch::new(
+        32,
+        BirchParams {
+            threshold: 0.9,
+            ..BirchParams::default()
+        },
+    )
+    .unwrap();
+    spread.insert_batch(&uniform(4_000, &mut rng)).unwrap();
+    assert!(
+        spread.index().scans_every_block(),
+        "{} subclusters",
+        spread.len()
+    );
+    assert!(!m.index().scans_every_block());
+    let spread_queries = uniform(1_000, &mut rng);
+
+    let cases = [
+        ("blobs", &m, &queries),
+        ("flat", &flat, &flat_queries),
+        ("uniform", &spread, &spread_queries),
+    ];
+    for (name, m, queries) in cases {
         let mut reference = None;
         for kernel in [Kernel::Auto, Kernel::Avx2, Kernel::Portable] {
             simd::force(kernel);
-            for cells in [true, false] {
+            for (cells, scan) in [(true, true), (false, true), (true, false), (false, false)] {
                 nearest::use_cells(cells);
-                let what = format!("{name}, {kernel:?}, cells {cells}");
+                nearest::use_scan(scan);
+                let what = format!("{name}, {kernel:?}, cells {cells}, scan {scan}");
                 let answers = common::assert_nearest_exact(&what, m, queries);
                 // The same answers, bit for bit, whichever path and kernel.
                 let reference = reference.get_or_insert_with(|| answers.clone());
@@ -83,5 +112,6 @@ fn cells_answer_as_the_exhaustive_search() {
         }
     }
     nearest::use_cells(true);
+    nearest::use_scan(true);
     simd::force(Kernel::Auto);
 }

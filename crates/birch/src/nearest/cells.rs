@@ -20,7 +20,7 @@
 use rayon::prelude::*;
 
 use super::kernels::Kernel;
-use super::{dist2_f64, group_rows, NearestIndex, Scratch, LANES};
+use super::{dist2_f64, group_rows, Ball, NearestIndex, Scratch, LANES};
 
 /// A leaf takes the queries within this many times its centres' reach (from its ball
 /// centre): the queries of its cluster, mostly, while its cell stays that cluster.
@@ -54,26 +54,10 @@ fn lane_vector(data: &[f32], dim: usize, block: usize, lane: usize) -> Vec<f64> 
 impl Cells {
     /// The cells of every leaf of `index` (built but for its cells).
     pub(super) fn build(index: &NearestIndex) -> Cells {
-        let dim = index.dim;
         // A cell larger than this is left to the general search, which bounds its
         // leaves query by query.
         let cap = (index.blocks.len() / 4).max(16);
-        let groups: Vec<(Vec<f64>, f64)> = (0..index.groups.len())
-            .map(|g| {
-                let ball = lane_vector(&index.group_data, dim, g / LANES, g % LANES);
-                stored_ball(ball, index.group_radii[g])
-            })
-            .collect();
-        let mut balls: Vec<(Vec<f64>, f64)> = vec![(Vec::new(), 0.0); index.leaves.len()];
-        for group in &index.groups {
-            for (i, leaf) in group.leaves.clone().enumerate() {
-                let (block, lane) = (group.balls.start + i / LANES, i % LANES);
-                balls[leaf] = stored_ball(
-                    lane_vector(&index.ball_data, dim, block, lane),
-                    index.ball_radii[block * LANES + lane],
-                );
-            }
-        }
+        let (groups, balls) = stored_balls(index);
         let mut cells = Cells {
             reach2: Vec::with_capacity(index.leaves.len()),
             spans: Vec::with_capacity(index.leaves.len()),
@@ -132,9 +116,32 @@ impl Cells {
     }
 }
 
+/// The group balls and leaf balls of `index` as it stores them (centres in f64, exact;
+/// radii grown by the rounding of the centres, see [`stored_ball`]).
+pub(super) fn stored_balls(index: &NearestIndex) -> (Vec<Ball>, Vec<Ball>) {
+    let dim = index.dim;
+    let groups: Vec<Ball> = (0..index.groups.len())
+        .map(|g| {
+            let ball = lane_vector(&index.group_data, dim, g / LANES, g % LANES);
+            stored_ball(ball, index.group_radii[g])
+        })
+        .collect();
+    let mut balls: Vec<Ball> = vec![(Vec::new(), 0.0); index.leaves.len()];
+    for group in &index.groups {
+        for (i, leaf) in group.leaves.clone().enumerate() {
+            let (block, lane) = (group.balls.start + i / LANES, i % LANES);
+            balls[leaf] = stored_ball(
+                lane_vector(&index.ball_data, dim, block, lane),
+                index.ball_radii[block * LANES + lane],
+            );
+        }
+    }
+    (groups, balls)
+}
+
 /// A ball as the index stores it (centre rounded to f32 after its radius was taken),
 /// its radius grown by the rounding, so that it still holds every centre it held.
-fn stored_ball(centre: Vec<f64>, radius: f32) -> (Vec<f64>, f64) {
+fn stored_ball(centre: Vec<f64>, radius: f32) -> Ball {
     let norm = dist2_f64(&centre, &vec![0.0; centre.len()]).sqrt();
     (centre, f64::from(radius) + norm * f64::from(f32::EPSILON))
 }
@@ -180,8 +187,8 @@ fn cell_of(
     leaf: usize,
     Shape { radius, reach }: Shape,
     near: &[usize],
-    groups: &[(Vec<f64>, f64)],
-    balls: &[(Vec<f64>, f64)],
+    groups: &[Ball],
+    balls: &[Ball],
     cap: usize,
 ) -> (f32, Vec<u32>) {
     if radius <= 0.0 {
@@ -190,7 +197,7 @@ fn cell_of(
     let m = &balls[leaf].0;
     // Room for the rounding of the f64 distances.
     let slack = |d: f64, r: f64| 1e-5 * (d + r + reach);
-    let out_of_reach = |(c, r): &(Vec<f64>, f64)| {
+    let out_of_reach = |(c, r): &Ball| {
         let d = dist2_f64(m, c).sqrt();
         d - r > reach + slack(d, *r)
     };

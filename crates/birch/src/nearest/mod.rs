@@ -34,12 +34,19 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use crate::cf::{sum4, ClusteringFeature};
 
 static CELLS_ON: AtomicBool = AtomicBool::new(true);
+static SCAN_ON: AtomicBool = AtomicBool::new(true);
 
 /// Switches the cell search off (`false`) or back on for the whole process, so that
 /// tests and benchmarks can compare it with the general search alone.
 #[doc(hidden)]
 pub fn use_cells(on: bool) {
     CELLS_ON.store(on, Ordering::Relaxed);
+}
+
+/// Switches the scan of every block (`scan.rs`) off or back on for the whole process.
+#[doc(hidden)]
+pub fn use_scan(on: bool) {
+    SCAN_ON.store(on, Ordering::Relaxed);
 }
 
 const LANES: usize = 16;
@@ -102,6 +109,11 @@ pub struct NearestIndex {
     max_sq_norm: f32,
     /// Per leaf, the blocks that any query near its centre needs ([`cells`]).
     cells: cells::Cells,
+    /// `0..blocks`: the list of a scan of every block.
+    every_block: Vec<u32>,
+    /// Whether the queries no cell takes score every block ([`scan`]) rather than go
+    /// through the branch and bound.
+    scan_all: bool,
 }
 
 /// Fills `data`/`norms` with one block of up to 16 vectors, dimension-major, stored as
@@ -353,6 +365,8 @@ impl NearestIndex {
             centers64: Vec::new(),
             max_sq_norm: 0.0,
             cells: cells::Cells::default(),
+            every_block: Vec::new(),
+            scan_all: false,
         };
         // The model's numbering: leaf by leaf in the given order.
         let mut numbered: Vec<Vec<(u32, &ClusteringFeature)>> = Vec::with_capacity(leaves.len());
@@ -465,6 +479,8 @@ impl NearestIndex {
             );
         }
         index.cells = cells::Cells::build(&index);
+        index.every_block = (0..index.blocks.len() as u32).collect();
+        index.scan_all = scan::scan_pays(&index, &cells::stored_balls(&index).1);
         index
     }
 
@@ -485,6 +501,29 @@ impl NearestIndex {
     #[doc(hidden)]
     pub fn leaves_taking_queries(&self) -> usize {
         self.cells.taking()
+    }
+
+    /// Whether the queries no cell takes score every block (`scan.rs`).
+    #[doc(hidden)]
+    pub fn scans_every_block(&self) -> bool {
+        self.scan_all
+    }
+
+    /// The search of the queries no cell takes: the scan of every block where the
+    /// balls prune little, the branch and bound elsewhere.
+    #[inline(always)]
+    fn search_rest<K: kernels::Kernel>(
+        &self,
+        queries: &[f32],
+        out: &mut [(usize, f64)],
+        s: &mut Scratch,
+    ) {
+        if self.scan_all && SCAN_ON.load(Ordering::Relaxed) {
+            prepare(self, queries, s);
+            self.scan::<K>(queries, out, s);
+        } else {
+            self.search_tile::<K>(queries, out, s);
+        }
     }
 
     /// Whether the cell search runs: some cell takes queries and it is not switched off.
@@ -541,7 +580,7 @@ impl NearestIndex {
             return false;
         }
         if !self.cells_on() {
-            self.search_tile::<K>(queries, out, s);
+            self.search_rest::<K>(queries, out, s);
             return true;
         }
         let dim = self.dim;
@@ -560,7 +599,7 @@ impl NearestIndex {
         found.resize(rest.len(), (0, 0.0));
         let tile = self.general_tile_size();
         for (qs, found) in rows.chunks(tile * dim).zip(found.chunks_mut(tile)) {
-            self.search_tile::<K>(qs, found, s);
+            self.search_rest::<K>(qs, found, s);
         }
         for (&t, &f) in rest.iter().zip(&found) {
             out[t as usize] = f;
@@ -939,3 +978,4 @@ pub(crate) struct Scratch {
 
 mod cells;
 mod kernels;
+mod scan;
