@@ -345,15 +345,8 @@ impl NearestIndex {
                     let mut found = (usize::MAX, f64::INFINITY);
                     for (i, &block) in blocks.iter().enumerate() {
                         let block = block as usize;
-                        let len = self.blocks[block].len;
-                        let live = if len >= 32 {
-                            u32::MAX
-                        } else {
-                            (1u32 << len) - 1
-                        };
                         let sc = &s.leaf_scores[i * CELL_ROWS + j];
-                        // SAFETY: `dispatch` picked K for this CPU.
-                        let mut near = unsafe { K::le_mask(sc, &limit) } & live;
+                        let mut near = self.near_lanes::<K>(block, sc, &limit);
                         while near != 0 {
                             let lane = near.trailing_zeros() as usize;
                             near &= near - 1;

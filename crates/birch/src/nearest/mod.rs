@@ -610,6 +610,53 @@ impl NearestIndex {
         true
     }
 
+    /// Lanes of `block` whose scores are at most `limit`, as bits (padding lanes never).
+    #[inline(always)]
+    fn near_lanes<K: kernels::Kernel>(
+        &self,
+        block: usize,
+        scores: &[f32; LANES],
+        limit: &[f32; LANES],
+    ) -> u32 {
+        let len = self.blocks[block].len;
+        let live = if len >= 32 {
+            u32::MAX
+        } else {
+            (1u32 << len) - 1
+        };
+        // SAFETY: `dispatch` picked K for this CPU.
+        unsafe { K::le_mask(scores, limit) & live }
+    }
+
+    /// Re-scores in f64 the candidates `(query, lane, f32 score)` still within the
+    /// margin of their query's best f32 score, keeping in `out` each query's nearest
+    /// (squared distance; the lowest index on ties).
+    #[inline(always)]
+    fn rescore<K: kernels::Kernel>(
+        &self,
+        queries: &[f32],
+        candidates: &[(u32, u32, f32)],
+        (best, margin): (&[f32], &[f32]),
+        out: &mut [(usize, f64)],
+    ) {
+        let dim = self.dim;
+        for &(t, at, score) in candidates {
+            let (t, at) = (t as usize, at as usize);
+            if score > best[t] + margin[t] {
+                continue;
+            }
+            let q = &queries[t * dim..(t + 1) * dim];
+            let c = &self.centers64[at * dim..(at + 1) * dim];
+            // SAFETY: `dispatch` picked K for this CPU.
+            let d = unsafe { K::dist2(c, q) };
+            let idx = self.ids[at] as usize;
+            let (bi, bd) = out[t];
+            if d < bd || (d == bd && idx < bi) {
+                out[t] = (idx, d);
+            }
+        }
+    }
+
     /// The general search: branch and bound over group and leaf balls.
     #[inline(always)]
     fn search_tile<K: kernels::Kernel>(
@@ -794,15 +841,8 @@ impl NearestIndex {
                         let limit = &mut member_limit[j as usize];
                         *limit = limit.min(now + qn[t] + m);
                         for (b, block) in blocks.clone().enumerate() {
-                            let info = &self.blocks[block];
                             let sc = &leaf_scores[b * GROUP + jj];
-                            let live = if info.len >= 32 {
-                                u32::MAX
-                            } else {
-                                (1u32 << info.len) - 1
-                            };
-                            // SAFETY: `dispatch` picked K for this CPU.
-                            let mut near = unsafe { K::le_mask(sc, &[now + m; LANES]) } & live;
+                            let mut near = self.near_lanes::<K>(block, sc, &[now + m; LANES]);
                             while near != 0 {
                                 let lane = near.trailing_zeros() as usize;
                                 near &= near - 1;
@@ -822,21 +862,7 @@ impl NearestIndex {
             // 4. Exact re-scoring of this group's candidates that may still be the
             //    nearest, while their centres are still in cache. (A later group can
             //    only lower a best score, so a candidate dropped here stays dropped.)
-            for &(t, at, score) in candidates.iter() {
-                let (t, at) = (t as usize, at as usize);
-                if score > best[t] + margin[t] {
-                    continue;
-                }
-                let q = &queries[t * dim..(t + 1) * dim];
-                let c = &self.centers64[at * dim..(at + 1) * dim];
-                // SAFETY: `dispatch` picked K for this CPU.
-                let d = unsafe { K::dist2(c, q) };
-                let idx = self.ids[at] as usize;
-                let (bi, bd) = out[t];
-                if d < bd || (d == bd && idx < bi) {
-                    out[t] = (idx, d);
-                }
-            }
+            self.rescore::<K>(queries, candidates, (best, margin), out);
             candidates.clear();
         }
 

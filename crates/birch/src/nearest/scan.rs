@@ -105,15 +105,8 @@ impl NearestIndex {
                     let limit = [s.best[t] + s.margin[t]; LANES];
                     for (i, &block) in slab.iter().enumerate() {
                         let block = block as usize;
-                        let len = self.blocks[block].len;
-                        let live = if len >= 32 {
-                            u32::MAX
-                        } else {
-                            (1u32 << len) - 1
-                        };
                         let sc = &s.leaf_scores[i * CELL_ROWS + j];
-                        // SAFETY: `dispatch` picked K for this CPU.
-                        let mut near = unsafe { K::le_mask(sc, &limit) } & live;
+                        let mut near = self.near_lanes::<K>(block, sc, &limit);
                         while near != 0 {
                             let lane = near.trailing_zeros() as usize;
                             near &= near - 1;
@@ -127,22 +120,8 @@ impl NearestIndex {
         for o in out.iter_mut() {
             *o = (usize::MAX, f64::INFINITY);
         }
-        for &(t, at, score) in s.candidates.iter() {
-            let (t, at) = (t as usize, at as usize);
-            // A later slab can only have lowered the best score.
-            if score > s.best[t] + s.margin[t] {
-                continue;
-            }
-            let q = &queries[t * dim..(t + 1) * dim];
-            let c = &self.centers64[at * dim..(at + 1) * dim];
-            // SAFETY: `dispatch` picked K for this CPU.
-            let d = unsafe { K::dist2(c, q) };
-            let idx = self.ids[at] as usize;
-            let (bi, bd) = out[t];
-            if d < bd || (d == bd && idx < bi) {
-                out[t] = (idx, d);
-            }
-        }
+        // A later slab can only have lowered a best score.
+        self.rescore::<K>(queries, &s.candidates, (&s.best, &s.margin), out);
         for o in out.iter_mut() {
             o.1 = o.1.sqrt();
         }
