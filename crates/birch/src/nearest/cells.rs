@@ -52,12 +52,12 @@ fn lane_vector(data: &[f32], dim: usize, block: usize, lane: usize) -> Vec<f64> 
 }
 
 impl Cells {
-    /// The cells of every leaf of `index` (built but for its cells).
-    pub(super) fn build(index: &NearestIndex) -> Cells {
+    /// The cells of every leaf of `index` (built but for its cells), from its
+    /// [`stored_balls`].
+    pub(super) fn build(index: &NearestIndex, groups: &[Ball], balls: &[Ball]) -> Cells {
         // A cell larger than this is left to the general search, which bounds its
         // leaves query by query.
         let cap = (index.blocks.len() / 4).max(16);
-        let (groups, balls) = stored_balls(index);
         let mut cells = Cells {
             reach2: Vec::with_capacity(index.leaves.len()),
             spans: Vec::with_capacity(index.leaves.len()),
@@ -75,7 +75,7 @@ impl Cells {
         let near_groups: Vec<Vec<usize>> = index
             .groups
             .par_iter()
-            .zip(&groups)
+            .zip(groups)
             .map(|(group, (c, r))| {
                 let most = shapes[group.leaves.clone()]
                     .iter()
@@ -97,7 +97,7 @@ impl Cells {
             .into_par_iter()
             .map(|leaf| {
                 let near = &near_groups[group_of[leaf]];
-                cell_of(index, leaf, shapes[leaf], near, &groups, &balls, cap)
+                cell_of(index, leaf, shapes[leaf], near, groups, balls, cap)
             })
             .collect();
         for (reach2, list) in lists {

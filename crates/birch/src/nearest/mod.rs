@@ -478,9 +478,10 @@ impl NearestIndex {
                 chunk.iter().map(Vec::as_slice),
             );
         }
-        index.cells = cells::Cells::build(&index);
+        let (group_balls, leaf_balls) = cells::stored_balls(&index);
+        index.cells = cells::Cells::build(&index, &group_balls, &leaf_balls);
         index.every_block = (0..index.blocks.len() as u32).collect();
-        index.scan_all = scan::scan_pays(&index, &cells::stored_balls(&index).1);
+        index.scan_all = scan::scan_pays(&index, &leaf_balls);
         index
     }
 
