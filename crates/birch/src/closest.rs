@@ -16,6 +16,7 @@
 //! orders of the f64 block kernels trav used before the f32 mirror — so a decision is
 //! the same bit for bit whether f64 scanned every entry or only the prefilter's few.
 
+use crate::cf::ClusteringFeature;
 use crate::simd::Kernel;
 
 /// Entries per block of the f32 mirror (two AVX2 registers, one AVX-512 register).
@@ -57,6 +58,11 @@ pub(crate) struct Mirror {
     norms32: Vec<f32>,
     /// `‖c‖²` per entry, as the f64 ranking uses it.
     norms: Vec<f64>,
+    /// Samples per entry (as f64) and their squared sums: with the f32 row, enough to
+    /// refuse most merges without reading the entry's linear sum (a cache miss per
+    /// insertion where most samples start subclusters of their own).
+    counts: Vec<f64>,
+    sq_sums: Vec<f64>,
     /// At least every entry's `‖c‖²` (it only grows until [`clear`](Self::clear); a
     /// larger bound only widens the prefilter's margin).
     max_norm: f64,
@@ -74,6 +80,8 @@ impl Mirror {
             data32: Vec::with_capacity(wide * pad),
             norms32: Vec::with_capacity(wide),
             norms: Vec::with_capacity(entries),
+            counts: Vec::with_capacity(entries),
+            sq_sums: Vec::with_capacity(entries),
             max_norm: 0.0,
         }
     }
@@ -82,30 +90,113 @@ impl Mirror {
         self.data32.clear();
         self.norms32.clear();
         self.norms.clear();
+        self.counts.clear();
+        self.sq_sums.clear();
         self.max_norm = 0.0;
     }
 
-    /// Records entry `i`'s centroid and squared norm (`i` at most the number recorded).
-    pub fn set(&mut self, i: usize, centroid: &[f64], sq_norm: f64) {
-        let (dim, pad) = (self.dim, self.pad);
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Makes room for entry `i`'s row (`i` at most the number recorded).
+    fn reserve_row(&mut self, i: usize) {
         let block = i / WIDE;
         if self.norms32.len() <= block * WIDE {
-            self.data32.resize((block + 1) * pad * WIDE, 0.0);
+            self.data32.resize((block + 1) * self.pad * WIDE, 0.0);
             self.norms32.resize((block + 1) * WIDE, f32::INFINITY);
         }
+    }
+
+    /// Records entry `i`'s feature (`i` at most the number recorded).
+    pub fn set(&mut self, i: usize, cf: &ClusteringFeature) {
+        crate::simd::wide(|| self.set_here(i, cf));
+    }
+
+    #[inline(always)]
+    fn set_here(&mut self, i: usize, cf: &ClusteringFeature) {
+        let (dim, pad) = (self.dim, self.pad);
+        self.reserve_row(i);
         for (a, &c) in self.data32[i * pad..i * pad + dim]
             .iter_mut()
-            .zip(&centroid[..dim])
+            .zip(&cf.centroid[..dim])
         {
             *a = c as f32;
         }
-        self.norms32[i] = sq_norm as f32;
+        self.norms32[i] = cf.sq_norm as f32;
+        let scalars = (cf.sq_norm, cf.n as f64, cf.squared_sum);
         if i == self.norms.len() {
-            self.norms.push(sq_norm);
+            self.norms.push(scalars.0);
+            self.counts.push(scalars.1);
+            self.sq_sums.push(scalars.2);
         } else {
-            self.norms[i] = sq_norm;
+            self.norms[i] = scalars.0;
+            self.counts[i] = scalars.1;
+            self.sq_sums[i] = scalars.2;
         }
-        self.max_norm = self.max_norm.max(sq_norm);
+        self.max_norm = self.max_norm.max(cf.sq_norm);
+    }
+
+    /// Appends `other`'s entry `j` as it records it: what [`set`](Self::set) from the
+    /// same feature writes, without reading the feature (a split moves every entry of a
+    /// node, and their centroids are rarely in cache).
+    pub fn push_from(&mut self, other: &Mirror, j: usize) {
+        let (i, pad) = (self.norms.len(), self.pad);
+        debug_assert_eq!(pad, other.pad);
+        self.reserve_row(i);
+        self.data32[i * pad..(i + 1) * pad].copy_from_slice(&other.data32[j * pad..(j + 1) * pad]);
+        self.norms32[i] = other.norms32[j];
+        self.norms.push(other.norms[j]);
+        self.counts.push(other.counts[j]);
+        self.sq_sums.push(other.sq_sums[j]);
+        self.max_norm = self.max_norm.max(other.norms[j]);
+    }
+
+    /// Whether merging `other` into entry `i` surely takes the radius past `threshold`
+    /// ([`ClusteringFeature::try_merge`] would refuse), judged from the f32 row, the
+    /// count and the squared sum alone. `false` means "perhaps": the exact test decides.
+    ///
+    /// The merged centroid `(n₁·c₁ + ls₂)/N` is computed with `c₁` rounded to f32, so
+    /// each of its values is off by at most `(n₁/N)·|c₁ₖ|·2⁻²⁴` (plus f32's smallest
+    /// normal, for values that round to subnormals) and its norm by `e` at most; the
+    /// squared norm then by `(2‖m‖ + e)·e`. Both computations' own f64 roundings stay
+    /// below `(dim + 4)·2⁻⁵²·(‖m‖² + ss/N)` each. The margin is four times their sum
+    /// (the test below has cases that a margin of an eighth of it decides wrongly).
+    pub fn merge_surely_exceeds(
+        &self,
+        i: usize,
+        other: &ClusteringFeature,
+        threshold: f64,
+    ) -> bool {
+        crate::simd::wide(|| self.merge_surely_exceeds_here(i, other, threshold))
+    }
+
+    #[inline(always)]
+    fn merge_surely_exceeds_here(
+        &self,
+        i: usize,
+        other: &ClusteringFeature,
+        threshold: f64,
+    ) -> bool {
+        let (dim, pad) = (self.dim, self.pad);
+        let row = &self.data32[i * pad..i * pad + dim];
+        let ls = &other.linear_sum[..dim];
+        let n1 = self.counts[i];
+        let total = n1 + other.n as f64;
+        let inv = 1.0 / total;
+        let merged = |k: usize| inv * (n1 * f64::from(row[k]) + ls[k]);
+        let sq_norm = crate::cf::sum4(dim, |k| merged(k) * merged(k));
+        let c1_sq = crate::cf::sum4(dim, |k| f64::from(row[k]) * f64::from(row[k]));
+        let mean_sq = (self.sq_sums[i] + other.squared_sum) / total;
+        let sq_radius = mean_sq - sq_norm;
+        let f32_rounding = f64::from(f32::EPSILON) * 0.5;
+        let e = (n1 * inv)
+            * (c1_sq.sqrt() * f32_rounding + (dim as f64).sqrt() * f64::from(f32::MIN_POSITIVE));
+        let norm = sq_norm.sqrt() + e;
+        let f64_rounding = (dim as f64 + 4.0) * f64::EPSILON * (norm * norm + mean_sq);
+        let margin = 4.0 * ((2.0 * norm + e) * e + 2.0 * f64_rounding);
+        // Non-finite values (magnitudes past f32) compare false: the exact test decides.
+        sq_radius > threshold * threshold + margin
     }
 
     /// The closest of the first `n` entries to `x` (`x_sq_norm`: `‖x‖²`, which bounds
@@ -199,7 +290,15 @@ fn closest_avx2<'a>(
     };
     // SAFETY: AVX2 and FMA are enabled here; `f32_margin` and the filter checked the
     // sizes.
-    let best32 = unsafe { scores_avx2(m, n, x, &mut scores) };
+    let best32 = unsafe {
+        match m.pad {
+            8 => scores_avx2::<8>(m, n, x, &mut scores),
+            16 => scores_avx2::<16>(m, n, x, &mut scores),
+            32 => scores_avx2::<32>(m, n, x, &mut scores),
+            64 => scores_avx2::<64>(m, n, x, &mut scores),
+            _ => scores_avx2::<0>(m, n, x, &mut scores),
+        }
+    };
     let limit = best32 + 2.0 * margin;
     if !limit.is_finite() {
         return first_minimum(m, 0..n, exact);
@@ -238,6 +337,19 @@ fn closest_avx2<'a>(
     }
 }
 
+/// `PAD` when it is not 0, else `pad`: the kernels are instantiated for the common row
+/// lengths, where the compiler unrolls the dimension loop (a runtime length left a
+/// third of the search's instructions to address arithmetic), and once for any length.
+#[inline(always)]
+fn fixed_pad<const PAD: usize>(pad: usize) -> usize {
+    debug_assert!(PAD == 0 || PAD == pad);
+    if PAD == 0 {
+        pad
+    } else {
+        PAD
+    }
+}
+
 /// The f32 scores `‖c‖² − 2·c·x` of the first `n` entries into `scores`, and their
 /// minimum.
 ///
@@ -246,14 +358,15 @@ fn closest_avx2<'a>(
 /// values and the mirror holds `n` entries.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-unsafe fn scores_avx2(
+unsafe fn scores_avx2<const PAD: usize>(
     m: &Mirror,
     n: usize,
     x: &[f64],
     scores: &mut [std::mem::MaybeUninit<f32>; PREFILTER_MAX],
 ) -> f32 {
     use std::arch::x86_64::*;
-    let (dim, pad) = (m.dim, m.pad);
+    let dim = m.dim;
+    let pad = fixed_pad::<PAD>(m.pad);
     let blocks = n.div_ceil(WIDE);
     assert!(
         m.data32.len() >= blocks * pad * WIDE
@@ -442,7 +555,16 @@ impl Mirror {
         if crate::simd::selected() != Kernel::Portable {
             // SAFETY: `selected` returns AVX2 or AVX-512 only when the CPU supports
             // AVX2 and FMA (AVX-512F implies both); sizes asserted above.
-            return unsafe { row_distances32_avx2(self, (i + 1) / WIDE, blocks, x32, ni, out) };
+            let from = (i + 1) / WIDE;
+            return unsafe {
+                match pad {
+                    8 => row_distances32_avx2::<8>(self, from, blocks, x32, ni, out),
+                    16 => row_distances32_avx2::<16>(self, from, blocks, x32, ni, out),
+                    32 => row_distances32_avx2::<32>(self, from, blocks, x32, ni, out),
+                    64 => row_distances32_avx2::<64>(self, from, blocks, x32, ni, out),
+                    _ => row_distances32_avx2::<0>(self, from, blocks, x32, ni, out),
+                }
+            };
         }
         let from = (i + 1) / WIDE * WIDE;
         let rows = self.data32[from * pad..blocks * WIDE * pad].chunks_exact(pad);
@@ -459,9 +581,16 @@ impl Mirror {
 /// AVX2 and FMA; blocks `from..to` lie inside the mirror, `out` holds `to × 16` values.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn row_distances32_avx2(m: &Mirror, from: usize, to: usize, x32: &[f32], ni: f32, out: &mut [f32]) {
+fn row_distances32_avx2<const PAD: usize>(
+    m: &Mirror,
+    from: usize,
+    to: usize,
+    x32: &[f32],
+    ni: f32,
+    out: &mut [f32],
+) {
     use std::arch::x86_64::*;
-    let pad = m.pad;
+    let pad = fixed_pad::<PAD>(m.pad);
     assert!(
         m.data32.len() >= to * pad * WIDE
             && m.norms32.len() >= to * WIDE
@@ -527,7 +656,13 @@ mod tests {
     fn mirror_of(rows: &[Vec<f64>]) -> Mirror {
         let mut m = Mirror::with_capacity(rows[0].len(), rows.len());
         for (i, r) in rows.iter().enumerate() {
-            m.set(i, r, crate::cf::dot(r, r));
+            let mut cf = ClusteringFeature::empty(r.len());
+            cf.n = 1;
+            cf.linear_sum.clone_from(r);
+            cf.centroid.clone_from(r);
+            cf.sq_norm = crate::cf::dot(r, r);
+            cf.squared_sum = cf.sq_norm;
+            m.set(i, &cf);
         }
         m
     }
@@ -601,5 +736,68 @@ mod tests {
             }
         }
         crate::simd::force(Kernel::Auto);
+    }
+
+    /// The f32 shortcut only ever refuses merges the exact test refuses: subclusters of
+    /// 1 to 1 000 samples at magnitudes from 1e-30 to 1e12, in 1 to 300 dimensions,
+    /// with thresholds a relative 1e-15 to 1e-3 either side of the merged radius (where
+    /// f32's rounding, about 1e-7, would decide wrongly without the margin).
+    #[test]
+    fn the_merge_shortcut_refuses_only_what_the_exact_test_refuses() {
+        let mut rng = crate::synthetic::Rng::new(5);
+        let (mut clear, mut clear_refused_early) = (0, 0);
+        for &dim in &[1usize, 5, 32, 300] {
+            for &scale in &[1e-30f64, 1e-3, 1.0, 3e4, 1e12] {
+                for &count in &[1usize, 3, 1000] {
+                    for _ in 0..8 {
+                        let centre: Vec<f64> =
+                            (0..dim).map(|_| rng.normal() * scale * 3.0).collect();
+                        let spread = scale * rng.uniform();
+                        let point = |rng: &mut crate::synthetic::Rng| -> Vec<f32> {
+                            centre
+                                .iter()
+                                .map(|&c| (c + rng.normal() * spread) as f32)
+                                .collect()
+                        };
+                        let mut cf = ClusteringFeature::empty(dim);
+                        let mut one = ClusteringFeature::empty(dim);
+                        for _ in 0..count {
+                            one.set_sample(&point(&mut rng));
+                            cf.update(&one);
+                        }
+                        let mut m = Mirror::with_capacity(dim, 1);
+                        m.set(0, &cf);
+                        one.set_sample(&point(&mut rng));
+                        // The merged squared radius as the exact test computes it.
+                        let probe = {
+                            let mut c = cf.clone();
+                            c.try_merge(&one, f64::MAX.sqrt());
+                            c.radius()
+                        };
+                        for rel in [-1e-3, -1e-7, -1e-15, 0.0, 1e-15, 1e-9, 1e-7, 1e-5, 1e-3] {
+                            let threshold = probe * (1.0 + rel);
+                            if threshold.is_nan() || threshold <= 0.0 {
+                                continue;
+                            }
+                            clear += usize::from(rel == -1e-3);
+                            if m.merge_surely_exceeds(0, &one, threshold) {
+                                clear_refused_early += usize::from(rel == -1e-3);
+                                let mut c = cf.clone();
+                                assert!(
+                                    !c.try_merge(&one, threshold),
+                                    "dim {dim}, scale {scale:e}, count {count}, rel {rel:e}: \
+                                     refused a merge the exact test accepts"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        // The shortcut must also decide most of the clear refusals (rel −1e-3).
+        assert!(
+            clear_refused_early * 2 > clear,
+            "{clear_refused_early} of {clear}"
+        );
     }
 }

@@ -42,3 +42,40 @@ pub fn selected() -> Kernel {
     let _ = forced;
     Kernel::Portable
 }
+
+/// Asks the CPU to bring `values` into cache ahead of use: the CF-tree's entries each
+/// own their sums on the heap, and a pass over a node's entries otherwise waits on one
+/// cache miss after another.
+#[inline(always)]
+pub(crate) fn prefetch_slice<T>(values: &[T]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let bytes = std::mem::size_of_val(values);
+        let start = values.as_ptr() as *const i8;
+        for offset in (0..bytes).step_by(64) {
+            // SAFETY: a prefetch never faults; the address lies inside `values`.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(start.add(offset)) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = values;
+}
+
+/// Runs `f` inside a function compiled for AVX2 where the CPU has it (and the kernel
+/// choice allows it), so that the compiler vectorises the CF arithmetic inlined into it
+/// four f64 lanes wide instead of SSE2's two. No result changes: the code fixes every
+/// order of operations, and Rust never fuses a multiply and an add on its own.
+#[inline(always)]
+pub(crate) fn wide<R>(f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    if selected() != Kernel::Portable {
+        #[target_feature(enable = "avx2")]
+        fn run<R>(f: impl FnOnce() -> R) -> R {
+            f()
+        }
+        // SAFETY: `selected` returns AVX2 or AVX-512 only when the CPU has AVX2.
+        return unsafe { run(f) };
+    }
+    f()
+}

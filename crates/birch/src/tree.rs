@@ -11,6 +11,10 @@ use serde::{Deserialize, Serialize};
 use crate::cf::ClusteringFeature;
 use crate::closest::Mirror;
 
+/// How many entries ahead a split asks for linear sums: enough to overlap the misses,
+/// few enough for the CPU's queue of outstanding ones.
+const PREFETCH_AHEAD: usize = 6;
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub(crate) struct Entry {
     pub cf: ClusteringFeature,
@@ -50,14 +54,12 @@ impl Node {
     }
 
     fn push(&mut self, entry: Entry) {
-        self.mirror
-            .set(self.entries.len(), &entry.cf.centroid, entry.cf.sq_norm);
+        self.mirror.set(self.entries.len(), &entry.cf);
         self.entries.push(entry);
     }
 
     fn refresh(&mut self, i: usize) {
-        let cf = &self.entries[i].cf;
-        self.mirror.set(i, &cf.centroid, cf.sq_norm);
+        self.mirror.set(i, &self.entries[i].cf);
     }
 
     fn rebuild_mirror(&mut self, dim: usize) {
@@ -91,6 +93,9 @@ struct SplitScratch {
     triangle: Vec<f32>,
     /// Which entries go to the first half.
     to_first: Vec<bool>,
+    /// The split node's mirror while its rows are copied to the halves' (swapped with
+    /// the node's, so that no split allocates one for the node it keeps).
+    mirror: Mirror,
 }
 
 impl PartialEq for SplitScratch {
@@ -142,7 +147,13 @@ impl CfTree {
             return false;
         }
         let closest = self.closest(node, cf);
-        if let Some(child) = self.nodes[node].entries[closest].child {
+        // A leaf's entries have no children: asking the node, not the entry, spares a
+        // cache miss on the entry when the merge is refused below.
+        let child = match self.nodes[node].is_leaf {
+            true => None,
+            false => self.nodes[node].entries[closest].child,
+        };
+        if let Some(child) = child {
             if !self.insert_into(child, cf) {
                 self.nodes[node].entries[closest].cf.update(cf);
                 self.nodes[node].refresh(closest);
@@ -156,9 +167,9 @@ impl CfTree {
             return parent.entries.len() > self.branching_factor;
         }
         let threshold = self.threshold;
-        if self.nodes[node].entries[closest]
-            .cf
-            .try_merge(cf, threshold)
+        let this = &mut self.nodes[node];
+        if !this.mirror.merge_surely_exceeds(closest, cf, threshold)
+            && this.entries[closest].cf.try_merge(cf, threshold)
         {
             self.nodes[node].refresh(closest);
             return false;
@@ -189,6 +200,7 @@ impl CfTree {
         let SplitScratch {
             mut triangle,
             mut to_first,
+            mut mirror,
         } = std::mem::take(&mut self.scratch);
         {
             let this = &self.nodes[node];
@@ -203,6 +215,11 @@ impl CfTree {
             &mut self.nodes[node].entries,
             Vec::with_capacity(self.branching_factor + 1),
         );
+        if mirror.dim() != self.dim {
+            // The first split (scratch is not saved, and starts empty).
+            mirror = Mirror::with_capacity(self.dim, self.branching_factor + 1);
+        }
+        std::mem::swap(&mut self.nodes[node].mirror, &mut mirror);
         self.nodes[node].mirror.clear();
         let is_leaf = self.nodes[node].is_leaf;
         let second = self.nodes.len();
@@ -219,20 +236,33 @@ impl CfTree {
         self.nodes.push(node2);
         let mut cf1 = ClusteringFeature::empty(self.dim);
         let mut cf2 = ClusteringFeature::empty(self.dim);
-        for (idx, e) in entries.into_iter().enumerate() {
-            let (target, cf) = if to_first[idx] {
-                (node, &mut cf1)
-            } else {
-                (second, &mut cf2)
-            };
+        // The halves' sums first, reading each entry's linear sum a few entries after
+        // asking for it (they are seldom in cache); each half still adds its entries in
+        // the node's order, as scikit-learn does.
+        for e in entries.iter().take(PREFETCH_AHEAD) {
+            crate::simd::prefetch_slice(&e.cf.linear_sum);
+        }
+        for (idx, e) in entries.iter().enumerate() {
+            if let Some(ahead) = entries.get(idx + PREFETCH_AHEAD) {
+                crate::simd::prefetch_slice(&ahead.cf.linear_sum);
+            }
+            let cf = if to_first[idx] { &mut cf1 } else { &mut cf2 };
             cf.accumulate(&e.cf);
-            self.nodes[target].push(e);
+        }
+        for (idx, e) in entries.into_iter().enumerate() {
+            let target = &mut self.nodes[if to_first[idx] { node } else { second }];
+            target.mirror.push_from(&mirror, idx);
+            target.entries.push(e);
         }
         // scikit-learn updates each half's centroid after every entry it absorbs; only
         // the last of those survives, and it is this one.
         cf1.refresh_centroid();
         cf2.refresh_centroid();
-        self.scratch = SplitScratch { triangle, to_first };
+        self.scratch = SplitScratch {
+            triangle,
+            to_first,
+            mirror,
+        };
         (
             Entry {
                 cf: cf1,
