@@ -66,11 +66,6 @@ impl ClusteringFeature {
     /// [`refresh_centroid`](Self::refresh_centroid): a run of updates whose
     /// intermediate centroids nobody reads ends with the same bits as updating each time.
     pub(crate) fn accumulate(&mut self, other: &ClusteringFeature) {
-        crate::simd::wide(|| self.accumulate_here(other));
-    }
-
-    #[inline(always)]
-    fn accumulate_here(&mut self, other: &ClusteringFeature) {
         self.n += other.n;
         for (a, b) in self.linear_sum.iter_mut().zip(&other.linear_sum) {
             *a += b;
@@ -80,11 +75,6 @@ impl ClusteringFeature {
 
     /// `centroid = linear_sum / n` and its squared norm, as scikit-learn's `update`.
     pub(crate) fn refresh_centroid(&mut self) {
-        crate::simd::wide(|| self.refresh_centroid_here());
-    }
-
-    #[inline(always)]
-    fn refresh_centroid_here(&mut self) {
         let n = self.n as f64;
         for (c, l) in self.centroid.iter_mut().zip(&self.linear_sum) {
             *c = l / n;
@@ -98,11 +88,6 @@ impl ClusteringFeature {
     /// on the fly, with the same rounding as materialising them would give, so a
     /// refused merge allocates nothing.
     pub(crate) fn try_merge(&mut self, other: &ClusteringFeature, threshold: f64) -> bool {
-        crate::simd::wide(|| self.try_merge_here(other, threshold))
-    }
-
-    #[inline(always)]
-    fn try_merge_here(&mut self, other: &ClusteringFeature, threshold: f64) -> bool {
         let new_ss = self.squared_sum + other.squared_sum;
         let new_n = self.n + other.n;
         let inv = 1.0 / new_n as f64;
@@ -128,11 +113,6 @@ impl ClusteringFeature {
 
     /// Makes this feature the one of a single sample, reusing its buffers.
     pub(crate) fn set_sample(&mut self, sample: &[f32]) {
-        crate::simd::wide(|| self.set_sample_here(sample));
-    }
-
-    #[inline(always)]
-    fn set_sample_here(&mut self, sample: &[f32]) {
         self.linear_sum.clear();
         self.linear_sum.extend(sample.iter().map(|&v| f64::from(v)));
         self.centroid.clone_from(&self.linear_sum);

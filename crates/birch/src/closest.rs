@@ -44,6 +44,30 @@ fn f32_margin(dim: usize, pad: usize, bound: f64) -> Option<f32> {
         .then_some(8.0 * (dim as f32 + 4.0) * f32::EPSILON * bound as f32 + f32::MIN_POSITIVE)
 }
 
+/// An entry's count, squared sum and scatter, as [`Mirror::merge_surely_exceeds`]
+/// reads them.
+#[derive(Debug, Clone, Copy, Default)]
+struct Spread {
+    count: f64,
+    sq_sum: f64,
+    /// A lower bound of `n·R² = ss − ‖ls‖²/n`: `ss − n·‖c‖²` less its rounding (the
+    /// centroid's and its norm's, `(dim + 4)·2⁻⁵²·n‖c‖²` at most, `n‖c‖² ≤ ss`), twice
+    /// over.
+    scatter_low: f64,
+}
+
+impl Spread {
+    fn of(cf: &ClusteringFeature, dim: usize) -> Self {
+        let (count, sq_sum) = (cf.n as f64, cf.squared_sum);
+        let rounding = 2.0 * (dim as f64 + 4.0) * f64::EPSILON * sq_sum;
+        Self {
+            count,
+            sq_sum,
+            scatter_low: (sq_sum - count * cf.sq_norm - rounding).max(0.0),
+        }
+    }
+}
+
 /// A node's entries as the closest-entry search reads them.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Mirror {
@@ -58,11 +82,11 @@ pub(crate) struct Mirror {
     norms32: Vec<f32>,
     /// `‖c‖²` per entry, as the f64 ranking uses it.
     norms: Vec<f64>,
-    /// Samples per entry (as f64) and their squared sums: with the f32 row, enough to
-    /// refuse most merges without reading the entry's linear sum (a cache miss per
-    /// insertion where most samples start subclusters of their own).
-    counts: Vec<f64>,
-    sq_sums: Vec<f64>,
+    /// Per entry, what a merge test needs besides the centroid: with the closest
+    /// search's distance, enough to refuse most merges without reading the entry's
+    /// linear sum (a cache miss per insertion where most samples start subclusters of
+    /// their own).
+    spreads: Vec<Spread>,
     /// At least every entry's `‖c‖²` (it only grows until [`clear`](Self::clear); a
     /// larger bound only widens the prefilter's margin).
     max_norm: f64,
@@ -80,8 +104,7 @@ impl Mirror {
             data32: Vec::with_capacity(wide * pad),
             norms32: Vec::with_capacity(wide),
             norms: Vec::with_capacity(entries),
-            counts: Vec::with_capacity(entries),
-            sq_sums: Vec::with_capacity(entries),
+            spreads: Vec::with_capacity(entries),
             max_norm: 0.0,
         }
     }
@@ -90,8 +113,7 @@ impl Mirror {
         self.data32.clear();
         self.norms32.clear();
         self.norms.clear();
-        self.counts.clear();
-        self.sq_sums.clear();
+        self.spreads.clear();
         self.max_norm = 0.0;
     }
 
@@ -110,11 +132,6 @@ impl Mirror {
 
     /// Records entry `i`'s feature (`i` at most the number recorded).
     pub fn set(&mut self, i: usize, cf: &ClusteringFeature) {
-        crate::simd::wide(|| self.set_here(i, cf));
-    }
-
-    #[inline(always)]
-    fn set_here(&mut self, i: usize, cf: &ClusteringFeature) {
         let (dim, pad) = (self.dim, self.pad);
         self.reserve_row(i);
         for (a, &c) in self.data32[i * pad..i * pad + dim]
@@ -124,15 +141,13 @@ impl Mirror {
             *a = c as f32;
         }
         self.norms32[i] = cf.sq_norm as f32;
-        let scalars = (cf.sq_norm, cf.n as f64, cf.squared_sum);
+        let spread = Spread::of(cf, dim);
         if i == self.norms.len() {
-            self.norms.push(scalars.0);
-            self.counts.push(scalars.1);
-            self.sq_sums.push(scalars.2);
+            self.norms.push(cf.sq_norm);
+            self.spreads.push(spread);
         } else {
-            self.norms[i] = scalars.0;
-            self.counts[i] = scalars.1;
-            self.sq_sums[i] = scalars.2;
+            self.norms[i] = cf.sq_norm;
+            self.spreads[i] = spread;
         }
         self.max_norm = self.max_norm.max(cf.sq_norm);
     }
@@ -147,67 +162,48 @@ impl Mirror {
         self.data32[i * pad..(i + 1) * pad].copy_from_slice(&other.data32[j * pad..(j + 1) * pad]);
         self.norms32[i] = other.norms32[j];
         self.norms.push(other.norms[j]);
-        self.counts.push(other.counts[j]);
-        self.sq_sums.push(other.sq_sums[j]);
+        self.spreads.push(other.spreads[j]);
         self.max_norm = self.max_norm.max(other.norms[j]);
     }
 
     /// Whether merging `other` into entry `i` surely takes the radius past `threshold`
-    /// ([`ClusteringFeature::try_merge`] would refuse), judged from the f32 row, the
-    /// count and the squared sum alone. `false` means "perhaps": the exact test decides.
+    /// ([`ClusteringFeature::try_merge`] would refuse), judged in a few operations from
+    /// the entry's [`Spread`] and `sq_dist_low`, a lower bound of the squared distance
+    /// between the two centroids (the closest search's, from its f32 scores). `false`
+    /// means "perhaps": the exact test decides.
     ///
-    /// The merged centroid `(n₁·c₁ + ls₂)/N` is computed with `c₁` rounded to f32, so
-    /// each of its values is off by at most `(n₁/N)·|c₁ₖ|·2⁻²⁴` (plus f32's smallest
-    /// normal, for values that round to subnormals) and its norm by `e` at most; the
-    /// squared norm then by `(2‖m‖ + e)·e`. Both computations' own f64 roundings stay
-    /// below `(dim + 4)·2⁻⁵²·(‖m‖² + ss/N)` each. The margin is four times their sum
-    /// (the test below has cases that a margin of an eighth of it decides wrongly).
+    /// The merged squared radius is `(s₁ + s₂)/N + (n₁n₂/N²)·D²` exactly (`sᵢ = nᵢRᵢ²`);
+    /// each term is bounded below. The exact test computes `ss/N − ‖m‖²`, off the true
+    /// value by less than `(dim + 6)·2⁻⁵²·ss/N` (`‖m‖² ≤ ss/N`); four times that, and
+    /// eight roundings of the bound's own, are taken off.
     pub fn merge_surely_exceeds(
         &self,
         i: usize,
         other: &ClusteringFeature,
         threshold: f64,
+        sq_dist_low: f64,
     ) -> bool {
-        crate::simd::wide(|| self.merge_surely_exceeds_here(i, other, threshold))
-    }
-
-    #[inline(always)]
-    fn merge_surely_exceeds_here(
-        &self,
-        i: usize,
-        other: &ClusteringFeature,
-        threshold: f64,
-    ) -> bool {
-        let (dim, pad) = (self.dim, self.pad);
-        let row = &self.data32[i * pad..i * pad + dim];
-        let ls = &other.linear_sum[..dim];
-        let n1 = self.counts[i];
-        let total = n1 + other.n as f64;
-        let inv = 1.0 / total;
-        let merged = |k: usize| inv * (n1 * f64::from(row[k]) + ls[k]);
-        let sq_norm = crate::cf::sum4(dim, |k| merged(k) * merged(k));
-        let c1_sq = crate::cf::sum4(dim, |k| f64::from(row[k]) * f64::from(row[k]));
-        let mean_sq = (self.sq_sums[i] + other.squared_sum) / total;
-        let sq_radius = mean_sq - sq_norm;
-        let f32_rounding = f64::from(f32::EPSILON) * 0.5;
-        let e = (n1 * inv)
-            * (c1_sq.sqrt() * f32_rounding + (dim as f64).sqrt() * f64::from(f32::MIN_POSITIVE));
-        let norm = sq_norm.sqrt() + e;
-        let f64_rounding = (dim as f64 + 4.0) * f64::EPSILON * (norm * norm + mean_sq);
-        let margin = 4.0 * ((2.0 * norm + e) * e + 2.0 * f64_rounding);
-        // Non-finite values (magnitudes past f32) compare false: the exact test decides.
-        sq_radius > threshold * threshold + margin
+        let (one, two) = (self.spreads[i], Spread::of(other, self.dim));
+        let inv = 1.0 / (one.count + two.count);
+        let spread = (one.scatter_low + two.scatter_low) * inv
+            + (one.count * two.count * inv * inv) * sq_dist_low.max(0.0);
+        let mean_sq = (one.sq_sum + two.sq_sum) * inv;
+        let rounding = 4.0 * (self.dim as f64 + 6.0) * f64::EPSILON * mean_sq;
+        // Non-finite values (magnitudes past f64) compare false: the exact test decides.
+        spread * (1.0 - 8.0 * f64::EPSILON) - rounding > threshold * threshold
     }
 
     /// The closest of the first `n` entries to `x` (`x_sq_norm`: `‖x‖²`, which bounds
-    /// the f32 rounding; `centroid(i)`: entry `i`'s f64 centroid, for the f64 scores).
+    /// the f32 rounding; `centroid(i)`: entry `i`'s f64 centroid, for the f64 scores),
+    /// and, where the f32 ranking ran, a lower bound of its squared distance to `x`
+    /// (for [`merge_surely_exceeds`](Self::merge_surely_exceeds)).
     pub fn closest<'a>(
         &self,
         n: usize,
         x: &[f64],
         x_sq_norm: f64,
         centroid: impl Fn(usize) -> &'a [f64],
-    ) -> usize {
+    ) -> (usize, Option<f64>) {
         assert!(n <= self.norms.len() && x.len() == self.dim);
         match crate::simd::selected() {
             // SAFETY: `selected` returns a kernel only when the CPU supports it, and
@@ -216,7 +212,10 @@ impl Mirror {
             Kernel::Avx512 | Kernel::Avx2 => unsafe {
                 closest_avx2(self, n, x, x_sq_norm, &centroid)
             },
-            _ => first_minimum(self, 0..n, |i| dot_portable(x, centroid(i))),
+            _ => (
+                first_minimum(self, 0..n, |i| dot_portable(x, centroid(i))),
+                None,
+            ),
         }
     }
 }
@@ -279,14 +278,15 @@ fn closest_avx2<'a>(
     x: &[f64],
     x_sq_norm: f64,
     centroid: &impl Fn(usize) -> &'a [f64],
-) -> usize {
+) -> (usize, Option<f64>) {
     let exact = |i: usize| dot_fused4(x, centroid(i));
+    let unbounded = |i: usize| (i, None);
     // Uninitialised: filling 1 KB per search measured as 4 % of an insertion; only the
     // first `n` scores, all written, are read.
     let mut scores = [std::mem::MaybeUninit::<f32>::uninit(); PREFILTER_MAX];
     let margin = f32_margin(m.dim, m.pad, m.max_norm + x_sq_norm);
     let Some(margin) = margin.filter(|_| n <= PREFILTER_MAX) else {
-        return first_minimum(m, 0..n, exact);
+        return unbounded(first_minimum(m, 0..n, exact));
     };
     // SAFETY: AVX2 and FMA are enabled here; `f32_margin` and the filter checked the
     // sizes.
@@ -301,8 +301,11 @@ fn closest_avx2<'a>(
     };
     let limit = best32 + 2.0 * margin;
     if !limit.is_finite() {
-        return first_minimum(m, 0..n, exact);
+        return unbounded(first_minimum(m, 0..n, exact));
     }
+    // Every candidate's f64 score is at least `best32 − margin`, and its squared
+    // distance that plus `‖x‖²`.
+    let bound = Some(f64::from(best32) - f64::from(margin) + x_sq_norm);
     // The candidates as bits, 8 scores per comparison (a scalar filter was a quarter
     // of the search). Padding lanes score +∞ and never qualify.
     let words = n.div_ceil(WIDE) * WIDE / 64 + 1;
@@ -329,12 +332,13 @@ fn closest_avx2<'a>(
         })
     });
     let Some(first) = candidates.next() else {
-        return first_minimum(m, 0..n, exact);
+        return unbounded(first_minimum(m, 0..n, exact));
     };
-    match candidates.next() {
+    let closest = match candidates.next() {
         None => first,
         Some(second) => first_minimum(m, [first, second].into_iter().chain(candidates), exact),
-    }
+    };
+    (closest, bound)
 }
 
 /// `PAD` when it is not 0, else `pad`: the kernels are instantiated for the common row
@@ -727,8 +731,16 @@ mod tests {
             for (rows, x) in &cases {
                 let m = mirror_of(rows);
                 let (closest, pair, sides) = full_scans(&m, rows, x);
-                let got = m.closest(rows.len(), x, crate::cf::dot(x, x), |k| &rows[k]);
+                let (got, low) = m.closest(rows.len(), x, crate::cf::dot(x, x), |k| &rows[k]);
                 assert_eq!(got, closest, "closest, {kernel:?}, n {}", rows.len());
+                if let Some(low) = low {
+                    let d: f64 = x
+                        .iter()
+                        .zip(&rows[got])
+                        .map(|(a, b)| (a - b) * (a - b))
+                        .sum();
+                    assert!(low <= d * (1.0 + 1e-9), "bound {low} above {d}, {kernel:?}");
+                }
                 let (mut triangle, mut to_first) = (Vec::new(), Vec::new());
                 let got = m.split_halves(rows.len(), |k| &rows[k], &mut triangle, &mut to_first);
                 assert_eq!(got, pair, "farthest pair, {kernel:?}, n {}", rows.len());
@@ -738,18 +750,18 @@ mod tests {
         crate::simd::force(Kernel::Auto);
     }
 
-    /// The f32 shortcut only ever refuses merges the exact test refuses: subclusters of
+    /// The merge shortcut only ever refuses merges the exact test refuses: subclusters of
     /// 1 to 1 000 samples at magnitudes from 1e-30 to 1e12, in 1 to 300 dimensions,
     /// with thresholds a relative 1e-15 to 1e-3 either side of the merged radius (where
     /// f32's rounding, about 1e-7, would decide wrongly without the margin).
     #[test]
     fn the_merge_shortcut_refuses_only_what_the_exact_test_refuses() {
         let mut rng = crate::synthetic::Rng::new(5);
-        let (mut clear, mut clear_refused_early) = (0, 0);
+        let (mut clear, mut clear_refused_early, mut bounded) = (0, 0, 0);
         for &dim in &[1usize, 5, 32, 300] {
             for &scale in &[1e-30f64, 1e-3, 1.0, 3e4, 1e12] {
                 for &count in &[1usize, 3, 1000] {
-                    for _ in 0..8 {
+                    for trial in 0..8 {
                         let centre: Vec<f64> =
                             (0..dim).map(|_| rng.normal() * scale * 3.0).collect();
                         let spread = scale * rng.uniform();
@@ -767,20 +779,34 @@ mod tests {
                         }
                         let mut m = Mirror::with_capacity(dim, 1);
                         m.set(0, &cf);
-                        one.set_sample(&point(&mut rng));
+                        // Half the samples fall on the centroid, where the distance
+                        // term vanishes and the radii's rounding alone decides.
+                        let sample = match trial % 2 {
+                            0 => point(&mut rng),
+                            _ => cf.centroid.iter().map(|&c| c as f32).collect(),
+                        };
+                        one.set_sample(&sample);
                         // The merged squared radius as the exact test computes it.
                         let probe = {
                             let mut c = cf.clone();
                             c.try_merge(&one, f64::MAX.sqrt());
                             c.radius()
                         };
-                        for rel in [-1e-3, -1e-7, -1e-15, 0.0, 1e-15, 1e-9, 1e-7, 1e-5, 1e-3] {
+                        let (_, low) = m.closest(1, &one.centroid, one.sq_norm, |_| &cf.centroid);
+                        let Some(low) = low else {
+                            continue;
+                        };
+                        bounded += 1;
+                        for rel in [
+                            -1e-3, -1e-7, -1e-13, -3e-14, -1e-15, 0.0, 1e-15, 3e-14, 1e-13, 1e-9,
+                            1e-7, 1e-5, 1e-3,
+                        ] {
                             let threshold = probe * (1.0 + rel);
                             if threshold.is_nan() || threshold <= 0.0 {
                                 continue;
                             }
                             clear += usize::from(rel == -1e-3);
-                            if m.merge_surely_exceeds(0, &one, threshold) {
+                            if m.merge_surely_exceeds(0, &one, threshold, low) {
                                 clear_refused_early += usize::from(rel == -1e-3);
                                 let mut c = cf.clone();
                                 assert!(
@@ -794,7 +820,9 @@ mod tests {
                 }
             }
         }
-        // The shortcut must also decide most of the clear refusals (rel −1e-3).
+        // The f32 search bounds most cases (not those past f32's range), and the
+        // shortcut decides most of the clear refusals (rel −1e-3).
+        assert!(bounded * 2 > 4 * 5 * 3 * 8, "{bounded} bounded");
         assert!(
             clear_refused_early * 2 > clear,
             "{clear_refused_early} of {clear}"

@@ -61,21 +61,3 @@ pub(crate) fn prefetch_slice<T>(values: &[T]) {
     #[cfg(not(target_arch = "x86_64"))]
     let _ = values;
 }
-
-/// Runs `f` inside a function compiled for AVX2 where the CPU has it (and the kernel
-/// choice allows it), so that the compiler vectorises the CF arithmetic inlined into it
-/// four f64 lanes wide instead of SSE2's two. No result changes: the code fixes every
-/// order of operations, and Rust never fuses a multiply and an add on its own.
-#[inline(always)]
-pub(crate) fn wide<R>(f: impl FnOnce() -> R) -> R {
-    #[cfg(target_arch = "x86_64")]
-    if selected() != Kernel::Portable {
-        #[target_feature(enable = "avx2")]
-        fn run<R>(f: impl FnOnce() -> R) -> R {
-            f()
-        }
-        // SAFETY: `selected` returns AVX2 or AVX-512 only when the CPU has AVX2.
-        return unsafe { run(f) };
-    }
-    f()
-}

@@ -132,7 +132,8 @@ impl CfTree {
 
     /// Index of the entry whose centroid is closest to `centroid`, ranking by
     /// `−2·c·x + ‖c‖²` as scikit-learn does (first minimum wins).
-    fn closest(&self, node: usize, cf: &ClusteringFeature) -> usize {
+    /// Also a lower bound of its squared distance, where the search has one.
+    fn closest(&self, node: usize, cf: &ClusteringFeature) -> (usize, Option<f64>) {
         let node = &self.nodes[node];
         node.mirror
             .closest(node.entries.len(), &cf.centroid, cf.sq_norm, |i| {
@@ -146,7 +147,7 @@ impl CfTree {
             self.append(node, cf.clone(), None);
             return false;
         }
-        let closest = self.closest(node, cf);
+        let (closest, sq_dist_low) = self.closest(node, cf);
         // A leaf's entries have no children: asking the node, not the entry, spares a
         // cache miss on the entry when the merge is refused below.
         let child = match self.nodes[node].is_leaf {
@@ -168,9 +169,11 @@ impl CfTree {
         }
         let threshold = self.threshold;
         let this = &mut self.nodes[node];
-        if !this.mirror.merge_surely_exceeds(closest, cf, threshold)
-            && this.entries[closest].cf.try_merge(cf, threshold)
-        {
+        let surely_refused = sq_dist_low.is_some_and(|low| {
+            this.mirror
+                .merge_surely_exceeds(closest, cf, threshold, low)
+        });
+        if !surely_refused && this.entries[closest].cf.try_merge(cf, threshold) {
             self.nodes[node].refresh(closest);
             return false;
         }
