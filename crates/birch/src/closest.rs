@@ -166,6 +166,12 @@ impl Mirror {
         self.max_norm = self.max_norm.max(other.norms[j]);
     }
 
+    /// Asks for the entries' spreads ahead of a leaf's search, whose result the merge
+    /// test then reads from cache.
+    pub fn prefetch_spreads(&self) {
+        crate::simd::prefetch_slice(&self.spreads);
+    }
+
     /// Whether merging `other` into entry `i` surely takes the radius past `threshold`
     /// ([`ClusteringFeature::try_merge`] would refuse), judged in a few operations from
     /// the entry's [`Spread`] and `sq_dist_low`, a lower bound of the squared distance

@@ -147,6 +147,9 @@ impl CfTree {
             self.append(node, cf.clone(), None);
             return false;
         }
+        if self.nodes[node].is_leaf {
+            self.nodes[node].mirror.prefetch_spreads();
+        }
         let (closest, sq_dist_low) = self.closest(node, cf);
         // A leaf's entries have no children: asking the node, not the entry, spares a
         // cache miss on the entry when the merge is refused below.
