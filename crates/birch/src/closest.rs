@@ -36,12 +36,15 @@ const PREFILTER_NORM_LIMIT: f64 = 1e30;
 /// f64 values, for vectors whose squared norms sum to at most `bound`; `None` when the
 /// f32 ranking cannot be used (too many dimensions for its stack buffers, or magnitudes
 /// where f32 could overflow). The rounding (centroid and sample rounded to f32
-/// included) stays below (dim + 4)·u·bound with u = 2⁻²⁴; the margin is 16× that. A
+/// included) stays below (dim + 4)·u·bound with u = 2⁻²⁴ (for 32 dimensions, summed in
+/// eight chains, about a third of that); the margin is 4× that (it was 16×: at
+/// threshold 0.5, 8.7 % of the searches had two candidates or more to score in f64,
+/// now 2.3 %). A
 /// candidate more than twice the margin behind the best f32 value cannot be the f64
 /// best: its f64 value is more than one margin behind, the best's at most one ahead.
 fn f32_margin(dim: usize, pad: usize, bound: f64) -> Option<f32> {
     (pad <= PREFILTER_MAX_DIM && bound <= PREFILTER_NORM_LIMIT)
-        .then_some(8.0 * (dim as f32 + 4.0) * f32::EPSILON * bound as f32 + f32::MIN_POSITIVE)
+        .then_some(2.0 * (dim as f32 + 4.0) * f32::EPSILON * bound as f32 + f32::MIN_POSITIVE)
 }
 
 /// An entry's count, squared sum and scatter, as [`Mirror::merge_surely_exceeds`]
