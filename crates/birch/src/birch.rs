@@ -235,7 +235,13 @@ impl Birch {
                 check_vector(row, dim)?;
             }
         }
-        for row in samples.chunks_exact(dim) {
+        // The sample after next is asked for while this one is inserted: at threshold
+        // 0.5 reading each sample cold was ≈ 4 % of an insertion.
+        let rows = samples.chunks_exact(dim);
+        for (row, ahead) in rows.clone().zip(rows.skip(2).map(Some).chain([None, None])) {
+            if let Some(ahead) = ahead {
+                crate::simd::prefetch_slice(ahead);
+            }
             self.insert_sample(row);
         }
         Ok(())
