@@ -15,6 +15,11 @@ use crate::closest::Mirror;
 /// few enough for the CPU's queue of outstanding ones.
 const PREFETCH_AHEAD: usize = 6;
 
+/// Subclusters from which a leaf's spreads are seldom in cache when a sample reaches
+/// it, so that asking for them ahead of the leaf's search pays: at 20 000 (threshold
+/// 0.5) it saved 3–10 % of an insertion, at 1 066 (threshold 1.67) it cost 3–5 %.
+const COLD_TREE: usize = 4096;
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub(crate) struct Entry {
     pub cf: ClusteringFeature,
@@ -147,7 +152,7 @@ impl CfTree {
             self.append(node, cf.clone(), None);
             return false;
         }
-        if self.nodes[node].is_leaf {
+        if self.nodes[node].is_leaf && self.subclusters >= COLD_TREE {
             self.nodes[node].mirror.prefetch_spreads();
         }
         let (closest, sq_dist_low) = self.closest(node, cf);
