@@ -324,20 +324,8 @@ impl NearestIndex {
             for chunk in members.chunks(CELL_ROWS) {
                 let n = chunk.len();
                 let rows = group_rows::<CELL_ROWS>(queries, dim, chunk.iter().copied());
-                let mut mins = [0.0f32; CELL_ROWS];
                 // Padding lanes score +∞, so the minima need no mask.
-                // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values,
-                // `leaf_scores` CELL_ROWS rows per block of the cell.
-                unsafe {
-                    K::score_list(
-                        &rows[..n],
-                        blocks,
-                        (&self.block_data, &self.block_norms),
-                        &mut s.leaf_scores,
-                        CELL_ROWS,
-                        &mut mins,
-                    )
-                };
+                let mins = self.score_rows::<K>(&rows[..n], blocks, &mut s.leaf_scores);
                 for (j, &t) in chunk.iter().enumerate() {
                     let t = t as usize;
                     let limit = [mins[j] + s.margin[t]; LANES];
@@ -364,6 +352,36 @@ impl NearestIndex {
                 }
             }
         }
+    }
+}
+
+impl NearestIndex {
+    /// Scores up to [`CELL_ROWS`] query rows against the blocks numbered in `list`:
+    /// row `j`'s scores of entry `i` of the list into `scores[i · CELL_ROWS + j]`
+    /// (`scores` must hold `list.len() · CELL_ROWS` rows); returns each row's smallest
+    /// score. The cells and the scan both score this way.
+    #[inline(always)]
+    pub(super) fn score_rows<K: Kernel>(
+        &self,
+        rows: &[&[f32]],
+        list: &[u32],
+        scores: &mut [[f32; LANES]],
+    ) -> [f32; CELL_ROWS] {
+        assert!(rows.len() <= CELL_ROWS && scores.len() >= list.len() * CELL_ROWS);
+        let mut mins = [0.0f32; CELL_ROWS];
+        // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values, and
+        // `scores` CELL_ROWS rows per listed block (asserted).
+        unsafe {
+            K::score_list(
+                rows,
+                list,
+                (&self.block_data, &self.block_norms),
+                scores,
+                CELL_ROWS,
+                &mut mins[..rows.len()],
+            )
+        };
+        mins
     }
 }
 

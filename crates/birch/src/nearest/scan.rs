@@ -83,19 +83,7 @@ impl NearestIndex {
             for first in (0..n_queries).step_by(CELL_ROWS) {
                 let n = CELL_ROWS.min(n_queries - first);
                 let rows = group_rows::<CELL_ROWS>(queries, dim, first as u32..(first + n) as u32);
-                let mut mins = [0.0f32; CELL_ROWS];
-                // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values,
-                // `leaf_scores` CELL_ROWS rows per block of the slab.
-                unsafe {
-                    K::score_list(
-                        &rows[..n],
-                        slab,
-                        (&self.block_data, &self.block_norms),
-                        &mut s.leaf_scores,
-                        CELL_ROWS,
-                        &mut mins,
-                    )
-                };
+                let mins = self.score_rows::<K>(&rows[..n], slab, &mut s.leaf_scores);
                 for (j, &min) in mins[..n].iter().enumerate() {
                     let t = first + j;
                     if min > s.best[t] + s.margin[t] {
