@@ -42,6 +42,10 @@ fn main() -> Result<(), Error> {
         threshold,
         ..BirchParams::default()
     };
+    // TRAV_NO_INT8=1: the f32 cell scores, for comparison with the 8-bit ones.
+    if std::env::var_os("TRAV_NO_INT8").is_some() {
+        trav_birch::nearest::use_int8(false);
+    }
     let mut model = Birch::new(dim, params)?;
     model.insert_batch(&samples)?;
     let started = Instant::now();
@@ -60,10 +64,11 @@ fn main() -> Result<(), Error> {
     times.sort_by(f64::total_cmp);
     let median = times[times.len() / 2];
     println!(
-        "threshold {threshold}: {} subclusters, {} leaves in {} groups (scan {}), {} queries: median {:.2} ms ({:.3e} /s), answers {check:016x}, index built in {build_ms:.2} ms",
+        "threshold {threshold}: {} subclusters, {} leaves in {} groups ({} cells quantized, scan {}), {} queries: median {:.2} ms ({:.3e} /s), answers {check:016x}, index built in {build_ms:.2} ms",
         model.len(),
         model.index().leaves(),
         model.index().groups(),
+        model.index().quantized_cells(),
         model.index().scans_every_block(),
         queries.len() / dim,
         median * 1e3,

@@ -1,8 +1,8 @@
 //! The cell search (queries that lie near a leaf scored against that leaf's list of
-//! blocks, without bounds) and the scan of every block (where balls prune little)
-//! answer as the exhaustive search, on every kernel, and as the branch and bound does
-//! without them. (One test in its own binary: forcing a kernel
-//! or switching the cells off is process-wide.)
+//! blocks, without bounds), its 8-bit scores (where the CPU has AVX-512 VNNI) and the
+//! scan of every block (where balls prune little) answer as the exhaustive search, on
+//! every kernel, and as the branch and bound does without them. (One test in its own
+//! binary: forcing a kernel or switching the cells off is process-wide.)
 
 mod common;
 
@@ -38,6 +38,12 @@ fn cells_answer_as_the_exhaustive_search() {
     queries.extend(m.centers().iter().take(dim * 300).map(|&c| c as f32 + 1e-6));
     let index = m.index();
     assert!(index.groups() > 1, "{} leaves in one group", index.leaves());
+    assert!(
+        index.quantized_cells() * 2 > index.leaves_taking_queries(),
+        "{} of {} cells quantized",
+        index.quantized_cells(),
+        index.leaves_taking_queries()
+    );
     assert!(
         index.leaves_taking_queries() * 4 > index.leaves(),
         "only {} of {} leaves take queries",
@@ -100,18 +106,30 @@ fn cells_answer_as_the_exhaustive_search() {
         let mut reference = None;
         for kernel in [Kernel::Auto, Kernel::Avx2, Kernel::Portable] {
             simd::force(kernel);
-            for (cells, scan) in [(true, true), (false, true), (true, false), (false, false)] {
-                nearest::use_cells(cells);
-                nearest::use_scan(scan);
-                let what = format!("{name}, {kernel:?}, cells {cells}, scan {scan}");
-                let answers = common::assert_nearest_exact(&what, m, queries);
-                // The same answers, bit for bit, whichever path and kernel.
-                let reference = reference.get_or_insert_with(|| answers.clone());
-                assert_eq!(&answers, reference, "{what}");
+            // The 8-bit scores run only with AVX-512 (VNNI), which Auto picks where
+            // the CPU has it.
+            let int8s: &[bool] = if kernel == Kernel::Auto {
+                &[true, false]
+            } else {
+                &[true]
+            };
+            for &int8 in int8s {
+                nearest::use_int8(int8);
+                for (cells, scan) in [(true, true), (false, true), (true, false), (false, false)] {
+                    nearest::use_cells(cells);
+                    nearest::use_scan(scan);
+                    let what =
+                        format!("{name}, {kernel:?}, int8 {int8}, cells {cells}, scan {scan}");
+                    let answers = common::assert_nearest_exact(&what, m, queries);
+                    // The same answers, bit for bit, whichever path and kernel.
+                    let reference = reference.get_or_insert_with(|| answers.clone());
+                    assert_eq!(&answers, reference, "{what}");
+                }
             }
         }
     }
     nearest::use_cells(true);
     nearest::use_scan(true);
+    nearest::use_int8(true);
     simd::force(Kernel::Auto);
 }

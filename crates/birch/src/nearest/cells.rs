@@ -53,8 +53,14 @@ fn lane_vector(data: &[f32], dim: usize, block: usize, lane: usize) -> Vec<f64> 
 
 impl Cells {
     /// The cells of every leaf of `index` (built but for its cells), from its
-    /// [`stored_balls`].
-    pub(super) fn build(index: &NearestIndex, groups: &[Ball], balls: &[Ball]) -> Cells {
+    /// [`stored_balls`], and per leaf the lanes (`block · 16 + lane`) of its cell's
+    /// centres that lie within its reach (the only ones that can be the nearest to a
+    /// query it takes), for [`super::quantized`].
+    pub(super) fn build(
+        index: &NearestIndex,
+        groups: &[Ball],
+        balls: &[Ball],
+    ) -> (Cells, Vec<Vec<u32>>) {
         // A cell larger than this is left to the general search, which bounds its
         // leaves query by query.
         let cap = (index.blocks.len() / 4).max(16);
@@ -93,21 +99,28 @@ impl Cells {
         for (g, group) in index.groups.iter().enumerate() {
             group_of[group.leaves.clone()].fill(g);
         }
-        let lists: Vec<(f32, Vec<u32>)> = (0..index.leaves.len())
+        let lists: Vec<(f32, Vec<u32>, Vec<u32>)> = (0..index.leaves.len())
             .into_par_iter()
             .map(|leaf| {
                 let near = &near_groups[group_of[leaf]];
                 cell_of(index, leaf, shapes[leaf], near, groups, balls, cap)
             })
             .collect();
-        for (reach2, list) in lists {
+        let mut lanes = Vec::with_capacity(lists.len());
+        for (reach2, list, within) in lists {
             let start = cells.blocks.len() as u32;
             cells.blocks.extend_from_slice(&list);
             cells.reach2.push(reach2);
             cells.spans.push((start, cells.blocks.len() as u32));
+            lanes.push(within);
         }
         cells.taking = cells.reach2.iter().filter(|&&r| r > 0.0).count();
-        cells
+        (cells, lanes)
+    }
+
+    /// `R²` of leaf `leaf`'s cell, rounded down (−∞ where it takes no queries).
+    pub(super) fn reach2(&self, leaf: usize) -> f32 {
+        self.reach2[leaf]
     }
 
     /// Number of leaves that take queries.
@@ -180,8 +193,9 @@ impl Shape {
     }
 }
 
-/// The cell of leaf `leaf`: `R²` (−∞ when it takes no queries) and its blocks, from
-/// the groups `near` (the only ones its leaves can reach).
+/// The cell of leaf `leaf`: `R²` (−∞ when it takes no queries), its blocks, and the
+/// lanes of those blocks within reach, from the groups `near` (the only ones its
+/// leaves can reach).
 fn cell_of(
     index: &NearestIndex,
     leaf: usize,
@@ -190,9 +204,10 @@ fn cell_of(
     groups: &[Ball],
     balls: &[Ball],
     cap: usize,
-) -> (f32, Vec<u32>) {
+) -> (f32, Vec<u32>, Vec<u32>) {
+    let none = || (f32::NEG_INFINITY, Vec::new(), Vec::new());
     if radius <= 0.0 {
-        return (f32::NEG_INFINITY, Vec::new());
+        return none();
     }
     let m = &balls[leaf].0;
     // Room for the rounding of the f64 distances.
@@ -202,6 +217,7 @@ fn cell_of(
         d - r > reach + slack(d, *r)
     };
     let mut list = Vec::new();
+    let mut lanes = Vec::new();
     for &g in near {
         if out_of_reach(&groups[g]) {
             continue;
@@ -215,20 +231,23 @@ fn cell_of(
             // A leaf wholly within reach needs no look at its centres.
             let whole = d + r + slack(d, *r) <= reach;
             for block in index.leaves[other].blocks.clone() {
-                let within = whole
-                    || (0..index.blocks[block].len)
-                        .any(|lane| dist2_f64(m, centre(index, block, lane)).sqrt() <= reach);
-                if within {
+                let before = lanes.len();
+                for lane in 0..index.blocks[block].len {
+                    if whole || dist2_f64(m, centre(index, block, lane)).sqrt() <= reach {
+                        lanes.push((block * LANES + lane) as u32);
+                    }
+                }
+                if lanes.len() > before {
                     list.push(block as u32);
                     if list.len() > cap {
-                        return (f32::NEG_INFINITY, Vec::new());
+                        return none();
                     }
                 }
             }
         }
     }
     let r2 = radius * radius * (1.0 - 1e-6);
-    (r2 as f32 * (1.0 - 1e-6), list)
+    (r2 as f32 * (1.0 - 1e-6), list, lanes)
 }
 
 impl NearestIndex {
@@ -278,6 +297,9 @@ impl NearestIndex {
         //    in the leaf's cell if it lies within the leaf's reach.
         s.cell_of.clear();
         s.cell_of.resize(n_queries, u32::MAX);
+        if K::INT8 {
+            self.prepare_codes(n_queries, s);
+        }
         for (g, group) in self.groups.iter().enumerate() {
             let members = &s.order[s.starts[g] as usize..s.starts[g + 1] as usize];
             for chunk in members.chunks(CELL_ROWS) {
@@ -294,6 +316,12 @@ impl NearestIndex {
                     let t = t as usize;
                     if score + s.qn[t] + s.margin[t] <= cells.reach2[leaf] {
                         s.cell_of[t] = leaf as u32;
+                        if K::INT8 {
+                            // While the query's row is in cache (read again later it
+                            // was a cache miss per query).
+                            let into = (&mut s.codes[..], &mut s.quantized[..]);
+                            self.quantize_query::<K>(leaf, queries, t, into);
+                        }
                     }
                 }
             }
@@ -314,10 +342,13 @@ impl NearestIndex {
         // 3. Cell by cell, its queries against all its blocks; the f32 minimum of each
         //    query picks the candidates re-scored in f64.
         for leaf in 0..self.leaves.len() {
-            let members = &s.order[s.starts[leaf] as usize..s.starts[leaf + 1] as usize];
-            if members.is_empty() {
+            let span = s.starts[leaf] as usize..s.starts[leaf + 1] as usize;
+            if span.is_empty()
+                || (K::INT8 && self.search_quantized::<K>(leaf, span.clone(), queries, out, s))
+            {
                 continue;
             }
+            let members = &s.order[span];
             let (from, to) = cells.spans[leaf];
             let blocks = &cells.blocks[from as usize..to as usize];
             s.leaf_scores.resize(blocks.len() * CELL_ROWS, [0.0; LANES]);

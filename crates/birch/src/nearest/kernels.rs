@@ -1,5 +1,8 @@
 //! The block kernels: one scoring routine per instruction set, picked at run time.
 
+#[cfg(target_arch = "x86_64")]
+use super::quantized::score_vnni;
+use super::quantized::{self, ChunkCodes, QuantCell, Quantized};
 use super::{dist2_query_f64, NearestIndex, Scratch, LANES, MAX_ROWS};
 
 /// `f::<Q>(args)` for `Q` = `n` from 1 to 8 (nothing for any other `n`): each kernel
@@ -156,6 +159,37 @@ pub(super) trait Kernel {
         }
         upper
     }
+
+    /// Whether the cells are scored in 8-bit integers ([`quantized`]).
+    const INT8: bool = false;
+
+    /// A query's bytes relative to a cell's frame ([`quantized::quantize_portable`]).
+    ///
+    /// # Safety
+    /// The CPU must support the kernel's instruction set; `frame` and `bytes` hold at
+    /// least `q.len()` values.
+    #[inline(always)]
+    unsafe fn quantize(q: &[f32], frame: &[f32], bytes: &mut [u8]) -> Quantized {
+        quantized::quantize_portable(q, frame, bytes)
+    }
+
+    /// A quantized cell's bounds ([`quantized::score_portable`]) for the rows (codes
+    /// of `row` bytes), which are `codes`' first ones.
+    ///
+    /// # Safety
+    /// The CPU must support the kernel's instruction set; every row holds `row`
+    /// bytes, the cell's codes rows of `row` bytes, `scores` `cell.blocks() · stride`
+    /// rows, `stride ≥ rows.len()`, `mins` one value per row.
+    #[inline(always)]
+    unsafe fn score_int8(
+        rows: &[&[u8]],
+        cell: (&QuantCell, usize),
+        codes: &ChunkCodes,
+        scores: (&mut [[f32; LANES]], usize),
+        mins: &mut [f32],
+    ) {
+        quantized::score_portable(rows, cell, (codes, 0), scores, mins)
+    }
 }
 
 /// [`Kernel::le_mask`] one pair at a time.
@@ -200,11 +234,56 @@ impl Kernel for Portable {
     }
 }
 
+/// AVX-512F; with `VNNI`, also AVX-512BW and AVX-512 VNNI, for the 8-bit cell scores.
 #[cfg(target_arch = "x86_64")]
-pub(super) struct Avx512;
+pub(super) struct Avx512<const VNNI: bool>;
 
 #[cfg(target_arch = "x86_64")]
-impl Kernel for Avx512 {
+impl<const VNNI: bool> Kernel for Avx512<VNNI> {
+    const INT8: bool = VNNI;
+
+    #[inline(always)]
+    unsafe fn quantize(q: &[f32], frame: &[f32], bytes: &mut [u8]) -> Quantized {
+        // SAFETY: AVX-512F guaranteed by the caller; lengths passed on.
+        unsafe { quantized::quantize_avx512(q, frame, bytes) }
+    }
+
+    #[inline(always)]
+    unsafe fn score_int8(
+        rows: &[&[u8]],
+        (cell, row): (&QuantCell, usize),
+        codes: &ChunkCodes,
+        (scores, stride): (&mut [[f32; LANES]], usize),
+        mins: &mut [f32],
+    ) {
+        if !VNNI {
+            let at = (codes, 0);
+            return quantized::score_portable(rows, (cell, row), at, (scores, stride), mins);
+        }
+        assert!(
+            rows.len() <= crate::nearest::cells::CELL_ROWS
+                && row % 4 == 0
+                && rows.iter().all(|r| r.len() >= row)
+                && cell.is_whole(row)
+                && stride >= rows.len()
+                && scores.len() >= cell.blocks() * stride
+                && mins.len() >= rows.len()
+        );
+        for (c, rows) in rows.chunks(AVX512_GROUP).enumerate() {
+            let first = c * AVX512_GROUP;
+            let mins = &mut mins[first..];
+            let at = (&mut *scores, first, stride);
+            // SAFETY: lengths checked above; AVX-512 VNNI and BW guaranteed by the
+            // caller where VNNI is set.
+            unsafe {
+                unrolled!(
+                    rows.len(),
+                    score_vnni(rows, (cell, row), (codes, first), at, mins)
+                )
+            }
+        }
+    }
+
     #[inline(always)]
     unsafe fn min_strided(scores: &[[f32; LANES]], first: usize, stride: usize) -> f32 {
         use std::arch::x86_64::*;
@@ -631,7 +710,34 @@ fn search_avx512(
     out: &mut [(usize, f64)],
     s: &mut Scratch,
 ) -> bool {
-    index.search::<Avx512>(q, out, s)
+    index.search::<Avx512<false>>(q, out, s)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+fn search_avx512_vnni(
+    index: &NearestIndex,
+    q: &[f32],
+    out: &mut [(usize, f64)],
+    s: &mut Scratch,
+) -> bool {
+    index.search::<Avx512<true>>(q, out, s)
+}
+
+/// Whether the CPU has what the 8-bit cell scores need (besides AVX-512F).
+#[cfg(target_arch = "x86_64")]
+fn has_vnni() -> bool {
+    std::arch::is_x86_feature_detected!("avx512bw")
+        && std::arch::is_x86_feature_detected!("avx512vnni")
+}
+
+/// Whether searches on this CPU, with the kernel now selected, score cells in 8 bits.
+pub(super) fn int8_runs() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if crate::simd::selected() == crate::simd::Kernel::Avx512 {
+        return has_vnni() && super::int8_on();
+    }
+    false
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -648,6 +754,11 @@ pub(super) fn dispatch(
 ) -> bool {
     match crate::simd::selected() {
         // SAFETY: `selected` returns a kernel only when the CPU supports it.
+        #[cfg(target_arch = "x86_64")]
+        crate::simd::Kernel::Avx512 if has_vnni() && super::int8_on() => unsafe {
+            search_avx512_vnni(index, q, out, s)
+        },
+        // SAFETY: as above.
         #[cfg(target_arch = "x86_64")]
         crate::simd::Kernel::Avx512 => unsafe { search_avx512(index, q, out, s) },
         // SAFETY: as above.

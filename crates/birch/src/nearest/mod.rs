@@ -35,12 +35,23 @@ use crate::cf::{sum4, ClusteringFeature};
 
 static CELLS_ON: AtomicBool = AtomicBool::new(true);
 static SCAN_ON: AtomicBool = AtomicBool::new(true);
+static INT8_ON: AtomicBool = AtomicBool::new(true);
 
 /// Switches the cell search off (`false`) or back on for the whole process, so that
 /// tests and benchmarks can compare it with the general search alone.
 #[doc(hidden)]
 pub fn use_cells(on: bool) {
     CELLS_ON.store(on, Ordering::Relaxed);
+}
+
+/// Switches the 8-bit cell scores (`quantized.rs`) off or back on for the whole process.
+#[doc(hidden)]
+pub fn use_int8(on: bool) {
+    INT8_ON.store(on, Ordering::Relaxed);
+}
+
+fn int8_on() -> bool {
+    INT8_ON.load(Ordering::Relaxed)
 }
 
 /// Switches the scan of every block (`scan.rs`) off or back on for the whole process.
@@ -109,6 +120,8 @@ pub struct NearestIndex {
     max_sq_norm: f32,
     /// Per leaf, the blocks that any query near its centre needs ([`cells`]).
     cells: cells::Cells,
+    /// The cells' centres in 8-bit codes ([`quantized`]).
+    quant: quantized::QuantCells,
     /// `0..blocks`: the list of a scan of every block.
     every_block: Vec<u32>,
     /// Whether the queries no cell takes score every block ([`scan`]) rather than go
@@ -365,6 +378,7 @@ impl NearestIndex {
             centers64: Vec::new(),
             max_sq_norm: 0.0,
             cells: cells::Cells::default(),
+            quant: quantized::QuantCells::default(),
             every_block: Vec::new(),
             scan_all: false,
         };
@@ -479,7 +493,9 @@ impl NearestIndex {
             );
         }
         let (group_balls, leaf_balls) = cells::stored_balls(&index);
-        index.cells = cells::Cells::build(&index, &group_balls, &leaf_balls);
+        let (cells, lanes) = cells::Cells::build(&index, &group_balls, &leaf_balls);
+        index.cells = cells;
+        index.quant = quantized::QuantCells::build(&index, &leaf_balls, &lanes);
         index.every_block = (0..index.blocks.len() as u32).collect();
         index.scan_all = scan::scan_pays(&index, &leaf_balls);
         index
@@ -532,6 +548,11 @@ impl NearestIndex {
         self.cells.taking() > 0 && CELLS_ON.load(Ordering::Relaxed)
     }
 
+    /// Number of cells whose centres are also held in 8-bit codes.
+    pub fn quantized_cells(&self) -> usize {
+        self.quant.len()
+    }
+
     /// Number of groups of leaves (one when there are few leaves).
     pub fn groups(&self) -> usize {
         self.groups.len()
@@ -542,7 +563,11 @@ impl NearestIndex {
     pub(crate) fn tile_size(&self) -> usize {
         if self.cells_on() {
             // Queries of one cell are scored together: the more a tile holds, the
-            // fuller their groups.
+            // fuller their groups. The 8-bit cells read a tile's rows only once
+            // (while the leaf is chosen) and take larger tiles better.
+            if self.quant.len() > 0 && kernels::int8_runs() {
+                return QUANT_TILE;
+            }
             return CELL_TILE;
         }
         self.general_tile_size()
@@ -924,6 +949,11 @@ const MAX_ROWS: usize = if GROUP > cells::CELL_ROWS {
 /// Queries per tile when cells take queries.
 const CELL_TILE: usize = 2048;
 
+/// Queries per tile when 8-bit cells take queries: against the build with 2 048, at
+/// 9 940 centres 1.0× (4 096 about the same), at 19 999 1.25–1.45× (16 384: 1.1–1.3×
+/// more there, 0.85× at 9 940 by median), 1 066 unchanged.
+const QUANT_TILE: usize = 8192;
+
 /// The `‖q‖²` and rounding margin of each query of a tile into `s`; `false` if a
 /// query is not finite (then `‖q‖²` is not either, or overflowed).
 #[inline(always)]
@@ -997,6 +1027,10 @@ pub(crate) struct Scratch {
     order: Vec<u32>,
     starts: Vec<u32>,
     next: Vec<u32>,
+    /// Per query of the tile, its 8-bit code relative to its cell's centre, where the
+    /// cell is quantized ([`quantized`]).
+    codes: Vec<u8>,
+    quantized: Vec<quantized::Quantized>,
     /// The queries no cell takes, their rows and their answers.
     rest: Vec<u32>,
     rest_rows: Vec<f32>,
@@ -1005,4 +1039,5 @@ pub(crate) struct Scratch {
 
 mod cells;
 mod kernels;
+mod quantized;
 mod scan;
