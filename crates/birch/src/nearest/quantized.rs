@@ -34,9 +34,12 @@ use super::cells::CELL_ROWS;
 use super::kernels::Kernel;
 use super::{Ball, NearestIndex, Scratch, LANES};
 
-/// Most bytes of quantized cells an index holds; the cells past it keep the f32 path
-/// (a cell lists up to a quarter of all blocks, so large models could otherwise hold
-/// many copies of every centre).
+/// Most bytes of quantized cells an index holds, as a multiple of its f32 blocks and
+/// exact centres, and at most; the cells past it keep the f32 path. A cell lists up to
+/// a quarter of all blocks, so every centre has a copy in each cell that lists it: at
+/// 19 999 subclusters (one sample each) the codes of every cell take 37 MB, 4.0× the
+/// f32 blocks and exact centres (9.4 MB), and building them 60–130 ms.
+const BUDGET_FACTOR: usize = 4;
 const BUDGET_BYTES: usize = 64 << 20;
 
 /// Smallest scale of a centre or a query: keeps `2·s_q·sᵢ` a normal f32 (a smaller
@@ -142,12 +145,14 @@ impl QuantCells {
         if dim == 0 || dim > MAX_DIM {
             return out;
         }
+        let f32_bytes = 4 * index.block_data.len() + 8 * index.centers64.len();
+        let budget = (BUDGET_FACTOR * f32_bytes).min(BUDGET_BYTES);
         let mut chosen = Vec::new();
         let mut bytes = 0;
         for (leaf, within) in lanes.iter().enumerate() {
             if index.cells.reach2(leaf) > 0.0 && !within.is_empty() {
                 bytes += within.len().div_ceil(LANES) * block_bytes(row);
-                if bytes > BUDGET_BYTES {
+                if bytes > budget {
                     break;
                 }
                 chosen.push(leaf);
@@ -162,7 +167,7 @@ impl QuantCells {
                     &index.centers64[at..at + dim]
                 };
                 let frame = (balls[leaf].0.as_slice(), reach2);
-                (leaf, built_cell(frame, &lanes[leaf], centre, row))
+                (leaf, build_cell(frame, &lanes[leaf], centre, row))
             })
             .collect();
         for (leaf, cell) in built {
@@ -191,9 +196,39 @@ fn within_extent(x: f64) -> bool {
     x <= MAX_EXTENT
 }
 
+/// [`built_cell`], compiled for AVX-512 where the CPU has it (its loops over the
+/// dimensions then take 8 values per instruction: building the codes was 3× the rest
+/// of the index at 9 940 centres).
+fn build_cell<'a>(
+    frame: (&[f64], f32),
+    lanes: &[u32],
+    centre: impl Fn(u32) -> &'a [f64],
+    row: usize,
+) -> Option<QuantCell> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has AVX-512F.
+        return unsafe { built_cell_avx512(frame, lanes, centre, row) };
+    }
+    built_cell(frame, lanes, centre, row)
+}
+
+/// [`built_cell`] with AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn built_cell_avx512<'a>(
+    frame: (&[f64], f32),
+    lanes: &[u32],
+    centre: impl Fn(u32) -> &'a [f64],
+    row: usize,
+) -> Option<QuantCell> {
+    built_cell(frame, lanes, centre, row)
+}
+
 /// The codes of the centres `centre(slot)` of `lanes` relative to the frame `m` (an
 /// f32 vector, held exactly in f64), for a cell of `R²` `reach2`, in rows of `row`
 /// bytes; `None` where magnitudes could overflow the f32 bounds.
+#[inline(always)]
 fn built_cell<'a>(
     (m, reach2): (&[f64], f32),
     lanes: &[u32],
