@@ -166,8 +166,8 @@ pub(super) trait Kernel {
     /// A query's bytes relative to a cell's frame ([`quantized::quantize_portable`]).
     ///
     /// # Safety
-    /// The CPU must support the kernel's instruction set; `frame` and `bytes` hold at
-    /// least `q.len()` values.
+    /// The CPU must support the kernel's instruction set; `frame` holds at least
+    /// `q.len()` values, `bytes` that rounded up to 4 (zeros past `q.len()`).
     #[inline(always)]
     unsafe fn quantize(q: &[f32], frame: &[f32], bytes: &mut [u8]) -> Quantized {
         quantized::quantize_portable(q, frame, bytes)

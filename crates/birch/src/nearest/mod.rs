@@ -1,6 +1,6 @@
 //! Exact nearest-subcluster search: the hot loop of the traversability layer.
 //!
-//! Four ideas make it fast:
+//! Five ideas make it fast:
 //! 1. **The CF-tree's leaves are a spatial index.** Each leaf holds up to
 //!    `branching_factor` subclusters that BIRCH placed together; a ball (centre,
 //!    radius) around each leaf bounds the distance from a query to every subcluster in
@@ -24,9 +24,12 @@
 //!    lies near a leaf's centre (almost every query on clustered data) scores that
 //!    list with the other queries of the same leaf and bounds nothing (`cells.rs`).
 //!    The rest take the branch and bound of 1.
+//! 5. **8-bit cells.** Where the CPU has AVX-512 VNNI, each cell's centres are also
+//!    held as bytes relative to the cell's centre, and one `vpdpbusd` scores four
+//!    dimensions of 16 centres (`quantized.rs`).
 //!
-//! f32 scores only select candidates: every centre whose score is within a rigorous
-//! rounding margin of the best is re-scored exactly in f64, and ties go to the lowest
+//! f32 (and 8-bit) scores only select candidates: every centre whose score is within
+//! a rigorous bound of the best is re-scored exactly in f64, and ties go to the lowest
 //! index, so the answer equals an exhaustive f64 search.
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -949,9 +952,10 @@ const MAX_ROWS: usize = if GROUP > cells::CELL_ROWS {
 /// Queries per tile when cells take queries.
 const CELL_TILE: usize = 2048;
 
-/// Queries per tile when 8-bit cells take queries: against the build with 2 048, at
-/// 9 940 centres 1.0× (4 096 about the same), at 19 999 1.25–1.45× (16 384: 1.1–1.3×
-/// more there, 0.85× at 9 940 by median), 1 066 unchanged.
+/// Queries per tile when 8-bit cells take queries: against 2 048 (both 8-bit,
+/// alternating), 1.11× at 9 940 centres by min (1.27× by median), 1.7× at 19 999,
+/// 1.0× at 1 066; 16 384 was 1.22× better by min at 19 999 but 0.85× by median at
+/// 9 940.
 const QUANT_TILE: usize = 8192;
 
 /// The `‖q‖²` and rounding margin of each query of a tile into `s`; `false` if a
