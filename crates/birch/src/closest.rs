@@ -649,6 +649,16 @@ fn dot_fused4_fma(x: &[f64], c: &[f64]) -> f64 {
 mod tests {
     use super::*;
 
+    /// The tests that force a kernel (process-wide) or depend on the one selected hold
+    /// this, so that they do not run at once: the merge shortcut's test, run beside the
+    /// prefilters' with the portable kernel forced, got too few f32 bounds (238 of the
+    /// 360 it gets alone) and failed CI.
+    static KERNEL_CHOICE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+    fn kernel_choice() -> std::sync::MutexGuard<'static, ()> {
+        KERNEL_CHOICE.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
     /// The f64 dot products have the bits of the f64 block kernels trav used before
     /// the f32 mirror (so that trees did not change): four fused chains over
     /// `k mod 4`, summed `(c₀+c₁)+(c₂+c₃)` — here checked on a case small enough to
@@ -707,6 +717,7 @@ mod tests {
     /// scans', for every kernel.
     #[test]
     fn prefilters_decide_as_the_full_f64_scans() {
+        let _choice = kernel_choice();
         let mut rng = crate::synthetic::Rng::new(11);
         let mut cases: Vec<(Vec<Vec<f64>>, Vec<f64>)> = Vec::new();
         for &(n, dim, scale, jitter) in &[
@@ -765,6 +776,8 @@ mod tests {
     /// f32's rounding, about 1e-7, would decide wrongly without the margin).
     #[test]
     fn the_merge_shortcut_refuses_only_what_the_exact_test_refuses() {
+        let _choice = kernel_choice();
+        crate::simd::force(Kernel::Auto);
         let mut rng = crate::synthetic::Rng::new(5);
         let (mut clear, mut clear_refused_early, mut bounded) = (0, 0, 0);
         for &dim in &[1usize, 5, 32, 300] {
