@@ -369,14 +369,7 @@ impl NearestIndex {
                         while near != 0 {
                             let lane = near.trailing_zeros() as usize;
                             near &= near - 1;
-                            let at = block * LANES + lane;
-                            let c = &self.centers64[at * dim..(at + 1) * dim];
-                            // SAFETY: `dispatch` picked K for this CPU.
-                            let d = unsafe { K::dist2(c, q) };
-                            let idx = self.ids[at] as usize;
-                            if d < found.1 || (d == found.1 && idx < found.0) {
-                                found = (idx, d);
-                            }
+                            self.keep_nearer::<K>(q, block * LANES + lane, &mut found);
                         }
                     }
                     out[t] = (found.0, found.1.sqrt());

@@ -670,19 +670,25 @@ impl NearestIndex {
     ) {
         let dim = self.dim;
         for &(t, at, score) in candidates {
-            let (t, at) = (t as usize, at as usize);
-            if score > best[t] + margin[t] {
-                continue;
+            let t = t as usize;
+            if score <= best[t] + margin[t] {
+                self.keep_nearer::<K>(&queries[t * dim..(t + 1) * dim], at as usize, &mut out[t]);
             }
-            let q = &queries[t * dim..(t + 1) * dim];
-            let c = &self.centers64[at * dim..(at + 1) * dim];
-            // SAFETY: `dispatch` picked K for this CPU.
-            let d = unsafe { K::dist2(c, q) };
-            let idx = self.ids[at] as usize;
-            let (bi, bd) = out[t];
-            if d < bd || (d == bd && idx < bi) {
-                out[t] = (idx, d);
-            }
+        }
+    }
+
+    /// Scores the centre in lane `at` (`block · 16 + lane`) against `q` in f64 and keeps
+    /// it in `found` (model index, squared distance) if it is nearer, or as near with a
+    /// lower index: the one exact decision of every path.
+    #[inline(always)]
+    fn keep_nearer<K: kernels::Kernel>(&self, q: &[f32], at: usize, found: &mut (usize, f64)) {
+        let dim = self.dim;
+        let c = &self.centers64[at * dim..(at + 1) * dim];
+        // SAFETY: `dispatch` picked K for this CPU.
+        let d = unsafe { K::dist2(c, q) };
+        let idx = self.ids[at] as usize;
+        if d < found.1 || (d == found.1 && idx < found.0) {
+            *found = (idx, d);
         }
     }
 

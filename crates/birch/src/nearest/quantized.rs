@@ -676,18 +676,8 @@ impl NearestIndex {
                 out[t as usize] = (usize::MAX, f64::INFINITY);
             }
             for &(t, at, _) in &s.candidates {
-                let (t, at) = (t as usize, at as usize);
-                let q = &queries[t * dim..(t + 1) * dim];
-                let Some(c) = self.centers64.get(at * dim..(at + 1) * dim) else {
-                    continue;
-                };
-                // SAFETY: `dispatch` picked K for this CPU.
-                let d = unsafe { K::dist2(c, q) };
-                let idx = self.ids[at] as usize;
-                let (bi, bd) = out[t];
-                if d < bd || (d == bd && idx < bi) {
-                    out[t] = (idx, d);
-                }
+                let t = t as usize;
+                self.keep_nearer::<K>(&queries[t * dim..(t + 1) * dim], at as usize, &mut out[t]);
             }
             for &t in chunk {
                 let found = &mut out[t as usize];
