@@ -38,12 +38,20 @@ fn cells_answer_as_the_exhaustive_search() {
     queries.extend(m.centers().iter().take(dim * 300).map(|&c| c as f32 + 1e-6));
     let index = m.index();
     assert!(index.groups() > 1, "{} leaves in one group", index.leaves());
-    assert!(
-        index.quantized_cells() * 2 > index.leaves_taking_queries(),
-        "{} of {} cells quantized",
-        index.quantized_cells(),
-        index.leaves_taking_queries()
-    );
+    if nearest::int8_supported() {
+        assert!(
+            index.quantized_cells() * 2 > index.leaves_taking_queries(),
+            "{} of {} cells quantized",
+            index.quantized_cells(),
+            index.leaves_taking_queries()
+        );
+    } else {
+        assert_eq!(
+            index.quantized_cells(),
+            0,
+            "codes built for a CPU without VNNI"
+        );
+    }
     assert!(
         index.leaves_taking_queries() * 4 > index.leaves(),
         "only {} of {} leaves take queries",

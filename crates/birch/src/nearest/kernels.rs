@@ -731,6 +731,16 @@ fn has_vnni() -> bool {
         && std::arch::is_x86_feature_detected!("avx512vnni")
 }
 
+/// Whether this CPU can score cells in 8 bits (AVX-512F, BW and VNNI), whatever the
+/// kernel selected now.
+pub(super) fn cpu_has_int8() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        return has_vnni();
+    }
+    false
+}
+
 /// Whether searches on this CPU, with the kernel now selected, score cells in 8 bits.
 pub(super) fn int8_runs() -> bool {
     #[cfg(target_arch = "x86_64")]

@@ -53,6 +53,13 @@ pub fn use_int8(on: bool) {
     INT8_ON.store(on, Ordering::Relaxed);
 }
 
+/// Whether this CPU has the 8-bit cell scores (AVX-512 VNNI); indexes built elsewhere
+/// hold no 8-bit codes.
+#[doc(hidden)]
+pub fn int8_supported() -> bool {
+    kernels::cpu_has_int8()
+}
+
 fn int8_on() -> bool {
     INT8_ON.load(Ordering::Relaxed)
 }

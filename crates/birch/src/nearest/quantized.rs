@@ -142,7 +142,8 @@ impl QuantCells {
             of_leaf: vec![u32::MAX; index.leaves.len()],
             ..QuantCells::default()
         };
-        if dim == 0 || dim > MAX_DIM {
+        // Codes no kernel of this CPU can read are not built.
+        if dim == 0 || dim > MAX_DIM || !super::kernels::cpu_has_int8() {
             return out;
         }
         let f32_bytes = 4 * index.block_data.len() + 8 * index.centers64.len();
