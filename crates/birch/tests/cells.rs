@@ -121,13 +121,22 @@ fn cells_answer_as_the_exhaustive_search() {
             } else {
                 &[true]
             };
-            for &int8 in int8s {
+            // With 8-bit cells, the leaf is chosen from bf16 scores where the CPU has
+            // AVX-512 BF16, or from f32 ones.
+            let paths = int8s.iter().flat_map(|&int8| {
+                [(int8, true), (int8, false)]
+                    .into_iter()
+                    .take(1 + usize::from(int8))
+            });
+            for (int8, bf16) in paths {
                 nearest::use_int8(int8);
+                nearest::use_bf16(bf16);
                 for (cells, scan) in [(true, true), (false, true), (true, false), (false, false)] {
                     nearest::use_cells(cells);
                     nearest::use_scan(scan);
-                    let what =
-                        format!("{name}, {kernel:?}, int8 {int8}, cells {cells}, scan {scan}");
+                    let what = format!(
+                        "{name}, {kernel:?}, int8 {int8}, bf16 {bf16}, cells {cells}, scan {scan}"
+                    );
                     let answers = common::assert_nearest_exact(&what, m, queries);
                     // The same answers, bit for bit, whichever path and kernel.
                     let reference = reference.get_or_insert_with(|| answers.clone());
@@ -139,5 +148,6 @@ fn cells_answer_as_the_exhaustive_search() {
     nearest::use_cells(true);
     nearest::use_scan(true);
     nearest::use_int8(true);
+    nearest::use_bf16(true);
     simd::force(Kernel::Auto);
 }

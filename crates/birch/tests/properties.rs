@@ -119,6 +119,44 @@ fn bad_samples_are_refused_and_change_nothing() {
 }
 
 #[test]
+fn bad_queries_are_found_where_cells_check_them_from_their_codes() {
+    // Blobs in 32-d: most queries lie in a cell, and where the CPU has the 8-bit
+    // cells a query's place is checked from its code, with no ‖q‖² taken up front.
+    use trav_birch::synthetic::{blob_centers, blob_samples, Rng};
+    let dim = 32;
+    let mut rng = Rng::new(5);
+    let blobs = blob_centers(&mut rng, 12, dim, 3.0);
+    let mut m = Birch::new(dim, params(1.5, 50)).unwrap();
+    m.insert_batch(&blob_samples(&mut rng, &blobs, dim, 6_000, 0.3))
+        .unwrap();
+    assert!(m.index().leaves_taking_queries() > 0);
+    if trav_birch::nearest::int8_supported() {
+        assert!(m.index().quantized_cells() > 0);
+    }
+    let mut batch = blob_samples(&mut rng, &blobs, dim, 20_000, 0.3);
+    let row = 13_457;
+    for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+        batch[row * dim + 7] = bad;
+        assert!(
+            matches!(
+                m.nearest_batch(&batch),
+                Err(BirchError::NonFinite { index: 7, .. })
+            ),
+            "{bad} in row {row}"
+        );
+    }
+    // Finite, far from every cell, its squared norm past f32: a valid query.
+    batch[row * dim + 7] = 3e19;
+    let answers = m.nearest_batch(&batch).unwrap();
+    let (i, d) = m
+        .nearest(&batch[row * dim..(row + 1) * dim])
+        .unwrap()
+        .unwrap();
+    assert_eq!(answers[row], (i as u32, d));
+    assert!(answers[row].1 > 2.9e19);
+}
+
+#[test]
 fn damaged_files_are_clear_errors() {
     let mut m = Birch::new(4, BirchParams::default()).unwrap();
     m.insert_batch(&(0..400).map(|i| (i % 37) as f32 * 0.1).collect::<Vec<_>>())

@@ -253,13 +253,15 @@ fn cell_of(
 impl NearestIndex {
     /// Answers the queries of a tile that lie in a cell into `out` (distances already
     /// square-rooted) and lists the others in `s.rest`. `s.qn` and `s.margin`
-    /// must hold the tile's.
+    /// must hold the tile's unless `lazy`: then they are filled only for the queries
+    /// that meet a cell without 8-bit codes.
     #[inline(always)]
     pub(super) fn search_cells<K: Kernel>(
         &self,
         queries: &[f32],
         out: &mut [(usize, f64)],
         s: &mut Scratch,
+        lazy: bool,
     ) {
         let dim = self.dim;
         let n_queries = queries.len() / dim;
@@ -300,6 +302,13 @@ impl NearestIndex {
         if K::INT8 {
             self.prepare_codes(n_queries, s);
         }
+        if lazy {
+            s.qn.resize(n_queries, 0.0);
+            s.margin.resize(n_queries, 0.0);
+        }
+        // `‖q − m‖²` from a code is within this factor of the exact one: the
+        // subtractions round by `u` each, the sum of squares by `(dim + 2)·u`.
+        let grow = 1.0 + (dim as f32 + 8.0) * f32::EPSILON;
         for (g, group) in self.groups.iter().enumerate() {
             let members = &s.order[s.starts[g] as usize..s.starts[g + 1] as usize];
             for chunk in members.chunks(CELL_ROWS) {
@@ -307,21 +316,49 @@ impl NearestIndex {
                 let rows = group_rows::<CELL_ROWS>(queries, dim, chunk.iter().copied());
                 let mut best = [(f32::INFINITY, 0u32); CELL_ROWS];
                 let balls = group.balls.clone();
-                let data = &self.ball_data[balls.start * dim * LANES..balls.end * dim * LANES];
                 let norms = &self.ball_norms[balls.start * LANES..balls.end * LANES];
-                // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
-                unsafe { K::arg_min_blocks(&rows[..n], data, norms, &mut best) };
+                // The bf16 scores pick a leaf only: each query's place is checked from
+                // its code, or from its f32 score where the leaf has no 8-bit cell.
+                let approximate = K::BF16 && lazy;
+                if approximate {
+                    self.choose_in_pairs::<K>(
+                        &rows[..n],
+                        balls.clone(),
+                        norms,
+                        &mut s.pairs,
+                        &mut best,
+                    );
+                } else {
+                    let data = &self.ball_data[balls.start * dim * LANES..balls.end * dim * LANES];
+                    // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
+                    unsafe { K::arg_min_blocks(&rows[..n], data, norms, &mut best) };
+                }
                 for (&t, &(score, local)) in chunk.iter().zip(&best[..n]) {
                     let leaf = group.leaves.start + local as usize;
                     let t = t as usize;
-                    if score + s.qn[t] + s.margin[t] <= cells.reach2[leaf] {
-                        s.cell_of[t] = leaf as u32;
-                        if K::INT8 {
-                            // While the query's row is in cache (read again later it
-                            // was a cache miss per query).
-                            let into = (&mut s.codes[..], &mut s.quantized[..]);
-                            self.quantize_query::<K>(leaf, queries, t, into);
+                    let reach2 = cells.reach2[leaf];
+                    if K::INT8 {
+                        // While the query's row is in cache (read again later it was a
+                        // cache miss per query); its code gives `‖q − m‖²` closely.
+                        let into = (&mut s.codes[..], &mut s.quantized[..]);
+                        if let Some(p2) = self.quantize_query::<K>(leaf, queries, t, into) {
+                            if p2 * grow <= reach2 {
+                                s.cell_of[t] = leaf as u32;
+                            }
+                            continue;
                         }
+                    }
+                    let q = &queries[t * dim..(t + 1) * dim];
+                    if lazy {
+                        (s.qn[t], s.margin[t]) = self.norm_and_margin(q);
+                    }
+                    let score = if approximate {
+                        self.ball_score(balls.start, local as usize, q)
+                    } else {
+                        score
+                    };
+                    if score + s.qn[t] + s.margin[t] <= reach2 {
+                        s.cell_of[t] = leaf as u32;
                     }
                 }
             }
@@ -380,6 +417,46 @@ impl NearestIndex {
 }
 
 impl NearestIndex {
+    /// For each of `rows`, the leaf of the group with ball blocks `balls` (their
+    /// `norms`) whose bf16 score is smallest ([`super::bf16`]), into `best`.
+    #[inline(always)]
+    fn choose_in_pairs<K: Kernel>(
+        &self,
+        rows: &[&[f32]],
+        balls: std::ops::Range<usize>,
+        norms: &[f32],
+        scratch: &mut Vec<u32>,
+        best: &mut [(f32, u32)],
+    ) {
+        let pairs = super::bf16::pairs(self.dim);
+        scratch.resize(rows.len() * pairs, 0);
+        for (row, out) in rows.iter().zip(scratch.chunks_exact_mut(pairs)) {
+            // SAFETY: `dispatch` picked K for this CPU; `out` holds `pairs` values.
+            unsafe { K::query_pairs(row, out) };
+        }
+        let mut pair_rows: [&[u32]; CELL_ROWS] = [&[]; CELL_ROWS];
+        for (r, p) in pair_rows.iter_mut().zip(scratch.chunks_exact(pairs)) {
+            *r = p;
+        }
+        let data = &self.ball_pairs[balls.start * pairs * LANES..balls.end * pairs * LANES];
+        // SAFETY: `dispatch` picked K for this CPU; rows hold `pairs` values, `data`
+        // `pairs × 16` per ball block.
+        unsafe { K::arg_min_pairs(&pair_rows[..rows.len()], pairs, (data, norms), best) };
+    }
+
+    /// The f32 score `‖m‖² − 2·q·m` of local leaf `local` of the group whose ball
+    /// blocks start at `first`, as the f32 kernels compute it (up to the order of the
+    /// sums, which the margins cover).
+    fn ball_score(&self, first: usize, local: usize, q: &[f32]) -> f32 {
+        let (dim, block, lane) = (self.dim, first + local / LANES, local % LANES);
+        let data = &self.ball_data[block * dim * LANES..(block + 1) * dim * LANES];
+        let mut score = self.ball_norms[block * LANES + lane];
+        for (k, &x) in q.iter().enumerate() {
+            score = x.mul_add(data[k * LANES + lane], score);
+        }
+        score
+    }
+
     /// Scores up to [`CELL_ROWS`] query rows against the blocks numbered in `list`:
     /// row `j`'s scores of entry `i` of the list into `scores[i · CELL_ROWS + j]`
     /// (`scores` must hold `list.len() · CELL_ROWS` rows); returns each row's smallest

@@ -1,5 +1,6 @@
 //! The block kernels: one scoring routine per instruction set, picked at run time.
 
+use super::bf16;
 #[cfg(target_arch = "x86_64")]
 use super::quantized::score_vnni;
 use super::quantized::{self, ChunkCodes, QuantCell, Quantized};
@@ -163,6 +164,37 @@ pub(super) trait Kernel {
     /// Whether the cells are scored in 8-bit integers ([`quantized`]).
     const INT8: bool = false;
 
+    /// Whether the 8-bit cells' leaves are chosen from bf16 scores ([`bf16`]).
+    const BF16: bool = false;
+
+    /// The query `q` as bf16 pairs ([`bf16::query_pairs_portable`]).
+    ///
+    /// # Safety
+    /// The CPU must support the kernel's instruction set; `out` holds
+    /// `bf16::pairs(q.len())` values.
+    #[inline(always)]
+    unsafe fn query_pairs(q: &[f32], out: &mut [u32]) {
+        bf16::query_pairs_portable(q, out)
+    }
+
+    /// For each row of bf16 pairs, the smallest bf16 score over consecutive blocks of
+    /// pairs and its lane, as [`Kernel::arg_min_blocks`] (only kernels with `BF16`
+    /// have them; the others leave `out` at +∞).
+    ///
+    /// # Safety
+    /// The CPU must support the kernel's instruction set; every row holds `pairs`
+    /// values, `data` `pairs × 16` per block of `norms`, `out` one value per row.
+    #[inline(always)]
+    unsafe fn arg_min_pairs(
+        rows: &[&[u32]],
+        pairs: usize,
+        blocks: (&[u32], &[f32]),
+        out: &mut [(f32, u32)],
+    ) {
+        let _ = (rows, pairs, blocks);
+        out.fill((f32::INFINITY, 0));
+    }
+
     /// A query's bytes relative to a cell's frame ([`quantized::quantize_portable`]).
     ///
     /// # Safety
@@ -236,11 +268,49 @@ impl Kernel for Portable {
 
 /// AVX-512F; with `VNNI`, also AVX-512BW and AVX-512 VNNI, for the 8-bit cell scores.
 #[cfg(target_arch = "x86_64")]
-pub(super) struct Avx512<const VNNI: bool>;
+pub(super) struct Avx512<const VNNI: bool, const BF16: bool = false>;
 
 #[cfg(target_arch = "x86_64")]
-impl<const VNNI: bool> Kernel for Avx512<VNNI> {
+impl<const VNNI: bool, const BF16: bool> Kernel for Avx512<VNNI, BF16> {
     const INT8: bool = VNNI;
+    const BF16: bool = BF16;
+
+    #[inline(always)]
+    unsafe fn query_pairs(q: &[f32], out: &mut [u32]) {
+        if !BF16 {
+            return bf16::query_pairs_portable(q, out);
+        }
+        // SAFETY: AVX-512F and BF16 guaranteed by the caller where BF16 is set;
+        // lengths passed on.
+        unsafe { bf16::query_pairs_avx512(q, out) }
+    }
+
+    #[inline(always)]
+    unsafe fn arg_min_pairs(
+        rows: &[&[u32]],
+        pairs: usize,
+        (data, norms): (&[u32], &[f32]),
+        out: &mut [(f32, u32)],
+    ) {
+        if !BF16 {
+            return out.fill((f32::INFINITY, 0));
+        }
+        let blocks = norms.len() / LANES;
+        assert!(
+            rows.iter().all(|r| r.len() >= pairs)
+                && data.len() >= blocks * pairs * LANES
+                && out.len() >= rows.len()
+        );
+        for (rows, out) in rows.chunks(AVX512_GROUP).zip(out.chunks_mut(AVX512_GROUP)) {
+            // SAFETY: lengths checked above; AVX-512F and BF16 guaranteed by the caller.
+            unsafe {
+                unrolled!(
+                    rows.len(),
+                    arg_min_bf16_group(rows, pairs, (data, norms), out)
+                )
+            }
+        }
+    }
 
     #[inline(always)]
     unsafe fn quantize(q: &[f32], frame: &[f32], bytes: &mut [u8]) -> Quantized {
@@ -713,6 +783,33 @@ fn search_avx512(
     index.search::<Avx512<false>>(q, out, s)
 }
 
+/// [`bf16::arg_min_bf16`] as the `unrolled!` macro calls it.
+///
+/// # Safety
+/// As [`bf16::arg_min_bf16`].
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn arg_min_bf16_group<const Q: usize>(
+    rows: &[&[u32]],
+    pairs: usize,
+    blocks: (&[u32], &[f32]),
+    out: &mut [(f32, u32)],
+) {
+    // SAFETY: passed on from the caller.
+    unsafe { bf16::arg_min_bf16::<Q>(rows, pairs, blocks, out) }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vnni,avx512bf16")]
+fn search_avx512_vnni_bf16(
+    index: &NearestIndex,
+    q: &[f32],
+    out: &mut [(usize, f64)],
+    s: &mut Scratch,
+) -> bool {
+    index.search::<Avx512<true, true>>(q, out, s)
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
 fn search_avx512_vnni(
@@ -729,6 +826,12 @@ fn search_avx512_vnni(
 fn has_vnni() -> bool {
     std::arch::is_x86_feature_detected!("avx512bw")
         && std::arch::is_x86_feature_detected!("avx512vnni")
+}
+
+/// Whether the CPU has AVX-512 BF16 (for the 8-bit cells' leaf choice).
+#[cfg(target_arch = "x86_64")]
+fn has_bf16() -> bool {
+    std::arch::is_x86_feature_detected!("avx512bf16") && super::bf16_on()
 }
 
 /// Whether this CPU can score cells in 8 bits (AVX-512F, BW and VNNI), whatever the
@@ -766,7 +869,11 @@ pub(super) fn dispatch(
         // SAFETY: `selected` returns a kernel only when the CPU supports it.
         #[cfg(target_arch = "x86_64")]
         crate::simd::Kernel::Avx512 if has_vnni() && super::int8_on() => unsafe {
-            search_avx512_vnni(index, q, out, s)
+            if has_bf16() {
+                search_avx512_vnni_bf16(index, q, out, s)
+            } else {
+                search_avx512_vnni(index, q, out, s)
+            }
         },
         // SAFETY: as above.
         #[cfg(target_arch = "x86_64")]

@@ -26,7 +26,9 @@
 //!    The rest take the branch and bound of 1.
 //! 5. **8-bit cells.** Where the CPU has AVX-512 VNNI, each cell's centres are also
 //!    held as bytes relative to the cell's centre, and one `vpdpbusd` scores four
-//!    dimensions of 16 centres (`quantized.rs`).
+//!    dimensions of 16 centres (`quantized.rs`). A query's code also tells whether it
+//!    lies within the cell's reach, so its leaf may be chosen from bf16 scores, two
+//!    dimensions per instruction, where the CPU has AVX-512 BF16 (`bf16.rs`).
 //!
 //! f32 (and 8-bit) scores only select candidates: every centre whose score is within
 //! a rigorous bound of the best is re-scored exactly in f64, and ties go to the lowest
@@ -39,6 +41,7 @@ use crate::cf::{sum4, ClusteringFeature};
 static CELLS_ON: AtomicBool = AtomicBool::new(true);
 static SCAN_ON: AtomicBool = AtomicBool::new(true);
 static INT8_ON: AtomicBool = AtomicBool::new(true);
+static BF16_ON: AtomicBool = AtomicBool::new(true);
 
 /// Switches the cell search off (`false`) or back on for the whole process, so that
 /// tests and benchmarks can compare it with the general search alone.
@@ -62,6 +65,17 @@ pub fn int8_supported() -> bool {
 
 fn int8_on() -> bool {
     INT8_ON.load(Ordering::Relaxed)
+}
+
+/// Switches the bf16 leaf choice of the 8-bit cells (`bf16.rs`) off or back on for the
+/// whole process (the f32 leaf choice then serves them).
+#[doc(hidden)]
+pub fn use_bf16(on: bool) {
+    BF16_ON.store(on, Ordering::Relaxed);
+}
+
+fn bf16_on() -> bool {
+    BF16_ON.load(Ordering::Relaxed)
 }
 
 /// Switches the scan of every block (`scan.rs`) off or back on for the whole process.
@@ -116,6 +130,8 @@ pub struct NearestIndex {
     /// Leaf balls in blocks of 16, each group's leaves in whole blocks of their own.
     ball_data: Vec<f32>,
     ball_norms: Vec<f32>,
+    /// The leaf balls' blocks as bf16 pairs ([`bf16`]), where the cells are quantized.
+    ball_pairs: Vec<u32>,
     /// Ball radii, one per lane (+∞ for padding).
     ball_radii: Vec<f32>,
     /// Group balls (each holds its leaves' balls) in blocks of 16 groups.
@@ -381,6 +397,7 @@ impl NearestIndex {
             groups: Vec::new(),
             ball_data: Vec::new(),
             ball_norms: Vec::new(),
+            ball_pairs: Vec::new(),
             ball_radii: Vec::new(),
             group_data: Vec::new(),
             group_norms: Vec::new(),
@@ -506,6 +523,9 @@ impl NearestIndex {
         let (cells, lanes) = cells::Cells::build(&index, &group_balls, &leaf_balls);
         index.cells = cells;
         index.quant = quantized::QuantCells::build(&index, &leaf_balls, &lanes);
+        if index.quant.len() > 0 {
+            index.ball_pairs = bf16::pair_blocks(&index.ball_data, dim);
+        }
         index.every_block = (0..index.blocks.len() as u32).collect();
         index.scan_all = scan::scan_pays(&index, &leaf_balls);
         index
@@ -551,6 +571,14 @@ impl NearestIndex {
         } else {
             self.search_tile::<K>(queries, out, s);
         }
+    }
+
+    /// Whether the cell search checks a query's place from its 8-bit code, so that the
+    /// tile's `‖q‖²` and margins are not computed up front (they were 7 % of a search
+    /// at 1 066 centres).
+    #[inline(always)]
+    fn lazy_norms<K: kernels::Kernel>(&self) -> bool {
+        K::INT8 && self.cells_on() && self.quant.len() > 0
     }
 
     /// Whether the cell search runs: some cell takes queries and it is not switched off.
@@ -612,7 +640,12 @@ impl NearestIndex {
         out: &mut [(usize, f64)],
         s: &mut Scratch,
     ) -> bool {
-        if !prepare(self, queries, s) {
+        // The 8-bit cells check a query's place from its code (`lazy_norms`): `‖q‖²`
+        // and the margin are then needed only where a query meets an f32 cell, and
+        // the queries no cell takes (every query that is not finite among them) are
+        // checked on their own.
+        let lazy = self.lazy_norms::<K>();
+        if !lazy && !prepare(self, queries, s) {
             return false;
         }
         if !self.cells_on() {
@@ -620,7 +653,7 @@ impl NearestIndex {
             return true;
         }
         let dim = self.dim;
-        self.search_cells::<K>(queries, out, s);
+        self.search_cells::<K>(queries, out, s, lazy);
         if s.rest.is_empty() {
             return true;
         }
@@ -630,6 +663,10 @@ impl NearestIndex {
         rows.clear();
         for &t in &rest {
             rows.extend_from_slice(&queries[t as usize * dim..(t as usize + 1) * dim]);
+        }
+        if lazy && !rows.iter().all(|x| x.is_finite()) {
+            (s.rest, s.rest_rows, s.rest_out) = (rest, rows, found);
+            return false;
         }
         found.clear();
         found.resize(rest.len(), (0, 0.0));
@@ -980,19 +1017,28 @@ fn prepare(index: &NearestIndex, queries: &[f32], s: &mut Scratch) -> bool {
     s.margin.clear();
     let mut finite = true;
     for q in queries.chunks_exact(dim) {
-        let qn = sq_norm_f32(q);
+        let (qn, margin) = index.norm_and_margin(q);
         if !qn.is_finite() {
             finite &= q.iter().all(|x| x.is_finite());
         }
         s.qn.push(qn);
+        s.margin.push(margin);
+    }
+    finite
+}
+
+impl NearestIndex {
+    /// `‖q‖²` in f32 and the rounding margin of `q`'s f32 scores.
+    #[inline(always)]
+    fn norm_and_margin(&self, q: &[f32]) -> (f32, f32) {
+        let qn = sq_norm_f32(q);
         // Rounding of ‖c‖² − 2q·c in f32 stays below (dim + 2)·u·(‖q‖² + ‖c‖²)
         // with the unit roundoff u = 2⁻²⁴; take 4× that. (It also covers rounding
         // the balls' centres, means of centres, to f32: < 1 % of it.)
-        s.margin.push(
-            4.0 * (dim as f32 + 4.0) * f32::EPSILON * (qn + index.max_sq_norm) + f32::MIN_POSITIVE,
-        );
+        let dim = self.dim as f32;
+        let margin = 4.0 * (dim + 4.0) * f32::EPSILON * (qn + self.max_sq_norm) + f32::MIN_POSITIVE;
+        (qn, margin)
     }
-    finite
 }
 
 /// The rows of the given queries of a tile (at most `N`).
@@ -1044,6 +1090,8 @@ pub(crate) struct Scratch {
     order: Vec<u32>,
     starts: Vec<u32>,
     next: Vec<u32>,
+    /// A chunk of queries as bf16 pairs ([`bf16`]).
+    pairs: Vec<u32>,
     /// Per query of the tile, its 8-bit code relative to its cell's centre, where the
     /// cell is quantized ([`quantized`]).
     codes: Vec<u8>,
@@ -1054,6 +1102,7 @@ pub(crate) struct Scratch {
     rest_out: Vec<(usize, f64)>,
 }
 
+mod bf16;
 mod cells;
 mod kernels;
 mod quantized;

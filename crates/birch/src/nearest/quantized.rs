@@ -434,6 +434,15 @@ pub(super) unsafe fn quantize_avx512(q: &[f32], frame: &[f32], bytes: &mut [u8])
     let dim = q.len();
     let row = dim.div_ceil(4) * 4;
     assert!(frame.len() >= dim && bytes.len() >= row);
+    // SAFETY: AVX-512F guaranteed by the caller; the lengths are asserted above.
+    unsafe {
+        match dim {
+            16 => return quantize_whole::<1>(q, frame, bytes),
+            32 => return quantize_whole::<2>(q, frame, bytes),
+            64 => return quantize_whole::<4>(q, frame, bytes),
+            _ => {}
+        }
+    }
     // No closures here: a closure does not take on the caller's target features, and
     // its intrinsics would be calls.
     // SAFETY: AVX-512F guaranteed by the caller; masked loads stay within `dim` values
@@ -466,6 +475,53 @@ pub(super) unsafe fn quantize_avx512(q: &[f32], frame: &[f32], bytes: &mut [u8])
             sum = _mm512_add_epi32(sum, code);
             let k = tail_mask(at, row);
             _mm512_mask_cvtepi32_storeu_epi8(bytes.as_mut_ptr().add(at).cast(), k, code);
+        }
+        Quantized {
+            scale,
+            p2: _mm512_reduce_add_ps(p2),
+            r2: _mm512_reduce_add_ps(r2),
+            bias: -128 * _mm512_reduce_add_epi32(sum),
+        }
+    }
+}
+
+/// [`quantize_avx512`] for `16·V` dimensions: no masks, and the offsets `p̃` held in
+/// registers between the two passes (the general code was 17 % of a search at 1 066
+/// centres in 32 dimensions).
+///
+/// # Safety
+/// AVX-512F; `q`, `frame` and `bytes` hold at least `16·V` values.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn quantize_whole<const V: usize>(q: &[f32], frame: &[f32], bytes: &mut [u8]) -> Quantized {
+    use std::arch::x86_64::*;
+    assert!(q.len() >= V * LANES && frame.len() >= V * LANES && bytes.len() >= V * LANES);
+    // SAFETY: AVX-512F guaranteed by the caller; every load and store stays within the
+    // asserted lengths.
+    unsafe {
+        let mut p = [_mm512_setzero_ps(); V];
+        let (mut largest, mut p2) = (_mm512_setzero_ps(), _mm512_setzero_ps());
+        for (v, pv) in p.iter_mut().enumerate() {
+            *pv = _mm512_sub_ps(
+                _mm512_loadu_ps(q.as_ptr().add(v * LANES)),
+                _mm512_loadu_ps(frame.as_ptr().add(v * LANES)),
+            );
+            largest = _mm512_max_ps(largest, _mm512_abs_ps(*pv));
+            p2 = _mm512_fmadd_ps(*pv, *pv, p2);
+        }
+        let (scale, inv) = query_scale(_mm512_reduce_max_ps(largest));
+        let (s, inv) = (_mm512_set1_ps(scale), _mm512_set1_ps(inv));
+        let (mut r2, mut sum) = (_mm512_setzero_ps(), _mm512_setzero_si512());
+        for (v, &pv) in p.iter().enumerate() {
+            // Rounds to nearest (ties to even), the default rounding mode.
+            let code = _mm512_cvtps_epi32(_mm512_mul_ps(pv, inv));
+            let r = _mm512_fnmadd_ps(_mm512_cvtepi32_ps(code), s, pv);
+            r2 = _mm512_fmadd_ps(r, r, r2);
+            sum = _mm512_add_epi32(sum, code);
+            _mm_storeu_si128(
+                bytes.as_mut_ptr().add(v * LANES).cast(),
+                _mm512_cvtepi32_epi8(code),
+            );
         }
         Quantized {
             scale,
@@ -577,7 +633,8 @@ impl NearestIndex {
 
     /// Quantizes query `t` of the tile `queries` relative to leaf `leaf`'s cell, if it
     /// is quantized, into `codes` and `quantized` (a scratch's, sized by
-    /// [`prepare_codes`](Self::prepare_codes)).
+    /// [`prepare_codes`](Self::prepare_codes)); `‖q − m‖²` as the code found it (see
+    /// [`Quantized::p2`]), or `None` where the leaf has no 8-bit cell.
     #[inline(always)]
     pub(super) fn quantize_query<K: Kernel>(
         &self,
@@ -585,10 +642,8 @@ impl NearestIndex {
         queries: &[f32],
         t: usize,
         (codes, quantized): (&mut [u8], &mut [Quantized]),
-    ) {
-        let Some(cell) = self.quant.cell(leaf) else {
-            return;
-        };
+    ) -> Option<f32> {
+        let cell = self.quant.cell(leaf)?;
         let (dim, row) = (self.dim, self.quant.row);
         let frame = &cell.frame[..dim];
         let q = &queries[t * dim..(t + 1) * dim];
@@ -596,6 +651,7 @@ impl NearestIndex {
         // SAFETY: `dispatch` picked K for this CPU; `frame` holds `dim` values, `bytes`
         // `row`.
         quantized[t] = unsafe { K::quantize(q, frame, bytes) };
+        Some(quantized[t].p2)
     }
 
     /// Answers the queries `s.order[span]` of leaf `leaf`'s quantized cell into `out`
@@ -660,14 +716,20 @@ impl NearestIndex {
             s.candidates.clear();
             for (j, &t) in chunk.iter().enumerate() {
                 let limit = [mins[j]; LANES];
-                for b in 0..blocks {
-                    // SAFETY: `dispatch` picked K for this CPU. Padding lanes' bounds
-                    // are +∞ and the limit is finite.
-                    let mut near = unsafe { K::le_mask(&s.leaf_scores[b * CELL_ROWS + j], &limit) };
+                // Four blocks' lanes in one mask: one branch per four blocks, not one
+                // per block (which block holds the candidate is anyone's guess).
+                for first in (0..blocks).step_by(4) {
+                    let mut near = 0u64;
+                    for b in first..blocks.min(first + 4) {
+                        // SAFETY: `dispatch` picked K for this CPU. Padding lanes'
+                        // bounds are +∞ and the limit is finite.
+                        let m = unsafe { K::le_mask(&s.leaf_scores[b * CELL_ROWS + j], &limit) };
+                        near |= u64::from(m) << (16 * (b - first));
+                    }
                     while near != 0 {
-                        let lane = near.trailing_zeros() as usize;
+                        let lane = first * LANES + near.trailing_zeros() as usize;
                         near &= near - 1;
-                        let at = cell.slots[b * LANES + lane];
+                        let at = cell.slots[lane];
                         if let Some(c) = self.centers64.get(at as usize * dim..) {
                             crate::simd::prefetch_slice(&c[..dim.min(c.len())]);
                         }
