@@ -35,10 +35,12 @@ print(f"scikit-learn {meta['sklearn']}, {meta['samples']} samples, {meta['querie
       f"medians of {meta['repeats']} per process, {rounds} round(s)")
 print("| workload | subclusters (sklearn / trav) | scikit-learn /s | trav /s | ratio (median round) | ratio range |")
 print("|---|---|---|---|---|---|")
-for kind in ("insert", "nearest"):
-    for i, row in enumerate(meta[kind]):
+# trav's `nearest_batch` (indices and distances) and `predict` (indices, as
+# scikit-learn's `predict` gives) both against scikit-learn's `predict`.
+for kind, peer in (("insert", "insert"), ("nearest", "nearest"), ("predict", "nearest")):
+    for i, row in enumerate(meta[peer]):
         t = row["threshold"]
-        theirs = [m[kind][i]["per_s"] for m, _ in runs]
+        theirs = [m[peer][i]["per_s"] for m, _ in runs]
         ours = [find(o, kind, t)["per_s"] for _, o in runs]
         ratios = [a / b for a, b in zip(ours, theirs)]
         subs = find(runs[0][1], kind, t)["subclusters"]

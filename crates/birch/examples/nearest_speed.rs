@@ -52,19 +52,29 @@ fn main() -> Result<(), Error> {
     model.index();
     let build_ms = started.elapsed().as_secs_f64() * 1e3;
     let mut times = Vec::new();
-    let mut check = 0u64;
+    // TRAV_PREDICT=1: `predict` (indices only) instead of `nearest_batch`.
+    let predict = std::env::var_os("TRAV_PREDICT").is_some();
+    let (mut check, mut labels) = (0u64, 0u64);
+    let hash = |h: u64, x: u64| (h ^ x).wrapping_mul(0x100_0000_01b3);
     for _ in 0..repeats {
         let t = Instant::now();
-        let out = model.nearest_batch(&queries)?;
-        times.push(t.elapsed().as_secs_f64());
-        check = out.iter().fold(0u64, |h, &(i, d)| {
-            (h ^ u64::from(i) ^ u64::from(d.to_bits()) << 32).wrapping_mul(0x100_0000_01b3)
-        });
+        if predict {
+            let out = model.predict(&queries)?;
+            times.push(t.elapsed().as_secs_f64());
+            labels = out.iter().fold(0, |h, &i| hash(h, u64::from(i)));
+        } else {
+            let out = model.nearest_batch(&queries)?;
+            times.push(t.elapsed().as_secs_f64());
+            check = out.iter().fold(0, |h, &(i, d)| {
+                hash(h, u64::from(i) ^ u64::from(d.to_bits()) << 32)
+            });
+            labels = out.iter().fold(0, |h, &(i, _)| hash(h, u64::from(i)));
+        }
     }
     times.sort_by(f64::total_cmp);
     let median = times[times.len() / 2];
     println!(
-        "threshold {threshold}: {} subclusters, {} leaves in {} groups ({} cells quantized, scan {}), {} queries: median {:.2} ms ({:.3e} /s), answers {check:016x}, index built in {build_ms:.2} ms",
+        "threshold {threshold}: {} subclusters, {} leaves in {} groups ({} cells quantized, scan {}), {} queries: median {:.2} ms ({:.3e} /s), answers {check:016x}, labels {labels:016x}, index built in {build_ms:.2} ms",
         model.len(),
         model.index().leaves(),
         model.index().groups(),

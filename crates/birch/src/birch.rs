@@ -322,6 +322,25 @@ impl Birch {
     /// Returns one `(subcluster, distance)` per query; empty model → `Ok(vec![])`
     /// only if there are no queries, otherwise an error.
     pub fn nearest_batch(&self, queries: &[f32]) -> Result<Vec<(u32, f32)>, BirchError> {
+        self.search_batch(queries, false, |(i, d)| (i as u32, d as f32))
+    }
+
+    /// The nearest subcluster of each query (row-major), as scikit-learn's
+    /// `Birch.predict` with `n_clusters=None` labels them: the indices of
+    /// [`nearest_batch`](Self::nearest_batch), bit for bit, without the distances
+    /// (where the bounds leave one candidate, its exact distance is not computed).
+    pub fn predict(&self, queries: &[f32]) -> Result<Vec<u32>, BirchError> {
+        self.search_batch(queries, true, |(i, _)| i as u32)
+    }
+
+    /// The batched search of [`nearest_batch`](Self::nearest_batch) and
+    /// [`predict`](Self::predict): each answer `(index, distance)` through `answer`.
+    fn search_batch<T: Copy + Default + Send>(
+        &self,
+        queries: &[f32],
+        labels_only: bool,
+        answer: impl Fn((usize, f64)) -> T + Sync,
+    ) -> Result<Vec<T>, BirchError> {
         let dim = self.dim();
         if !queries.len().is_multiple_of(dim) {
             return Err(BirchError::WrongDimension {
@@ -347,7 +366,7 @@ impl Birch {
         let tile = n
             .div_ceil(n.div_ceil(tile).next_multiple_of(threads))
             .max(1);
-        let mut out = vec![(0u32, 0.0f32); n];
+        let mut out = vec![T::default(); n];
         // Each tile checks its own queries, in parallel and while it reads them anyway
         // (checked up front, in one thread, they were ≈ 5 % of a search).
         let non_finite = AtomicBool::new(false);
@@ -357,12 +376,13 @@ impl Birch {
                 || (Scratch::default(), Vec::new()),
                 |(scratch, found), (out, qs)| {
                     found.resize(out.len(), (0, 0.0));
+                    scratch.labels_only = labels_only;
                     if !index.nearest_tile(qs, found, scratch) {
                         non_finite.store(true, Ordering::Relaxed);
                         return;
                     }
-                    for (o, &(i, d)) in out.iter_mut().zip(found.iter()) {
-                        *o = (i as u32, d as f32);
+                    for (o, &f) in out.iter_mut().zip(found.iter()) {
+                        *o = answer(f);
                     }
                 },
             );

@@ -118,6 +118,12 @@ fn matches_scikit_learn_on_every_fixture() {
         let queries = flat_f32(&rows(&doc["queries"]));
         let predicted = theirs(model.nearest_batch(&queries).unwrap());
         assert_eq!(predicted, ints(&doc["predict"]), "{name}: predict");
+        let labels_only: Vec<u32> = model.predict(&queries).unwrap();
+        let labels_only: Vec<u32> = labels_only
+            .iter()
+            .map(|&i| ours_to_theirs[i as usize] as u32)
+            .collect();
+        assert_eq!(labels_only, predicted, "{name}: predict (indices only)");
         // The single-query path agrees with the batch path.
         for (q, want) in queries.chunks(dim).zip(&predicted).take(20) {
             let (i, _) = model.nearest(q).unwrap().unwrap();

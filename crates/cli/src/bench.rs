@@ -224,6 +224,18 @@ pub fn birch(data: Option<&Path>, repeats: usize) -> Result<Vec<BenchResult>> {
         );
         result.subclusters = Some(model.len());
         out.push(result);
+        // The indices alone, as scikit-learn's `predict` gives them.
+        let mut result = measure(
+            &format!("birch.predict_{nq}x{BIRCH_DIM}_t{threshold}"),
+            "queries",
+            nq as f64,
+            repeats,
+            || {
+                black_box(model.predict(&queries).ok());
+            },
+        );
+        result.subclusters = Some(model.len());
+        out.push(result);
     }
     Ok(out)
 }

@@ -1059,6 +1059,9 @@ fn group_rows<const N: usize>(
 /// Per-thread buffers, so a tile allocates nothing once warm.
 #[derive(Debug, Default)]
 pub(crate) struct Scratch {
+    /// Whether only the answers' indices are wanted: where the 8-bit bounds leave one
+    /// candidate, its distance is then not computed (left at 0).
+    pub(crate) labels_only: bool,
     qn: Vec<f32>,
     margin: Vec<f32>,
     /// Every query of the tile, by number.

@@ -716,6 +716,7 @@ impl NearestIndex {
             s.candidates.clear();
             for (j, &t) in chunk.iter().enumerate() {
                 let limit = [mins[j]; LANES];
+                let first_candidate = s.candidates.len();
                 // Four blocks' lanes in one mask: one branch per four blocks, not one
                 // per block (which block holds the candidate is anyone's guess).
                 for first in (0..blocks).step_by(4) {
@@ -737,6 +738,12 @@ impl NearestIndex {
                     }
                 }
                 out[t as usize] = (usize::MAX, f64::INFINITY);
+                if s.labels_only && s.candidates.len() == first_candidate + 1 {
+                    // The one candidate is the answer the f64 decision would give.
+                    if let Some((_, at, _)) = s.candidates.pop() {
+                        out[t as usize] = (self.ids[at as usize] as usize, 0.0);
+                    }
+                }
             }
             for &(t, at, _) in &s.candidates {
                 let t = t as usize;

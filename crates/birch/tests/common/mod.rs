@@ -25,11 +25,16 @@ pub fn brute_nearest(centers: &[f64], dim: usize, q: &[f32]) -> (usize, f64) {
 }
 
 /// Every answer of `m.nearest_batch(queries)` is the exhaustive f64 search's nearest (or
-/// one exactly as near, on a tie), at its distance; returns the answers. `what` names
-/// the case in a failure.
+/// one exactly as near, on a tie), at its distance, and `m.predict(queries)` gives the
+/// same indices; returns the answers. `what` names the case in a failure.
 pub fn assert_nearest_exact(what: &str, m: &trav_birch::Birch, queries: &[f32]) -> Vec<(u32, f32)> {
     let (dim, centers) = (m.dim(), m.centers());
     let answers = m.nearest_batch(queries).unwrap();
+    let labels = m.predict(queries).unwrap();
+    assert!(
+        labels.iter().zip(&answers).all(|(&l, &(i, _))| l == i) && labels.len() == answers.len(),
+        "{what}: predict differs from nearest_batch"
+    );
     for (q, &(i, d)) in queries.chunks(dim).zip(&answers) {
         let (bi, bd) = brute_nearest(&centers, dim, q);
         let got = &centers[i as usize * dim..(i as usize + 1) * dim];
