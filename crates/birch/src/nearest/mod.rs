@@ -604,7 +604,8 @@ impl NearestIndex {
             // fuller their groups. The 8-bit cells read a tile's rows only once
             // (while the leaf is chosen) and take larger tiles better.
             if self.quant.len() > 0 && kernels::int8_runs() {
-                return QUANT_TILE;
+                let per_cells = QUERIES_PER_CELL * self.quant.len();
+                return per_cells.clamp(CELL_TILE, QUANT_TILE);
             }
             return CELL_TILE;
         }
@@ -1002,11 +1003,17 @@ const MAX_ROWS: usize = if GROUP > cells::CELL_ROWS {
 /// Queries per tile when cells take queries.
 const CELL_TILE: usize = 2048;
 
-/// Queries per tile when 8-bit cells take queries: against 2 048 (both 8-bit,
+/// Most queries per tile when 8-bit cells take queries: against 2 048 (both 8-bit,
 /// alternating), 1.11× at 9 940 centres by min (1.27× by median), 1.7× at 19 999,
 /// 1.0× at 1 066; 16 384 was 1.22× better by min at 19 999 but 0.85× by median at
 /// 9 940.
 const QUANT_TILE: usize = 8192;
+
+/// Queries per 8-bit cell that a tile aims at (from [`CELL_TILE`] to [`QUANT_TILE`]):
+/// enough for full passes of the kernel, and no more, so that two threads share the
+/// tiles evenly (at 1 066 centres in 35 cells, tiles of 2 048 against 8 192: 1.04×
+/// per round with two threads).
+const QUERIES_PER_CELL: usize = 64;
 
 /// The `‖q‖²` and rounding margin of each query of a tile into `s`; `false` if a
 /// query is not finite (then `‖q‖²` is not either, or overflowed).
