@@ -749,9 +749,11 @@ impl NearestIndex {
                 let t = t as usize;
                 self.keep_nearer::<K>(&queries[t * dim..(t + 1) * dim], at as usize, &mut out[t]);
             }
-            for &t in chunk {
-                let found = &mut out[t as usize];
-                found.1 = found.1.sqrt();
+            if !s.labels_only {
+                for &t in chunk {
+                    let found = &mut out[t as usize];
+                    found.1 = found.1.sqrt();
+                }
             }
         }
     }
