@@ -605,7 +605,7 @@ impl NearestIndex {
             // (while the leaf is chosen) and take larger tiles better.
             if self.quant.len() > 0 && kernels::int8_runs() {
                 let per_cells = QUERIES_PER_CELL * self.quant.len();
-                return per_cells.clamp(CELL_TILE, QUANT_TILE);
+                return per_cells.clamp(MIN_QUANT_TILE, QUANT_TILE);
             }
             return CELL_TILE;
         }
@@ -1009,11 +1009,14 @@ const CELL_TILE: usize = 2048;
 /// 9 940.
 const QUANT_TILE: usize = 8192;
 
-/// Queries per 8-bit cell that a tile aims at (from [`CELL_TILE`] to [`QUANT_TILE`]):
-/// enough for full passes of the kernel, and no more, so that two threads share the
-/// tiles evenly (at 1 066 centres in 35 cells, tiles of 2 048 against 8 192: 1.04×
-/// per round with two threads).
-const QUERIES_PER_CELL: usize = 64;
+/// Queries per 8-bit cell that a tile aims at (from [`MIN_QUANT_TILE`] to
+/// [`QUANT_TILE`]): enough for full passes of the kernel, and no more, so that the
+/// threads share many tiles evenly (one thread ran as fast with any of them). At
+/// 1 066 centres in 35 cells, with two threads, per round: 2 240 queries against
+/// 8 192 1.07×, 1 120 against 2 240 1.09×, 560 against 1 120 1.05× but spread
+/// 0.88–1.09×; at 9 940 centres 4 096 against 8 192 0.91×.
+const QUERIES_PER_CELL: usize = 32;
+const MIN_QUANT_TILE: usize = 1024;
 
 /// The `‖q‖²` and rounding margin of each query of a tile into `s`; `false` if a
 /// query is not finite (then `‖q‖²` is not either, or overflowed).
