@@ -33,8 +33,10 @@ def find(ours, kind, t):
     return next(o for o in ours if o["name"].startswith(f"birch.{kind}_") and o["name"].endswith(f"_t{t}"))
 print(f"scikit-learn {meta['sklearn']}, {meta['samples']} samples, {meta['queries']} queries, 32-d, "
       f"medians of {meta['repeats']} per process, {rounds} round(s)")
-print("| workload | subclusters (sklearn / trav) | scikit-learn /s | trav /s | ratio (median round) | ratio range |")
-print("|---|---|---|---|---|---|")
+# Also the ratio of each side's best round (noise only ever slows a side down, so the
+# best rounds are the least disturbed ones), beside the median round's.
+print("| workload | subclusters (sklearn / trav) | scikit-learn /s | trav /s | ratio (median round) | ratio range | ratio of best rounds |")
+print("|---|---|---|---|---|---|---|")
 # trav's `nearest_batch` (indices and distances) and `predict` (indices, as
 # scikit-learn's `predict` gives) both against scikit-learn's `predict`.
 for kind, peer in (("insert", "insert"), ("nearest", "nearest"), ("predict", "nearest")):
@@ -46,7 +48,8 @@ for kind, peer in (("insert", "insert"), ("nearest", "nearest"), ("predict", "ne
         subs = find(runs[0][1], kind, t)["subclusters"]
         print(f"| {kind}, threshold {t} | {row['subclusters']} / {subs} | "
               f"{statistics.median(theirs):.3g} | {statistics.median(ours):.3g} | "
-              f"{statistics.median(ratios):.1f}x | {min(ratios):.1f}-{max(ratios):.1f}x |")
+              f"{statistics.median(ratios):.1f}x | {min(ratios):.1f}-{max(ratios):.1f}x | "
+              f"{max(ours) / max(theirs):.1f}x |")
 one = statistics.median(m["insert_one_at_a_time_per_s"] for m, _ in runs)
 print(f"scikit-learn partial_fit one sample at a time: {one:.0f} inserts/s")
 PY
