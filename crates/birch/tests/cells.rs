@@ -105,10 +105,39 @@ fn cells_answer_as_the_exhaustive_search() {
     assert!(!m.index().scans_every_block());
     let spread_queries = uniform(1_000, &mut rng);
 
+    // The flat data at two scales: the cells of the far, scaled copy are too large for
+    // 8-bit codes (their f32 bounds would overflow), so queries meet 8-bit and f32
+    // cells in one tile, and where the 8-bit cells check places from codes, the f32
+    // cells still take theirs from f32 scores (at the rims, as above).
+    let scaled = |v: &[f32]| -> Vec<f32> { v.iter().map(|&x| x * 1e16 + 1e17).collect() };
+    let mut mixed = Birch::new(
+        2,
+        BirchParams {
+            threshold: 0.02,
+            branching_factor: 3,
+            ..BirchParams::default()
+        },
+    )
+    .unwrap();
+    mixed.insert_batch(&data).unwrap();
+    mixed.insert_batch(&scaled(&data)).unwrap();
+    let mut mixed_queries = flat_queries.clone();
+    mixed_queries.extend(scaled(&flat_queries));
+    if nearest::int8_supported() {
+        let index = mixed.index();
+        assert!(
+            index.quantized_cells() > 0 && index.quantized_cells() < index.leaves_taking_queries(),
+            "{} of {} cells quantized",
+            index.quantized_cells(),
+            index.leaves_taking_queries()
+        );
+    }
+
     let cases = [
         ("blobs", &m, &queries),
         ("flat", &flat, &flat_queries),
         ("uniform", &spread, &spread_queries),
+        ("two scales", &mixed, &mixed_queries),
     ];
     for (name, m, queries) in cases {
         let mut reference = None;
