@@ -15,7 +15,10 @@
 //! Exact as the general search is: the f32 check `‖q − m‖² ≤ R²` carries the scores'
 //! rounding margin, the lists are built in f64 from the exact centres with slack, and
 //! every centre within the margin of the best f32 score is re-scored in f64 (ties to
-//! the lowest index).
+//! the lowest index). Where the leaf has 8-bit codes ([`super::quantized`]) the check
+//! takes `‖q − m‖²` from the query's code instead, grown by its rounding; the leaf
+//! need not then be the one whose ball centre is nearest, and is chosen from bf16
+//! scores where the CPU has them ([`super::bf16`]).
 
 use rayon::prelude::*;
 
@@ -452,14 +455,16 @@ impl NearestIndex {
     }
 
     /// The f32 score `‖m‖² − 2·q·m` of local leaf `local` of the group whose ball
-    /// blocks start at `first`, as the f32 kernels compute it (up to the order of the
-    /// sums, which the margins cover).
+    /// blocks start at `first`, as the f32 kernels compute it (up to the rounding of
+    /// the products and the order of the sums, which the margins cover).
     fn ball_score(&self, first: usize, local: usize, q: &[f32]) -> f32 {
         let (dim, block, lane) = (self.dim, first + local / LANES, local % LANES);
         let data = &self.ball_data[block * dim * LANES..(block + 1) * dim * LANES];
         let mut score = self.ball_norms[block * LANES + lane];
+        // Products and sums rounded apart (no `mul_add`, a call into libm where the
+        // target has no FMA): the margin covers that rounding as well.
         for (k, &x) in q.iter().enumerate() {
-            score = x.mul_add(data[k * LANES + lane], score);
+            score += x * data[k * LANES + lane];
         }
         score
     }
