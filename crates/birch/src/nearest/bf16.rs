@@ -10,6 +10,8 @@
 //! stored as pairs of bf16 of `−2·m` (dimensions `2k` and `2k + 1` in one 32-bit
 //! lane), the query as pairs too, and the scores are `‖m‖² − 2·q·m` as in f32.
 
+#[cfg(target_arch = "x86_64")]
+use super::kernels::{keep_smaller, smallest_lane};
 use super::LANES;
 
 /// `x` rounded to bf16 (to nearest, ties to even; NaN stays NaN).
@@ -147,19 +149,11 @@ pub(super) unsafe fn arg_min_bf16<const Q: usize>(
             }
             let here = _mm512_set1_epi32(b as i32);
             for j in 0..Q {
-                let lower = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(acc[j], best[j]);
-                best[j] = _mm512_mask_mov_ps(best[j], lower, acc[j]);
-                from[j] = _mm512_mask_mov_epi32(from[j], lower, here);
+                keep_smaller(acc[j], (&mut best[j], &mut from[j]), here);
             }
         }
         for j in 0..Q {
-            let m = _mm512_reduce_min_ps(best[j]);
-            let lane = _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(best[j], _mm512_set1_ps(m))
-                .trailing_zeros()
-                .min(LANES as u32 - 1);
-            let mut blocks = [0u32; LANES];
-            _mm512_storeu_si512(blocks.as_mut_ptr().cast(), from[j]);
-            out[j] = (m, blocks[lane as usize] * LANES as u32 + lane);
+            out[j] = smallest_lane(best[j], from[j]);
         }
     }
 }

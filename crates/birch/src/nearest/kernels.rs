@@ -615,20 +615,59 @@ unsafe fn arg_min_avx512<const Q: usize>(
             }
             let here = _mm512_set1_epi32(b as i32);
             for j in 0..Q {
-                let lower = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(acc[j], best[j]);
-                best[j] = _mm512_mask_mov_ps(best[j], lower, acc[j]);
-                from[j] = _mm512_mask_mov_epi32(from[j], lower, here);
+                keep_smaller(acc[j], (&mut best[j], &mut from[j]), here);
             }
         }
         for j in 0..Q {
-            let m = _mm512_reduce_min_ps(best[j]);
-            let lane = _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(best[j], _mm512_set1_ps(m))
-                .trailing_zeros()
-                .min(LANES as u32 - 1);
-            let mut blocks = [0u32; LANES];
-            _mm512_storeu_si512(blocks.as_mut_ptr().cast(), from[j]);
-            out[j] = (m, blocks[lane as usize] * LANES as u32 + lane);
+            out[j] = smallest_lane(best[j], from[j]);
         }
+    }
+}
+
+/// Lane by lane, `acc` into `best` where it is smaller, and `here` into `from` there.
+///
+/// # Safety
+/// AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub(super) unsafe fn keep_smaller(
+    acc: std::arch::x86_64::__m512,
+    (best, from): (
+        &mut std::arch::x86_64::__m512,
+        &mut std::arch::x86_64::__m512i,
+    ),
+    here: std::arch::x86_64::__m512i,
+) {
+    use std::arch::x86_64::*;
+    // SAFETY: AVX-512F guaranteed by the caller.
+    unsafe {
+        let lower = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(acc, *best);
+        *best = _mm512_mask_mov_ps(*best, lower, acc);
+        *from = _mm512_mask_mov_epi32(*from, lower, here);
+    }
+}
+
+/// The smallest lane of `best` and its number `from[lane] · 16 + lane` (the first
+/// such lane on ties).
+///
+/// # Safety
+/// AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub(super) unsafe fn smallest_lane(
+    best: std::arch::x86_64::__m512,
+    from: std::arch::x86_64::__m512i,
+) -> (f32, u32) {
+    use std::arch::x86_64::*;
+    // SAFETY: AVX-512F guaranteed by the caller.
+    unsafe {
+        let m = _mm512_reduce_min_ps(best);
+        let lane = _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(best, _mm512_set1_ps(m))
+            .trailing_zeros()
+            .min(LANES as u32 - 1);
+        let mut blocks = [0u32; LANES];
+        _mm512_storeu_si512(blocks.as_mut_ptr().cast(), from);
+        (m, blocks[lane as usize] * LANES as u32 + lane)
     }
 }
 
