@@ -101,6 +101,7 @@ pub(super) unsafe fn query_pairs_avx512(q: &[f32], out: &mut [u32]) {
 }
 
 /// The lanes of the 16 values from `at` that lie before `end`, as a mask.
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn mask_to(at: usize, end: usize) -> u16 {
     match end.saturating_sub(at) {
