@@ -480,7 +480,9 @@ pub(super) unsafe fn quantize_avx512(q: &[f32], frame: &[f32], bytes: &mut [u8])
             scale,
             p2: _mm512_reduce_add_ps(p2),
             r2: _mm512_reduce_add_ps(r2),
-            bias: -128 * _mm512_reduce_add_epi32(sum),
+            // Wrapping: a query that is not finite codes as i32::MIN lanes (it is
+            // then no cell's; a finite one's sum is at most 127·dim).
+            bias: _mm512_reduce_add_epi32(sum).wrapping_mul(-128),
         }
     }
 }
@@ -527,7 +529,9 @@ unsafe fn quantize_whole<const V: usize>(q: &[f32], frame: &[f32], bytes: &mut [
             scale,
             p2: _mm512_reduce_add_ps(p2),
             r2: _mm512_reduce_add_ps(r2),
-            bias: -128 * _mm512_reduce_add_epi32(sum),
+            // Wrapping: a query that is not finite codes as i32::MIN lanes (it is
+            // then no cell's; a finite one's sum is at most 127·dim).
+            bias: _mm512_reduce_add_epi32(sum).wrapping_mul(-128),
         }
     }
 }
