@@ -330,24 +330,33 @@ fn closest_avx2<'a>(
             bits[chunk / 8] |= le << ((chunk % 8) * 8);
         }
     }
-    let mut candidates = bits[..words].iter().enumerate().flat_map(|(w, &word)| {
-        let mut word = word;
-        std::iter::from_fn(move || {
-            (word != 0).then(|| {
-                let bit = word.trailing_zeros() as usize;
-                word &= word - 1;
-                w * 64 + bit
-            })
-        })
-    });
-    let Some(first) = candidates.next() else {
-        return unbounded(first_minimum(m, 0..n, exact));
-    };
-    let closest = match candidates.next() {
-        None => first,
-        Some(second) => first_minimum(m, [first, second].into_iter().chain(candidates), exact),
-    };
-    (closest, bound)
+    // The count and the first candidate by a pass over the words (most searches have
+    // one, which is then the answer); an iterator over the bits only for two or more
+    // (its closures, called per candidate, were 2 % of an insertion at threshold 0.5).
+    let (mut count, mut first) = (0u32, 0usize);
+    for (w, &word) in bits[..words].iter().enumerate() {
+        if count == 0 && word != 0 {
+            first = w * 64 + word.trailing_zeros() as usize;
+        }
+        count += word.count_ones();
+    }
+    match count {
+        0 => unbounded(first_minimum(m, 0..n, exact)),
+        1 => (first, bound),
+        _ => {
+            let candidates = bits[..words].iter().enumerate().flat_map(|(w, &word)| {
+                let mut word = word;
+                std::iter::from_fn(move || {
+                    (word != 0).then(|| {
+                        let bit = word.trailing_zeros() as usize;
+                        word &= word - 1;
+                        w * 64 + bit
+                    })
+                })
+            });
+            (first_minimum(m, candidates, exact), bound)
+        }
+    }
 }
 
 /// `PAD` when it is not 0, else `pad`: the kernels are instantiated for the common row
