@@ -619,9 +619,9 @@ impl NearestIndex {
     }
 
     /// Nearest centres to a tile of queries (row-major, `dim` long): `out[t]` =
-    /// (index, Euclidean distance). The index must not be empty. `false`, with `out`
-    /// left as it was, when a query is not finite (checked here, where the tile is
-    /// read anyway: a separate pass over the batch was ≈ 5 % of a search).
+    /// (index, Euclidean distance). The index must not be empty. `false` when a query
+    /// is not finite, and then `out` holds nothing to rely on (checked here, where the
+    /// tile is read anyway: a separate pass over the batch was ≈ 5 % of a search).
     #[must_use]
     pub(crate) fn nearest_tile(
         &self,
