@@ -12,6 +12,8 @@
 
 #[cfg(target_arch = "x86_64")]
 use super::kernels::{keep_smaller, smallest_lane};
+#[cfg(target_arch = "x86_64")]
+use super::quantized::tail_mask;
 use super::LANES;
 
 /// `x` rounded to bf16 (to nearest, ties to even; NaN stays NaN).
@@ -87,27 +89,16 @@ pub(super) unsafe fn query_pairs_avx512(q: &[f32], out: &mut [u32]) {
             return;
         }
         for at in (0..dim).step_by(2 * LANES) {
-            let lo = mask_to(at, dim);
-            let hi = mask_to(at + LANES, dim);
+            let lo = tail_mask(at, dim);
+            let hi = tail_mask(at + LANES, dim);
             let v = _mm512_cvtne2ps_pbh(
                 _mm512_maskz_loadu_ps(hi, q.as_ptr().add((at + LANES).min(dim))),
                 _mm512_maskz_loadu_ps(lo, q.as_ptr().add(at)),
             );
-            let keep = mask_to(at / 2, pairs(dim));
+            let keep = tail_mask(at / 2, pairs(dim));
             let v = std::mem::transmute::<__m512bh, __m512i>(v);
             _mm512_mask_storeu_epi32(out.as_mut_ptr().add(at / 2).cast(), keep, v);
         }
-    }
-}
-
-/// The lanes of the 16 values from `at` that lie before `end`, as a mask.
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-fn mask_to(at: usize, end: usize) -> u16 {
-    match end.saturating_sub(at) {
-        0 => 0,
-        n if n >= LANES => 0xffff,
-        n => ((1u32 << n) - 1) as u16,
     }
 }
 

@@ -412,13 +412,15 @@ pub(super) fn score_portable(
     }
 }
 
-/// The lanes of the 16 values from `at` that lie before `end`, as a mask.
+/// The lanes of the 16 values from `at` that lie before `end`, as a mask (none when
+/// `at` is past `end`).
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn tail_mask(at: usize, end: usize) -> u16 {
-    if at + LANES <= end {
-        0xffff
-    } else {
-        ((1u32 << (end - at)) - 1) as u16
+pub(super) fn tail_mask(at: usize, end: usize) -> u16 {
+    match end.saturating_sub(at) {
+        0 => 0,
+        n if n >= LANES => 0xffff,
+        n => ((1u32 << n) - 1) as u16,
     }
 }
 
