@@ -867,10 +867,21 @@ fn has_vnni() -> bool {
         && std::arch::is_x86_feature_detected!("avx512vnni")
 }
 
-/// Whether the CPU has AVX-512 BF16 (for the 8-bit cells' leaf choice).
+/// Whether the CPU has AVX-512 BF16 (for the 8-bit cells' leaf choice) and it is not
+/// switched off.
 #[cfg(target_arch = "x86_64")]
 fn has_bf16() -> bool {
-    std::arch::is_x86_feature_detected!("avx512bf16") && super::bf16_on()
+    cpu_has_bf16() && super::bf16_on()
+}
+
+/// Whether this CPU can choose the 8-bit cells' leaves in bf16, whatever is switched
+/// on now.
+pub(super) fn cpu_has_bf16() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        return std::arch::is_x86_feature_detected!("avx512bf16");
+    }
+    false
 }
 
 /// Whether this CPU can score cells in 8 bits (AVX-512F, BW and VNNI), whatever the

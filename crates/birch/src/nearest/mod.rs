@@ -130,7 +130,8 @@ pub struct NearestIndex {
     /// Leaf balls in blocks of 16, each group's leaves in whole blocks of their own.
     ball_data: Vec<f32>,
     ball_norms: Vec<f32>,
-    /// The leaf balls' blocks as bf16 pairs ([`bf16`]), where the cells are quantized.
+    /// The leaf balls' blocks as bf16 pairs ([`bf16`]), where the cells are quantized
+    /// and the CPU has AVX-512 BF16.
     ball_pairs: Vec<u32>,
     /// Ball radii, one per lane (+∞ for padding).
     ball_radii: Vec<f32>,
@@ -523,7 +524,8 @@ impl NearestIndex {
         let (cells, lanes) = cells::Cells::build(&index, &group_balls, &leaf_balls);
         index.cells = cells;
         index.quant = quantized::QuantCells::build(&index, &leaf_balls, &lanes);
-        if index.quant.len() > 0 {
+        // As the 8-bit codes: built only where a kernel can read them.
+        if index.quant.len() > 0 && kernels::cpu_has_bf16() {
             index.ball_pairs = bf16::pair_blocks(&index.ball_data, dim);
         }
         index.every_block = (0..index.blocks.len() as u32).collect();
