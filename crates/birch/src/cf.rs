@@ -24,7 +24,7 @@ pub(crate) fn sum4(len: usize, term: impl Fn(usize) -> f64) -> f64 {
     s
 }
 
-#[inline]
+#[inline(always)]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let len = a.len().min(b.len());
     sum4(len, |k| a[k] * b[k])
@@ -57,6 +57,7 @@ impl ClusteringFeature {
     }
 
     /// Adds another feature unconditionally (CF additivity).
+    #[inline(always)]
     pub(crate) fn update(&mut self, other: &ClusteringFeature) {
         self.accumulate(other);
         self.refresh_centroid();
@@ -65,6 +66,7 @@ impl ClusteringFeature {
     /// Adds another feature's count and sums, leaving the centroid stale until
     /// [`refresh_centroid`](Self::refresh_centroid): a run of updates whose
     /// intermediate centroids nobody reads ends with the same bits as updating each time.
+    #[inline(always)]
     pub(crate) fn accumulate(&mut self, other: &ClusteringFeature) {
         self.n += other.n;
         for (a, b) in self.linear_sum.iter_mut().zip(&other.linear_sum) {
@@ -74,6 +76,7 @@ impl ClusteringFeature {
     }
 
     /// `centroid = linear_sum / n` and its squared norm, as scikit-learn's `update`.
+    #[inline(always)]
     pub(crate) fn refresh_centroid(&mut self) {
         let n = self.n as f64;
         for (c, l) in self.centroid.iter_mut().zip(&self.linear_sum) {
@@ -87,6 +90,7 @@ impl ClusteringFeature {
     /// The candidate centroid `(1/n)·(ls₁ + ls₂)` and its squared norm are computed
     /// on the fly, with the same rounding as materialising them would give, so a
     /// refused merge allocates nothing.
+    #[inline(always)]
     pub(crate) fn try_merge(&mut self, other: &ClusteringFeature, threshold: f64) -> bool {
         let new_ss = self.squared_sum + other.squared_sum;
         let new_n = self.n + other.n;
@@ -101,9 +105,13 @@ impl ClusteringFeature {
         if sq_radius > threshold * threshold {
             return false;
         }
-        for k in 0..self.linear_sum.len() {
-            self.linear_sum[k] += other.linear_sum[k];
-            self.centroid[k] = inv * self.linear_sum[k];
+        // Zipped slices, not indices: the indexed loop reloaded both vectors' pointers
+        // and checked bounds at every dimension (the stores might have moved them, for
+        // all the compiler knew), one dimension at a time.
+        let sums = self.linear_sum.iter_mut().zip(&other.linear_sum);
+        for ((l, &o), c) in sums.zip(self.centroid.iter_mut()) {
+            *l += o;
+            *c = inv * *l;
         }
         self.n = new_n;
         self.squared_sum = new_ss;

@@ -42,6 +42,7 @@ const PREFILTER_NORM_LIMIT: f64 = 1e30;
 /// now 2.3 %). A
 /// candidate more than twice the margin behind the best f32 value cannot be the f64
 /// best: its f64 value is more than one margin behind, the best's at most one ahead.
+#[inline(always)]
 fn f32_margin(dim: usize, pad: usize, bound: f64) -> Option<f32> {
     (pad <= PREFILTER_MAX_DIM && bound <= PREFILTER_NORM_LIMIT)
         .then_some(2.0 * (dim as f32 + 4.0) * f32::EPSILON * bound as f32 + f32::MIN_POSITIVE)
@@ -60,6 +61,7 @@ struct Spread {
 }
 
 impl Spread {
+    #[inline(always)]
     fn of(cf: &ClusteringFeature, dim: usize) -> Self {
         let (count, sq_sum) = (cf.n as f64, cf.squared_sum);
         let rounding = 2.0 * (dim as f64 + 4.0) * f64::EPSILON * sq_sum;
@@ -125,6 +127,7 @@ impl Mirror {
     }
 
     /// Makes room for entry `i`'s row (`i` at most the number recorded).
+    #[inline(always)]
     fn reserve_row(&mut self, i: usize) {
         let block = i / WIDE;
         if self.norms32.len() <= block * WIDE {
@@ -134,6 +137,7 @@ impl Mirror {
     }
 
     /// Records entry `i`'s feature (`i` at most the number recorded).
+    #[inline(always)]
     pub fn set(&mut self, i: usize, cf: &ClusteringFeature) {
         let (dim, pad) = (self.dim, self.pad);
         self.reserve_row(i);
@@ -185,6 +189,7 @@ impl Mirror {
     /// each term is bounded below. The exact test computes `ss/N − ‖m‖²`, off the true
     /// value by less than `(dim + 6)·2⁻⁵²·ss/N` (`‖m‖² ≤ ss/N`); four times that, and
     /// eight roundings of the bound's own, are taken off.
+    #[inline(always)]
     pub fn merge_surely_exceeds(
         &self,
         i: usize,

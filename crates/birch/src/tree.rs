@@ -58,11 +58,13 @@ impl Node {
         }
     }
 
+    #[inline(always)]
     fn push(&mut self, entry: Entry) {
         self.mirror.set(self.entries.len(), &entry.cf);
         self.entries.push(entry);
     }
 
+    #[inline(always)]
     fn refresh(&mut self, i: usize) {
         self.mirror.set(i, &self.entries[i].cf);
     }
@@ -85,15 +87,17 @@ pub(crate) struct CfTree {
     pub first_leaf: usize,
     /// Number of leaf entries (the subclusters).
     pub subclusters: usize,
-    /// The split's distance matrix and dot products, kept between splits (a leaf split
-    /// every few dozen inserts allocated, zeroed and freed ≈ 20 KB).
+    /// Buffers of insertion and splits, kept between calls (a leaf split every few
+    /// dozen inserts allocated, zeroed and freed ≈ 20 KB).
     #[serde(skip)]
-    scratch: SplitScratch,
+    scratch: Scratch,
 }
 
 /// Buffers with no meaning between calls: equal whatever they hold.
 #[derive(Debug, Clone, Default)]
-struct SplitScratch {
+struct Scratch {
+    /// The insertion's path from the root: each node and the entry it descended by.
+    path: Vec<(usize, usize)>,
     /// The split's f32 distance triangle.
     triangle: Vec<f32>,
     /// Which entries go to the first half.
@@ -103,7 +107,7 @@ struct SplitScratch {
     mirror: Mirror,
 }
 
-impl PartialEq for SplitScratch {
+impl PartialEq for Scratch {
     fn eq(&self, _: &Self) -> bool {
         true
     }
@@ -119,13 +123,111 @@ impl CfTree {
             root: 0,
             first_leaf: 0,
             subclusters: 0,
-            scratch: SplitScratch::default(),
+            scratch: Scratch::default(),
         }
     }
 
     /// Inserts a clustering feature (one sample, or a whole subcluster of another tree).
+    ///
+    /// On x86-64 CPUs with AVX2 and FMA the whole insertion runs in a copy compiled
+    /// for them (with AVX-512 where the CPU has it): the f64 arithmetic of the
+    /// clustering features (sums, the centroid's divisions, the mirror's f32 rows)
+    /// otherwise compiles to two-lane SSE2. Measured per round against the build
+    /// before (medians of 12-round runs): 1.05–1.07× at threshold 1.67 (most samples
+    /// merge, so more of the work is that arithmetic), 1.02–1.07× at 1.35, 1.00–1.04×
+    /// at 0.5. Rust neither contracts nor
+    /// reorders floating-point operations for wider vectors, so every copy builds the
+    /// same tree bit for bit (`tests/kernels.rs`).
     pub fn insert(&mut self, cf: &ClusteringFeature) {
-        if self.insert_into(self.root, cf) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use crate::simd::Kernel;
+            let kernel = crate::simd::selected();
+            let bits = std::arch::is_x86_feature_detected!("popcnt")
+                && std::arch::is_x86_feature_detected!("bmi1");
+            // SAFETY: `selected` returns AVX-512 only when the CPU has AVX-512F, AVX2
+            // only when it has AVX2 and FMA (AVX-512F implies both); the rest are
+            // checked here.
+            if kernel == Kernel::Avx512
+                && bits
+                && std::arch::is_x86_feature_detected!("avx512vl")
+                && std::arch::is_x86_feature_detected!("avx512dq")
+            {
+                return unsafe { self.insert_avx512(cf) };
+            }
+            if kernel != Kernel::Portable && bits {
+                return unsafe { self.insert_avx2(cf) };
+            }
+        }
+        self.insert_inline(cf);
+    }
+
+    /// [`insert`](Self::insert) compiled for AVX-512: everything it calls down to the
+    /// clustering features' arithmetic is `#[inline(always)]` so that it compiles
+    /// here, with these features, too — but for [`split`](Self::split), once every few
+    /// dozen samples, kept out of line so as not to grow the hot loop.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,fma,popcnt,bmi1")]
+    fn insert_avx512(&mut self, cf: &ClusteringFeature) {
+        self.insert_inline(cf);
+    }
+
+    /// [`insert`](Self::insert) compiled for AVX2 and FMA, as
+    /// [`insert_avx512`](Self::insert_avx512).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+    fn insert_avx2(&mut self, cf: &ClusteringFeature) {
+        self.insert_inline(cf);
+    }
+
+    /// Descends to the closest leaf entry, merges or appends there, and climbs back
+    /// up, updating each entry on the way or splitting the nodes that overflow:
+    /// scikit-learn's recursive `insert_cf_subcluster`, as a loop (a recursive
+    /// function cannot be inlined into the feature-compiled copy).
+    #[inline(always)]
+    fn insert_inline(&mut self, cf: &ClusteringFeature) {
+        let mut path = std::mem::take(&mut self.scratch.path);
+        path.clear();
+        let mut node = self.root;
+        let mut overflows = loop {
+            if self.nodes[node].entries.is_empty() {
+                self.append(node, cf.clone(), None);
+                break false;
+            }
+            if self.nodes[node].is_leaf && self.subclusters >= COLD_TREE {
+                self.nodes[node].mirror.prefetch_spreads();
+            }
+            let (closest, sq_dist_low) = self.closest(node, cf);
+            // A leaf's entries have no children: asking the node, not the entry, spares
+            // a cache miss on the entry when the merge is refused below.
+            let child = match self.nodes[node].is_leaf {
+                true => None,
+                false => self.nodes[node].entries[closest].child,
+            };
+            if let Some(child) = child {
+                path.push((node, closest));
+                node = child;
+                continue;
+            }
+            break self.merge_or_append(node, closest, sq_dist_low, cf);
+        };
+        // `node` is the one below `parent`; `overflows`: whether it must split.
+        while let Some((parent, closest)) = path.pop() {
+            if overflows {
+                let (s1, s2) = self.split(node);
+                let this = &mut self.nodes[parent];
+                this.entries[closest] = s1;
+                this.refresh(closest);
+                this.push(s2);
+                overflows = this.entries.len() > self.branching_factor;
+            } else {
+                self.nodes[parent].entries[closest].cf.update(cf);
+                self.nodes[parent].refresh(closest);
+            }
+            node = parent;
+        }
+        self.scratch.path = path;
+        if overflows {
             let (s1, s2) = self.split(self.root);
             let mut root = Node::new(false, self.dim, self.branching_factor + 1);
             root.push(s1);
@@ -146,35 +248,17 @@ impl CfTree {
             })
     }
 
-    /// Returns true when `node` now holds more than `branching_factor` entries.
-    fn insert_into(&mut self, node: usize, cf: &ClusteringFeature) -> bool {
-        if self.nodes[node].entries.is_empty() {
-            self.append(node, cf.clone(), None);
-            return false;
-        }
-        if self.nodes[node].is_leaf && self.subclusters >= COLD_TREE {
-            self.nodes[node].mirror.prefetch_spreads();
-        }
-        let (closest, sq_dist_low) = self.closest(node, cf);
-        // A leaf's entries have no children: asking the node, not the entry, spares a
-        // cache miss on the entry when the merge is refused below.
-        let child = match self.nodes[node].is_leaf {
-            true => None,
-            false => self.nodes[node].entries[closest].child,
-        };
-        if let Some(child) = child {
-            if !self.insert_into(child, cf) {
-                self.nodes[node].entries[closest].cf.update(cf);
-                self.nodes[node].refresh(closest);
-                return false;
-            }
-            let (s1, s2) = self.split(child);
-            let parent = &mut self.nodes[node];
-            parent.entries[closest] = s1;
-            parent.refresh(closest);
-            parent.push(s2);
-            return parent.entries.len() > self.branching_factor;
-        }
+    /// At leaf `node`: `cf` joins entry `closest` if the merged radius stays within the
+    /// threshold, else it becomes an entry of its own. Returns true when the leaf now
+    /// holds more than `branching_factor` entries.
+    #[inline(always)]
+    fn merge_or_append(
+        &mut self,
+        node: usize,
+        closest: usize,
+        sq_dist_low: Option<f64>,
+        cf: &ClusteringFeature,
+    ) -> bool {
         let threshold = self.threshold;
         let this = &mut self.nodes[node];
         let surely_refused = sq_dist_low.is_some_and(|low| {
@@ -182,13 +266,14 @@ impl CfTree {
                 .merge_surely_exceeds(closest, cf, threshold, low)
         });
         if !surely_refused && this.entries[closest].cf.try_merge(cf, threshold) {
-            self.nodes[node].refresh(closest);
+            this.refresh(closest);
             return false;
         }
         self.append(node, cf.clone(), None);
         self.nodes[node].entries.len() > self.branching_factor
     }
 
+    #[inline(always)]
     fn append(&mut self, node: usize, cf: ClusteringFeature, child: Option<usize>) {
         if self.nodes[node].is_leaf {
             self.subclusters += 1;
@@ -199,6 +284,7 @@ impl CfTree {
     /// Splits `node` around its farthest pair of entries. The first half keeps the
     /// node's slot (and place in the leaf chain); the second half is a new node right
     /// after it. Returns the two parent entries.
+    #[inline(never)]
     fn split(&mut self, node: usize) -> (Entry, Entry) {
         // Squared distances as sklearn's euclidean_distances(X, squared=True) computes
         // them, (−2·xᵢ·xⱼ + ‖xᵢ‖²) + ‖xⱼ‖² clamped at 0, but made exactly symmetric:
@@ -208,7 +294,8 @@ impl CfTree {
         // the upper cell unless every distance is 0, when it is the diagonal's (0, 0).
         // `Mirror::split_halves` finds that pair and each entry's side.
         let n = self.nodes[node].entries.len();
-        let SplitScratch {
+        let Scratch {
+            path,
             mut triangle,
             mut to_first,
             mut mirror,
@@ -269,7 +356,8 @@ impl CfTree {
         // the last of those survives, and it is this one.
         cf1.refresh_centroid();
         cf2.refresh_centroid();
-        self.scratch = SplitScratch {
+        self.scratch = Scratch {
+            path,
             triangle,
             to_first,
             mirror,
