@@ -403,8 +403,13 @@ unsafe fn scores_avx2<const PAD: usize>(
             && blocks * WIDE <= PREFILTER_MAX
     );
     let mut x32 = [std::mem::MaybeUninit::<f32>::uninit(); PREFILTER_MAX_DIM];
-    for (k, a) in x32[..pad].iter_mut().enumerate() {
-        a.write(x.get(k).map_or(0.0, |&v| v as f32));
+    // The padding's zeros apart from the values: written as one loop, with a bound
+    // check per value, the conversion compiled to a blend per dimension.
+    for (a, &v) in x32[..dim].iter_mut().zip(&x[..dim]) {
+        a.write(v as f32);
+    }
+    for a in &mut x32[dim..pad] {
+        a.write(0.0);
     }
     let x32 = x32.as_ptr() as *const f32;
     let scores = scores.as_mut_ptr() as *mut f32;
@@ -414,11 +419,18 @@ unsafe fn scores_avx2<const PAD: usize>(
         let mut low = _mm256_set1_ps(f32::INFINITY);
         let minus_two = _mm256_set1_ps(-2.0);
         for b in 0..blocks {
-            let dot = block_dot32(m.data32.as_ptr().add(b * pad * WIDE), x32, pad);
-            for (half, dot) in dot.into_iter().enumerate() {
+            let block = m.data32.as_ptr().add(b * pad * WIDE);
+            for half in 0..2 {
                 let at = b * WIDE + half * 8;
-                let norms = _mm256_loadu_ps(m.norms32.as_ptr().add(at));
-                let score = _mm256_fmadd_ps(dot, minus_two, norms);
+                // A half of padding rows scores +∞ without reading them (the last
+                // block of a node is half empty about half the time).
+                let score = if at < n {
+                    let dot = rows_dot8(block.add(half * 8 * pad), x32, pad);
+                    let norms = _mm256_loadu_ps(m.norms32.as_ptr().add(at));
+                    _mm256_fmadd_ps(dot, minus_two, norms)
+                } else {
+                    _mm256_set1_ps(f32::INFINITY)
+                };
                 low = _mm256_min_ps(low, score);
                 _mm256_storeu_ps(scores.add(at), score);
             }
@@ -428,22 +440,6 @@ unsafe fn scores_avx2<const PAD: usize>(
         let low = _mm_min_ss(low, _mm_shuffle_ps(low, low, 1));
         _mm_cvtss_f32(low)
     }
-}
-
-/// Dot products of `x32` (`pad` values, a multiple of 8) with the 16 rows of the f32
-/// block at `p`, as two halves of 8 entries.
-///
-/// # Safety
-/// AVX2 and FMA; `p` holds `16 × pad` values and `x32` `pad`.
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-unsafe fn block_dot32(
-    p: *const f32,
-    x32: *const f32,
-    pad: usize,
-) -> [std::arch::x86_64::__m256; 2] {
-    // SAFETY: guaranteed by the caller.
-    unsafe { [rows_dot8(p, x32, pad), rows_dot8(p.add(8 * pad), x32, pad)] }
 }
 
 /// Dot products of `x32` with 8 consecutive rows of `pad` values at `p`: one
@@ -582,14 +578,14 @@ impl Mirror {
         if crate::simd::selected() != Kernel::Portable {
             // SAFETY: `selected` returns AVX2 or AVX-512 only when the CPU supports
             // AVX2 and FMA (AVX-512F implies both); sizes asserted above.
-            let from = (i + 1) / WIDE;
+            let first = i + 1;
             return unsafe {
                 match pad {
-                    8 => row_distances32_avx2::<8>(self, from, blocks, x32, ni, out),
-                    16 => row_distances32_avx2::<16>(self, from, blocks, x32, ni, out),
-                    32 => row_distances32_avx2::<32>(self, from, blocks, x32, ni, out),
-                    64 => row_distances32_avx2::<64>(self, from, blocks, x32, ni, out),
-                    _ => row_distances32_avx2::<0>(self, from, blocks, x32, ni, out),
+                    8 => row_distances32_avx2::<8>(self, first, n, x32, ni, out),
+                    16 => row_distances32_avx2::<16>(self, first, n, x32, ni, out),
+                    32 => row_distances32_avx2::<32>(self, first, n, x32, ni, out),
+                    64 => row_distances32_avx2::<64>(self, first, n, x32, ni, out),
+                    _ => row_distances32_avx2::<0>(self, first, n, x32, ni, out),
                 }
             };
         }
@@ -602,22 +598,26 @@ impl Mirror {
     }
 }
 
-/// [`Mirror::row_distances32`] with AVX2 and FMA.
+/// [`Mirror::row_distances32`] with AVX2 and FMA, for entries `first..n`, eight at a
+/// time: the halves of blocks that hold none of them are skipped (their values in
+/// `out` are left as they were).
 ///
 /// # Safety
-/// AVX2 and FMA; blocks `from..to` lie inside the mirror, `out` holds `to × 16` values.
+/// AVX2 and FMA; the blocks up to `n`'s lie inside the mirror, and `out` has room for
+/// them.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn row_distances32_avx2<const PAD: usize>(
     m: &Mirror,
-    from: usize,
-    to: usize,
+    first: usize,
+    n: usize,
     x32: &[f32],
     ni: f32,
     out: &mut [f32],
 ) {
     use std::arch::x86_64::*;
     let pad = fixed_pad::<PAD>(m.pad);
+    let to = n.div_ceil(WIDE);
     assert!(
         m.data32.len() >= to * pad * WIDE
             && m.norms32.len() >= to * WIDE
@@ -631,14 +631,11 @@ fn row_distances32_avx2<const PAD: usize>(
             _mm256_set1_ps(ni),
             _mm256_setzero_ps(),
         );
-        for b in from..to {
-            let dot = block_dot32(m.data32.as_ptr().add(b * pad * WIDE), x32.as_ptr(), pad);
-            for (half, dot) in dot.into_iter().enumerate() {
-                let at = b * WIDE + half * 8;
-                let nj = _mm256_loadu_ps(m.norms32.as_ptr().add(at));
-                let d = _mm256_add_ps(_mm256_fmadd_ps(dot, minus_two, ni), nj);
-                _mm256_storeu_ps(out.as_mut_ptr().add(at), _mm256_max_ps(d, zero));
-            }
+        for at in (first / 8 * 8..n).step_by(8) {
+            let dot = rows_dot8(m.data32.as_ptr().add(at * pad), x32.as_ptr(), pad);
+            let nj = _mm256_loadu_ps(m.norms32.as_ptr().add(at));
+            let d = _mm256_add_ps(_mm256_fmadd_ps(dot, minus_two, ni), nj);
+            _mm256_storeu_ps(out.as_mut_ptr().add(at), _mm256_max_ps(d, zero));
         }
     }
 }
