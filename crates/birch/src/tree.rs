@@ -135,9 +135,8 @@ impl CfTree {
     /// otherwise compiles to two-lane SSE2. Measured per round against the build
     /// before (medians of 12-round runs): 1.05–1.07× at threshold 1.67 (most samples
     /// merge, so more of the work is that arithmetic), 1.02–1.07× at 1.35, 1.00–1.04×
-    /// at 0.5. Rust neither contracts nor
-    /// reorders floating-point operations for wider vectors, so every copy builds the
-    /// same tree bit for bit (`tests/kernels.rs`).
+    /// at 0.5. Rust neither contracts nor reorders floating-point operations for wider
+    /// vectors, so every copy builds the same tree bit for bit (`tests/kernels.rs`).
     pub fn insert(&mut self, cf: &ClusteringFeature) {
         #[cfg(target_arch = "x86_64")]
         {
