@@ -19,6 +19,17 @@ fn fit(dim: usize, samples: &[f32], threshold: f64, branching_factor: usize) -> 
     m
 }
 
+/// Every subcluster's count, linear sum and squared sum, as bits.
+fn features(model: &Birch) -> Vec<(u64, Vec<u64>, u64)> {
+    model
+        .subclusters()
+        .map(|cf| {
+            let sum = cf.linear_sum.iter().map(|v| v.to_bits()).collect();
+            (cf.n, sum, cf.squared_sum.to_bits())
+        })
+        .collect()
+}
+
 #[test]
 fn all_kernels_agree_with_brute_force() {
     let mut rng = Rng::new(7);
@@ -44,6 +55,12 @@ fn all_kernels_agree_with_brute_force() {
             reference.centers(),
             "{kernel:?} (selected {:?}) builds another tree",
             simd::selected()
+        );
+        // Each instruction set's copy of the insertion sums the same bits too.
+        assert_eq!(
+            features(&model),
+            features(&reference),
+            "{kernel:?}: other sums"
         );
         common::assert_nearest_exact(&format!("{kernel:?}"), &model, &queries);
         common::assert_nearest_exact(&format!("{kernel:?}"), &grouped, &grouped_queries);
