@@ -40,7 +40,7 @@ fn main() -> Result<(), trav_birch::BirchError> {
             let mut hash = Fnv(0xcbf2_9ce4_8422_2325);
             for cf in model.subclusters() {
                 hash.eat(cf.n);
-                for v in cf.linear_sum.iter().chain(&cf.centroid) {
+                for v in cf.linear_sum.iter().chain(cf.centroid()) {
                     hash.eat(v.to_bits());
                 }
                 hash.eat(cf.squared_sum.to_bits());

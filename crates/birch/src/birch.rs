@@ -195,7 +195,7 @@ impl Birch {
     /// Centres, row-major (`len() × dim()`), as scikit-learn's `subcluster_centers_`.
     pub fn centers(&self) -> Vec<f64> {
         self.subclusters()
-            .flat_map(|cf| cf.centroid.iter().copied())
+            .flat_map(|cf| cf.centroid().iter().copied())
             .collect()
     }
 

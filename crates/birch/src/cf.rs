@@ -31,7 +31,11 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// A clustering feature: what BIRCH keeps of the samples of a subcluster.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+///
+/// Serialised as the five fields `n, linear_sum, squared_sum, centroid, sq_norm`
+/// (the centroid always written out in full, whatever it is held as).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(from = "Wire<Vec<f64>, Vec<f64>>")]
 pub struct ClusteringFeature {
     /// Number of samples.
     pub n: u64,
@@ -39,10 +43,67 @@ pub struct ClusteringFeature {
     pub linear_sum: Vec<f64>,
     /// Sum of the samples' squared norms.
     pub squared_sum: f64,
-    /// `linear_sum / n`, as last computed (kept, not derived, to stay bit-exact).
-    pub centroid: Vec<f64>,
+    /// `linear_sum / n`, as last computed (kept, not derived, to stay bit-exact) —
+    /// or empty where that is `linear_sum` bit for bit (one sample: `x / 1 = x`).
+    /// At small thresholds most subclusters hold one sample: not holding a copy
+    /// spares each an allocation and `8·dim` bytes of a tree that no longer fits
+    /// in cache. Read it through [`centroid`](Self::centroid).
+    pub(crate) centroid: Vec<f64>,
     /// `‖centroid‖²`.
     pub sq_norm: f64,
+}
+
+/// The serialised form: every field in full.
+#[derive(Serialize, Deserialize)]
+struct Wire<L, C> {
+    n: u64,
+    linear_sum: L,
+    squared_sum: f64,
+    centroid: C,
+    sq_norm: f64,
+}
+
+impl Serialize for ClusteringFeature {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        Wire {
+            n: self.n,
+            linear_sum: self.linear_sum.as_slice(),
+            squared_sum: self.squared_sum,
+            centroid: self.centroid(),
+            sq_norm: self.sq_norm,
+        }
+        .serialize(serializer)
+    }
+}
+
+impl From<Wire<Vec<f64>, Vec<f64>>> for ClusteringFeature {
+    fn from(w: Wire<Vec<f64>, Vec<f64>>) -> Self {
+        let mut cf = Self {
+            n: w.n,
+            linear_sum: w.linear_sum,
+            squared_sum: w.squared_sum,
+            centroid: w.centroid,
+            sq_norm: w.sq_norm,
+        };
+        let same = |a: &[f64], b: &[f64]| {
+            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+        };
+        if same(&cf.centroid, &cf.linear_sum) {
+            cf.centroid = Vec::new();
+        }
+        cf
+    }
+}
+
+/// Equal features have the same fields bit for bit, however their centroids are held.
+impl PartialEq for ClusteringFeature {
+    fn eq(&self, other: &Self) -> bool {
+        self.n == other.n
+            && self.linear_sum == other.linear_sum
+            && self.squared_sum == other.squared_sum
+            && self.centroid() == other.centroid()
+            && self.sq_norm == other.sq_norm
+    }
 }
 
 impl ClusteringFeature {
@@ -51,8 +112,17 @@ impl ClusteringFeature {
             n: 0,
             linear_sum: vec![0.0; dim],
             squared_sum: 0.0,
-            centroid: vec![0.0; dim],
+            centroid: Vec::new(),
             sq_norm: 0.0,
+        }
+    }
+
+    /// `linear_sum / n`, as last computed.
+    #[inline(always)]
+    pub fn centroid(&self) -> &[f64] {
+        match self.centroid.is_empty() {
+            true => &self.linear_sum,
+            false => &self.centroid,
         }
     }
 
@@ -79,6 +149,7 @@ impl ClusteringFeature {
     #[inline(always)]
     pub(crate) fn refresh_centroid(&mut self) {
         let n = self.n as f64;
+        self.centroid.resize(self.linear_sum.len(), 0.0);
         for (c, l) in self.centroid.iter_mut().zip(&self.linear_sum) {
             *c = l / n;
         }
@@ -108,6 +179,7 @@ impl ClusteringFeature {
         // Zipped slices, not indices: the indexed loop reloaded both vectors' pointers
         // and checked bounds at every dimension (the stores might have moved them, for
         // all the compiler knew), one dimension at a time.
+        self.centroid.resize(a.len(), 0.0);
         let sums = self.linear_sum.iter_mut().zip(&other.linear_sum);
         for ((l, &o), c) in sums.zip(self.centroid.iter_mut()) {
             *l += o;
@@ -123,7 +195,7 @@ impl ClusteringFeature {
     pub(crate) fn set_sample(&mut self, sample: &[f32]) {
         self.linear_sum.clear();
         self.linear_sum.extend(sample.iter().map(|&v| f64::from(v)));
-        self.centroid.clone_from(&self.linear_sum);
+        self.centroid.clear();
         self.n = 1;
         self.squared_sum = dot(&self.linear_sum, &self.linear_sum);
         self.sq_norm = self.squared_sum;

@@ -143,7 +143,7 @@ impl Mirror {
         self.reserve_row(i);
         for (a, &c) in self.data32[i * pad..i * pad + dim]
             .iter_mut()
-            .zip(&cf.centroid[..dim])
+            .zip(&cf.centroid()[..dim])
         {
             *a = c as f32;
         }
@@ -693,7 +693,7 @@ mod tests {
             let mut cf = ClusteringFeature::empty(r.len());
             cf.n = 1;
             cf.linear_sum.clone_from(r);
-            cf.centroid.clone_from(r);
+            cf.centroid.clear();
             cf.sq_norm = crate::cf::dot(r, r);
             cf.squared_sum = cf.sq_norm;
             m.set(i, &cf);
@@ -816,7 +816,7 @@ mod tests {
                         // term vanishes and the radii's rounding alone decides.
                         let sample = match trial % 2 {
                             0 => point(&mut rng),
-                            _ => cf.centroid.iter().map(|&c| c as f32).collect(),
+                            _ => cf.centroid().iter().map(|&c| c as f32).collect(),
                         };
                         one.set_sample(&sample);
                         // The merged squared radius as the exact test computes it.
@@ -825,7 +825,7 @@ mod tests {
                             c.try_merge(&one, f64::MAX.sqrt());
                             c.radius()
                         };
-                        let (_, low) = m.closest(1, &one.centroid, one.sq_norm, |_| &cf.centroid);
+                        let (_, low) = m.closest(1, one.centroid(), one.sq_norm, |_| cf.centroid());
                         let Some(low) = low else {
                             continue;
                         };

@@ -242,8 +242,8 @@ impl CfTree {
     fn closest(&self, node: usize, cf: &ClusteringFeature) -> (usize, Option<f64>) {
         let node = &self.nodes[node];
         node.mirror
-            .closest(node.entries.len(), &cf.centroid, cf.sq_norm, |i| {
-                &node.entries[i].cf.centroid
+            .closest(node.entries.len(), cf.centroid(), cf.sq_norm, |i| {
+                node.entries[i].cf.centroid()
             })
     }
 
@@ -303,7 +303,7 @@ impl CfTree {
             let this = &self.nodes[node];
             this.mirror.split_halves(
                 n,
-                |i| &this.entries[i].cf.centroid,
+                |i| this.entries[i].cf.centroid(),
                 &mut triangle,
                 &mut to_first,
             );
@@ -421,7 +421,7 @@ impl CfTree {
             }
             for e in &node.entries {
                 let cf = &e.cf;
-                if cf.linear_sum.len() != self.dim || cf.centroid.len() != self.dim || cf.n == 0 {
+                if cf.linear_sum.len() != self.dim || cf.centroid().len() != self.dim || cf.n == 0 {
                     return Err(format!(
                         "node {id} holds an entry of the wrong dimension or no samples"
                     ));

@@ -197,6 +197,30 @@ fn damaged_files_are_clear_errors() {
     assert_eq!(Birch::load(&path).unwrap(), m, "the good file still loads");
 }
 
+/// The bytes of a model file stay those of format version 1, whatever the tree holds
+/// in memory (singletons' centroids, say, which are not held apart from their sums):
+/// the payload's length and checksum were taken from the build before that change.
+#[test]
+fn file_bytes_of_format_version_1_do_not_drift() {
+    let mut m = Birch::new(4, params(0.3, 3)).unwrap();
+    // 40 samples in four tight groups, then 20 far apart.
+    let samples: Vec<f32> = (0..60usize)
+        .flat_map(|j| {
+            (0..4usize).map(move |k| match j < 40 {
+                true => (j % 4) as f32 * 2.0 + ((j * 7 + k * 3) % 5) as f32 * 0.01,
+                false => 10.0 + (j * (k + 1)) as f32 * 1.7,
+            })
+        })
+        .collect();
+    m.insert_batch(&samples).unwrap();
+    assert!(m.sizes().contains(&1) && m.sizes().iter().any(|&n| n > 1));
+    let bytes = m.to_bytes();
+    let length = u64::from_le_bytes(bytes[12..20].try_into().unwrap());
+    let crc = u32::from_le_bytes(bytes[20..24].try_into().unwrap());
+    println!("payload {length} bytes, crc {crc:#010x}");
+    assert_eq!((length, crc), (3945, 0x7f4be6d2));
+}
+
 #[test]
 fn memory_bound_rebuilds_with_a_larger_threshold() {
     let bound = BirchParams {

@@ -263,11 +263,7 @@ type Ball = (Vec<f64>, f64);
 /// list, not recursion: a leaf of points at ever doubling distances splits once per
 /// point.
 fn split_loose<'a>(dim: usize, leaf: Part<'a>, out: &mut Vec<(Part<'a>, Ball)>) {
-    let centroids = |part: &Part<'a>| {
-        part.iter()
-            .map(|(_, cf)| cf.centroid.as_slice())
-            .collect::<Vec<_>>()
-    };
+    let centroids = |part: &Part<'a>| part.iter().map(|(_, cf)| cf.centroid()).collect::<Vec<_>>();
     let mut pending = vec![leaf];
     while let Some(part) = pending.pop() {
         let points = centroids(&part);
@@ -295,7 +291,7 @@ fn split_loose<'a>(dim: usize, leaf: Part<'a>, out: &mut Vec<(Part<'a>, Ball)>) 
             }
         }
         let width = |side: &[(u32, &'a ClusteringFeature)]| {
-            ball_of(dim, side.iter().map(|(_, cf)| cf.centroid.as_slice())).1
+            ball_of(dim, side.iter().map(|(_, cf)| cf.centroid())).1
         };
         if right.is_empty() || width(&left).max(width(&right)) >= 0.5 * radius {
             out.push((part, (center, radius)));
@@ -466,7 +462,7 @@ impl NearestIndex {
                     }
                     index.ids.extend_from_slice(&ids);
                     for (_, cf) in chunk {
-                        index.centers64.extend_from_slice(&cf.centroid);
+                        index.centers64.extend_from_slice(cf.centroid());
                     }
                     let padded = index.blocks.len() * LANES * dim;
                     index.centers64.resize(padded, 0.0);
@@ -474,7 +470,7 @@ impl NearestIndex {
                         &mut index.block_data,
                         &mut index.block_norms,
                         dim,
-                        chunk.iter().map(|(_, cf)| cf.centroid.as_slice()),
+                        chunk.iter().map(|(_, cf)| cf.centroid()),
                     );
                 }
                 index.leaves.push(Leaf {
@@ -504,7 +500,7 @@ impl NearestIndex {
                 dim,
                 group
                     .iter()
-                    .flat_map(|&l| leaves[l].iter().map(|(_, cf)| cf.centroid.as_slice())),
+                    .flat_map(|&l| leaves[l].iter().map(|(_, cf)| cf.centroid())),
             );
             index.group_radii.push(safe_radius(radius));
             group_balls.push(center);
