@@ -191,6 +191,19 @@ impl ClusteringFeature {
         true
     }
 
+    /// A copy of this feature holding `sums` (this feature's linear sum, copied there
+    /// by the caller) as its linear sum.
+    #[inline(always)]
+    pub(crate) fn copy_with_sums(&self, sums: Vec<f64>) -> Self {
+        Self {
+            n: self.n,
+            linear_sum: sums,
+            squared_sum: self.squared_sum,
+            centroid: self.centroid.clone(),
+            sq_norm: self.sq_norm,
+        }
+    }
+
     /// Makes this feature the one of a single sample, reusing its buffers.
     pub(crate) fn set_sample(&mut self, sample: &[f32]) {
         self.linear_sum.clear();

@@ -61,3 +61,57 @@ pub(crate) fn prefetch_slice<T>(values: &[T]) {
     #[cfg(not(target_arch = "x86_64"))]
     let _ = values;
 }
+
+/// Asks the CPU to bring the `len` values from `start` into cache for writing
+/// (`PREFETCHW`, where the CPU has it), so that stores there later find their lines
+/// owned instead of waiting for them — and holding up every store after them.
+#[inline(always)]
+pub(crate) fn prefetch_for_write<T>(start: *const T, len: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if has_prefetchw() {
+        let bytes = len * std::mem::size_of::<T>();
+        let start = start as *const u8;
+        for offset in (0..bytes).step_by(64) {
+            // SAFETY: the CPU has the instruction; a prefetch never faults and writes
+            // nothing, and the asm only reads its register operand.
+            unsafe {
+                std::arch::asm!(
+                    "prefetchw [{0}]",
+                    in(reg) start.wrapping_add(offset),
+                    options(nostack, readonly, preserves_flags)
+                )
+            };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (start, len);
+}
+
+/// 0: not asked yet, 1: no `PREFETCHW`, 2: `PREFETCHW`.
+#[cfg(target_arch = "x86_64")]
+static PREFETCHW: AtomicU8 = AtomicU8::new(0);
+
+/// Whether the CPU has `PREFETCHW` (CPUID 8000_0001h, ECX bit 8: `std` does not
+/// detect it).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn has_prefetchw() -> bool {
+    match PREFETCHW.load(Ordering::Relaxed) {
+        0 => detect_prefetchw(),
+        known => known == 2,
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[cold]
+fn detect_prefetchw() -> bool {
+    use std::arch::x86_64::__cpuid;
+    #[allow(unused_unsafe)]
+    // SAFETY: CPUID exists on every x86-64 CPU; leaf 8000_0001h is asked only where
+    // the highest extended leaf reaches it.
+    let yes = unsafe {
+        __cpuid(0x8000_0000).eax >= 0x8000_0001 && (__cpuid(0x8000_0001).ecx >> 8) & 1 == 1
+    };
+    PREFETCHW.store(if yes { 2 } else { 1 }, Ordering::Relaxed);
+    yes
+}

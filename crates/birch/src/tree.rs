@@ -105,6 +105,8 @@ struct Scratch {
     /// The split node's mirror while its rows are copied to the halves' (swapped with
     /// the node's, so that no split allocates one for the node it keeps).
     mirror: Mirror,
+    /// The linear sum buffer of the next new subcluster ([`CfTree::fresh_copy`]).
+    spare: Vec<f64>,
 }
 
 impl PartialEq for Scratch {
@@ -194,7 +196,12 @@ impl CfTree {
                 break false;
             }
             if self.nodes[node].is_leaf && self.subclusters >= COLD_TREE {
-                self.nodes[node].mirror.prefetch_spreads();
+                let this = &self.nodes[node];
+                this.mirror.prefetch_spreads();
+                // The slot a new entry would take (cold; a store there otherwise
+                // waits for it, and holds up every store after it).
+                let slot = this.entries.as_ptr().wrapping_add(this.entries.len());
+                crate::simd::prefetch_for_write(slot as *const u8, std::mem::size_of::<Entry>());
             }
             let (closest, sq_dist_low) = self.closest(node, cf);
             // A leaf's entries have no children: asking the node, not the entry, spares
@@ -204,6 +211,14 @@ impl CfTree {
                 false => self.nodes[node].entries[closest].child,
             };
             if let Some(child) = child {
+                if self.subclusters >= COLD_TREE {
+                    // Its sums are updated on the way back up (and seldom in cache
+                    // below the root of a large tree).
+                    let sums = &self.nodes[node].entries[closest].cf;
+                    let (ls, c) = (&sums.linear_sum, &sums.centroid);
+                    crate::simd::prefetch_for_write(ls.as_ptr(), ls.len());
+                    crate::simd::prefetch_for_write(c.as_ptr(), c.len());
+                }
                 path.push((node, closest));
                 node = child;
                 continue;
@@ -268,8 +283,22 @@ impl CfTree {
             this.refresh(closest);
             return false;
         }
-        self.append(node, cf.clone(), None);
+        let copy = self.fresh_copy(cf);
+        self.append(node, copy, None);
         self.nodes[node].entries.len() > self.branching_factor
+    }
+
+    /// `cf.clone()`, its sums written into a buffer allocated one insertion before and
+    /// asked for then, for writing: a fresh allocation's lines are rarely in cache, and
+    /// the copy's stores otherwise waited for them, and every store after them too.
+    #[inline(always)]
+    fn fresh_copy(&mut self, cf: &ClusteringFeature) -> ClusteringFeature {
+        let dim = cf.linear_sum.len();
+        let mut sums = std::mem::replace(&mut self.scratch.spare, Vec::with_capacity(dim));
+        crate::simd::prefetch_for_write(self.scratch.spare.as_ptr(), dim);
+        sums.clear();
+        sums.extend_from_slice(&cf.linear_sum);
+        cf.copy_with_sums(sums)
     }
 
     #[inline(always)]
@@ -298,6 +327,7 @@ impl CfTree {
             mut triangle,
             mut to_first,
             mut mirror,
+            spare,
         } = std::mem::take(&mut self.scratch);
         {
             let this = &self.nodes[node];
@@ -360,6 +390,7 @@ impl CfTree {
             triangle,
             to_first,
             mirror,
+            spare,
         };
         (
             Entry {
