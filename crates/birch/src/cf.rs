@@ -24,10 +24,32 @@ pub(crate) fn sum4(len: usize, term: impl Fn(usize) -> f64) -> f64 {
     s
 }
 
+/// `Σ term(aₖ, bₖ)` over the shorter slice's length, in the four lanes of [`sum4`]
+/// and with its rounding, bit for bit. Over chunks of the slices rather than indices,
+/// so that it compiles to vector additions: [`try_merge`](ClusteringFeature::try_merge)'s
+/// indexed form checked two bounds per value, one value at a time (≈ 8 % of an
+/// insertion where most samples merge).
+#[inline(always)]
+pub(crate) fn sum4_zip(a: &[f64], b: &[f64], term: impl Fn(f64, f64) -> f64) -> f64 {
+    let len = a.len().min(b.len());
+    let (a, b) = (a[..len].chunks_exact(4), b[..len].chunks_exact(4));
+    let (rest_a, rest_b) = (a.remainder(), b.remainder());
+    let mut acc = [0.0f64; 4];
+    for (x, y) in a.zip(b) {
+        for lane in 0..4 {
+            acc[lane] += term(x[lane], y[lane]);
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (&x, &y) in rest_a.iter().zip(rest_b) {
+        s += term(x, y);
+    }
+    s
+}
+
 #[inline(always)]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let len = a.len().min(b.len());
-    sum4(len, |k| a[k] * b[k])
+    sum4_zip(a, b, |x, y| x * y)
 }
 
 /// A clustering feature: what BIRCH keeps of the samples of a subcluster.
@@ -167,9 +189,8 @@ impl ClusteringFeature {
         let new_n = self.n + other.n;
         let inv = 1.0 / new_n as f64;
         let (a, b) = (&self.linear_sum, &other.linear_sum);
-        let centroid = |k: usize| inv * (a[k] + b[k]);
-        let new_sq_norm = sum4(a.len(), |k| {
-            let c = centroid(k);
+        let new_sq_norm = sum4_zip(a, b, |x, y| {
+            let c = inv * (x + y);
             c * c
         });
         let sq_radius = new_ss / new_n as f64 - new_sq_norm;
