@@ -82,8 +82,6 @@ pub struct Birch {
     pub(crate) samples_seen: u64,
     pub(crate) rebuilds: u32,
     index: OnceLock<NearestIndex>,
-    /// Reused for each inserted sample, so that a sample that merges allocates nothing.
-    sample: ClusteringFeature,
 }
 
 impl PartialEq for Birch {
@@ -151,7 +149,6 @@ impl Birch {
             samples_seen,
             rebuilds,
             index: OnceLock::new(),
-            sample: ClusteringFeature::empty(0),
         }
     }
 
@@ -248,8 +245,7 @@ impl Birch {
     }
 
     fn insert_sample(&mut self, sample: &[f32]) {
-        self.sample.set_sample(sample);
-        self.tree.insert(&self.sample);
+        self.tree.insert_sample(sample);
         self.samples_seen += 1;
         self.changed();
         self.enforce_bound();

@@ -226,6 +226,7 @@ impl ClusteringFeature {
     }
 
     /// Makes this feature the one of a single sample, reusing its buffers.
+    #[inline(always)]
     pub(crate) fn set_sample(&mut self, sample: &[f32]) {
         self.linear_sum.clear();
         self.linear_sum.extend(sample.iter().map(|&v| f64::from(v)));

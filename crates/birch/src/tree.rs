@@ -107,6 +107,15 @@ struct Scratch {
     mirror: Mirror,
     /// The linear sum buffer of the next new subcluster ([`CfTree::fresh_copy`]).
     spare: Vec<f64>,
+    /// The feature of the sample being inserted ([`CfTree::insert_sample`]).
+    sample: Option<ClusteringFeature>,
+}
+
+/// What an insertion brings: a sample, or a clustering feature.
+#[derive(Clone, Copy)]
+enum Incoming<'a> {
+    Feature(&'a ClusteringFeature),
+    Sample(&'a [f32]),
 }
 
 impl PartialEq for Scratch {
@@ -129,8 +138,19 @@ impl CfTree {
         }
     }
 
-    /// Inserts a clustering feature (one sample, or a whole subcluster of another tree).
-    ///
+    /// Inserts a clustering feature (a whole subcluster of another tree, say).
+    pub fn insert(&mut self, cf: &ClusteringFeature) {
+        self.dispatch(Incoming::Feature(cf));
+    }
+
+    /// Inserts one sample, its clustering feature built in a buffer kept between
+    /// calls (a sample that merges allocates nothing) and inside the copy compiled for
+    /// the CPU (built outside, its conversion to f64 and squared norm were ≈ 5 % of an
+    /// insertion where most samples merge).
+    pub fn insert_sample(&mut self, sample: &[f32]) {
+        self.dispatch(Incoming::Sample(sample));
+    }
+
     /// On x86-64 CPUs with AVX2 and FMA the whole insertion runs in a copy compiled
     /// for them (with AVX-512 where the CPU has it): the f64 arithmetic of the
     /// clustering features (sums, the centroid's divisions, the mirror's f32 rows)
@@ -139,7 +159,7 @@ impl CfTree {
     /// merge, so more of the work is that arithmetic), 1.02–1.07× at 1.35, 1.00–1.04×
     /// at 0.5. Rust neither contracts nor reorders floating-point operations for wider
     /// vectors, so every copy builds the same tree bit for bit (`tests/kernels.rs`).
-    pub fn insert(&mut self, cf: &ClusteringFeature) {
+    fn dispatch(&mut self, incoming: Incoming<'_>) {
         #[cfg(target_arch = "x86_64")]
         {
             use crate::simd::Kernel;
@@ -154,31 +174,49 @@ impl CfTree {
                 && std::arch::is_x86_feature_detected!("avx512vl")
                 && std::arch::is_x86_feature_detected!("avx512dq")
             {
-                return unsafe { self.insert_avx512(cf) };
+                return unsafe { self.insert_avx512(incoming) };
             }
             if kernel != Kernel::Portable && bits {
-                return unsafe { self.insert_avx2(cf) };
+                return unsafe { self.insert_avx2(incoming) };
             }
         }
-        self.insert_inline(cf);
+        self.insert_incoming(incoming);
     }
 
-    /// [`insert`](Self::insert) compiled for AVX-512: everything it calls down to the
-    /// clustering features' arithmetic is `#[inline(always)]` so that it compiles
-    /// here, with these features, too — but for [`split`](Self::split), once every few
-    /// dozen samples, kept out of line so as not to grow the hot loop.
+    /// [`dispatch`](Self::dispatch)'s copy compiled for AVX-512: everything it calls
+    /// down to the clustering features' arithmetic is `#[inline(always)]` so that it
+    /// compiles here, with these features, too — but for [`split`](Self::split), once
+    /// every few dozen samples, kept out of line so as not to grow the hot loop.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,fma,popcnt,bmi1")]
-    fn insert_avx512(&mut self, cf: &ClusteringFeature) {
-        self.insert_inline(cf);
+    fn insert_avx512(&mut self, incoming: Incoming<'_>) {
+        self.insert_incoming(incoming);
     }
 
-    /// [`insert`](Self::insert) compiled for AVX2 and FMA, as
+    /// [`dispatch`](Self::dispatch)'s copy compiled for AVX2 and FMA, as
     /// [`insert_avx512`](Self::insert_avx512).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
-    fn insert_avx2(&mut self, cf: &ClusteringFeature) {
-        self.insert_inline(cf);
+    fn insert_avx2(&mut self, incoming: Incoming<'_>) {
+        self.insert_incoming(incoming);
+    }
+
+    #[inline(always)]
+    fn insert_incoming(&mut self, incoming: Incoming<'_>) {
+        match incoming {
+            Incoming::Feature(cf) => self.insert_inline(cf),
+            Incoming::Sample(sample) => {
+                let dim = self.dim;
+                let mut cf = self
+                    .scratch
+                    .sample
+                    .take()
+                    .unwrap_or_else(|| ClusteringFeature::empty(dim));
+                cf.set_sample(sample);
+                self.insert_inline(&cf);
+                self.scratch.sample = Some(cf);
+            }
+        }
     }
 
     /// Descends to the closest leaf entry, merges or appends there, and climbs back
@@ -328,6 +366,7 @@ impl CfTree {
             mut to_first,
             mut mirror,
             spare,
+            sample,
         } = std::mem::take(&mut self.scratch);
         {
             let this = &self.nodes[node];
@@ -391,6 +430,7 @@ impl CfTree {
             to_first,
             mirror,
             spare,
+            sample,
         };
         (
             Entry {
