@@ -329,10 +329,17 @@ fn closest_avx2<'a>(
         use std::arch::x86_64::*;
         let limit = _mm256_set1_ps(limit);
         let at = scores.as_ptr() as *const f32;
-        for chunk in 0..n.div_ceil(WIDE) * 2 {
-            let s = _mm256_loadu_ps(at.add(chunk * 8));
-            let le = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(s, limit)) as u64;
-            bits[chunk / 8] |= le << ((chunk % 8) * 8);
+        // Each word built in a register: or-ed into memory chunk by chunk, every
+        // chunk waited for the store of the one before (≈ 6 % of a search).
+        let chunks = n.div_ceil(WIDE) * 2;
+        for (w, word) in bits.iter_mut().enumerate().take(chunks.div_ceil(8)) {
+            let mut acc = 0u64;
+            for chunk in w * 8..chunks.min(w * 8 + 8) {
+                let s = _mm256_loadu_ps(at.add(chunk * 8));
+                let le = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(s, limit)) as u64;
+                acc |= le << ((chunk % 8) * 8);
+            }
+            *word = acc;
         }
     }
     // The count and the first candidate by a pass over the words (most searches have
@@ -403,9 +410,24 @@ unsafe fn scores_avx2<const PAD: usize>(
             && blocks * WIDE <= PREFILTER_MAX
     );
     let mut x32 = [std::mem::MaybeUninit::<f32>::uninit(); PREFILTER_MAX_DIM];
-    // The padding's zeros apart from the values: written as one loop, with a bound
-    // check per value, the conversion compiled to a blend per dimension.
-    for (a, &v) in x32[..dim].iter_mut().zip(&x[..dim]) {
+    // Eight values per 256-bit store, as the kernel loads them: written 128 bits at a
+    // time, each load waited for both stores to reach the cache (a store cannot be
+    // forwarded to a wider load), ≈ 6 % of a search. The padding's zeros apart from
+    // the values: written as one loop, the conversion compiled to a blend per
+    // dimension. `_mm256_cvtpd_ps` rounds as `as f32` does (to nearest, even).
+    let whole = dim / 8 * 8;
+    // SAFETY: AVX is enabled; `whole ≤ dim ≤ x.len()` and `dim ≤ pad ≤ x32.len()`
+    // (asserted above).
+    unsafe {
+        use std::arch::x86_64::*;
+        let out = x32.as_mut_ptr() as *mut f32;
+        for k in (0..whole).step_by(8) {
+            let lo = _mm256_cvtpd_ps(_mm256_loadu_pd(x.as_ptr().add(k)));
+            let hi = _mm256_cvtpd_ps(_mm256_loadu_pd(x.as_ptr().add(k + 4)));
+            _mm256_storeu_ps(out.add(k), _mm256_set_m128(hi, lo));
+        }
+    }
+    for (a, &v) in x32[whole..dim].iter_mut().zip(&x[whole..dim]) {
         a.write(v as f32);
     }
     for a in &mut x32[dim..pad] {
