@@ -56,7 +56,7 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 ///
 /// Serialised as the five fields `n, linear_sum, squared_sum, centroid, sq_norm`
 /// (the centroid always written out in full, whatever it is held as).
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Clone, Deserialize)]
 #[serde(from = "Wire<Vec<f64>, Vec<f64>>")]
 pub struct ClusteringFeature {
     /// Number of samples.
@@ -114,6 +114,19 @@ impl From<Wire<Vec<f64>, Vec<f64>>> for ClusteringFeature {
             cf.centroid = Vec::new();
         }
         cf
+    }
+}
+
+/// The centroid shown in full, however it is held.
+impl std::fmt::Debug for ClusteringFeature {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ClusteringFeature")
+            .field("n", &self.n)
+            .field("linear_sum", &self.linear_sum)
+            .field("squared_sum", &self.squared_sum)
+            .field("centroid", &self.centroid())
+            .field("sq_norm", &self.sq_norm)
+            .finish()
     }
 }
 
@@ -241,5 +254,40 @@ impl ClusteringFeature {
         (self.squared_sum / self.n as f64 - self.sq_norm)
             .max(0.0)
             .sqrt()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_singleton_reads_its_sums_as_its_centroid_and_is_saved_in_full() {
+        let mut a = ClusteringFeature::empty(3);
+        a.set_sample(&[1.0, 2.0, 3.0]);
+        assert!(a.centroid.is_empty(), "no copy held");
+        assert_eq!(a.centroid(), &[1.0, 2.0, 3.0]);
+        let mut b = ClusteringFeature::empty(3);
+        b.set_sample(&[3.0, 2.0, 1.0]);
+        let bytes = postcard::to_stdvec(&b).unwrap();
+        let full = Wire {
+            n: 1,
+            linear_sum: b.linear_sum.clone(),
+            squared_sum: b.squared_sum,
+            centroid: b.linear_sum.clone(),
+            sq_norm: b.sq_norm,
+        };
+        assert_eq!(bytes, postcard::to_stdvec(&full).unwrap());
+        let back: ClusteringFeature = postcard::from_bytes(&bytes).unwrap();
+        assert_eq!(back, b);
+        assert!(back.centroid.is_empty(), "loaded as held before");
+        assert!(format!("{b:?}").contains("centroid: [3.0, 2.0, 1.0]"));
+        assert!(a.try_merge(&b, 10.0));
+        assert_eq!((a.n, a.centroid()), (2, &[2.0, 2.0, 2.0][..]));
+        assert_eq!(
+            a.centroid.len(),
+            3,
+            "a merged subcluster holds its centroid"
+        );
     }
 }
