@@ -6,31 +6,15 @@
 
 use serde::{Deserialize, Serialize};
 
-/// `Σ term(k)` for `k < len`, summed in four interleaved lanes: fast, and the same
-/// rounding for a given length however the terms are produced.
+/// `Σ term(aₖ, bₖ)` over the shorter slice's length, summed in four interleaved
+/// lanes (`k ≡ 0, 1, 2, 3 mod 4`, then `(l₀ + l₁) + (l₂ + l₃)`, then the remainder in
+/// order): fast, and the same rounding for a given length however the terms are
+/// produced. Over chunks of the slices rather than indices, so that it compiles to
+/// vector additions: indexed, [`try_merge`](ClusteringFeature::try_merge)'s sum
+/// checked two bounds per value, one value at a time (≈ 8 % of an insertion where
+/// most samples merge).
 #[inline(always)]
-pub(crate) fn sum4(len: usize, term: impl Fn(usize) -> f64) -> f64 {
-    let mut acc = [0.0f64; 4];
-    let chunks = len / 4 * 4;
-    for base in (0..chunks).step_by(4) {
-        for (lane, a) in acc.iter_mut().enumerate() {
-            *a += term(base + lane);
-        }
-    }
-    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for k in chunks..len {
-        s += term(k);
-    }
-    s
-}
-
-/// `Σ term(aₖ, bₖ)` over the shorter slice's length, in the four lanes of [`sum4`]
-/// and with its rounding, bit for bit. Over chunks of the slices rather than indices,
-/// so that it compiles to vector additions: [`try_merge`](ClusteringFeature::try_merge)'s
-/// indexed form checked two bounds per value, one value at a time (≈ 8 % of an
-/// insertion where most samples merge).
-#[inline(always)]
-pub(crate) fn sum4_zip(a: &[f64], b: &[f64], term: impl Fn(f64, f64) -> f64) -> f64 {
+pub(crate) fn sum4(a: &[f64], b: &[f64], term: impl Fn(f64, f64) -> f64) -> f64 {
     let len = a.len().min(b.len());
     let (a, b) = (a[..len].chunks_exact(4), b[..len].chunks_exact(4));
     let (rest_a, rest_b) = (a.remainder(), b.remainder());
@@ -49,7 +33,7 @@ pub(crate) fn sum4_zip(a: &[f64], b: &[f64], term: impl Fn(f64, f64) -> f64) -> 
 
 #[inline(always)]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
-    sum4_zip(a, b, |x, y| x * y)
+    sum4(a, b, |x, y| x * y)
 }
 
 /// A clustering feature: what BIRCH keeps of the samples of a subcluster.
@@ -202,7 +186,7 @@ impl ClusteringFeature {
         let new_n = self.n + other.n;
         let inv = 1.0 / new_n as f64;
         let (a, b) = (&self.linear_sum, &other.linear_sum);
-        let new_sq_norm = sum4_zip(a, b, |x, y| {
+        let new_sq_norm = sum4(a, b, |x, y| {
             let c = inv * (x + y);
             c * c
         });
@@ -225,10 +209,12 @@ impl ClusteringFeature {
         true
     }
 
-    /// A copy of this feature holding `sums` (this feature's linear sum, copied there
-    /// by the caller) as its linear sum.
+    /// A copy of this feature whose linear sum is copied into `sums` (a buffer of the
+    /// caller's, whatever it held).
     #[inline(always)]
-    pub(crate) fn copy_with_sums(&self, sums: Vec<f64>) -> Self {
+    pub(crate) fn copy_into(&self, mut sums: Vec<f64>) -> Self {
+        sums.clear();
+        sums.extend_from_slice(&self.linear_sum);
         Self {
             n: self.n,
             linear_sum: sums,

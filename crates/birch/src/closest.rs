@@ -419,7 +419,6 @@ unsafe fn scores_avx2<const PAD: usize>(
     // SAFETY: AVX is enabled; `whole ≤ dim ≤ x.len()` and `dim ≤ pad ≤ x32.len()`
     // (asserted above).
     unsafe {
-        use std::arch::x86_64::*;
         let out = x32.as_mut_ptr() as *mut f32;
         for k in (0..whole).step_by(8) {
             let lo = _mm256_cvtpd_ps(_mm256_loadu_pd(x.as_ptr().add(k)));
@@ -715,7 +714,6 @@ mod tests {
             let mut cf = ClusteringFeature::empty(r.len());
             cf.n = 1;
             cf.linear_sum.clone_from(r);
-            cf.centroid.clear();
             cf.sq_norm = crate::cf::dot(r, r);
             cf.squared_sum = cf.sq_norm;
             m.set(i, &cf);

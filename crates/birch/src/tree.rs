@@ -239,7 +239,7 @@ impl CfTree {
                 // The slot a new entry would take (cold; a store there otherwise
                 // waits for it, and holds up every store after it).
                 let slot = this.entries.as_ptr().wrapping_add(this.entries.len());
-                crate::simd::prefetch_for_write(slot as *const u8, std::mem::size_of::<Entry>());
+                crate::simd::prefetch_for_write(slot, 1);
             }
             let (closest, sq_dist_low) = self.closest(node, cf);
             // A leaf's entries have no children: asking the node, not the entry, spares
@@ -332,11 +332,9 @@ impl CfTree {
     #[inline(always)]
     fn fresh_copy(&mut self, cf: &ClusteringFeature) -> ClusteringFeature {
         let dim = cf.linear_sum.len();
-        let mut sums = std::mem::replace(&mut self.scratch.spare, Vec::with_capacity(dim));
+        let sums = std::mem::replace(&mut self.scratch.spare, Vec::with_capacity(dim));
         crate::simd::prefetch_for_write(self.scratch.spare.as_ptr(), dim);
-        sums.clear();
-        sums.extend_from_slice(&cf.linear_sum);
-        cf.copy_with_sums(sums)
+        cf.copy_into(sums)
     }
 
     #[inline(always)]
@@ -360,14 +358,9 @@ impl CfTree {
         // the upper cell unless every distance is 0, when it is the diagonal's (0, 0).
         // `Mirror::split_halves` finds that pair and each entry's side.
         let n = self.nodes[node].entries.len();
-        let Scratch {
-            path,
-            mut triangle,
-            mut to_first,
-            mut mirror,
-            spare,
-            sample,
-        } = std::mem::take(&mut self.scratch);
+        let mut triangle = std::mem::take(&mut self.scratch.triangle);
+        let mut to_first = std::mem::take(&mut self.scratch.to_first);
+        let mut mirror = std::mem::take(&mut self.scratch.mirror);
         {
             let this = &self.nodes[node];
             this.mirror.split_halves(
@@ -424,14 +417,9 @@ impl CfTree {
         // the last of those survives, and it is this one.
         cf1.refresh_centroid();
         cf2.refresh_centroid();
-        self.scratch = Scratch {
-            path,
-            triangle,
-            to_first,
-            mirror,
-            spare,
-            sample,
-        };
+        self.scratch.triangle = triangle;
+        self.scratch.to_first = to_first;
+        self.scratch.mirror = mirror;
         (
             Entry {
                 cf: cf1,

@@ -190,7 +190,7 @@ fn safe_radius(radius: f64) -> f32 {
 /// computes many: one chain waited on each addition). Only bounds rest on it, and the
 /// radii's slack covers any order of summation.
 fn dist2_f64(a: &[f64], b: &[f64]) -> f64 {
-    sum4(a.len().min(b.len()), |k| (a[k] - b[k]) * (a[k] - b[k]))
+    sum4(a, b, |x, y| (x - y) * (x - y))
 }
 
 /// `‖q‖²` in f32, in eight chains of sums (one chain waited on each addition). The
