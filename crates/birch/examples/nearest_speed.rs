@@ -74,12 +74,13 @@ fn main() -> Result<(), Error> {
     times.sort_by(f64::total_cmp);
     let median = times[times.len() / 2];
     println!(
-        "threshold {threshold}: {} subclusters, {} leaves in {} groups ({} cells quantized, scan {}), {} queries: median {:.2} ms ({:.3e} /s), answers {check:016x}, labels {labels:016x}, index built in {build_ms:.2} ms",
+        "threshold {threshold}: {} subclusters, {} leaves in {} groups ({} cells quantized, scan {}, route depth {}), {} queries: median {:.2} ms ({:.3e} /s), answers {check:016x}, labels {labels:016x}, index built in {build_ms:.2} ms",
         model.len(),
         model.index().leaves(),
         model.index().groups(),
         model.index().quantized_cells(),
         model.index().scans_every_block(),
+        model.index().route_depth(),
         queries.len() / dim,
         median * 1e3,
         (queries.len() / dim) as f64 / median

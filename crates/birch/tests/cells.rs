@@ -133,8 +133,34 @@ fn cells_answer_as_the_exhaustive_search() {
         );
     }
 
+    // Well separated blobs in 32-d (the bench's kind of data): the leaves are guessed
+    // from coordinates (route.rs) for almost every query, and the few it fails (here
+    // also queries between blobs) take the bf16 choice.
+    let far = blob_centers(&mut rng, 12, 32, 3.0);
+    let mut apart = Birch::new(
+        32,
+        BirchParams {
+            threshold: 1.67,
+            ..BirchParams::default()
+        },
+    )
+    .unwrap();
+    apart
+        .insert_batch(&blob_samples(&mut rng, &far, 32, 6_000, 0.3))
+        .unwrap();
+    let mut apart_queries = blob_samples(&mut rng, &far, 32, 3_000, 0.3);
+    apart_queries.extend(blob_samples(&mut rng, &far, 32, 1_000, 1.5));
+    if nearest::int8_supported() {
+        assert!(
+            apart.index().route_depth() > 0,
+            "no leaf guessing over {} leaves",
+            apart.index().leaves()
+        );
+    }
+
     let cases = [
         ("blobs", &m, &queries),
+        ("blobs apart", &apart, &apart_queries),
         ("flat", &flat, &flat_queries),
         ("uniform", &spread, &spread_queries),
         ("two scales", &mixed, &mixed_queries),
@@ -150,21 +176,24 @@ fn cells_answer_as_the_exhaustive_search() {
             } else {
                 &[true]
             };
-            // With 8-bit cells, the leaf is chosen from bf16 scores where the CPU has
-            // AVX-512 BF16, or from f32 ones.
+            // With 8-bit cells, the leaf is guessed from coordinates (route.rs), then
+            // chosen from bf16 scores where the CPU has AVX-512 BF16, or from f32 ones.
             let paths = int8s.iter().flat_map(|&int8| {
-                [(int8, true), (int8, false)]
+                [true, false]
                     .into_iter()
-                    .take(1 + usize::from(int8))
+                    .flat_map(move |route| [(int8, route, true), (int8, route, false)])
+                    .take(1 + 3 * usize::from(int8))
             });
-            for (int8, bf16) in paths {
+            for (int8, route, bf16) in paths {
                 nearest::use_int8(int8);
+                nearest::use_route(route);
                 nearest::use_bf16(bf16);
                 for (cells, scan) in [(true, true), (false, true), (true, false), (false, false)] {
                     nearest::use_cells(cells);
                     nearest::use_scan(scan);
                     let what = format!(
-                        "{name}, {kernel:?}, int8 {int8}, bf16 {bf16}, cells {cells}, scan {scan}"
+                        "{name}, {kernel:?}, int8 {int8}, route {route}, bf16 {bf16}, \
+                         cells {cells}, scan {scan}"
                     );
                     let answers = common::assert_nearest_exact(&what, m, queries);
                     // The same answers, bit for bit, whichever path and kernel.
@@ -177,6 +206,7 @@ fn cells_answer_as_the_exhaustive_search() {
     nearest::use_cells(true);
     nearest::use_scan(true);
     nearest::use_int8(true);
+    nearest::use_route(true);
     nearest::use_bf16(true);
     simd::force(Kernel::Auto);
 }

@@ -271,35 +271,6 @@ impl NearestIndex {
         let cells = &self.cells;
         s.rest.clear();
 
-        // 1. Each query's group: the one whose ball centre is nearest.
-        s.group_of.clear();
-        if self.groups.len() > 1 {
-            for first in (0..n_queries).step_by(CELL_ROWS) {
-                let n = CELL_ROWS.min(n_queries - first);
-                let rows = group_rows::<CELL_ROWS>(queries, dim, first as u32..(first + n) as u32);
-                let mut best = [(f32::INFINITY, 0u32); CELL_ROWS];
-                // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
-                unsafe {
-                    K::arg_min_blocks(&rows[..n], &self.group_data, &self.group_norms, &mut best)
-                };
-                s.group_of.extend(best[..n].iter().map(|&(_, g)| g));
-            }
-            bucket(
-                &s.group_of,
-                self.groups.len(),
-                &mut s.order,
-                &mut s.starts,
-                &mut s.next,
-            );
-        } else {
-            s.order.clear();
-            s.order.extend(0..n_queries as u32);
-            s.starts.clear();
-            s.starts.extend([0, n_queries as u32]);
-        }
-
-        // 2. Within its group, the leaf whose ball centre is nearest; the query stays
-        //    in the leaf's cell if it lies within the leaf's reach.
         s.cell_of.clear();
         s.cell_of.resize(n_queries, u32::MAX);
         if K::INT8 {
@@ -312,6 +283,71 @@ impl NearestIndex {
         // `‖q − m‖²` from a code is within this factor of the exact one: the
         // subtractions round by `u` each, the sum of squares by `(dim + 2)·u`.
         let grow = 1.0 + (dim as f32 + 8.0) * f32::EPSILON;
+
+        // 0. Where the 8-bit cells check a query's place from its code, a first guess
+        //    at its leaf from its coordinates ([`super::route`]); the queries it
+        //    fails choose below.
+        let mut pending = std::mem::take(&mut s.pending);
+        pending.clear();
+        match &self.router {
+            Some(router) if lazy && super::route_on() => {
+                for first in (0..n_queries).step_by(CELL_ROWS) {
+                    let end = (first + CELL_ROWS).min(n_queries);
+                    // The rows of the chunk after next (read in order, but each page
+                    // of them was a wait).
+                    let ahead = (first + 2 * CELL_ROWS).min(n_queries)
+                        ..(end + 2 * CELL_ROWS).min(n_queries);
+                    crate::simd::prefetch_slice(&queries[ahead.start * dim..ahead.end * dim]);
+                    let rows = group_rows::<CELL_ROWS>(queries, dim, first as u32..end as u32);
+                    let mut leaves = [0usize; CELL_ROWS];
+                    router.route(&rows, end - first, &mut leaves);
+                    for (t, &leaf) in (first..end).zip(&leaves) {
+                        let into = (&mut s.codes[..], &mut s.quantized[..]);
+                        match self.quantize_query::<K>(leaf, queries, t, into) {
+                            Some(p2) if p2 * grow <= cells.reach2[leaf] => {
+                                s.cell_of[t] = leaf as u32
+                            }
+                            _ => pending.push(t as u32),
+                        }
+                    }
+                }
+            }
+            _ => pending.extend(0..n_queries as u32),
+        }
+
+        // 1. Each query's group: the one whose ball centre is nearest.
+        s.group_of.clear();
+        if self.groups.len() > 1 {
+            s.group_of.resize(n_queries, u32::MAX);
+            for chunk in pending.chunks(CELL_ROWS) {
+                let n = chunk.len();
+                let rows = group_rows::<CELL_ROWS>(queries, dim, chunk.iter().copied());
+                let mut best = [(f32::INFINITY, 0u32); CELL_ROWS];
+                // SAFETY: `dispatch` picked K for this CPU; blocks hold dim × 16 values.
+                unsafe {
+                    K::arg_min_blocks(&rows[..n], &self.group_data, &self.group_norms, &mut best)
+                };
+                for (&t, &(_, g)) in chunk.iter().zip(&best[..n]) {
+                    s.group_of[t as usize] = g;
+                }
+            }
+            bucket(
+                &s.group_of,
+                self.groups.len(),
+                &mut s.order,
+                &mut s.starts,
+                &mut s.next,
+            );
+        } else {
+            s.order.clear();
+            s.order.extend_from_slice(&pending);
+            s.starts.clear();
+            s.starts.extend([0, pending.len() as u32]);
+        }
+        s.pending = pending;
+
+        // 2. Within its group, the leaf whose ball centre is nearest; the query stays
+        //    in the leaf's cell if it lies within the leaf's reach.
         for (g, group) in self.groups.iter().enumerate() {
             let members = &s.order[s.starts[g] as usize..s.starts[g + 1] as usize];
             for (c, chunk) in members.chunks(CELL_ROWS).enumerate() {

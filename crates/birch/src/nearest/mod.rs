@@ -1,6 +1,6 @@
 //! Exact nearest-subcluster search: the hot loop of the traversability layer.
 //!
-//! Five ideas make it fast:
+//! Six ideas make it fast:
 //! 1. **The CF-tree's leaves are a spatial index.** Each leaf holds up to
 //!    `branching_factor` subclusters that BIRCH placed together; a ball (centre,
 //!    radius) around each leaf bounds the distance from a query to every subcluster in
@@ -29,6 +29,10 @@
 //!    dimensions of 16 centres (`quantized.rs`). A query's code also tells whether it
 //!    lies within the cell's reach, so its leaf may be chosen from bf16 scores, two
 //!    dimensions per instruction, where the CPU has AVX-512 BF16 (`bf16.rs`).
+//! 6. **A first guess at the leaf.** Before any score, an axis-aligned tree over the
+//!    leaf ball centres guesses each query's leaf from a few of its coordinates; the
+//!    guess stands where the query's code puts it within the leaf's reach, and only
+//!    the queries it fails are scored against the leaf balls (`route.rs`).
 //!
 //! f32 (and 8-bit) scores only select candidates: every centre whose score is within
 //! a rigorous bound of the best is re-scored exactly in f64, and ties go to the lowest
@@ -42,6 +46,7 @@ static CELLS_ON: AtomicBool = AtomicBool::new(true);
 static SCAN_ON: AtomicBool = AtomicBool::new(true);
 static INT8_ON: AtomicBool = AtomicBool::new(true);
 static BF16_ON: AtomicBool = AtomicBool::new(true);
+static ROUTE_ON: AtomicBool = AtomicBool::new(true);
 
 /// Switches the cell search off (`false`) or back on for the whole process, so that
 /// tests and benchmarks can compare it with the general search alone.
@@ -76,6 +81,17 @@ pub fn use_bf16(on: bool) {
 
 fn bf16_on() -> bool {
     BF16_ON.load(Ordering::Relaxed)
+}
+
+/// Switches the first guess at a query's leaf (`route.rs`) off or back on for the
+/// whole process (every query then takes the bf16 or f32 leaf choice).
+#[doc(hidden)]
+pub fn use_route(on: bool) {
+    ROUTE_ON.store(on, Ordering::Relaxed);
+}
+
+fn route_on() -> bool {
+    ROUTE_ON.load(Ordering::Relaxed)
 }
 
 /// Switches the scan of every block (`scan.rs`) off or back on for the whole process.
@@ -154,6 +170,8 @@ pub struct NearestIndex {
     /// Whether the queries no cell takes score every block ([`scan`]) rather than go
     /// through the branch and bound.
     scan_all: bool,
+    /// A first guess at each query's leaf ([`route`]), where the 8-bit cells check it.
+    router: Option<route::Router>,
 }
 
 /// Fills `data`/`norms` with one block of up to 16 vectors, dimension-major, stored as
@@ -405,6 +423,7 @@ impl NearestIndex {
             quant: quantized::QuantCells::default(),
             every_block: Vec::new(),
             scan_all: false,
+            router: None,
         };
         // The model's numbering: leaf by leaf in the given order.
         let mut numbered: Vec<Vec<(u32, &ClusteringFeature)>> = Vec::with_capacity(leaves.len());
@@ -524,6 +543,9 @@ impl NearestIndex {
         if index.quant.len() > 0 && kernels::cpu_has_bf16() {
             index.ball_pairs = bf16::pair_blocks(&index.ball_data, dim);
         }
+        if index.quant.len() > 0 && kernels::cpu_has_int8() {
+            index.router = index.build_router(&leaf_balls);
+        }
         index.every_block = (0..index.blocks.len() as u32).collect();
         index.scan_all = scan::scan_pays(&index, &leaf_balls);
         index
@@ -531,6 +553,36 @@ impl NearestIndex {
 
     pub fn len(&self) -> usize {
         self.len
+    }
+
+    /// The [`route::Router`] of this index's 8-bit cells, trained on their centres.
+    fn build_router(&self, balls: &[Ball]) -> Option<route::Router> {
+        let dim = self.dim;
+        let reach2: Vec<f32> = (0..self.leaves.len())
+            .map(|leaf| match self.quant.cell(leaf) {
+                Some(_) => self.cells.reach2(leaf),
+                None => f32::NEG_INFINITY,
+            })
+            .collect();
+        let centres: Vec<Vec<&[f64]>> = self
+            .leaves
+            .iter()
+            .map(|leaf| {
+                leaf.blocks
+                    .clone()
+                    .flat_map(|b| (0..self.blocks[b].len).map(move |lane| b * LANES + lane))
+                    .map(|at| &self.centers64[at * dim..(at + 1) * dim])
+                    .collect()
+            })
+            .collect();
+        route::Router::build(balls, &reach2, &centres)
+    }
+
+    /// The depth of the tree that guesses leaves from coordinates ([`route`]); 0
+    /// where the index has none.
+    #[doc(hidden)]
+    pub fn route_depth(&self) -> usize {
+        self.router.as_ref().map_or(0, route::Router::depth)
     }
 
     pub fn is_empty(&self) -> bool {
@@ -1107,6 +1159,8 @@ pub(crate) struct Scratch {
     /// cell is quantized ([`quantized`]).
     codes: Vec<u8>,
     quantized: Vec<quantized::Quantized>,
+    /// The queries whose leaf the router did not guess ([`route`]).
+    pending: Vec<u32>,
     /// The queries no cell takes, their rows and their answers.
     rest: Vec<u32>,
     rest_rows: Vec<f32>,
@@ -1117,4 +1171,5 @@ mod bf16;
 mod cells;
 mod kernels;
 mod quantized;
+mod route;
 mod scan;

@@ -692,7 +692,10 @@ impl NearestIndex {
     ) {
         let (dim, row) = (self.dim, self.quant.row);
         let blocks = cell.blocks();
-        s.leaf_scores.resize(blocks * CELL_ROWS, [0.0; LANES]);
+        // Whole fours of blocks for the candidates' masks, the padding +∞.
+        let quads = blocks.div_ceil(4);
+        s.leaf_scores.resize(quads * 4 * CELL_ROWS, [0.0; LANES]);
+        s.leaf_scores[blocks * CELL_ROWS..quads * 4 * CELL_ROWS].fill([f32::INFINITY; LANES]);
         for chunk in members.chunks(CELL_ROWS) {
             let n = chunk.len();
             let mut quantized = [Quantized::default(); CELL_ROWS];
@@ -722,32 +725,34 @@ impl NearestIndex {
             s.candidates.clear();
             for (j, &t) in chunk.iter().enumerate() {
                 let limit = [mins[j]; LANES];
-                let first_candidate = s.candidates.len();
-                // Four blocks' lanes in one mask: one branch per four blocks, not one
-                // per block (which block holds the candidate is anyone's guess).
-                for first in (0..blocks).step_by(4) {
-                    let mut near = 0u64;
-                    for b in first..blocks.min(first + 4) {
-                        // SAFETY: `dispatch` picked K for this CPU. Padding lanes'
-                        // bounds are +∞ and the limit is finite.
-                        let m = unsafe { K::le_mask(&s.leaf_scores[b * CELL_ROWS + j], &limit) };
-                        near |= u64::from(m) << (16 * (b - first));
+                if s.labels_only {
+                    let scores = &s.leaf_scores[j..];
+                    // Most queries have one candidate: the answer the f64 decision
+                    // would give, found without a list.
+                    let (mut count, mut lane) = (0, 0);
+                    for quad in 0..quads {
+                        let near = quad_mask::<K>(scores, quad, &limit);
+                        if count == 0 {
+                            lane = quad * 64 + near.trailing_zeros() as usize;
+                        }
+                        count += near.count_ones();
                     }
+                    if count == 1 {
+                        out[t as usize] = (self.ids[cell.slots[lane] as usize] as usize, 0.0);
+                        continue;
+                    }
+                }
+                out[t as usize] = (usize::MAX, f64::INFINITY);
+                for quad in 0..quads {
+                    let mut near = quad_mask::<K>(&s.leaf_scores[j..], quad, &limit);
                     while near != 0 {
-                        let lane = first * LANES + near.trailing_zeros() as usize;
+                        let lane = quad * 64 + near.trailing_zeros() as usize;
                         near &= near - 1;
                         let at = cell.slots[lane];
                         if let Some(c) = self.centers64.get(at as usize * dim..) {
                             crate::simd::prefetch_slice(&c[..dim.min(c.len())]);
                         }
                         s.candidates.push((t, at, 0.0));
-                    }
-                }
-                out[t as usize] = (usize::MAX, f64::INFINITY);
-                if s.labels_only && s.candidates.len() == first_candidate + 1 {
-                    // The one candidate is the answer the f64 decision would give.
-                    if let Some((_, at, _)) = s.candidates.pop() {
-                        out[t as usize] = (self.ids[at as usize] as usize, 0.0);
                     }
                 }
             }
@@ -763,6 +768,20 @@ impl NearestIndex {
             }
         }
     }
+}
+
+/// The lanes of blocks `4·quad..4·quad + 4` whose bounds are at most `limit`, as one
+/// mask (block `b`'s bounds: `scores[b · CELL_ROWS]`). A function, not a closure: a
+/// closure does not take on the caller's target features.
+#[inline(always)]
+fn quad_mask<K: Kernel>(scores: &[[f32; LANES]], quad: usize, limit: &[f32; LANES]) -> u64 {
+    let mut near = 0u64;
+    for i in 0..4 {
+        let b = quad * 4 + i;
+        // SAFETY: `dispatch` picked K for this CPU.
+        near |= u64::from(unsafe { K::le_mask(&scores[b * CELL_ROWS], limit) }) << (16 * i);
+    }
+    near
 }
 
 #[cfg(test)]
