@@ -150,6 +150,9 @@ fn cells_answer_as_the_exhaustive_search() {
         .unwrap();
     let mut apart_queries = blob_samples(&mut rng, &far, 32, 3_000, 0.3);
     apart_queries.extend(blob_samples(&mut rng, &far, 32, 1_000, 1.5));
+    // Then queries unlike any centre, tiles of them: most guesses fail, and a tile
+    // stops guessing after its first queries.
+    apart_queries.extend((0..3_000 * 32).map(|_| (rng.uniform() * 20.0 - 10.0) as f32));
     if nearest::int8_supported() {
         assert!(
             apart.index().route_depth() > 0,

@@ -29,6 +29,11 @@ use super::{dist2_f64, group_rows, Ball, NearestIndex, Scratch, LANES};
 /// centre): the queries of its cluster, mostly, while its cell stays that cluster.
 const REACH_FACTOR: f64 = 1.5;
 
+/// Queries of a tile whose guessed leaves ([`super::route`]) decide whether the rest
+/// of the tile takes guesses too: a failed guess costs its steps and its code, about
+/// as much as the choice it was to spare.
+const GUESS_TRIAL: usize = 4 * CELL_ROWS;
+
 /// Queries scored together against a cell's blocks.
 pub(super) const CELL_ROWS: usize = 16;
 
@@ -293,6 +298,13 @@ impl NearestIndex {
             Some(router) if lazy && super::route_on() => {
                 for first in (0..n_queries).step_by(CELL_ROWS) {
                     let end = (first + CELL_ROWS).min(n_queries);
+                    // Queries unlike the model's centres (the tree was trained on
+                    // those): where the guess fails for most of the first ones, the
+                    // rest of the tile does without it.
+                    if first == GUESS_TRIAL && 2 * pending.len() > first {
+                        pending.extend(first as u32..n_queries as u32);
+                        break;
+                    }
                     // The rows of the chunk after next (read in order, but each page
                     // of them was a wait).
                     let ahead = (first + 2 * CELL_ROWS).min(n_queries)
