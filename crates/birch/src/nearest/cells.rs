@@ -285,9 +285,6 @@ impl NearestIndex {
             s.qn.resize(n_queries, 0.0);
             s.margin.resize(n_queries, 0.0);
         }
-        // `‖q − m‖²` from a code is within this factor of the exact one: the
-        // subtractions round by `u` each, the sum of squares by `(dim + 2)·u`.
-        let grow = 1.0 + (dim as f32 + 8.0) * f32::EPSILON;
 
         // 0. Where the 8-bit cells check a query's place from its code, a first guess
         //    at its leaf from its coordinates ([`super::route`]); the queries it
@@ -315,10 +312,8 @@ impl NearestIndex {
                     router.route(&rows, end - first, &mut leaves);
                     for (t, &leaf) in (first..end).zip(&leaves) {
                         let into = (&mut s.codes[..], &mut s.quantized[..]);
-                        match self.quantize_query::<K>(leaf, queries, t, into) {
-                            Some(p2) if p2 * grow <= cells.reach2[leaf] => {
-                                s.cell_of[t] = leaf as u32
-                            }
+                        match self.coded_within::<K>(leaf, queries, t, into) {
+                            Some(true) => s.cell_of[t] = leaf as u32,
                             _ => pending.push(t as u32),
                         }
                     }
@@ -399,8 +394,8 @@ impl NearestIndex {
                         // While the query's row is in cache (read again later it was a
                         // cache miss per query); its code gives `‖q − m‖²` closely.
                         let into = (&mut s.codes[..], &mut s.quantized[..]);
-                        if let Some(p2) = self.quantize_query::<K>(leaf, queries, t, into) {
-                            if p2 * grow <= reach2 {
+                        if let Some(within) = self.coded_within::<K>(leaf, queries, t, into) {
+                            if within {
                                 s.cell_of[t] = leaf as u32;
                             }
                             continue;
@@ -475,6 +470,24 @@ impl NearestIndex {
 }
 
 impl NearestIndex {
+    /// Codes query `t` of the tile `queries` in leaf `leaf`'s 8-bit cell (into a
+    /// scratch's `codes` and `quantized`) and tells whether the code puts it within the
+    /// cell's `R`; `None` where the leaf has no 8-bit cell.
+    #[inline(always)]
+    fn coded_within<K: Kernel>(
+        &self,
+        leaf: usize,
+        queries: &[f32],
+        t: usize,
+        into: (&mut [u8], &mut [super::quantized::Quantized]),
+    ) -> Option<bool> {
+        // `‖q − m‖²` from a code is within this factor of the exact one: the
+        // subtractions round by `u` each, the sum of squares by `(dim + 2)·u`.
+        let grow = 1.0 + (self.dim as f32 + 8.0) * f32::EPSILON;
+        let p2 = self.quantize_query::<K>(leaf, queries, t, into)?;
+        Some(p2 * grow <= self.cells.reach2(leaf))
+    }
+
     /// For each of `rows`, the leaf of the group with ball blocks `balls` (their
     /// `norms`) whose bf16 score is smallest ([`super::bf16`]), into `best`.
     #[inline(always)]

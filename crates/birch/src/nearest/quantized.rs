@@ -725,8 +725,8 @@ impl NearestIndex {
             s.candidates.clear();
             for (j, &t) in chunk.iter().enumerate() {
                 let limit = [mins[j]; LANES];
+                let scores = &s.leaf_scores[j..];
                 if s.labels_only {
-                    let scores = &s.leaf_scores[j..];
                     // Most queries have one candidate: the answer the f64 decision
                     // would give, found without a list.
                     let (mut count, mut lane) = (0, 0);
@@ -744,7 +744,7 @@ impl NearestIndex {
                 }
                 out[t as usize] = (usize::MAX, f64::INFINITY);
                 for quad in 0..quads {
-                    let mut near = quad_mask::<K>(&s.leaf_scores[j..], quad, &limit);
+                    let mut near = quad_mask::<K>(scores, quad, &limit);
                     while near != 0 {
                         let lane = quad * 64 + near.trailing_zeros() as usize;
                         near &= near - 1;
