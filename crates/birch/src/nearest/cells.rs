@@ -307,10 +307,11 @@ impl NearestIndex {
                     let ahead = (first + 2 * CELL_ROWS).min(n_queries)
                         ..(end + 2 * CELL_ROWS).min(n_queries);
                     crate::simd::prefetch_slice(&queries[ahead.start * dim..ahead.end * dim]);
-                    let rows = group_rows::<CELL_ROWS>(queries, dim, first as u32..end as u32);
-                    let mut leaves = [0usize; CELL_ROWS];
-                    router.route(&rows, end - first, &mut leaves);
+                    let mut leaves = [0u32; CELL_ROWS];
+                    // SAFETY: `dispatch` picked K for this CPU.
+                    unsafe { K::route(router, queries, (dim, first, end - first), &mut leaves) };
                     for (t, &leaf) in (first..end).zip(&leaves) {
+                        let leaf = leaf as usize;
                         let into = (&mut s.codes[..], &mut s.quantized[..]);
                         match self.coded_within::<K>(leaf, queries, t, into) {
                             Some(true) => s.cell_of[t] = leaf as u32,

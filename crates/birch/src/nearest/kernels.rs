@@ -4,6 +4,7 @@ use super::bf16;
 #[cfg(target_arch = "x86_64")]
 use super::quantized::score_vnni;
 use super::quantized::{self, ChunkCodes, QuantCell, Quantized};
+use super::route::Router;
 use super::{dist2_query_f64, NearestIndex, Scratch, LANES, MAX_ROWS};
 
 /// `f::<Q>(args)` for `Q` = `n` from 1 to 8 (nothing for any other `n`): each kernel
@@ -195,14 +196,29 @@ pub(super) trait Kernel {
         out.fill((f32::INFINITY, 0));
     }
 
-    /// A query's bytes relative to a cell's frame ([`quantized::quantize_portable`]).
+    /// A query's bytes in a cell's frame ([`quantized::quantize_portable`]).
     ///
     /// # Safety
-    /// The CPU must support the kernel's instruction set; `frame` holds at least
-    /// `q.len()` values, `bytes` that rounded up to 4 (zeros past `q.len()`).
+    /// The CPU must support the kernel's instruction set; the cell's frame holds at
+    /// least `q.len()` values, `bytes` that rounded up to 4 (zeros past `q.len()`).
     #[inline(always)]
-    unsafe fn quantize(q: &[f32], frame: &[f32], bytes: &mut [u8]) -> Quantized {
-        quantized::quantize_portable(q, frame, bytes)
+    unsafe fn quantize(q: &[f32], cell: &QuantCell, bytes: &mut [u8]) -> Quantized {
+        quantized::quantize_portable(q, cell, bytes)
+    }
+
+    /// The leaves `router` guesses for queries `first..first + n` of the tile
+    /// `queries` ([`Router::route_portable`]).
+    ///
+    /// # Safety
+    /// The CPU must support the kernel's instruction set.
+    #[inline(always)]
+    unsafe fn route(
+        router: &Router,
+        queries: &[f32],
+        (dim, first, n): (usize, usize, usize),
+        out: &mut [u32; 16],
+    ) {
+        router.route_portable(queries, dim, first, n, out)
     }
 
     /// A quantized cell's bounds ([`quantized::score_portable`]) for the rows (codes
@@ -313,9 +329,20 @@ impl<const VNNI: bool, const BF16: bool> Kernel for Avx512<VNNI, BF16> {
     }
 
     #[inline(always)]
-    unsafe fn quantize(q: &[f32], frame: &[f32], bytes: &mut [u8]) -> Quantized {
+    unsafe fn quantize(q: &[f32], cell: &QuantCell, bytes: &mut [u8]) -> Quantized {
         // SAFETY: AVX-512F guaranteed by the caller; lengths passed on.
-        unsafe { quantized::quantize_avx512(q, frame, bytes) }
+        unsafe { quantized::quantize_avx512(q, cell, bytes) }
+    }
+
+    #[inline(always)]
+    unsafe fn route(
+        router: &Router,
+        queries: &[f32],
+        (dim, first, n): (usize, usize, usize),
+        out: &mut [u32; 16],
+    ) {
+        // SAFETY: AVX-512F guaranteed by the caller.
+        unsafe { router.route_avx512(queries, dim, first, n, out) }
     }
 
     #[inline(always)]

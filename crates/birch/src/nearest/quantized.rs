@@ -13,9 +13,9 @@
 //! For a query `q` of the cell let `p = q − m` (computed in f32: `p̃`) and for each
 //! centre `aᵢ = cᵢ − m`: `‖q − cᵢ‖² = ‖p‖² + Tᵢ` with `Tᵢ = ‖aᵢ‖² − 2·p·aᵢ`, so the
 //! nearest centre has the smallest `Tᵢ`. Centre `i` is stored as `ĉᵢ = round(aᵢ/sᵢ)`
-//! (its own scale), the query as `q̂ = round(p̃/s_q)`; the kernel computes
-//! `Qᵢ = q̂·ĉᵢ` exactly in i32 and `Sᵢ = ‖aᵢ‖² − 2·s_q·sᵢ·Qᵢ` in one f32
-//! multiply-add. With the residuals `r_q = p̃ − s_q·q̂` and `rᵢ = aᵢ − sᵢ·ĉᵢ`,
+//! (its own scale), the query as `q̂ = round(p̃/s_q)` (`s_q` the cell's, see
+//! [`cell_query_scale`], clamped to ±127); the kernel computes `Qᵢ = q̂·ĉᵢ` exactly
+//! in i32 and `Sᵢ = ‖aᵢ‖² − 2·s_q·sᵢ·Qᵢ` in one f32 multiply-add. With the residuals `r_q = p̃ − s_q·q̂` and `rᵢ = aᵢ − sᵢ·ĉᵢ`,
 //! `P = ‖p̃‖`, `Rq = ‖r_q‖`, `Aᵢ ≥ ‖aᵢ‖` and `Rᵢ ≥ ‖rᵢ‖`:
 //!
 //! `p·aᵢ − s_q·sᵢ·Qᵢ = s_q·q̂·rᵢ + r_q·aᵢ + (p − p̃)·aᵢ`, so
@@ -59,6 +59,9 @@ const MAX_DIM: usize = 512;
 pub(super) struct QuantCell {
     /// The frame `m` (the leaf's ball centre as the index stores it).
     frame: Vec<f32>,
+    /// The queries' scale `s_q` and its inverse, one for the whole cell (see
+    /// [`query_scale`]).
+    query_scale: (f32, f32),
     /// Per block, `row / 4` groups of 64 bytes: lane `l`'s dimensions `4g..4g + 4` at
     /// bytes `64g + 4l..`, as `vpdpbusd` pairs them with a query's four bytes; each
     /// byte is `ĉᵢₖ + 128` (the instruction's unsigned side; the query is the signed
@@ -66,7 +69,7 @@ pub(super) struct QuantCell {
     data: Vec<u8>,
     /// Per block, per lane (here and below): `‖aᵢ‖²` (+∞ for padding).
     weights: Vec<f32>,
-    /// `−2·sᵢ`.
+    /// `−2·sᵢ·s_q`, rounded once.
     scales: Vec<f32>,
     /// `Eᵢ = (P + Rq)·αᵢ + Rq·βᵢ + γᵢ` ([`lane_terms`]).
     alpha: Vec<f32>,
@@ -241,8 +244,10 @@ fn built_cell<'a>(
         return None;
     }
     let blocks = lanes.len().div_ceil(LANES);
+    let query_scale = cell_query_scale((m, reach2), lanes, &centre);
     let mut b = QuantCell {
         frame: m.iter().map(|&x| x as f32).collect(),
+        query_scale,
         data: vec![128; blocks * row * LANES],
         weights: vec![f32::INFINITY; blocks * LANES],
         scales: vec![0.0; blocks * LANES],
@@ -283,13 +288,42 @@ fn built_cell<'a>(
         let resid = (r2.sqrt() + 1e-15 * extent) * (1.0 + 1e-6);
         let (alpha, beta, gamma) = lane_terms(extent * (1.0 + 1e-6), resid);
         b.weights[i] = sq as f32;
-        b.scales[i] = -2.0 * scale;
+        // A product of two f32 is exact in f64: one rounding, as the bounds allow.
+        b.scales[i] = (-2.0 * f64::from(scale) * f64::from(query_scale.0)) as f32;
         b.alpha[i] = alpha;
         b.beta[i] = beta;
         b.gamma[i] = gamma;
         b.slots[i] = slot;
     }
     Some(b)
+}
+
+/// The queries' scale of a cell with frame `m` and `R²` `reach2`, from its centres
+/// within `R` (those of queries like its own): the largest offset of theirs in any
+/// dimension codes as 127. A query's own largest offset had set its scale, a
+/// reduction and a division in the middle of each code; one scale per cell also
+/// folds `s_q` into the centres' `−2·sᵢ` (a product per block and query fewer in the
+/// kernel). A query that reaches farther is coded again at the cell's scale times the
+/// power of two that holds it ([`Quantized::factor`]; 1.4 % of the bench's queries at
+/// 1 066 centres), which scales `−2·sᵢ·s_q` exactly.
+fn cell_query_scale<'a>(
+    (m, reach2): (&[f64], f32),
+    lanes: &[u32],
+    centre: &impl Fn(u32) -> &'a [f64],
+) -> (f32, f32) {
+    let r2 = f64::from(reach2);
+    let mut largest = 0.0f64;
+    for &slot in lanes {
+        let c = centre(slot);
+        let sq: f64 = c.iter().zip(m).map(|(c, m)| (c - m) * (c - m)).sum();
+        if sq <= r2 {
+            largest = c
+                .iter()
+                .zip(m)
+                .fold(largest, |acc, (c, m)| acc.max((c - m).abs()));
+        }
+    }
+    query_scale(largest as f32)
 }
 
 /// `x` rounded to an integer (to nearest, ties to even) for `|x| < 2⁵¹`, by adding and
@@ -301,38 +335,69 @@ fn round_small(x: f64) -> f64 {
     (x + SHIFT) - SHIFT
 }
 
-/// What quantizing a query gives besides its bytes: `s_q`, `‖p̃‖²` and `‖r_q‖²` (both
-/// summed in f32, in any order) and `−128·Σₖ q̂ₖ`, which turns the kernel's sums of
+/// What quantizing a query gives besides its bytes: `‖p̃‖²` and `‖r_q‖²` (both summed
+/// in f32, in any order) and `−128·Σₖ q̂ₖ`, which turns the kernel's sums of
 /// `(ĉᵢₖ + 128)·q̂ₖ` into `Qᵢ`.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy)]
 pub(super) struct Quantized {
-    pub scale: f32,
+    /// The power of two by which the query's scale exceeds its cell's (1 for most).
+    pub factor: f32,
     pub p2: f32,
     pub r2: f32,
     pub bias: i32,
 }
 
-/// `(s_q, 1/s_q)` of a query whose largest `|p̃ₖ|` is `largest`: `|p̃ₖ|/s_q` rounds to at
-/// most 127 (`s_q` itself need only be near `1/inv`: the residual is taken with it).
-#[inline(always)]
-pub(super) fn query_scale(largest: f32) -> (f32, f32) {
+impl Default for Quantized {
+    fn default() -> Quantized {
+        Quantized {
+            factor: 1.0,
+            p2: 0.0,
+            r2: 0.0,
+            bias: 0,
+        }
+    }
+}
+
+/// The power of two `f ≥ 1` by which a cell's query scale `s` must grow so that an
+/// offset `largest` codes within 127, with `1/f`; `None` where it is not finite.
+fn wider(largest: f32, (s, inv): (f32, f32)) -> Option<(f32, f32)> {
+    let need = largest * inv * (1.0 / 127.0);
+    if !need.is_finite() {
+        return None;
+    }
+    let mut f = 1.0f32;
+    // At most ≈ 2⁹⁰ (offsets up to MAX_EXTENT over a scale down to MIN_SCALE).
+    while f < need && f < 1e30 {
+        f *= 2.0;
+    }
+    (s * f).is_finite().then_some((f, 1.0 / f))
+}
+
+/// `(s_q, 1/s_q)` that code an offset `largest` as 127 (`s_q` itself need only be near
+/// `1/inv`: the residual is taken with it).
+fn query_scale(largest: f32) -> (f32, f32) {
     let largest = largest.max((127.0 * MIN_SCALE) as f32);
     (largest * (1.0 / 127.0), 127.0 / largest)
 }
 
-/// The query `q`'s codes `q̂ₖ` relative to `frame` into `bytes` (`row` of them, zeros
+/// The query `q`'s codes `q̂ₖ` in `cell`'s frame into `bytes` (`row` of them, zeros
 /// past `q.len()`), one dimension at a time.
-pub(super) fn quantize_portable(q: &[f32], frame: &[f32], bytes: &mut [u8]) -> Quantized {
-    let p: Vec<f32> = q.iter().zip(frame).map(|(a, b)| a - b).collect();
+pub(super) fn quantize_portable(q: &[f32], cell: &QuantCell, bytes: &mut [u8]) -> Quantized {
+    let p: Vec<f32> = q.iter().zip(&cell.frame).map(|(a, b)| a - b).collect();
+    let (mut scale, mut inv) = cell.query_scale;
+    let mut out = Quantized::default();
     let largest = p.iter().fold(0.0f32, |acc, x| acc.max(x.abs()));
-    let (scale, inv) = query_scale(largest);
-    let mut out = Quantized {
-        scale,
-        ..Quantized::default()
-    };
+    // As the vector code decides: where some offset codes past 127.
+    if p.iter().any(|&x| (x * inv).round_ties_even().abs() > 127.0) {
+        if let Some((f, f_inv)) = wider(largest, (scale, inv)) {
+            (scale, inv, out.factor) = (scale * f, inv * f_inv, f);
+        }
+    }
     bytes.fill(0);
     for (&x, byte) in p.iter().zip(bytes.iter_mut()) {
+        // A code that is not a number is the vector code's: −127.
         let code = (x * inv).round_ties_even().clamp(-127.0, 127.0);
+        let code = if code.is_nan() { -127.0 } else { code };
         let r = (-code).mul_add(scale, x);
         out.p2 += x * x;
         out.r2 += r * r;
@@ -342,11 +407,13 @@ pub(super) fn quantize_portable(q: &[f32], frame: &[f32], bytes: &mut [u8]) -> Q
     out
 }
 
-/// Per query of a chunk, what the kernels read: `s_q`, `P + Rq` and `Rq` (taken up from
-/// their f32 sums of squares) and the bias.
+/// Per query of a chunk, what the kernels read: `P + Rq` and `Rq` (taken up from their
+/// f32 sums of squares) and the bias.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct ChunkCodes {
-    pub scale: [f32; CELL_ROWS],
+    /// Each query's [`Quantized::factor`], and whether any is not 1.
+    pub factor: [f32; CELL_ROWS],
+    pub scaled: bool,
     pub pq: [f32; CELL_ROWS],
     pub rq: [f32; CELL_ROWS],
     pub bias: [i32; CELL_ROWS],
@@ -365,7 +432,8 @@ impl ChunkCodes {
         let root = |x: f32| (x * grow).sqrt() * up;
         let rq: [f32; CELL_ROWS] = std::array::from_fn(|j| root(q[j].r2));
         ChunkCodes {
-            scale: std::array::from_fn(|j| q[j].scale),
+            factor: std::array::from_fn(|j| q[j].factor),
+            scaled: q.iter().any(|q| q.factor != 1.0),
             pq: std::array::from_fn(|j| (root(q[j].p2) + rq[j]) * up),
             rq,
             bias: std::array::from_fn(|j| q[j].bias),
@@ -398,7 +466,8 @@ pub(super) fn score_portable(
                     let centre = data[(k / 4) * 64 + lane * 4 + k % 4];
                     sum += i32::from(centre) * i32::from(byte as i8);
                 }
-                let g = codes.scale[c] * cells.scales[at];
+                // Times a power of two: exact.
+                let g = cells.scales[at] * codes.factor[c];
                 let s = (sum as f32).mul_add(g, cells.weights[at]);
                 let e = codes.pq[c].mul_add(
                     cells.alpha[at],
@@ -427,30 +496,41 @@ pub(super) fn tail_mask(at: usize, end: usize) -> u16 {
 /// [`Kernel::quantize`] for AVX-512: 16 dimensions per vector, the tail masked.
 ///
 /// # Safety
-/// AVX-512F; `frame` holds at least `q.len()` values, `bytes` `q.len()` rounded up to
-/// 4.
+/// AVX-512F; `cell`'s frame holds at least `q.len()` values, `bytes` `q.len()`
+/// rounded up to 4.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-pub(super) unsafe fn quantize_avx512(q: &[f32], frame: &[f32], bytes: &mut [u8]) -> Quantized {
-    use std::arch::x86_64::*;
-    let dim = q.len();
-    let row = dim.div_ceil(4) * 4;
-    assert!(frame.len() >= dim && bytes.len() >= row);
-    // SAFETY: AVX-512F guaranteed by the caller; the lengths are asserted above.
+pub(super) unsafe fn quantize_avx512(q: &[f32], cell: &QuantCell, bytes: &mut [u8]) -> Quantized {
+    // The encoders' dimensions as constants: loops of one, two or four vectors.
+    // SAFETY: passed on from the caller.
     unsafe {
-        match dim {
-            16 => return quantize_whole::<1>(q, frame, bytes),
-            32 => return quantize_whole::<2>(q, frame, bytes),
-            64 => return quantize_whole::<4>(q, frame, bytes),
-            _ => {}
+        match q.len() {
+            16 => quantize_dims(q, cell, bytes, 16),
+            32 => quantize_dims(q, cell, bytes, 32),
+            64 => quantize_dims(q, cell, bytes, 64),
+            dim => quantize_dims(q, cell, bytes, dim),
         }
     }
-    // No closures here: a closure does not take on the caller's target features, and
-    // its intrinsics would be calls.
-    // SAFETY: AVX-512F guaranteed by the caller; masked loads stay within `dim` values
-    // of `q` and `frame`, masked stores within `row` bytes (asserted above).
+}
+
+/// [`quantize_avx512`] for `q.len() == dim`.
+///
+/// # Safety
+/// As [`quantize_avx512`].
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn quantize_dims(q: &[f32], cell: &QuantCell, bytes: &mut [u8], dim: usize) -> Quantized {
+    use std::arch::x86_64::*;
+    let frame = cell.frame.as_slice();
+    assert!(q.len() == dim && frame.len() >= dim && bytes.len() >= dim.div_ceil(4) * 4);
+    // SAFETY: AVX-512F guaranteed by the caller; lengths asserted above.
     unsafe {
-        let (mut largest, mut p2) = (_mm512_setzero_ps(), _mm512_setzero_ps());
+        let (mut out, over) = code_pass(q, frame, bytes, dim, cell.query_scale);
+        if over == 0 {
+            return out;
+        }
+        // An offset past the cell's scale: the largest, and the scale that holds it.
+        let mut largest = _mm512_setzero_ps();
         for at in (0..dim).step_by(LANES) {
             let k = tail_mask(at, dim);
             let p = _mm512_sub_ps(
@@ -458,83 +538,72 @@ pub(super) unsafe fn quantize_avx512(q: &[f32], frame: &[f32], bytes: &mut [u8])
                 _mm512_maskz_loadu_ps(k, frame.as_ptr().add(at)),
             );
             largest = _mm512_max_ps(largest, _mm512_abs_ps(p));
-            p2 = _mm512_fmadd_ps(p, p, p2);
         }
-        let (scale, inv) = query_scale(_mm512_reduce_max_ps(largest));
-        let (s, inv) = (_mm512_set1_ps(scale), _mm512_set1_ps(inv));
-        let (mut r2, mut sum) = (_mm512_setzero_ps(), _mm512_setzero_si512());
+        let (s, inv) = cell.query_scale;
+        if let Some((f, f_inv)) = wider(_mm512_reduce_max_ps(largest), (s, inv)) {
+            (out, _) = code_pass(q, frame, bytes, dim, (s * f, inv * f_inv));
+            out.factor = f;
+        }
+        out
+    }
+}
+
+/// One pass of [`quantize_dims`] at the scale `(s, 1/s)`: the codes into `bytes`, and
+/// the lanes where an offset coded past 127 (clamped) in any vector.
+///
+/// # Safety
+/// AVX-512F; `q` and `frame` hold `dim` values, `bytes` `dim` rounded up to 4.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn code_pass(
+    q: &[f32],
+    frame: &[f32],
+    bytes: &mut [u8],
+    dim: usize,
+    (s, inv): (f32, f32),
+) -> (Quantized, u16) {
+    use std::arch::x86_64::*;
+    let row = dim.div_ceil(4) * 4;
+    // SAFETY: AVX-512F guaranteed by the caller; masked loads stay within `dim` values
+    // of `q` and `frame`, masked stores within `row` bytes.
+    unsafe {
+        let (s, inv) = (_mm512_set1_ps(s), _mm512_set1_ps(inv));
+        let (top, bottom) = (_mm512_set1_epi32(127), _mm512_set1_epi32(-127));
+        let (mut p2, mut r2) = (_mm512_setzero_ps(), _mm512_setzero_ps());
+        let mut sum = _mm512_setzero_si512();
+        let mut over = 0u16;
+        // No closures here: a closure does not take on the caller's target features,
+        // and its intrinsics would be calls. Whole vectors (the dimensions of the
+        // encoders, 16·k) take no masks.
+        let whole = dim == row && dim.is_multiple_of(LANES);
         for at in (0..dim).step_by(LANES) {
             // Zeros past `dim` (masked loads) give zero codes up to `row`.
-            let k = tail_mask(at, dim);
+            let k = if whole { 0xffff } else { tail_mask(at, dim) };
             let p = _mm512_sub_ps(
                 _mm512_maskz_loadu_ps(k, q.as_ptr().add(at)),
                 _mm512_maskz_loadu_ps(k, frame.as_ptr().add(at)),
             );
-            // Rounds to nearest (ties to even), the default rounding mode.
-            let code = _mm512_cvtps_epi32(_mm512_mul_ps(p, inv));
+            p2 = _mm512_fmadd_ps(p, p, p2);
+            // Rounds to nearest (ties to even), the default rounding mode; a code past
+            // 127 (or of an offset that is not a number: i32::MIN) is clamped, its
+            // residual taken with the clamped code.
+            let raw = _mm512_cvtps_epi32(_mm512_mul_ps(p, inv));
+            let code = _mm512_max_epi32(_mm512_min_epi32(raw, top), bottom);
+            over |= _mm512_cmpneq_epi32_mask(raw, code);
             let r = _mm512_fnmadd_ps(_mm512_cvtepi32_ps(code), s, p);
             r2 = _mm512_fmadd_ps(r, r, r2);
             sum = _mm512_add_epi32(sum, code);
-            let k = tail_mask(at, row);
+            let k = if whole { 0xffff } else { tail_mask(at, row) };
             _mm512_mask_cvtepi32_storeu_epi8(bytes.as_mut_ptr().add(at).cast(), k, code);
         }
-        Quantized {
-            scale,
+        let out = Quantized {
+            factor: 1.0,
             p2: _mm512_reduce_add_ps(p2),
             r2: _mm512_reduce_add_ps(r2),
-            // Wrapping: a query that is not finite codes as i32::MIN lanes (it is
-            // then no cell's; a finite one's sum is at most 127·dim).
-            bias: _mm512_reduce_add_epi32(sum).wrapping_mul(-128),
-        }
-    }
-}
-
-/// [`quantize_avx512`] for `16·V` dimensions: no masks, and the offsets `p̃` held in
-/// registers between the two passes (the general code was 17 % of a search at 1 066
-/// centres in 32 dimensions).
-///
-/// # Safety
-/// AVX-512F; `q`, `frame` and `bytes` hold at least `16·V` values.
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-unsafe fn quantize_whole<const V: usize>(q: &[f32], frame: &[f32], bytes: &mut [u8]) -> Quantized {
-    use std::arch::x86_64::*;
-    assert!(q.len() >= V * LANES && frame.len() >= V * LANES && bytes.len() >= V * LANES);
-    // SAFETY: AVX-512F guaranteed by the caller; every load and store stays within the
-    // asserted lengths.
-    unsafe {
-        let mut p = [_mm512_setzero_ps(); V];
-        let (mut largest, mut p2) = (_mm512_setzero_ps(), _mm512_setzero_ps());
-        for (v, pv) in p.iter_mut().enumerate() {
-            *pv = _mm512_sub_ps(
-                _mm512_loadu_ps(q.as_ptr().add(v * LANES)),
-                _mm512_loadu_ps(frame.as_ptr().add(v * LANES)),
-            );
-            largest = _mm512_max_ps(largest, _mm512_abs_ps(*pv));
-            p2 = _mm512_fmadd_ps(*pv, *pv, p2);
-        }
-        let (scale, inv) = query_scale(_mm512_reduce_max_ps(largest));
-        let (s, inv) = (_mm512_set1_ps(scale), _mm512_set1_ps(inv));
-        let (mut r2, mut sum) = (_mm512_setzero_ps(), _mm512_setzero_si512());
-        for (v, &pv) in p.iter().enumerate() {
-            // Rounds to nearest (ties to even), the default rounding mode.
-            let code = _mm512_cvtps_epi32(_mm512_mul_ps(pv, inv));
-            let r = _mm512_fnmadd_ps(_mm512_cvtepi32_ps(code), s, pv);
-            r2 = _mm512_fmadd_ps(r, r, r2);
-            sum = _mm512_add_epi32(sum, code);
-            _mm_storeu_si128(
-                bytes.as_mut_ptr().add(v * LANES).cast(),
-                _mm512_cvtepi32_epi8(code),
-            );
-        }
-        Quantized {
-            scale,
-            p2: _mm512_reduce_add_ps(p2),
-            r2: _mm512_reduce_add_ps(r2),
-            // Wrapping: a query that is not finite codes as i32::MIN lanes (it is
-            // then no cell's; a finite one's sum is at most 127·dim).
-            bias: _mm512_reduce_add_epi32(sum).wrapping_mul(-128),
-        }
+            // At most 127·dim in size (MAX_DIM).
+            bias: _mm512_reduce_add_epi32(sum) * -128,
+        };
+        (out, over)
     }
 }
 
@@ -549,6 +618,30 @@ unsafe fn quantize_whole<const V: usize>(q: &[f32], frame: &[f32], bytes: &mut [
 #[inline(always)]
 pub(super) unsafe fn score_vnni<const Q: usize>(
     rows: &[&[u8]],
+    cell: (&QuantCell, usize),
+    codes: (&ChunkCodes, usize),
+    scores: (&mut [[f32; LANES]], usize, usize),
+    mins: &mut [f32],
+) {
+    // SAFETY: passed on from the caller.
+    unsafe {
+        if codes.0.scaled {
+            score_vnni_at::<Q, true>(rows, cell, codes, scores, mins)
+        } else {
+            score_vnni_at::<Q, false>(rows, cell, codes, scores, mins)
+        }
+    }
+}
+
+/// [`score_vnni`], where `SCALED` some query's scale is its cell's times a power of
+/// two ([`Quantized::factor`]) and else every one's is the cell's.
+///
+/// # Safety
+/// As [`score_vnni`].
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn score_vnni_at<const Q: usize, const SCALED: bool>(
+    rows: &[&[u8]],
     (cells, row): (&QuantCell, usize),
     (codes, first): (&ChunkCodes, usize),
     (scores, at, stride): (&mut [[f32; LANES]], usize, usize),
@@ -560,14 +653,23 @@ pub(super) unsafe fn score_vnni<const Q: usize>(
     unsafe {
         let mut low = [_mm512_set1_ps(f32::INFINITY); Q];
         let mut q = [std::ptr::null::<u8>(); Q];
+        // The chunk's numbers copied into arrays of `Q`, every index below a constant:
+        // one loop of a length LLVM could not see (a zip with the chunk's rest) kept
+        // the accumulators on the stack, stored and loaded again at every block.
+        let (mut bias, mut pq, mut rq) = ([0i32; Q], [0.0f32; Q], [0.0f32; Q]);
+        let mut factor = [1.0f32; Q];
         for j in 0..Q {
             q[j] = rows[j].as_ptr();
+            bias[j] = codes.bias[first + j];
+            factor[j] = codes.factor[first + j];
+            pq[j] = codes.pq[first + j];
+            rq[j] = codes.rq[first + j];
         }
         for b in 0..cells.blocks() {
             let p = cells.data.as_ptr().add(b * groups * 64);
             let mut acc = [_mm512_setzero_si512(); Q];
-            for (a, &bias) in acc.iter_mut().zip(&codes.bias[first..]) {
-                *a = _mm512_set1_epi32(bias);
+            for j in 0..Q {
+                acc[j] = _mm512_set1_epi32(bias[j]);
             }
             if Q <= 4 {
                 // Few queries (a cell's share of a tile is often 1–4 where the model has
@@ -612,13 +714,17 @@ pub(super) unsafe fn score_vnni<const Q: usize>(
             let gamma = _mm512_loadu_ps(cells.gamma.as_ptr().add(b * LANES));
             let out = scores.as_mut_ptr().add(b * stride + at);
             for j in 0..Q {
-                let c = first + j;
-                let g = _mm512_mul_ps(sc, _mm512_set1_ps(codes.scale[c]));
+                // Times a power of two: exact, as the portable code's.
+                let g = if SCALED {
+                    _mm512_mul_ps(sc, _mm512_set1_ps(factor[j]))
+                } else {
+                    sc
+                };
                 let s = _mm512_fmadd_ps(_mm512_cvtepi32_ps(acc[j]), g, w);
                 let e = _mm512_fmadd_ps(
-                    _mm512_set1_ps(codes.pq[c]),
+                    _mm512_set1_ps(pq[j]),
                     alpha,
-                    _mm512_fmadd_ps(_mm512_set1_ps(codes.rq[c]), beta, gamma),
+                    _mm512_fmadd_ps(_mm512_set1_ps(rq[j]), beta, gamma),
                 );
                 _mm512_storeu_ps((*out.add(j)).as_mut_ptr(), _mm512_sub_ps(s, e));
                 low[j] = _mm512_min_ps(low[j], _mm512_add_ps(s, e));
@@ -651,12 +757,11 @@ impl NearestIndex {
     ) -> Option<f32> {
         let cell = self.quant.cell(leaf)?;
         let (dim, row) = (self.dim, self.quant.row);
-        let frame = &cell.frame[..dim];
         let q = &queries[t * dim..(t + 1) * dim];
         let bytes = &mut codes[t * row..(t + 1) * row];
-        // SAFETY: `dispatch` picked K for this CPU; `frame` holds `dim` values, `bytes`
-        // `row`.
-        quantized[t] = unsafe { K::quantize(q, frame, bytes) };
+        // SAFETY: `dispatch` picked K for this CPU; the cell's frame holds `dim` values,
+        // `bytes` `row`.
+        quantized[t] = unsafe { K::quantize(q, cell, bytes) };
         Some(quantized[t].p2)
     }
 
@@ -695,7 +800,11 @@ impl NearestIndex {
         // Whole fours of blocks for the candidates' masks, the padding +∞.
         let quads = blocks.div_ceil(4);
         s.leaf_scores.resize(quads * 4 * CELL_ROWS, [0.0; LANES]);
-        s.leaf_scores[blocks * CELL_ROWS..quads * 4 * CELL_ROWS].fill([f32::INFINITY; LANES]);
+        // Filled as one run of f32 (filled row by row, LLVM wrote each value with a
+        // scatter: 4 % of a search at 1 066 centres).
+        s.leaf_scores[blocks * CELL_ROWS..quads * 4 * CELL_ROWS]
+            .as_flattened_mut()
+            .fill(f32::INFINITY);
         for chunk in members.chunks(CELL_ROWS) {
             let n = chunk.len();
             let mut quantized = [Quantized::default(); CELL_ROWS];
@@ -845,16 +954,16 @@ mod tests {
 
     /// Every lane's bounds from the portable code (and the VNNI kernel's, which must
     /// be the same bits, where the CPU has it) against `Tᵢ` in f64; returns the number
-    /// of candidates (lanes whose lower bound is within the smallest upper bound).
-    fn check(c: &Case, q: &[f32], what: &str) -> usize {
+    /// of candidates (lanes whose lower bound is within the smallest upper bound) and
+    /// whether the query was coded at a wider scale than its cell's.
+    fn check(c: &Case, q: &[f32], what: &str) -> (usize, bool) {
         let dim = c.frame.len();
         let row = dim.div_ceil(4) * 4;
         let lanes: Vec<u32> = (0..c.centres.len() as u32).collect();
         let centre = |slot: u32| c.centres[slot as usize].as_slice();
         let cell = built_cell((&c.frame, c.reach2), &lanes, centre, row).expect(what);
-        let frame: Vec<f32> = c.frame.iter().map(|&x| x as f32).collect();
         let mut bytes = vec![0u8; row];
-        let qz = quantize_portable(q, &frame, &mut bytes);
+        let qz = quantize_portable(q, &cell, &mut bytes);
         let mut all = [Quantized::default(); CELL_ROWS];
         all[0] = qz;
         let codes = ChunkCodes::of(&all, dim);
@@ -880,7 +989,6 @@ mod tests {
             let vq = unsafe {
                 vector(
                     q,
-                    &frame,
                     &mut vbytes,
                     (&cell, row),
                     &codes,
@@ -889,7 +997,7 @@ mod tests {
                 )
             };
             assert_eq!(vbytes, bytes, "{what}: codes");
-            assert_eq!((vq.scale, vq.bias), (qz.scale, qz.bias), "{what}");
+            assert_eq!((vq.bias, vq.factor), (qz.bias, qz.factor), "{what}");
             // The sums of squares may round otherwise (another order of summation).
             let near = |a: f32, b: f32| (a - b).abs() <= 1e-5 * a.abs().max(b.abs());
             assert!(
@@ -925,7 +1033,8 @@ mod tests {
             "{what}: smallest upper bound {} below min T = {lowest}",
             mins[0]
         );
-        scores.iter().flatten().filter(|&&l| l <= mins[0]).count()
+        let candidates = scores.iter().flatten().filter(|&&l| l <= mins[0]).count();
+        (candidates, qz.factor > 1.0)
     }
 
     /// The vector code on one query, compiled with the features it needs: its
@@ -934,7 +1043,6 @@ mod tests {
     #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
     fn vector(
         q: &[f32],
-        frame: &[f32],
         bytes: &mut [u8],
         cell: (&QuantCell, usize),
         codes: &ChunkCodes,
@@ -943,7 +1051,7 @@ mod tests {
     ) -> Quantized {
         // SAFETY: the features are enabled here; lengths as the caller built them.
         unsafe {
-            let qz = quantize_avx512(q, frame, bytes);
+            let qz = quantize_avx512(q, cell.0, bytes);
             score_vnni::<1>(&[bytes], cell, (codes, 0), (scores, 0, 1), mins);
             qz
         }
@@ -952,7 +1060,7 @@ mod tests {
     #[test]
     fn the_bounds_hold_for_every_lane_and_pick_few_candidates() {
         let mut rng = Rng::new(5);
-        let mut tight_candidates = Vec::new();
+        let (mut tight_candidates, mut widened, mut total) = (Vec::new(), 0, 0);
         for dim in [1, 3, 4, 17, 32, 70] {
             for scale in [1e-9, 1e-3, 1.0, 1e4, 1e9] {
                 for tight in [true, false] {
@@ -960,8 +1068,10 @@ mod tests {
                     for k in 0..30 {
                         let q = query(&mut rng, &c, k == 0);
                         let what = format!("dim {dim}, scale {scale:e}, tight {tight}, query {k}");
-                        let n = check(&c, &q, &what);
+                        let (n, wide) = check(&c, &q, &what);
                         assert!(n >= 1, "{what}: no candidate");
+                        widened += usize::from(wide);
+                        total += 1;
                         if tight && dim >= 17 {
                             tight_candidates.push(n);
                         }
@@ -974,6 +1084,12 @@ mod tests {
         tight_candidates.sort_unstable();
         let median = tight_candidates[tight_candidates.len() / 2];
         assert!(median <= 3, "median {median} candidates of 40");
+        // Queries over the whole ball of tight cells reach past the cell's scale:
+        // both codes took the wider one.
+        assert!(
+            widened > 0 && widened < total,
+            "{widened} of {total} queries widened"
+        );
     }
 
     #[test]

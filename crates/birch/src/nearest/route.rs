@@ -31,25 +31,48 @@ const MIN_SUCCESS: f64 = 0.9;
 /// at 9 940 centres in 324 leaves it took ≈ 30 ms of a ≈ 100 ms build.
 const MAX_LEAVES: usize = 256;
 
-/// One node: it sends a query `q` to `children[(q[dim] ≥ threshold)]`; a leaf's node
-/// sends every query to itself (threshold +∞, children itself), so that all queries
-/// take the same number of steps.
+/// Deepest tree kept: the tree is stepped in its complete form ([`Router`]), `2^depth`
+/// slots; a balanced tree over [`MAX_LEAVES`] leaves is 8 or 9 deep.
+const MAX_DEPTH: usize = 11;
+
+/// Deepest tree whose every node's comparison fits a 64-bit mask ([`Router::route_avx512`]).
+const VECTOR_DEPTH: usize = 6;
+
+/// One node while the tree is built: it sends a query `q` to
+/// `children[(q[dim] ≥ threshold)]`; a leaf's node holds its leaf.
 #[derive(Debug, Clone, Copy)]
-struct Node {
-    dim: u32,
-    threshold: f32,
-    children: [u32; 2],
+enum Node {
+    Split {
+        dim: u32,
+        threshold: f32,
+        children: [u32; 2],
+    },
+    Leaf(u32),
 }
 
-/// The tree: nodes, the root first.
+/// The tree in complete form, `depth` levels of splits, the root first: slot `i`'s
+/// children are slots `2i + 1` (`q[dim] < threshold`, or not comparable) and `2i + 2`,
+/// and after `depth` steps slot `2^depth − 1 + j` holds the leaf `leaves[j]`. A leaf
+/// reached higher up fills every slot below it (threshold +∞), so that all queries
+/// take the same steps with no table of children: 16 queries step together in one
+/// vector, each step a gather of their coordinates (on the nodes' pointers, one
+/// query's chain of loads waited on the next: a fifth of a search at 1 066 centres).
 #[derive(Debug, Clone, Default)]
 pub(super) struct Router {
-    nodes: Vec<Node>,
-    /// Per node: its leaf's number where it is one (`u32::MAX` elsewhere).
-    leaf_of: Vec<u32>,
-    /// Steps from the root to the deepest leaf.
+    dims: Vec<u32>,
+    thresholds: Vec<f32>,
+    leaves: Vec<u32>,
+    /// Steps from the root to the bottom.
     depth: usize,
     /// The largest dimension a node compares.
+    max_dim: usize,
+}
+
+/// The tree as it is built, before [`Router::complete`].
+#[derive(Debug, Default)]
+struct Building {
+    nodes: Vec<Node>,
+    depth: usize,
     max_dim: usize,
 }
 
@@ -79,8 +102,12 @@ impl Router {
                     .map(|&point| Sample { point, leaf }),
             );
         }
-        let mut router = Router::default();
-        router.split(balls, (0..n).collect(), samples.iter().collect(), 0);
+        let mut tree = Building::default();
+        tree.split(balls, (0..n).collect(), samples.iter().collect(), 0);
+        if tree.depth > MAX_DEPTH {
+            return None;
+        }
+        let router = Router::complete(&tree);
         let takes = |leaf: usize, p: &[f64]| {
             let r2 = f64::from(reach2[leaf]);
             r2 > 0.0 && dist2_f64(p, &balls[leaf].0) <= r2
@@ -92,16 +119,160 @@ impl Router {
         (landed as f64 >= MIN_SUCCESS * samples.len() as f64).then_some(router)
     }
 
+    /// The complete form of `tree`.
+    fn complete(tree: &Building) -> Router {
+        let depth = tree.depth;
+        let inner = (1usize << depth) - 1;
+        // Padded for the vector walk's four registers of 16 nodes.
+        let slots = if depth <= VECTOR_DEPTH { 64 } else { inner };
+        let mut router = Router {
+            dims: vec![0; slots],
+            thresholds: vec![f32::INFINITY; slots],
+            leaves: vec![0; inner + 1],
+            depth,
+            max_dim: tree.max_dim,
+        };
+        // (node, slot, level), from the root.
+        let mut todo = vec![(0usize, 0usize, 0usize)];
+        while let Some((node, slot, level)) = todo.pop() {
+            if level == depth {
+                let mut at = node;
+                while let Node::Split { children, .. } = tree.nodes[at] {
+                    at = children[0] as usize;
+                }
+                if let Node::Leaf(leaf) = tree.nodes[at] {
+                    router.leaves[slot - inner] = leaf;
+                }
+                continue;
+            }
+            let children = match tree.nodes[node] {
+                Node::Split {
+                    dim,
+                    threshold,
+                    children,
+                } => {
+                    router.dims[slot] = dim;
+                    router.thresholds[slot] = threshold;
+                    children
+                }
+                Node::Leaf(_) => [node as u32; 2],
+            };
+            todo.push((children[0] as usize, 2 * slot + 1, level + 1));
+            todo.push((children[1] as usize, 2 * slot + 2, level + 1));
+        }
+        router
+    }
+
+    /// The leaf the tree sends a query to, its coordinates `x(k)` (a non-finite
+    /// coordinate goes left).
+    #[inline(always)]
+    fn route_one(&self, x: impl Fn(usize) -> f32) -> usize {
+        let mut slot = 0;
+        for _ in 0..self.depth {
+            let right = x(self.dims[slot] as usize) >= self.thresholds[slot];
+            slot = 2 * slot + 1 + usize::from(right);
+        }
+        self.leaves[slot + 1 - self.leaves.len()] as usize
+    }
+
+    /// The leaf the tree sends `q` to, for the training centres (compared as the
+    /// queries are, in f32).
+    fn route_f64(&self, q: &[f64]) -> usize {
+        self.route_one(|k| q[k] as f32)
+    }
+
+    /// The leaves the tree sends queries `first..first + n` (`n` ≤ 16) of the tile
+    /// `queries` (rows of `dim`) to, into `out`, one query at a time.
+    pub(super) fn route_portable(
+        &self,
+        queries: &[f32],
+        dim: usize,
+        first: usize,
+        n: usize,
+        out: &mut [u32; 16],
+    ) {
+        for (j, o) in out.iter_mut().enumerate().take(n) {
+            let q = &queries[(first + j) * dim..(first + j + 1) * dim];
+            *o = self.route_one(|k| q[k]) as u32;
+        }
+    }
+
+    /// [`Router::route_portable`] with AVX-512, for trees of at most [`VECTOR_DEPTH`]
+    /// levels over the first 32 coordinates (others one query at a time): a query's
+    /// 32 coordinates in two registers give every node's comparison at once (a
+    /// permutation of them by the nodes' dimensions against the thresholds, 16 nodes
+    /// per instruction), and the walk down reads its bits. (Gathering one coordinate
+    /// per level for 16 queries, each level waiting on the one above, was slower than
+    /// the nodes' chains of loads.)
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    pub(super) unsafe fn route_avx512(
+        &self,
+        queries: &[f32],
+        dim: usize,
+        first: usize,
+        n: usize,
+        out: &mut [u32; 16],
+    ) {
+        use std::arch::x86_64::*;
+        if self.depth > VECTOR_DEPTH || self.max_dim >= 32 {
+            return self.route_portable(queries, dim, first, n, out);
+        }
+        let n = n.min(16);
+        let inner = (1usize << self.depth) - 1;
+        assert!(
+            (first + n) * dim <= queries.len()
+                && dim > self.max_dim
+                && self.dims.len() >= 64
+                && self.thresholds.len() >= 64
+                && self.leaves.len() == inner + 1
+        );
+        // SAFETY: AVX-512F guaranteed by the caller; the tables hold 64 entries, the
+        // loads are masked to the rows' `dim` values (asserted above), the walk ends
+        // within `inner..2·inner + 1`.
+        unsafe {
+            let mut dims = [_mm512_setzero_si512(); 4];
+            let mut thresholds = [_mm512_setzero_ps(); 4];
+            for v in 0..4 {
+                dims[v] = _mm512_loadu_si512(self.dims.as_ptr().add(16 * v).cast());
+                thresholds[v] = _mm512_loadu_ps(self.thresholds.as_ptr().add(16 * v));
+            }
+            let low = super::quantized::tail_mask(0, dim);
+            let high = super::quantized::tail_mask(16, dim);
+            for (j, o) in out.iter_mut().enumerate().take(n) {
+                let row = queries.as_ptr().add((first + j) * dim);
+                let lo = _mm512_maskz_loadu_ps(low, row);
+                let hi = _mm512_maskz_loadu_ps(high, row.add(16));
+                let mut right = 0u64;
+                for v in 0..4 {
+                    let x = _mm512_permutex2var_ps(lo, dims[v], hi);
+                    // Ordered: a NaN coordinate goes left, as `>=` sends it.
+                    let k = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(x, thresholds[v]);
+                    right |= u64::from(k) << (16 * v);
+                }
+                let mut slot = 0usize;
+                for _ in 0..self.depth {
+                    slot = 2 * slot + 1 + ((right >> slot) & 1) as usize;
+                }
+                *o = *self.leaves.get_unchecked(slot - inner);
+            }
+        }
+    }
+
+    /// Steps from the root to the bottom.
+    pub(super) fn depth(&self) -> usize {
+        self.depth
+    }
+}
+
+impl Building {
     /// A node of `leaf`.
     fn push_leaf(&mut self, leaf: usize) -> u32 {
-        let node = self.nodes.len() as u32;
-        self.nodes.push(Node {
-            dim: 0,
-            threshold: f32::INFINITY,
-            children: [node; 2],
-        });
-        self.leaf_of.push(leaf as u32);
-        node
+        self.nodes.push(Node::Leaf(leaf as u32));
+        (self.nodes.len() - 1) as u32
     }
 
     /// Builds the subtree over `leaves` (at least one) from the training centres
@@ -145,63 +316,19 @@ impl Router {
         let high = |x: f64| x as f32 >= threshold;
         let node = self.nodes.len();
         self.max_dim = self.max_dim.max(k);
-        self.nodes.push(Node {
-            dim: k as u32,
-            threshold,
-            children: [0, 0],
-        });
-        self.leaf_of.push(u32::MAX);
+        self.nodes.push(Node::Leaf(0));
         let (right, left): (Vec<usize>, Vec<usize>) =
             leaves.into_iter().partition(|&l| high(balls[l].0[k]));
         let (right_s, left_s): (Vec<&Sample>, Vec<&Sample>) =
             samples.into_iter().partition(|s| high(s.point[k]));
         let l = self.split(balls, left, left_s, depth + 1);
         let r = self.split(balls, right, right_s, depth + 1);
-        self.nodes[node].children = [l, r];
+        self.nodes[node] = Node::Split {
+            dim: k as u32,
+            threshold,
+            children: [l, r],
+        };
         node as u32
-    }
-
-    /// The leaf the tree sends `q` to, for the training centres (compared as the
-    /// queries are, in f32).
-    fn route_f64(&self, q: &[f64]) -> usize {
-        let mut node = 0;
-        for _ in 0..self.depth {
-            let n = &self.nodes[node];
-            let x = q[n.dim as usize] as f32;
-            node = n.children[usize::from(x >= n.threshold)] as usize;
-        }
-        self.leaf_of[node] as usize
-    }
-
-    /// The leaves the tree sends the queries `rows` to (a non-finite coordinate goes
-    /// left), into `out`: the queries step down together, so that one's chain of loads
-    /// does not wait on another's.
-    #[inline(always)]
-    pub(super) fn route<const N: usize>(&self, rows: &[&[f32]; N], n: usize, out: &mut [usize; N]) {
-        let n = n.min(N);
-        // Every node's dimension is below the rows' length and every child a node
-        // (`build` made them so; checked here once per call, not per step).
-        assert!(rows[..n].iter().all(|r| r.len() > self.max_dim) && !self.nodes.is_empty());
-        let mut node = [0usize; N];
-        for _ in 0..self.depth {
-            for (node, row) in node.iter_mut().zip(rows).take(n) {
-                // SAFETY: nodes' children are nodes, their dimensions within the rows
-                // (asserted above).
-                unsafe {
-                    let at = self.nodes.get_unchecked(*node);
-                    let x = *row.get_unchecked(at.dim as usize);
-                    *node = *at.children.get_unchecked(usize::from(x >= at.threshold)) as usize;
-                }
-            }
-        }
-        for (o, &node) in out.iter_mut().zip(&node).take(n) {
-            *o = self.leaf_of[node] as usize;
-        }
-    }
-
-    /// Steps from the root to the deepest leaf.
-    pub(super) fn depth(&self) -> usize {
-        self.depth
     }
 }
 
@@ -325,9 +452,7 @@ mod tests {
                         .collect()
                 })
                 .collect();
-            let refs: [&[f32]; 16] = std::array::from_fn(|j| rows[j].as_slice());
-            let mut out = [0usize; 16];
-            router.route(&refs, 16, &mut out);
+            let out = routed(&router, &rows);
             for (row, &leaf) in rows.iter().zip(&out) {
                 let q: Vec<f64> = row.iter().map(|&x| f64::from(x)).collect();
                 total += 1;
@@ -362,10 +487,88 @@ mod tests {
         let mut rng = Rng::new(7);
         let t = leaves(&mut rng, 12, 10, 4, 3.0);
         let router = t.router().expect("a tree");
-        let rows = [[f32::NAN; 4], [f32::INFINITY; 4], [f32::NEG_INFINITY; 4]];
-        let refs: [&[f32]; 3] = std::array::from_fn(|j| &rows[j][..]);
-        let mut out = [usize::MAX; 3];
-        router.route(&refs, 3, &mut out);
+        let rows = vec![
+            vec![f32::NAN; 4],
+            vec![f32::INFINITY; 4],
+            vec![f32::NEG_INFINITY; 4],
+        ];
+        let out = routed(&router, &rows);
         assert!(out.iter().all(|&leaf| leaf < 12), "{out:?}");
+    }
+
+    /// The leaves `router` sends `rows` to (at most 16), one query at a time and, where
+    /// the CPU has AVX-512, 16 at once, which must agree; every leaf one of the tree's.
+    fn routed(router: &Router, rows: &[Vec<f32>]) -> Vec<usize> {
+        let dim = rows[0].len();
+        let tile: Vec<f32> = rows.iter().flatten().copied().collect();
+        let n = rows.len();
+        // From every start within the tile, so that the gathers' row offsets vary.
+        let mut first_out = None;
+        for first in 0..n {
+            let mut out = [u32::MAX; 16];
+            router.route_portable(&tile, dim, first, n - first, &mut out);
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                let mut vector = [u32::MAX; 16];
+                // SAFETY: the CPU has AVX-512F (checked).
+                unsafe { router.route_avx512(&tile, dim, first, n - first, &mut vector) };
+                assert_eq!(vector, out, "from {first}");
+            }
+            first_out.get_or_insert(out);
+        }
+        let out = first_out.expect("rows");
+        out[..n].iter().map(|&l| l as usize).collect()
+    }
+
+    #[test]
+    fn the_complete_form_routes_as_the_tree_it_was_built_from() {
+        let mut rng = Rng::new(8);
+        for (n, dim) in [(2, 3), (5, 8), (37, 16), (120, 32)] {
+            let t = leaves(&mut rng, n, 12, dim, 3.0);
+            let centres: Vec<Vec<&[f64]>> = t
+                .centres
+                .iter()
+                .map(|l| l.iter().map(Vec::as_slice).collect())
+                .collect();
+            let samples: Vec<Sample> = centres
+                .iter()
+                .enumerate()
+                .flat_map(|(leaf, ps)| ps.iter().map(move |&point| Sample { point, leaf }))
+                .collect();
+            let mut tree = Building::default();
+            tree.split(&t.balls, (0..n).collect(), samples.iter().collect(), 0);
+            let router = Router::complete(&tree);
+            assert_eq!(router.depth(), tree.depth);
+            // Walking the nodes as built against the complete form, on queries near
+            // the leaves and far off.
+            let walk = |q: &[f32]| {
+                let mut at = 0;
+                loop {
+                    match tree.nodes[at] {
+                        Node::Split {
+                            dim,
+                            threshold,
+                            children,
+                        } => at = children[usize::from(q[dim as usize] >= threshold)] as usize,
+                        Node::Leaf(leaf) => return leaf as usize,
+                    }
+                }
+            };
+            for _ in 0..20 {
+                let rows: Vec<Vec<f32>> = (0..16)
+                    .map(|j| {
+                        let ball = &t.balls[j % n].0;
+                        let spread = if j % 3 == 0 { 5.0 } else { 0.2 };
+                        ball.iter()
+                            .map(|x| (x + rng.normal() * spread) as f32)
+                            .collect()
+                    })
+                    .collect();
+                let out = routed(&router, &rows);
+                for (row, leaf) in rows.iter().zip(out) {
+                    assert_eq!(leaf, walk(row), "{n} leaves in {dim} dimensions");
+                }
+            }
+        }
     }
 }
