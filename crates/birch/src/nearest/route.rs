@@ -54,9 +54,9 @@ enum Node {
 /// children are slots `2i + 1` (`q[dim] < threshold`, or not comparable) and `2i + 2`,
 /// and after `depth` steps slot `2^depth − 1 + j` holds the leaf `leaves[j]`. A leaf
 /// reached higher up fills every slot below it (threshold +∞), so that all queries
-/// take the same steps with no table of children: 16 queries step together in one
-/// vector, each step a gather of their coordinates (on the nodes' pointers, one
-/// query's chain of loads waited on the next: a fifth of a search at 1 066 centres).
+/// take the same steps with no table of children, and every node's comparison can be
+/// made at once ([`Router::route_avx512`]; walking nodes by their pointers, each
+/// query's steps a chain of loads, was a fifth of a search at 1 066 centres).
 #[derive(Debug, Clone, Default)]
 pub(super) struct Router {
     dims: Vec<u32>,
@@ -135,12 +135,9 @@ impl Router {
         // (node, slot, level), from the root.
         let mut todo = vec![(0usize, 0usize, 0usize)];
         while let Some((node, slot, level)) = todo.pop() {
+            // `depth` is the deepest leaf's: every node there is a leaf.
             if level == depth {
-                let mut at = node;
-                while let Node::Split { children, .. } = tree.nodes[at] {
-                    at = children[0] as usize;
-                }
-                if let Node::Leaf(leaf) = tree.nodes[at] {
+                if let Node::Leaf(leaf) = tree.nodes[node] {
                     router.leaves[slot - inner] = leaf;
                 }
                 continue;
@@ -244,8 +241,9 @@ impl Router {
             let high = super::quantized::tail_mask(16, dim);
             for (j, o) in out.iter_mut().enumerate().take(n) {
                 let row = queries.as_ptr().add((first + j) * dim);
+                // Past the row (`dim` < 17) only where the mask reads nothing.
                 let lo = _mm512_maskz_loadu_ps(low, row);
-                let hi = _mm512_maskz_loadu_ps(high, row.add(16));
+                let hi = _mm512_maskz_loadu_ps(high, row.wrapping_add(16));
                 let mut right = 0u64;
                 for v in 0..4 {
                     let x = _mm512_permutex2var_ps(lo, dims[v], hi);
