@@ -15,8 +15,9 @@
 //! nearest centre has the smallest `Tᵢ`. Centre `i` is stored as `ĉᵢ = round(aᵢ/sᵢ)`
 //! (its own scale), the query as `q̂ = round(p̃/s_q)` (`s_q` the cell's, see
 //! [`cell_query_scale`], clamped to ±127); the kernel computes `Qᵢ = q̂·ĉᵢ` exactly
-//! in i32 and `Sᵢ = ‖aᵢ‖² − 2·s_q·sᵢ·Qᵢ` in one f32 multiply-add. With the residuals `r_q = p̃ − s_q·q̂` and `rᵢ = aᵢ − sᵢ·ĉᵢ`,
-//! `P = ‖p̃‖`, `Rq = ‖r_q‖`, `Aᵢ ≥ ‖aᵢ‖` and `Rᵢ ≥ ‖rᵢ‖`:
+//! in i32 and `Sᵢ = ‖aᵢ‖² − 2·s_q·sᵢ·Qᵢ` in one f32 multiply-add. With the residuals
+//! `r_q = p̃ − s_q·q̂` and `rᵢ = aᵢ − sᵢ·ĉᵢ`, `P = ‖p̃‖`, `Rq = ‖r_q‖`, `Aᵢ ≥ ‖aᵢ‖` and
+//! `Rᵢ ≥ ‖rᵢ‖`:
 //!
 //! `p·aᵢ − s_q·sᵢ·Qᵢ = s_q·q̂·rᵢ + r_q·aᵢ + (p − p̃)·aᵢ`, so
 //! `|p·aᵢ − s_q·sᵢ·Qᵢ| ≤ (P + Rq)·Rᵢ + Rq·Aᵢ + u·P·Aᵢ`
