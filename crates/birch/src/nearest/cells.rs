@@ -186,12 +186,10 @@ impl Shape {
     /// `2R + d`, `d` the nearest.
     fn of(index: &NearestIndex, leaf: usize, m: &[f64]) -> Shape {
         let (mut near, mut far) = (f64::INFINITY, 0.0f64);
-        for block in index.leaves[leaf].blocks.clone() {
-            for lane in 0..index.blocks[block].len {
-                let d = dist2_f64(m, centre(index, block, lane)).sqrt();
-                near = near.min(d);
-                far = far.max(d);
-            }
+        for c in index.leaf_centres(leaf) {
+            let d = dist2_f64(m, c).sqrt();
+            near = near.min(d);
+            far = far.max(d);
         }
         let radius = REACH_FACTOR * far;
         Shape {

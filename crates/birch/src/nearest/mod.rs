@@ -555,25 +555,26 @@ impl NearestIndex {
         self.len
     }
 
+    /// The exact centres of leaf `leaf`, block by block, lane by lane.
+    fn leaf_centres(&self, leaf: usize) -> impl Iterator<Item = &[f64]> + '_ {
+        let dim = self.dim;
+        self.leaves[leaf]
+            .blocks
+            .clone()
+            .flat_map(move |b| (0..self.blocks[b].len).map(move |lane| b * LANES + lane))
+            .map(move |at| &self.centers64[at * dim..(at + 1) * dim])
+    }
+
     /// The [`route::Router`] of this index's 8-bit cells, trained on their centres.
     fn build_router(&self, balls: &[Ball]) -> Option<route::Router> {
-        let dim = self.dim;
         let reach2: Vec<f32> = (0..self.leaves.len())
             .map(|leaf| match self.quant.cell(leaf) {
                 Some(_) => self.cells.reach2(leaf),
                 None => f32::NEG_INFINITY,
             })
             .collect();
-        let centres: Vec<Vec<&[f64]>> = self
-            .leaves
-            .iter()
-            .map(|leaf| {
-                leaf.blocks
-                    .clone()
-                    .flat_map(|b| (0..self.blocks[b].len).map(move |lane| b * LANES + lane))
-                    .map(|at| &self.centers64[at * dim..(at + 1) * dim])
-                    .collect()
-            })
+        let centres: Vec<Vec<&[f64]>> = (0..self.leaves.len())
+            .map(|leaf| self.leaf_centres(leaf).collect())
             .collect();
         route::Router::build(balls, &reach2, &centres)
     }

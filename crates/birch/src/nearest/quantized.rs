@@ -387,9 +387,9 @@ pub(super) fn quantize_portable(q: &[f32], cell: &QuantCell, bytes: &mut [u8]) -
     let p: Vec<f32> = q.iter().zip(&cell.frame).map(|(a, b)| a - b).collect();
     let (mut scale, mut inv) = cell.query_scale;
     let mut out = Quantized::default();
-    let largest = p.iter().fold(0.0f32, |acc, x| acc.max(x.abs()));
     // As the vector code decides: where some offset codes past 127.
     if p.iter().any(|&x| (x * inv).round_ties_even().abs() > 127.0) {
+        let largest = p.iter().fold(0.0f32, |acc, x| acc.max(x.abs()));
         if let Some((f, f_inv)) = wider(largest, (scale, inv)) {
             (scale, inv, out.factor) = (scale * f, inv * f_inv, f);
         }

@@ -40,14 +40,9 @@ pub(super) fn scan_pays(index: &NearestIndex, balls: &[Ball]) -> bool {
             .collect();
         // The probe's nearest centre is at most as far as its leaf's nearest one: the
         // bound the branch and bound works with once it has found that.
-        let near = index.leaves[leaf]
-            .blocks
-            .clone()
-            .flat_map(|b| (0..index.blocks[b].len).map(move |lane| (b, lane)))
-            .map(|(b, lane)| {
-                let at = (b * LANES + lane) * index.dim;
-                dist2_f64(m, &index.centers64[at..at + index.dim]).sqrt()
-            })
+        let near = index
+            .leaf_centres(leaf)
+            .map(|c| dist2_f64(m, c).sqrt())
             .fold(f64::INFINITY, f64::min);
         let upper = gaps.iter().fold(near, |u, &(d, r)| u.min(d + r));
         opened += gaps
