@@ -1,52 +1,39 @@
 #!/usr/bin/env bash
-# Chooses a parameter of the traversability layer on a held-out world,
-# data/worlds/tuning/meadow.toml — never one of the scenarios `trav demo` reports, and
-# painted with textures none of them uses. Prints, per value, the method's f0.5 at each
-# checkpoint of the driven set (road, then road + meadow) as `trav eval` scores it.
-# Usage: [PARAM=key] [ENCODER=vae|handcrafted] scripts/tune.sh [value ...]
-# PARAM is a key of [traversability] (default epsilon: the latent distance at which a
-# window's score reaches 0; values 1.5 2 3 4 5 6 8); e.g. PARAM=kernel_sigma with
-# values 0.3 0.5 0.7 1.0. Other parameters keep their defaults.
+# Chooses parameters on the held-out worlds of data/worlds/tuning/ — never on the
+# scenarios `trav demo` reports, and painted with textures none of them uses. Each
+# argument pair is a name and the TOML lines of a configuration; each configuration runs
+# `trav demo` over every tuning world (the same bags for all), and the script prints,
+# per world and checkpoint, f0.5 over every observed cell of each method beside
+# "all traversable", the coverage near the drive and the time to adapt.
+# Usage: [SEEDS=1] scripts/tune.sh NAME 'TOML' [NAME 'TOML' ...]
+# e.g.   scripts/tune.sh default '' sigma42 $'[traversability]\nkernel_sigma = 0.42'
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --locked -q -p trav-cli
 trav=target/release/trav
 work=target/tune
 mkdir -p "$work"
-world=data/worlds/tuning/meadow.toml
-if [ ! -d "$work/bag" ] || [ "$world" -nt "$work/bag" ]; then
-  rm -rf "$work/bag"
-  "$trav" sim --world "$world" --out "$work/bag" > /dev/null
-fi
-encoder=${ENCODER:-vae}
-param=${PARAM:-epsilon}
-values=("$@")
-if [ ${#values[@]} -eq 0 ]; then
-  [ "$param" = epsilon ] || { echo "give the values of $param to try" >&2; exit 2; }
-  values=(1.5 2 3 4 5 6 8)
-fi
-# The hand-crafted features' distances are on another scale: their ε unless swept.
-extra=""
-if [ "$encoder" = handcrafted ] && [ "$param" != epsilon ]; then extra="epsilon = 0.75\n"; fi
-run() {
-  local e=$1
-  local name="$encoder-$param-$e"
-  printf '[map]\nfollow_robot = false\ncenter = [30.0, 20.0]\nlength = [60.0, 40.0]\n[experience]\nencoder = "%s"\n[traversability]\n%b%s = %s\n' "$encoder" "$extra" "$param" "$e" > "$work/$name.toml"
-  "$trav" run "$work/bag" --config "$work/$name.toml" --out "$work/run-$name" > /dev/null
-  "$trav" eval "$work/bag" --maps "$work/run-$name" --config "$work/$name.toml" --json > "$work/eval-$name.json"
-}
-# Two at a time: two cores.
-for ((i = 0; i < ${#values[@]}; i += 2)); do
-  run "${values[i]}" &
-  if [ $((i + 1)) -lt ${#values[@]} ]; then run "${values[i + 1]}" & fi
-  wait
-done
-for e in "${values[@]}"; do
-  "${TRAV_PYTHON:-python3}" - "$work/eval-$encoder-$param-$e.json" "$encoder, $param $e" <<'PY'
+[ $# -ge 2 ] && [ $(($# % 2)) -eq 0 ] || { echo "usage: $0 NAME 'TOML' [NAME 'TOML' ...]" >&2; exit 2; }
+while [ $# -gt 0 ]; do
+  name=$1 toml=$2
+  shift 2
+  printf '%s\n' "$toml" > "$work/$name.toml"
+  "$trav" demo --world data/worlds/tuning --seeds "${SEEDS:-1}" --config "$work/$name.toml" \
+    --out "$work/demo" > /dev/null 2> "$work/$name.log"
+  cp "$work/demo/report.json" "$work/$name.json"
+  "${TRAV_PYTHON:-python3}" - "$work/$name.json" "$name" <<'PY'
 import json, sys
-r = json.load(open(sys.argv[1]))["results"][0]
-cps = ", ".join(f"{' + '.join(c['driven'])}: {c['scores']['f05']:.3f}" for c in r["checkpoints"])
-last = r["last"]["scores"]
-print(f"{sys.argv[2]:>20}: {cps}  (end: precision {last['precision']:.3f}, recall {last['recall']:.3f})")
+name = sys.argv[2]
+for s in json.load(open(sys.argv[1])):
+    for cp in s["summary"]:
+        f = {m["method"]: m["f05_observed"]["mean"] if m["f05_observed"] else float("nan") for m in cp["methods"]}
+        trivial = cp["methods"][0]["f05_trivial"]["mean"]
+        print(f"{name:>12} {s['scenario']:>8} {' + '.join(cp['driven']):<22} "
+              f"not-trav {100 * cp['negatives_share']['mean']:5.1f} %  geo {f['geometric']:.3f}  "
+              f"hand {f['hand-crafted']:.3f}  VAE {f['VAE']:.3f}  all {trivial:.3f}")
+    near = {m: c for m, c in s["runs"][0]["coverage_near_drive"]}
+    adapt = ", ".join(f"{a['class']} {a['time_to_adapt_s']['mean']:.0f} s" if a["time_to_adapt_s"] else f"{a['class']} –"
+                      for a in s["adaptation"] if a["method"] == "VAE")
+    print(f"{name:>12} {s['scenario']:>8} near-drive coverage VAE {100 * (near['VAE'] or 0):.1f} %; VAE adapts: {adapt}")
 PY
 done

@@ -372,7 +372,22 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "traversability",
         "max_unknown",
-        "share of a window's cells that may be unknown (filled with the window's mean)",
+        "share of a window's cells that may be unknown after filling (filled with the window's mean)",
+    ),
+    (
+        "traversability",
+        "fill_reach",
+        "gaps of the map are filled from known neighbours up to this many cells before windows are read (0: off)",
+    ),
+    (
+        "traversability",
+        "min_observed",
+        "least share of a window's cells observed before the fill for it to be judged",
+    ),
+    (
+        "traversability",
+        "learn_symmetries",
+        "the learner also inserts each window's rotations and mirror images",
     ),
     (
         "traversability",

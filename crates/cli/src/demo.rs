@@ -11,25 +11,42 @@ use anyhow::{bail, Context, Result};
 use indicatif::ProgressBar;
 use plotters::style::RGBColor;
 use serde::Serialize;
-use trav_eval::report::{adaptation_table, checkpoint_table, error_places_table, final_table};
-use trav_eval::{ground_truth_from_bag, ErrorPlaces, Evaluator, GroundTruth, MethodResult};
+use trav_eval::report::{
+    adaptation_table, checkpoint_table, class_errors_table, error_places_table, final_table,
+    judged_table,
+};
+use trav_eval::{
+    coverage_near_drive, ground_truth_from_bag, ErrorPlaces, Evaluator, GroundTruth, MethodResult,
+};
 use trav_gridmap::GridMap;
-use trav_mapping::elevation::{BLUE, ELEVATION, GREEN, RED};
+use trav_mapping::elevation::{BLUE, ELEVATION, GREEN, RED, TRAVERSED};
 use trav_rosbag::mcap_bag::BagReader;
 use trav_sim::{record, scenario, RecordOptions, WorldSpec, SCENARIOS};
 use trav_traversability::{apply_veto, geometric_verdict, TRAVERSABILITY};
 
 use crate::config::{EncoderKind, TravConfig};
-use crate::eval::{coverage, error_reach, judged_share, truth_options, GEOMETRIC};
+use crate::eval::{error_reach, observed, truth_options, GEOMETRIC};
 use crate::figures::scenario_figure;
 use crate::plot::{line_plot, Series};
 use crate::replay::{build_pipeline, replay, resolve_topics};
+use crate::seeds::{
+    adaptation_summary_table, summarise, summarise_adaptation, summary_table, AdaptationSummary,
+    CheckpointSummary,
+};
 
 #[derive(clap::Args)]
 pub struct Options {
     /// One scenario name (`trav sim --list`), or `all`.
     #[arg(long, default_value = "all")]
     scenario: String,
+    /// A world file of your own, or a folder of them (repeatable): run instead of the
+    /// built-in scenarios, through the same pipeline, methods and report.
+    #[arg(long)]
+    world: Vec<PathBuf>,
+    /// World seeds per scenario: sensor noise and scattered obstacles vary with the
+    /// seed, the layout does not. The report gives the mean and range.
+    #[arg(long, default_value_t = 3)]
+    seeds: u64,
     /// Folder for report.md, report.json, figures and the simulated bags.
     #[arg(long, default_value = "trav-demo")]
     out: PathBuf,
@@ -42,6 +59,12 @@ pub struct Options {
     /// Record the bags again even when an identical one is in OUT.
     #[arg(long)]
     fresh: bool,
+    /// A configuration whose settings every method starts from (the map's placement and
+    /// the encoder are the scenario's; the hand-crafted encoder keeps its own ε).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    #[arg(skip)]
+    base: TravConfig,
 }
 
 pub const HANDCRAFTED: &str = "hand-crafted";
@@ -55,6 +78,20 @@ const RESOLUTION: f64 = 0.1;
 /// 0.974/0.964 at 0.75, 0.854/0.968 at 1, 0.529/0.971 at 2.
 const HANDCRAFTED_EPSILON: f32 = 0.75;
 const ABLATION: [f64; 2] = [0.05, 0.2];
+/// "Near the drive", for the coverage figure (m).
+pub const NEAR_DRIVE: f64 = 12.0;
+
+/// The share of the observed cells within [`NEAR_DRIVE`] of the drive that `map`'s
+/// layer judged.
+fn near_drive(map: &GridMap) -> Result<Option<f64>> {
+    Ok(coverage_near_drive(
+        map.size().nx,
+        observed(map)?,
+        map.layer(TRAVERSABILITY)?.data(),
+        map.layer(TRAVERSED)?.data(),
+        NEAR_DRIVE / map.geometry().resolution(),
+    ))
+}
 
 /// The paper's f0.5 per checkpoint (its Tables 2 and 4): NEGS-UGV Park, Hill (and the
 /// trajectory over the slopes), Forest, Lake; campus S1 pathway → pathway + grass, S2
@@ -108,13 +145,16 @@ struct TargetCheck {
 #[derive(Serialize)]
 struct ScenarioResult {
     scenario: String,
+    /// The world seed of this run.
+    seed: u64,
     description: String,
     classes: Vec<String>,
     results: Vec<MethodResult>,
     targets: Vec<TargetCheck>,
     ablation: Vec<(f64, Option<f64>)>,
-    /// Share of the mapped (coloured) cells the experience layer judged at the end.
-    judged_share: f64,
+    /// Per encoder: the share of the observed cells within [`NEAR_DRIVE`] m of the
+    /// drive that the layer judged, at the end.
+    coverage_near_drive: Vec<(String, Option<f64>)>,
     /// Per method, where its errors lie at the end.
     error_places: Vec<(String, ErrorPlaces)>,
     timing: Timing,
@@ -145,8 +185,13 @@ fn simulate(spec: &WorldSpec, dir: &Path, options: &Options) -> Result<(PathBuf,
 }
 
 /// The configuration of every method: a fixed map over the whole world at `resolution`.
-fn config_for(spec: &WorldSpec, resolution: f64, encoder: EncoderKind) -> TravConfig {
-    let mut config = TravConfig::default();
+fn config_for(
+    base: &TravConfig,
+    spec: &WorldSpec,
+    resolution: f64,
+    encoder: EncoderKind,
+) -> TravConfig {
+    let mut config = base.clone();
     if encoder == EncoderKind::Handcrafted {
         config.traversability.epsilon = HANDCRAFTED_EPSILON;
     }
@@ -162,7 +207,7 @@ fn config_for(spec: &WorldSpec, resolution: f64, encoder: EncoderKind) -> TravCo
 /// The layers a figure needs, copied from the final map.
 fn keep_layers(map: &GridMap) -> Result<GridMap> {
     let mut kept = GridMap::new(*map.geometry(), map.frame_id());
-    for layer in [TRAVERSABILITY, ELEVATION, RED, GREEN, BLUE] {
+    for layer in [TRAVERSABILITY, ELEVATION, RED, GREEN, BLUE, TRAVERSED] {
         kept.insert_layer(layer, map.layer(layer)?.data().to_vec())?;
     }
     Ok(kept)
@@ -186,22 +231,16 @@ fn run_method(
     let limits = config.geometric.clone();
     let mut last_t = None;
     let score = |map: &GridMap, t: u64, evaluator: &mut Evaluator| -> Result<()> {
-        let cover = coverage(map)?;
-        evaluator.observe(
-            method,
-            t,
-            map,
-            map.layer(TRAVERSABILITY)?.data(),
-            Some(cover),
-        )?;
+        let cover = observed(map)?;
+        evaluator.observe(method, t, map, map.layer(TRAVERSABILITY)?.data(), cover)?;
         if let Some((g, v)) = baselines {
             let geo = geometric_verdict(map, &limits)?;
-            evaluator.observe(g, t, map, &geo, Some(cover))?;
+            evaluator.observe(g, t, map, &geo, cover)?;
             // What `[safety] veto = true` publishes: the layer is rewritten whole at
             // every update, so the veto is this post-processing, exactly.
             let mut vetoed = map.layer(TRAVERSABILITY)?.data().to_vec();
             apply_veto(&mut vetoed, &geo);
-            evaluator.observe(v, t, map, &vetoed, Some(cover))?;
+            evaluator.observe(v, t, map, &vetoed, cover)?;
         }
         Ok(())
     };
@@ -242,10 +281,19 @@ fn colour(method: &str) -> RGBColor {
     }
 }
 
-/// A scenario's bag, simulated ahead on another thread.
+/// A world to run: a built-in scenario or a user's file.
+#[derive(Clone)]
+struct World {
+    name: String,
+    description: String,
+    spec: WorldSpec,
+}
+
+/// A scenario's bag for one seed, simulated ahead on another thread.
 struct Simulated {
-    name: &'static str,
-    description: &'static str,
+    name: String,
+    description: String,
+    seed: u64,
     spec: WorldSpec,
     bag: PathBuf,
     seconds: f64,
@@ -253,22 +301,27 @@ struct Simulated {
     truth_seconds: f64,
 }
 
-fn simulate_scenario(
-    name: &'static str,
-    description: &'static str,
-    o: &Options,
-) -> Result<Simulated> {
-    let spec = scenario(name)?;
-    let dir = o.out.join(name);
+/// The offset added to a world's seed for its `k`-th run (0 keeps the file's seed).
+const SEED_STRIDE: u64 = 1_000;
+
+fn simulate_scenario(world: &World, k: u64, o: &Options) -> Result<Simulated> {
+    let name = &world.name;
+    let mut spec = world.spec.clone();
+    spec.seed = spec.seed.wrapping_add(k * SEED_STRIDE);
+    let dir = seed_dir(o, name, k);
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    eprintln!("{name}: simulating and building the ground truth…");
+    eprintln!(
+        "{name} (seed {}): simulating and building the ground truth…",
+        spec.seed
+    );
     let (bag, seconds) = simulate(&spec, &dir, o)?;
     let started = Instant::now();
-    let config = config_for(&spec, RESOLUTION, EncoderKind::Vae);
+    let config = config_for(&o.base, &spec, RESOLUTION, EncoderKind::Vae);
     let truth = ground_truth_from_bag(&bag, &truth_options(&config, RESOLUTION))?;
     Ok(Simulated {
-        name,
-        description,
+        name: name.clone(),
+        description: world.description.clone(),
+        seed: spec.seed,
         spec,
         bag,
         seconds,
@@ -277,18 +330,30 @@ fn simulate_scenario(
     })
 }
 
+/// Where run `k` of scenario `name` keeps its bag and figures.
+fn seed_dir(o: &Options, name: &str, k: u64) -> PathBuf {
+    if k == 0 {
+        o.out.join(name)
+    } else {
+        o.out.join(name).join(format!("seed-{k}"))
+    }
+}
+
 fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
     let Simulated {
         name,
         description,
+        seed,
         spec,
         bag,
         seconds: simulate_s,
         truth,
         truth_seconds: truth_s,
     } = sim;
-    let dir = o.out.join(name);
-    let vae_config = config_for(&spec, RESOLUTION, EncoderKind::Vae);
+    let dir = bag
+        .parent()
+        .map_or_else(|| o.out.join(&name), Path::to_path_buf);
+    let vae_config = config_for(&o.base, &spec, RESOLUTION, EncoderKind::Vae);
     let tau = vae_config.traversability.tau;
     let period = vae_config.evaluation.sample_period;
     // The two encoders run side by side (two cores), each scoring into its own
@@ -300,7 +365,7 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
     let vae = vae_eval.add_method(VAE);
     let vae_veto = vae_eval.add_method(VAE_VETO);
     eprintln!("{name}: hand-crafted and VAE encoders (and the geometric baseline)…");
-    let hand_config = config_for(&spec, RESOLUTION, EncoderKind::Handcrafted);
+    let hand_config = config_for(&o.base, &spec, RESOLUTION, EncoderKind::Handcrafted);
     let (hand, vae_run) = std::thread::scope(|scope| {
         let hand =
             scope.spawn(|| run_method(&bag, &hand_config, &mut hand_eval, handcrafted, None));
@@ -330,7 +395,7 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
     // scored on.
     let mut error_places = Vec::new();
     if let Some(stamp) = results[vae].last.as_ref().map(|s| s.stamp_ns) {
-        let cover = coverage(&vae_map)?;
+        let cover = observed(&vae_map)?;
         let reach = error_reach(&vae_config);
         let mut vetoed = vae_map.layer(TRAVERSABILITY)?.data().to_vec();
         apply_veto(&mut vetoed, &geo);
@@ -340,7 +405,7 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
             (VAE, vae_map.layer(TRAVERSABILITY)?.data()),
             (VAE_VETO, &vetoed[..]),
         ] {
-            let places = vae_eval.error_places(stamp, &vae_map, values, Some(cover), reach)?;
+            let places = vae_eval.error_places(stamp, &vae_map, values, cover, reach)?;
             error_places.push((name.to_string(), places));
         }
     }
@@ -348,7 +413,7 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
         &dir.join("maps.png"),
         &vae_map,
         &truth,
-        coverage(&vae_map)?,
+        observed(&vae_map)?,
         &[
             (GEOMETRIC, &geo),
             (HANDCRAFTED, hand_map.layer(TRAVERSABILITY)?.data()),
@@ -388,7 +453,7 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
                 .map(|&resolution| {
                     let (spec, bag) = (&spec, &bag);
                     scope.spawn(move || -> Result<(f64, Option<f64>)> {
-                        let config = config_for(spec, resolution, EncoderKind::Vae);
+                        let config = config_for(&o.base, spec, resolution, EncoderKind::Vae);
                         let truth =
                             ground_truth_from_bag(bag, &truth_options(&config, resolution))?;
                         let mut evaluator =
@@ -413,7 +478,7 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
         }
     }
     let vae_result = &results[vae];
-    let targets = targets_for(name, vae_result.checkpoints.len())
+    let targets = targets_for(&name, vae_result.checkpoints.len())
         .into_iter()
         .zip(&vae_result.checkpoints)
         .filter_map(|(t, cp)| {
@@ -429,8 +494,9 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
         .collect();
     let recording = truth.span_ns.1.saturating_sub(truth.span_ns.0) as f64 * 1e-9;
     Ok(ScenarioResult {
-        scenario: name.into(),
-        description: description.into(),
+        scenario: name,
+        seed,
+        description,
         classes: truth
             .legend
             .classes
@@ -440,7 +506,10 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
         results,
         targets,
         ablation,
-        judged_share: judged_share(&vae_map)?,
+        coverage_near_drive: vec![
+            (HANDCRAFTED.into(), near_drive(&hand_map)?),
+            (VAE.into(), near_drive(&vae_map)?),
+        ],
         error_places,
         timing: Timing {
             simulate: simulate_s,
@@ -461,11 +530,79 @@ fn vae_value(s: &ScenarioResult) -> Option<f64> {
         .f05
 }
 
-fn report(scenarios: &[ScenarioResult], o: &Options, seconds: f64) -> String {
+/// The details of one run: judged-only figures, the end, errors by class and place,
+/// figures and timing.
+fn run_details(md: &mut String, s: &ScenarioResult) {
+    md.push_str(&format!("\n### Seed {}\n\n", s.seed));
+    let targets = targets_for(&s.scenario, s.results[0].checkpoints.len());
+    md.push_str("f0.5 at each checkpoint (best in bold; the paper's value for its own scene):\n\n");
+    md.push_str(&checkpoint_table(&s.results, &targets));
+    md.push_str("\nOn the judged cells only (f0.5, and the share of observed cells judged):\n\n");
+    md.push_str(&judged_table(&s.results));
+    md.push_str(&format!(
+        "\nCells judged at the end, of those observed within {NEAR_DRIVE} m of the drive: {}.\n",
+        s.coverage_near_drive
+            .iter()
+            .map(|(m, c)| format!(
+                "{m} {}",
+                c.map_or("–".into(), |c| format!("{:.1} %", 100.0 * c))
+            ))
+            .collect::<Vec<_>>()
+            .join(", ")
+    ));
+    md.push_str("\nAt the end of the recording (every observed cell):\n\n");
+    md.push_str(&final_table(&s.results));
+    if let Some(vae) = s.results.iter().find(|r| r.method == VAE) {
+        md.push_str("\nWhere the VAE's errors lie, by ground class, at each checkpoint:\n\n");
+        md.push_str(&class_errors_table(vae));
+    }
+    md.push_str("\nTime to adapt (from first driving onto a class until 80 % of its observed cells are traversable):\n\n");
+    md.push_str(&adaptation_table(&s.results));
+    if let Some((_, first)) = s.error_places.first() {
+        md.push_str(&format!(
+            "\nWhere the errors lie at the end: recall and false-alarm rate (false \
+             positives / non-traversable cells) of the cells near the edge of the observed \
+             cells, near a boundary between two ground classes (within {} cells, half a \
+             window: a window centred there is mixed), and elsewhere:\n\n",
+            first.reach
+        ));
+        let rows: Vec<(&str, ErrorPlaces)> = s
+            .error_places
+            .iter()
+            .map(|(m, e)| (m.as_str(), *e))
+            .collect();
+        md.push_str(&error_places_table(&rows));
+    }
+    md.push_str(&format!(
+        "\n![{0}: colour | ground truth | geometric | hand-crafted | VAE]({0}/maps.png)\n\n\
+         Colour of the fused map | ground truth at the end | geometric | hand-crafted | VAE \
+         (green traversable, red not, grey not scored).\n\n![{0}: f0.5 over time]({0}/f05.png)\n\n",
+        s.scenario
+    ));
+    let t = &s.timing;
+    md.push_str(&format!(
+        "Timing: {:.1} s of recording; simulated in {:.1} s{}, ground truth {:.1} s, {}.\n",
+        t.recording,
+        t.simulate,
+        if t.simulate == 0.0 {
+            " (bag reused)"
+        } else {
+            ""
+        },
+        t.truth,
+        t.methods
+            .iter()
+            .map(|(m, s)| format!("{m} {s:.1} s"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    ));
+}
+
+fn report(scenarios: &[ScenarioRuns], o: &Options, seconds: f64) -> String {
     let mut md =
         String::from("# trav demo: experience-based traversability on simulated worlds\n\n");
     md.push_str(&format!(
-        "Generated by `trav demo --scenario {}{}{}` in {seconds:.0} s. Each scenario is simulated \
+        "Generated by `trav demo {}{}{} --seeds {}` in {seconds:.0} s. Each scenario is simulated \
          (LiDAR with per-point class labels, camera, poses), then run through the same pipeline \
          and metric with three methods: **geometric** (slope, step and roughness limits of a \
          Husky on the fused elevation — the LiDAR-geometry family NAEX belongs to), experience \
@@ -473,87 +610,70 @@ fn report(scenarios: &[ScenarioResult], o: &Options, seconds: f64) -> String {
          method); **VAE + veto** is the VAE under trav's optional safety veto (`[safety] veto`: \
          cells beyond the geometric limits are set to 0), to show what the veto changes. Maps are scored as in the paper: f0.5 in map space, a cell being traversable in \
          the ground truth when every class in its pillar of labelled points has been driven over \
-         by the robot *so far* and none is an obstacle. All methods are scored on the same cells: \
-         those the ground truth observed and the experience layer judged (cells under a window \
-         with few enough unknown cells, the same for both encoders); the share of the mapped \
-         cells that is, is given per scenario. Checkpoints are the last scored map \
+         by the robot *so far* and none is an obstacle. Every method is scored on every cell the \
+         fused map observed (it has an elevation); a cell the method left unknown counts as \
+         not traversable (Algorithm 1 starts the layer at 0, and a planner treats unknown ground \
+         so). Beside the methods: **all traversable**, the trivial predictor, on the same cells, \
+         and the share of non-traversable cells; a checkpoint with fewer than 10 % of them is \
+         marked recall-only (everything-traversable scores nearly 1 there). The judged-only \
+         figures follow in a second table. Checkpoints are the last scored map \
          (one per {} s of recording) before the set of driven classes grows, and the end.\n\n",
-        o.scenario,
+        if o.world.is_empty() {
+            format!("--scenario {}", o.scenario)
+        } else {
+            o.world
+                .iter()
+                .map(|w| format!("--world {}", w.display()))
+                .collect::<Vec<_>>()
+                .join(" ")
+        },
         if o.ablation { " --ablation" } else { "" },
         o.duration
             .map_or(String::new(), |d| format!(" --duration {d}")),
+        o.seeds,
         TravConfig::default().evaluation.sample_period,
     ));
-    md.push_str("## Summary: VAE against the paper's f0.5\n\n| scenario | checkpoint | paper | trav VAE | |\n|---|---|---:|---:|---|\n");
+    md.push_str(&format!(
+        "Each scenario runs with {} world seeds (sensor noise and scattered obstacles vary, the \
+         layout does not): the first tables give the mean and [range] over them; the details \
+         after them are the first seed's.\n\n",
+        o.seeds
+    ));
+    md.push_str("## Summary: VAE against the paper's f0.5 (mean over the seeds)\n\n| scenario | checkpoint | paper | trav VAE | |\n|---|---|---:|---:|---|\n");
     for s in scenarios {
-        for t in &s.targets {
+        let targets = targets_for(&s.scenario, s.summary.len());
+        for (t, cp) in targets.iter().zip(&s.summary) {
+            let Some(paper) = t else { continue };
+            let vae = cp
+                .methods
+                .iter()
+                .find(|m| m.method == VAE)
+                .and_then(|m| m.f05_observed)
+                .map(|s| s.mean);
             md.push_str(&format!(
-                "| {} | {} | {:.3} | {} | {} |\n",
+                "| {} | {} | {paper:.3} | {} | {} |\n",
                 s.scenario,
-                t.checkpoint,
-                t.paper,
-                t.vae.map_or("–".into(), |v| format!("{v:.3}")),
-                if t.met {
-                    "met".to_string()
-                } else {
-                    format!("missed by {:.3}", t.paper - t.vae.unwrap_or(0.0))
+                cp.driven.join(" + "),
+                vae.map_or("–".into(), |v| format!("{v:.3}")),
+                match vae {
+                    Some(v) if v >= *paper => "met".to_string(),
+                    v => format!("missed by {:.3}", paper - v.unwrap_or(0.0)),
                 }
             ));
         }
     }
     for s in scenarios {
         md.push_str(&format!("\n## {}\n\n{}\n\n", s.scenario, s.description));
-        let targets = targets_for(&s.scenario, s.results[0].checkpoints.len());
-        md.push_str(
-            "f0.5 at each checkpoint (best in bold; the paper's value for its own scene):\n\n",
-        );
-        md.push_str(&checkpoint_table(&s.results, &targets));
         md.push_str(&format!(
-            "\nAt the end of the recording ({:.0} % of the mapped cells were judged by the \
-             experience layer and scored; the rest lie under windows with too many unknown cells):\n\n",
-            100.0 * s.judged_share
+            "f0.5 over every observed cell at each checkpoint, mean [range] over {} seeds:\n\n",
+            s.runs.len()
         ));
-        md.push_str(&final_table(&s.results));
-        md.push_str("\nTime to adapt (from first driving onto a class until 80 % of its observed cells are traversable):\n\n");
-        md.push_str(&adaptation_table(&s.results));
-        if let Some((_, first)) = s.error_places.first() {
-            md.push_str(&format!(
-                "\nWhere the errors lie at the end: recall and false-alarm rate (false \
-                 positives / non-traversable cells) of the cells near the edge of the judged \
-                 cells, near a boundary between two ground classes (within {} cells, half a \
-                 window: a window centred there is mixed), and elsewhere:\n\n",
-                first.reach
-            ));
-            let rows: Vec<(&str, ErrorPlaces)> = s
-                .error_places
-                .iter()
-                .map(|(m, e)| (m.as_str(), *e))
-                .collect();
-            md.push_str(&error_places_table(&rows));
+        md.push_str(&summary_table(&s.summary));
+        md.push_str("\nTime to adapt (from first driving onto a class until 80 % of its observed cells are traversable), mean over the seeds where it was reached:\n\n");
+        md.push_str(&adaptation_summary_table(&s.adaptation));
+        if let Some(first) = s.runs.first() {
+            run_details(&mut md, first);
         }
-        md.push_str(&format!(
-            "\n![{0}: colour | ground truth | geometric | hand-crafted | VAE]({0}/maps.png)\n\n\
-             Colour of the fused map | ground truth at the end | geometric | hand-crafted | VAE \
-             (green traversable, red not, grey not scored).\n\n![{0}: f0.5 over time]({0}/f05.png)\n\n",
-            s.scenario
-        ));
-        let t = &s.timing;
-        md.push_str(&format!(
-            "Timing: {:.1} s of recording; simulated in {:.1} s{}, ground truth {:.1} s, {}.\n",
-            t.recording,
-            t.simulate,
-            if t.simulate == 0.0 {
-                " (bag reused)"
-            } else {
-                ""
-            },
-            t.truth,
-            t.methods
-                .iter()
-                .map(|(m, s)| format!("{m} {s:.1} s"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        ));
     }
     if o.ablation {
         md.push_str("\n## Cell-size ablation (VAE, f0.5 at the end, mean over scenarios)\n\n| cell size (m) | mean f0.5 | scenarios |\n|---:|---:|---|\n");
@@ -561,7 +681,7 @@ fn report(scenarios: &[ScenarioResult], o: &Options, seconds: f64) -> String {
         for r in ABLATION {
             rows.push((r, Vec::new()));
         }
-        for s in scenarios {
+        for s in scenarios.iter().filter_map(|s| s.runs.first()) {
             if let Some(v) = vae_value(s) {
                 rows[0].1.push(v);
             }
@@ -588,9 +708,40 @@ fn report(scenarios: &[ScenarioResult], o: &Options, seconds: f64) -> String {
     md
 }
 
-pub fn run(o: Options) -> Result<()> {
-    let started = Instant::now();
-    let chosen: Vec<(&'static str, &'static str)> = if o.scenario == "all" {
+/// The worlds to run: the user's files (`--world`), else the built-in scenarios.
+fn chosen_worlds(o: &Options) -> Result<Vec<World>> {
+    if !o.world.is_empty() {
+        let mut files = Vec::new();
+        for path in &o.world {
+            if path.is_dir() {
+                let mut found: Vec<PathBuf> = std::fs::read_dir(path)
+                    .with_context(|| format!("cannot read the folder {}", path.display()))?
+                    .filter_map(|e| e.ok().map(|e| e.path()))
+                    .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+                    .collect();
+                found.sort();
+                if found.is_empty() {
+                    bail!("{}: no world file (*.toml) in this folder", path.display());
+                }
+                files.extend(found);
+            } else {
+                files.push(path.clone());
+            }
+        }
+        return files
+            .iter()
+            .map(|file| {
+                let spec = WorldSpec::load(file)
+                    .with_context(|| format!("cannot load the world {}", file.display()))?;
+                Ok(World {
+                    name: spec.name.clone(),
+                    description: format!("a world of yours, {}", file.display()),
+                    spec,
+                })
+            })
+            .collect();
+    }
+    let chosen: Vec<(&str, &str)> = if o.scenario == "all" {
         SCENARIOS.to_vec()
     } else {
         match SCENARIOS.iter().find(|(n, _)| *n == o.scenario) {
@@ -602,36 +753,94 @@ pub fn run(o: Options) -> Result<()> {
             ),
         }
     };
+    chosen
+        .into_iter()
+        .map(|(name, description)| {
+            Ok(World {
+                name: name.into(),
+                description: description.into(),
+                spec: scenario(name)?,
+            })
+        })
+        .collect()
+}
+
+/// One scenario's runs over the seeds, and their summary.
+#[derive(Serialize)]
+struct ScenarioRuns {
+    scenario: String,
+    description: String,
+    /// Per checkpoint and method: mean and range over the seeds.
+    summary: Vec<CheckpointSummary>,
+    adaptation: Vec<AdaptationSummary>,
+    runs: Vec<ScenarioResult>,
+}
+
+fn group_by_scenario(results: Vec<ScenarioResult>) -> Vec<ScenarioRuns> {
+    let mut out: Vec<ScenarioRuns> = Vec::new();
+    for r in results {
+        match out.iter_mut().find(|s| s.scenario == r.scenario) {
+            Some(s) => s.runs.push(r),
+            None => out.push(ScenarioRuns {
+                scenario: r.scenario.clone(),
+                description: r.description.clone(),
+                summary: Vec::new(),
+                adaptation: Vec::new(),
+                runs: vec![r],
+            }),
+        }
+    }
+    for s in &mut out {
+        let runs: Vec<&[MethodResult]> = s.runs.iter().map(|r| &r.results[..]).collect();
+        s.summary = summarise(&runs);
+        s.adaptation = summarise_adaptation(&runs);
+    }
+    out
+}
+
+pub fn run(mut o: Options) -> Result<()> {
+    let started = Instant::now();
+    if let Some(path) = &o.config {
+        o.base = TravConfig::load(path)?;
+    }
+    if o.seeds == 0 {
+        bail!("--seeds must be at least 1");
+    }
+    let worlds = chosen_worlds(&o)?;
     std::fs::create_dir_all(&o.out)
         .with_context(|| format!("cannot create {}", o.out.display()))?;
-    // Bags are simulated one scenario ahead, on another thread, while the methods run
-    // on the previous one: the two overlap on two cores.
-    let mut scenarios = Vec::new();
+    // Bags are simulated one run ahead, on another thread, while the methods run on
+    // the previous one: the two overlap on two cores.
+    let mut results = Vec::new();
     std::thread::scope(|scope| -> Result<()> {
         let (send, receive) = std::sync::mpsc::sync_channel::<Result<Simulated>>(0);
-        let o = &o;
+        let (o, worlds) = (&o, &worlds);
         scope.spawn(move || {
-            for (name, description) in chosen {
-                let sim = simulate_scenario(name, description, o);
-                let failed = sim.is_err();
-                if send.send(sim).is_err() || failed {
-                    return;
+            for world in worlds {
+                for k in 0..o.seeds {
+                    let sim = simulate_scenario(world, k, o);
+                    let failed = sim.is_err();
+                    if send.send(sim).is_err() || failed {
+                        return;
+                    }
                 }
             }
         });
         for sim in receive {
             let s = run_scenario(sim?, o)?;
             eprintln!(
-                "{}: f0.5 geometric {} | hand-crafted {} | VAE {}",
+                "{} (seed {}): f0.5 geometric {} | hand-crafted {} | VAE {}",
                 s.scenario,
+                s.seed,
                 fmt_last(&s.results[0]),
                 fmt_last(&s.results[1]),
                 fmt_last(&s.results[2])
             );
-            scenarios.push(s);
+            results.push(s);
         }
         Ok(())
     })?;
+    let scenarios = group_by_scenario(results);
     let seconds = started.elapsed().as_secs_f64();
     let md = report(&scenarios, &o, seconds);
     std::fs::write(o.out.join("report.md"), &md)?;

@@ -11,7 +11,7 @@ use trav_eval::report::{adaptation_table, checkpoint_table, error_places_table, 
 use trav_eval::{ground_truth_from_bag, DrivenGate, Evaluator, TruthOptions};
 use trav_gridmap::convert::GridMapMsgData;
 use trav_gridmap::GridMap;
-use trav_mapping::elevation::RED;
+use trav_mapping::elevation::ELEVATION;
 use trav_rosbag::mcap_bag::{BagReader, ReadOrder};
 use trav_rosbag::msg::GridMapMsg;
 use trav_traversability::{geometric_verdict, LearningGate, TRAVERSABILITY};
@@ -58,36 +58,18 @@ pub fn truth_options(config: &TravConfig, resolution: f64) -> TruthOptions {
     }
 }
 
-/// The cells every method is scored on: those the experience layer judged — cells
-/// under at least one window with enough known cells, the same for both encoders, as
-/// they share the fused map and the window rule. The geometric baseline is scored on
-/// the same cells, so the methods are compared cell for cell; the share of the mapped
-/// (coloured) cells this leaves is reported beside the scores.
-pub fn coverage(map: &GridMap) -> Result<&[f32]> {
-    Ok(map.layer(TRAVERSABILITY)?.data())
+/// The cells every method is scored on: every cell the fused map observed (it has an
+/// elevation), whether or not the layer judged it. A cell the layer left unknown counts
+/// as "not traversable", as a planner reads it; the judged-only figure and the share of
+/// observed cells judged are reported beside.
+pub fn observed(map: &GridMap) -> Result<&[f32]> {
+    Ok(map.layer(ELEVATION)?.data())
 }
 
 /// "Near" for [`trav_eval::ErrorPlaces`]: half a window, so that a window centred on
 /// the cell reaches the edge or the boundary.
 pub fn error_reach(config: &TravConfig) -> usize {
     config.traversability.window / 2
-}
-
-/// Cells judged by the experience layer / cells with elevation and colour.
-pub fn judged_share(map: &GridMap) -> Result<f64> {
-    let judged = map
-        .layer(TRAVERSABILITY)?
-        .data()
-        .iter()
-        .filter(|v| !v.is_nan())
-        .count();
-    let mapped = map
-        .layer(RED)?
-        .data()
-        .iter()
-        .filter(|v| !v.is_nan())
-        .count();
-    Ok(judged as f64 / mapped.max(1) as f64)
 }
 
 #[derive(serde::Serialize)]
@@ -150,17 +132,11 @@ pub fn run(o: Options) -> Result<()> {
             let layer = map
                 .layer(TRAVERSABILITY)
                 .with_context(|| format!("{TOPIC_GRID_MAP} at {} ns", m.log_time_ns))?;
-            let coverage = coverage(&map)
+            let observed = observed(&map)
                 .with_context(|| format!("{TOPIC_GRID_MAP} at {} ns", m.log_time_ns))?;
-            evaluator.observe(
-                experience,
-                m.log_time_ns,
-                &map,
-                layer.data(),
-                Some(coverage),
-            )?;
+            evaluator.observe(experience, m.log_time_ns, &map, layer.data(), observed)?;
             let geo = geometric_verdict(&map, &config.geometric)?;
-            evaluator.observe(geometric, m.log_time_ns, &map, &geo, Some(coverage))?;
+            evaluator.observe(geometric, m.log_time_ns, &map, &geo, observed)?;
             scored += 1;
             last = Some((m.log_time_ns, map, geo));
             Ok(ControlFlow::Continue(()))
@@ -169,13 +145,13 @@ pub fn run(o: Options) -> Result<()> {
     let results = evaluator.results();
     let mut error_places = Vec::new();
     if let Some((stamp, map, geo)) = &last {
-        let coverage = coverage(map)?;
+        let observed = observed(map)?;
         let reach = error_reach(&config);
         for (method, values) in [
             ("experience", map.layer(TRAVERSABILITY)?.data()),
             (GEOMETRIC, &geo[..]),
         ] {
-            let places = evaluator.error_places(*stamp, map, values, Some(coverage), reach)?;
+            let places = evaluator.error_places(*stamp, map, values, observed, reach)?;
             error_places.push(MethodErrors { method, places });
         }
     }
@@ -194,7 +170,7 @@ pub fn run(o: Options) -> Result<()> {
             error_places.iter().map(|e| (e.method, e.places)).collect();
         writeln!(
             out,
-            "{} maps of {} scored against {} (τ = {}):\n\nf0.5 at the end of each stage of the driven set:\n\n{}\nAt the end:\n\n{}\nTime to adapt:\n\n{}\nWhere the errors lie at the end (within {} cells, half a window, of the edge of the judged cells, of a class boundary, or elsewhere):\n\n{}",
+            "{} maps of {} scored against {} (τ = {}):\n\nf0.5 at the end of each stage of the driven set:\n\n{}\nAt the end:\n\n{}\nTime to adapt:\n\n{}\nWhere the errors lie at the end (within {} cells, half a window, of the edge of the observed cells, of a class boundary, or elsewhere):\n\n{}",
             scored,
             maps.display(),
             o.bag.display(),

@@ -10,6 +10,7 @@ mod node;
 mod plot;
 mod replay;
 mod run;
+mod seeds;
 mod sim;
 mod train_encoder;
 

@@ -38,7 +38,7 @@ impl PlaceCounts {
 pub struct ErrorPlaces {
     /// The distance, in cells, that counts as near.
     pub reach: usize,
-    /// Within `reach` of a cell that was not judged (or of the map's border).
+    /// Within `reach` of a cell the map did not observe (or of the map's border).
     pub near_edge: PlaceCounts,
     /// Not near the edge, but within `reach` of a class boundary.
     pub near_boundary: PlaceCounts,
@@ -49,7 +49,7 @@ impl ErrorPlaces {
     /// The three places, named as reports name them.
     pub fn places(&self) -> [(&'static str, PlaceCounts); 3] {
         [
-            ("near the edge of the judged cells", self.near_edge),
+            ("near the edge of the observed cells", self.near_edge),
             ("near a class boundary", self.near_boundary),
             ("elsewhere", self.elsewhere),
         ]

@@ -15,7 +15,12 @@ use crate::EvalError;
 /// adapted to ("time to adapt").
 pub const ADAPTED_FRACTION: f64 = 0.8;
 
-/// One scored moment.
+/// A checkpoint whose share of non-traversable cells is below this is "recall-only":
+/// nearly every cell is traversable, so "everything traversable" scores almost 1 and
+/// f0.5 says little about a method's precision.
+pub const RECALL_ONLY_BELOW: f64 = 0.1;
+
+/// The scores of one map, on the observed cells and on the judged ones.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Sample {
     /// Seconds since the start of the recording.
@@ -25,10 +30,29 @@ pub struct Sample {
     pub stamp_ns: u64,
     /// Index of the driven-set stage, `None` before anything was driven.
     pub stage: Option<usize>,
+    /// Every observed cell with ground truth; a cell the method left unknown counts as
+    /// "not traversable" (the paper's Algorithm 1 starts the layer at 0; a planner
+    /// treats unknown ground the same). The headline score.
     pub scores: Scores,
-    /// Per class: (observed single-class cells, of them predicted traversable).
-    #[serde(skip)]
-    pub class_cells: Vec<(u32, u32)>,
+    /// Only the observed cells the method judged (not NaN): the flattering figure,
+    /// kept as a second column.
+    pub judged: Scores,
+    /// "Every observed cell traversable", on the same cells as `scores`.
+    pub trivial: Scores,
+    /// Judged cells / observed cells with ground truth.
+    pub coverage: f64,
+    /// Truly non-traversable cells / observed cells with ground truth.
+    pub negatives_share: Option<f64>,
+    /// Where the honest score's errors lie: per ground class of the cell's pillar
+    /// (single-class cells), and `mixed` for cells whose pillar holds several classes.
+    pub by_class: Vec<ClassConfusion>,
+}
+
+/// One class's cells in a [`Sample`]'s confusion.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ClassConfusion {
+    pub class: String,
+    pub confusion: Confusion,
 }
 
 /// The score at the end of one stage of the driven set.
@@ -40,7 +64,39 @@ pub struct Checkpoint {
     /// When the stage began and when it was scored (s since the start).
     pub began: f64,
     pub t: f64,
+    /// f0.5 over every observed cell (unjudged ones count as non-traversable).
+    pub f05_observed: Option<f64>,
+    /// f0.5 over the judged cells only.
+    pub f05_judged: Option<f64>,
+    /// f0.5 of "every observed cell traversable", on the same cells.
+    pub f05_trivial: Option<f64>,
+    pub coverage: f64,
+    pub negatives_share: Option<f64>,
+    /// Fewer than [`RECALL_ONLY_BELOW`] of the cells are non-traversable.
+    pub recall_only: bool,
     pub scores: Scores,
+    pub judged: Scores,
+    pub by_class: Vec<ClassConfusion>,
+}
+
+impl Checkpoint {
+    fn of(stage: usize, driven: Vec<String>, began: f64, s: &Sample) -> Self {
+        Checkpoint {
+            stage,
+            driven,
+            began,
+            t: s.t,
+            f05_observed: s.scores.f05,
+            f05_judged: s.judged.f05,
+            f05_trivial: s.trivial.f05,
+            coverage: s.coverage,
+            negatives_share: s.negatives_share,
+            recall_only: s.negatives_share.is_none_or(|n| n < RECALL_ONLY_BELOW),
+            scores: s.scores,
+            judged: s.judged,
+            by_class: s.by_class.clone(),
+        }
+    }
 }
 
 /// How long a newly driven class took to be traversable.
@@ -51,6 +107,7 @@ pub struct Adaptation {
     pub first_driven: f64,
     /// Seconds after that until ≥ 80 % of its observed cells were traversable; `None`
     /// if that never happened in the recording.
+    #[serde(rename = "time_to_adapt_s")]
     pub seconds: Option<f64>,
 }
 
@@ -68,6 +125,8 @@ pub struct MethodResult {
 struct Track {
     name: String,
     samples: Vec<Sample>,
+    /// Per sample: per class, (observed single-class cells, of them traversable).
+    class_cells: Vec<Vec<(u64, u64)>>,
 }
 
 /// Scores maps of one or more methods against one ground truth.
@@ -76,6 +135,14 @@ pub struct Evaluator<'a> {
     tau: f32,
     period_ns: u64,
     tracks: Vec<Track>,
+}
+
+/// The confusions one pass over a map counts: per class (the last slot for mixed
+/// cells), on every observed cell and on the judged ones.
+struct Counts {
+    by_class: Vec<Confusion>,
+    judged: Confusion,
+    judged_cells: u64,
 }
 
 impl<'a> Evaluator<'a> {
@@ -95,6 +162,7 @@ impl<'a> Evaluator<'a> {
         self.tracks.push(Track {
             name: name.into(),
             samples: Vec::new(),
+            class_cells: Vec::new(),
         });
         self.tracks.len() - 1
     }
@@ -111,53 +179,101 @@ impl<'a> Evaluator<'a> {
         stamp_ns.saturating_sub(self.truth.span_ns.0) as f64 * 1e-9
     }
 
-    /// Scores `values` (a layer of `map`'s geometry) at `stamp_ns`. The cells scored
-    /// are those the ground truth observed and `coverage` knows (not NaN; all methods
-    /// compared are given the same coverage, the fused elevation, so they are scored on
-    /// the same cells); a NaN value there counts as "not traversable", as a planner
-    /// treats unknown ground. Without `coverage`, the cells `values` knows are scored.
+    /// Scores `values` (a layer of `map`'s geometry) at `stamp_ns` on the cells that
+    /// `observed` knows (not NaN: the fused elevation, so that every method compared is
+    /// scored on the same cells) and the ground truth labels. A NaN value there counts
+    /// as "not traversable", as a planner treats unknown ground.
     pub fn observe(
         &mut self,
         method: usize,
         stamp_ns: u64,
         map: &GridMap,
         values: &[f32],
-        coverage: Option<&[f32]>,
+        observed: &[f32],
     ) -> Result<&Sample, EvalError> {
-        let mut confusion = Confusion::default();
-        let mut class_cells = vec![(0u32, 0u32); MAX_CLASSES];
-        self.for_each_cell(stamp_ns, map, values, coverage, |_, cell| {
+        let mut counts = Counts {
+            by_class: vec![Confusion::default(); MAX_CLASSES + 1],
+            judged: Confusion::default(),
+            judged_cells: 0,
+        };
+        self.for_each_cell(stamp_ns, map, values, observed, |_, cell| {
             let Some((predicted, label)) = cell.verdict else {
                 return;
             };
-            confusion.add(predicted, label);
-            if cell.classes.is_power_of_two() {
-                let c = &mut class_cells[cell.classes.trailing_zeros() as usize];
-                c.0 += 1;
-                c.1 += predicted as u32;
+            let slot = if cell.classes.is_power_of_two() {
+                cell.classes.trailing_zeros() as usize
+            } else {
+                MAX_CLASSES
+            };
+            counts.by_class[slot].add(predicted, label);
+            if cell.judged {
+                counts.judged.add(predicted, label);
+                counts.judged_cells += 1;
             }
         })?;
-        let sample = Sample {
-            t: self.seconds(stamp_ns),
-            stamp_ns,
-            stage: self.truth.timeline.stage(stamp_ns),
-            scores: confusion.scores(),
-            class_cells,
-        };
+        let sample = self.sample(stamp_ns, &counts);
+        let class_cells = counts.by_class[..MAX_CLASSES]
+            .iter()
+            .map(|c| (c.total(), c.tp + c.fp))
+            .collect();
         let track = &mut self.tracks[method];
         track.samples.push(sample);
+        track.class_cells.push(class_cells);
         Ok(track.samples.last().expect("just pushed"))
     }
 
+    fn sample(&self, stamp_ns: u64, counts: &Counts) -> Sample {
+        let mut all = Confusion::default();
+        for c in &counts.by_class {
+            all.tp += c.tp;
+            all.fp += c.fp;
+            all.fn_ += c.fn_;
+            all.tn += c.tn;
+        }
+        let trivial = Confusion {
+            tp: all.tp + all.fn_,
+            fp: all.fp + all.tn,
+            fn_: 0,
+            tn: 0,
+        };
+        let total = all.total();
+        let legend = &self.truth.legend;
+        let by_class = counts
+            .by_class
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.total() > 0)
+            .map(|(k, c)| ClassConfusion {
+                class: if k == MAX_CLASSES {
+                    "mixed".into()
+                } else {
+                    legend.name(k as u16).to_owned()
+                },
+                confusion: *c,
+            })
+            .collect();
+        Sample {
+            t: self.seconds(stamp_ns),
+            stamp_ns,
+            stage: self.truth.timeline.stage(stamp_ns),
+            scores: all.scores(),
+            judged: counts.judged.scores(),
+            trivial: trivial.scores(),
+            coverage: counts.judged_cells as f64 / total.max(1) as f64,
+            negatives_share: (total > 0).then(|| (all.fp + all.tn) as f64 / total as f64),
+            by_class,
+        }
+    }
+
     /// Where the errors of `values` at `stamp_ns` lie (scored as [`observe`](Self::observe)
-    /// scores them): near the edge of the judged cells, near a class boundary, or
+    /// scores them): near the edge of the observed cells, near a class boundary, or
     /// elsewhere; "near" is within `reach` cells.
     pub fn error_places(
         &self,
         stamp_ns: u64,
         map: &GridMap,
         values: &[f32],
-        coverage: Option<&[f32]>,
+        observed: &[f32],
         reach: usize,
     ) -> Result<ErrorPlaces, EvalError> {
         let size = map.size();
@@ -169,27 +285,32 @@ impl<'a> Evaluator<'a> {
             };
             size.nx * size.ny
         ];
-        self.for_each_cell(stamp_ns, map, values, coverage, |i, cell| cells[i] = cell)?;
+        self.for_each_cell(stamp_ns, map, values, observed, |i, mut cell| {
+            // The edge that matters to a planner is that of what the sensors saw.
+            cell.judged = !observed[i].is_nan();
+            cells[i] = cell;
+        })?;
         Ok(error_places(size.nx, size.ny, &cells, reach))
     }
 
-    /// Calls `f` with every cell of `map`: whether it is judged, its pillar's classes,
-    /// and for the scored ones (judged and observed) the prediction and the truth.
+    /// Calls `f` with every cell of `map`: whether the method judged it, its pillar's
+    /// classes, and for the scored ones (observed, with ground truth) the prediction
+    /// and the truth.
     fn for_each_cell(
         &self,
         stamp_ns: u64,
         map: &GridMap,
         values: &[f32],
-        coverage: Option<&[f32]>,
+        observed: &[f32],
         mut f: impl FnMut(usize, CellTruth),
     ) -> Result<(), EvalError> {
         let size = map.size();
         let n = size.nx * size.ny;
-        if values.len() != n || coverage.is_some_and(|c| c.len() != n) {
+        if values.len() != n || observed.len() != n {
             return Err(EvalError::Maps(format!(
-                "a layer of {} values (coverage {:?}) for a {}×{} map",
+                "a layer of {} values (observed cells {}) for a {}×{} map",
                 values.len(),
-                coverage.map(<[f32]>::len),
+                observed.len(),
                 size.nx,
                 size.ny
             )));
@@ -201,17 +322,16 @@ impl<'a> Evaluator<'a> {
             for ix in 0..size.nx {
                 let i = iy * size.nx + ix;
                 let v = values[i];
-                let judged = !coverage.map_or(v.is_nan(), |c| c[i].is_nan());
                 let pillar = pillars.cell_at(geometry.cell_center(Index { ix, iy }));
                 let classes = pillar.map_or(0, |j| pillars.classes(j));
                 let verdict = pillar
-                    .filter(|_| judged)
+                    .filter(|_| !observed[i].is_nan())
                     .and_then(|j| pillars.label(j, driven))
                     .map(|label| (v >= self.tau, label));
                 f(
                     i,
                     CellTruth {
-                        judged,
+                        judged: !v.is_nan(),
                         classes,
                         verdict,
                     },
@@ -238,13 +358,12 @@ impl<'a> Evaluator<'a> {
                     .iter()
                     .rev()
                     .find(|s| s.stage == Some(stage))?;
-                Some(Checkpoint {
+                Some(Checkpoint::of(
                     stage,
-                    driven: legend.names(mask),
-                    began: self.seconds(began),
-                    t: last.t,
-                    scores: last.scores,
-                })
+                    legend.names(mask),
+                    self.seconds(began),
+                    last,
+                ))
             })
             .collect();
         let adaptation = timeline
@@ -252,10 +371,17 @@ impl<'a> Evaluator<'a> {
             .into_iter()
             .map(|(stamp, class)| {
                 let first = self.seconds(stamp);
-                let reached = track.samples.iter().find(|s| {
-                    let (seen, traversable) = s.class_cells[class as usize];
-                    s.t >= first && seen > 0 && traversable as f64 >= ADAPTED_FRACTION * seen as f64
-                });
+                let reached = track
+                    .samples
+                    .iter()
+                    .zip(&track.class_cells)
+                    .find(|(s, cells)| {
+                        let (seen, traversable) = cells[class as usize];
+                        s.t >= first
+                            && seen > 0
+                            && traversable as f64 >= ADAPTED_FRACTION * seen as f64
+                    })
+                    .map(|(s, _)| s);
                 Adaptation {
                     class: legend.name(class).to_owned(),
                     first_driven: first,

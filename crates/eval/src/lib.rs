@@ -4,6 +4,7 @@
 //! change of the driven set and over time, and the time a new class takes to be learned.
 
 pub mod bag_truth;
+pub mod coverage;
 pub mod errors;
 pub mod evaluator;
 pub mod metrics;
@@ -11,8 +12,11 @@ pub mod report;
 pub mod truth;
 
 pub use bag_truth::{ground_truth_from_bag, DrivenGate, TruthOptions};
+pub use coverage::coverage_near_drive;
 pub use errors::{error_places, CellTruth, ErrorPlaces, PlaceCounts};
-pub use evaluator::{Adaptation, Checkpoint, Evaluator, MethodResult, Sample};
+pub use evaluator::{
+    Adaptation, Checkpoint, ClassConfusion, Evaluator, MethodResult, Sample, RECALL_ONLY_BELOW,
+};
 pub use metrics::{Confusion, Scores};
 pub use truth::{DrivenTimeline, DrivenTracker, GroundTruth, Legend, PillarMap};
 

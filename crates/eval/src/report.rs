@@ -9,55 +9,129 @@ fn fmt(v: Option<f64>) -> String {
     v.map_or("–".into(), |v| format!("{v:.3}"))
 }
 
-/// The f0.5 at each checkpoint, per method. `targets`: an optional reference value
-/// per checkpoint (the paper's), shown in a last column.
+/// The f0.5 at each checkpoint, per method, over every observed cell (unjudged cells
+/// count as non-traversable), beside "every observed cell traversable" and the share
+/// of non-traversable cells; a checkpoint with fewer than 10 % of them is marked
+/// recall-only. `targets`: an optional reference value per checkpoint (the paper's),
+/// shown in a last column.
 pub fn checkpoint_table(methods: &[MethodResult], targets: &[Option<f64>]) -> String {
     let Some(first) = methods.first() else {
         return String::new();
     };
-    let mut out = String::from("| checkpoint: classes driven | t (s) |");
+    let mut out = String::from("| checkpoint: classes driven | t (s) | not trav. |");
     for m in methods {
         out.push_str(&format!(" {} |", m.method));
     }
+    out.push_str(" all traversable |");
     let with_targets = targets.iter().any(Option::is_some);
     if with_targets {
         out.push_str(" paper |");
     }
-    out.push_str("\n|---|---:|");
+    out.push_str("\n|---|---:|---:|");
     for _ in methods {
         out.push_str("---:|");
     }
+    out.push_str("---:|");
     if with_targets {
         out.push_str("---:|");
     }
     out.push('\n');
     for (row, cp) in first.checkpoints.iter().enumerate() {
-        let values: Vec<Option<f64>> = methods
+        let mut values: Vec<Option<f64>> = methods
             .iter()
-            .map(|m| {
-                m.checkpoints
-                    .iter()
-                    .find(|c| c.stage == cp.stage)
-                    .and_then(|c| c.scores.f05)
-            })
+            .map(|m| checkpoint_of(m, cp.stage).and_then(|c| c.f05_observed))
             .collect();
-        let best = values
-            .iter()
-            .flatten()
-            .fold(f64::NEG_INFINITY, |a, &b| a.max(b));
-        out.push_str(&format!("| {} | {:.0} |", cp.driven.join(" + "), cp.t));
-        for v in &values {
-            let text = fmt(*v);
-            if v.is_some_and(|v| (v - best).abs() < 5e-4) && methods.len() > 1 {
-                out.push_str(&format!(" **{text}** |"));
-            } else {
-                out.push_str(&format!(" {text} |"));
-            }
-        }
+        values.push(cp.f05_trivial);
+        let share = cp.negatives_share.map_or("–".into(), |n| {
+            format!(
+                "{:.1} %{}",
+                100.0 * n,
+                if cp.recall_only { " (recall-only)" } else { "" }
+            )
+        });
+        out.push_str(&format!(
+            "| {} | {:.0} | {share} |{}",
+            cp.driven.join(" + "),
+            cp.t,
+            bold_best(&values)
+        ));
         if with_targets {
             out.push_str(&format!(" {} |", fmt(targets.get(row).copied().flatten())));
         }
         out.push('\n');
+    }
+    out
+}
+
+/// The judged-only figures: per checkpoint and method, f0.5 over the cells the method
+/// judged and the share of observed cells that is.
+pub fn judged_table(methods: &[MethodResult]) -> String {
+    let Some(first) = methods.first() else {
+        return String::new();
+    };
+    let mut out = String::from("| checkpoint: classes driven |");
+    for m in methods {
+        out.push_str(&format!(" {}: f0.5 judged, coverage |", m.method));
+    }
+    out.push_str("\n|---|");
+    for _ in methods {
+        out.push_str("---:|");
+    }
+    out.push('\n');
+    for cp in &first.checkpoints {
+        out.push_str(&format!("| {} |", cp.driven.join(" + ")));
+        for m in methods {
+            let text = checkpoint_of(m, cp.stage).map_or("–".into(), |c| {
+                format!("{}, {:.0} %", fmt(c.f05_judged), 100.0 * c.coverage)
+            });
+            out.push_str(&format!(" {text} |"));
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// Per checkpoint, the classes a method's false positives and false negatives lie on
+/// (cells of a single ground class, `mixed` for pillars of several).
+pub fn class_errors_table(method: &MethodResult) -> String {
+    let mut out = String::from(
+        "| checkpoint | class | cells | truly traversable | false positives | false negatives |\n|---|---|---:|---:|---:|---:|\n",
+    );
+    for cp in &method.checkpoints {
+        for c in &cp.by_class {
+            let k = c.confusion;
+            out.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {} |\n",
+                cp.driven.join(" + "),
+                c.class,
+                k.total(),
+                k.tp + k.fn_,
+                k.fp,
+                k.fn_
+            ));
+        }
+    }
+    out
+}
+
+fn checkpoint_of(m: &MethodResult, stage: usize) -> Option<&crate::evaluator::Checkpoint> {
+    m.checkpoints.iter().find(|c| c.stage == stage)
+}
+
+/// One table row's cells, the best value in bold.
+fn bold_best(values: &[Option<f64>]) -> String {
+    let best = values
+        .iter()
+        .flatten()
+        .fold(f64::NEG_INFINITY, |a, &b| a.max(b));
+    let mut out = String::new();
+    for v in values {
+        let text = fmt(*v);
+        if v.is_some_and(|v| (v - best).abs() < 5e-4) && values.len() > 1 {
+            out.push_str(&format!(" **{text}** |"));
+        } else {
+            out.push_str(&format!(" {text} |"));
+        }
     }
     out
 }
@@ -70,6 +144,7 @@ pub fn final_table(methods: &[MethodResult]) -> String {
         let Some(s) = m.last.as_ref().map(|s| &s.scores) else {
             continue;
         };
+        // Every observed cell; unjudged ones count as non-traversable.
         let Scores {
             precision,
             recall,
@@ -121,7 +196,7 @@ pub fn adaptation_table(methods: &[MethodResult]) -> String {
     out
 }
 
-/// Where each method's errors lie: per place (near the edge of the judged cells, near a
+/// Where each method's errors lie: per place (near the edge of the observed cells, near a
 /// class boundary, elsewhere), the scored cells there and each method's recall and
 /// false-alarm rate (false positives / truly non-traversable cells). The places, and
 /// so the cell counts, are the same for every method scored on the same coverage.

@@ -78,6 +78,9 @@ fn map() -> GridMap {
     GridMap::new(geometry, "map")
 }
 
+/// Every cell observed (the fused elevation knows it).
+const OBSERVED: [f32; 6] = [0.0; 6];
+
 #[test]
 fn the_driven_set_decides_the_truth_and_checkpoints_close_each_stage() {
     let truth = truth();
@@ -85,27 +88,27 @@ fn the_driven_set_decides_the_truth_and_checkpoints_close_each_stage() {
     let mut eval = Evaluator::new(&truth, 0.5, 1.0);
     let m = eval.add_method("test");
     // Stage 0 (path driven): predicts path and grass traversable, the tree cell not,
-    // the unobserved cell is ignored, NaN ignored.
+    // the unobserved cell is ignored, the NaN cell (grass) is "not traversable".
     let stage0 = [0.9, 0.8, 0.7, f32::NAN, 0.1, 1.0];
     let s = eval
-        .observe(m, T0 + 15_000_000_000, &map, &stage0, None)
+        .observe(m, T0 + 15_000_000_000, &map, &stage0, &OBSERVED)
         .unwrap();
     assert_eq!(s.stage, Some(0));
-    // Truth: T T F F F (cell 3 unpredicted): tp 2, fp 1 (grass), tn 1 (tree cell).
+    // Truth: T T F F F: tp 2, fp 1 (grass), tn 2 (the unjudged grass, the tree cell).
     assert_eq!(
         s.scores.confusion,
         Confusion {
             tp: 2,
             fp: 1,
             fn_: 0,
-            tn: 1
+            tn: 2
         }
     );
     // Stage 1 (grass driven too): the same prediction is now right about the grass;
     // the grass cell with a tree stays non-traversable (mixed cells are).
     let stage1 = [0.9, 0.8, 0.7, 0.2, 0.1, 1.0];
     let s = eval
-        .observe(m, T0 + 25_000_000_000, &map, &stage1, None)
+        .observe(m, T0 + 25_000_000_000, &map, &stage1, &OBSERVED)
         .unwrap();
     assert_eq!(
         s.scores.confusion,
@@ -117,7 +120,7 @@ fn the_driven_set_decides_the_truth_and_checkpoints_close_each_stage() {
         }
     );
     let stage1_later = [0.9, 0.8, 0.7, 0.6, 0.1, 1.0];
-    eval.observe(m, T0 + 28_000_000_000, &map, &stage1_later, None)
+    eval.observe(m, T0 + 28_000_000_000, &map, &stage1_later, &OBSERVED)
         .unwrap();
     let result = &eval.results()[0];
     assert_eq!(result.checkpoints.len(), 2);
@@ -133,27 +136,55 @@ fn the_driven_set_decides_the_truth_and_checkpoints_close_each_stage() {
     assert!((result.adaptation[1].seconds.unwrap() - 8.0).abs() < 1e-9);
 }
 
+/// The protocol, by hand: at stage 1 (path and grass driven) the truth of the five
+/// observed cells is T T T T F (cell 4 holds a tree); the method judged cells 0, 2, 4
+/// (0.9, 0.7, 0.1) and left 1, 3 unknown; cell 5 is unobserved by the map.
+/// - Observed: tp 2 (0, 2), fn 2 (1, 3 unknown → not traversable), tn 1 (4): P = 1,
+///   R = 0.5, f0.5 = 1.25 · 0.5 / (0.25 + 0.5) = 5/6.
+/// - Judged only: tp 2, tn 1: f0.5 = 1.
+/// - Trivial (everything observed traversable): tp 4, fp 1: P = 0.8, R = 1,
+///   f0.5 = 1.25 · 0.8 / (0.2 + 1) = 5/6.
 #[test]
-fn with_a_coverage_unknown_predictions_count_as_not_traversable() {
+fn unjudged_cells_count_as_not_traversable_beside_the_judged_and_trivial_figures() {
     let truth = truth();
     let map = map();
     let mut eval = Evaluator::new(&truth, 0.5, 1.0);
     let m = eval.add_method("test");
     let values = [0.9, f32::NAN, 0.7, f32::NAN, 0.1, 1.0];
-    let coverage = [0.0, 0.0, 0.0, f32::NAN, 0.0, 0.0];
+    let observed = [0.0, 0.0, 0.0, 0.0, 0.0, f32::NAN];
     let s = eval
-        .observe(m, T0 + 15_000_000_000, &map, &values, Some(&coverage))
+        .observe(m, T0 + 25_000_000_000, &map, &values, &observed)
         .unwrap();
-    // Cell 1 (path, unknown prediction) is a false negative; cell 3 is not covered.
     assert_eq!(
         s.scores.confusion,
         Confusion {
-            tp: 1,
-            fp: 1,
-            fn_: 1,
+            tp: 2,
+            fp: 0,
+            fn_: 2,
             tn: 1
         }
     );
+    assert!(close(s.scores.f05, 5.0 / 6.0));
+    assert!(close(s.judged.f05, 1.0));
+    assert!(close(s.trivial.f05, 5.0 / 6.0));
+    assert!((s.coverage - 3.0 / 5.0).abs() < 1e-12);
+    assert!(close(s.negatives_share, 0.2));
+    // The errors by class: both false negatives on the classes they lie on.
+    let class = |name: &str| {
+        s.by_class
+            .iter()
+            .find(|c| c.class == name)
+            .map(|c| c.confusion)
+    };
+    assert_eq!(class("path").map(|c| (c.tp, c.fn_)), Some((1, 1)));
+    assert_eq!(class("grass").map(|c| (c.tp, c.fn_)), Some((1, 1)));
+    assert_eq!(class("mixed").map(|c| c.tn), Some(1));
+    let cp = &eval.results()[0].checkpoints[0];
+    assert!(close(cp.f05_observed, 5.0 / 6.0));
+    assert!(close(cp.f05_judged, 1.0));
+    assert!(close(cp.f05_trivial, 5.0 / 6.0));
+    // 20 % non-traversable: a checkpoint that measures precision too.
+    assert!(!cp.recall_only);
 }
 
 #[test]
@@ -163,9 +194,9 @@ fn samples_are_due_a_period_apart() {
     let mut eval = Evaluator::new(&truth, 0.5, 1.0);
     let m = eval.add_method("test");
     assert!(eval.due(m, T0));
-    eval.observe(m, T0 + 2_000_000_000, &map, &[0.0; 6], None)
+    eval.observe(m, T0 + 2_000_000_000, &map, &[0.0; 6], &OBSERVED)
         .unwrap();
     assert!(!eval.due(m, T0 + 2_500_000_000));
     assert!(eval.due(m, T0 + 3_000_000_000));
-    assert!(eval.observe(m, T0, &map, &[0.0; 5], None).is_err());
+    assert!(eval.observe(m, T0, &map, &[0.0; 5], &OBSERVED).is_err());
 }

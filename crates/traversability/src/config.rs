@@ -24,9 +24,22 @@ pub struct LayerConfig {
     /// Width of the centre-weighted kernel: a Gaussian of σ = `kernel_sigma` · n cells,
     /// 1 at the window's centre.
     pub kernel_sigma: f64,
-    /// Largest share of a window's cells that may be unknown; they are filled with the
-    /// mean of the window's known cells (per channel). Windows with more are skipped.
+    /// Largest share of a window's cells that may be unknown after the gaps are filled
+    /// (`fill_reach`); they are filled with the mean of the window's known cells (per
+    /// channel). Windows with more are skipped.
     pub max_unknown: f64,
+    /// Gaps of the fused map (between LiDAR rings, at the edge of what the sensors
+    /// saw) are filled from their known neighbours up to this many cells away before
+    /// windows are read (0: no filling). Only the encoder's input is filled: the layer
+    /// is written on observed cells only. A gap up to twice this wide closes.
+    pub fill_reach: usize,
+    /// Least share of a window's cells observed (by the LiDAR and the camera) before
+    /// the fill: a window mostly made of filled cells says little about the ground.
+    pub min_observed: f64,
+    /// The learner also inserts each window's rotations and mirror images
+    /// (the square's eight symmetries): ground is the same ground whatever the
+    /// heading it was driven at.
+    pub learn_symmetries: bool,
     /// τ: cells scoring at least this are traversable in the binary map.
     pub tau: f32,
 }
@@ -39,6 +52,9 @@ impl Default for LayerConfig {
             epsilon: 3.0,
             kernel_sigma: 0.3,
             max_unknown: 0.1,
+            fill_reach: 10,
+            min_observed: 0.5,
+            learn_symmetries: true,
             tau: 0.5,
         }
     }
@@ -48,6 +64,11 @@ impl LayerConfig {
     /// `max_unknown` as a number of a window's cells (rounded down).
     pub fn max_unknown_cells(&self) -> usize {
         (self.max_unknown * (self.window * self.window) as f64).floor() as usize
+    }
+
+    /// Most cells of a window that may be unobserved before the fill.
+    pub fn max_unobserved_cells(&self) -> usize {
+        ((1.0 - self.min_observed) * (self.window * self.window) as f64).floor() as usize
     }
 
     pub fn validate(&self) -> Result<(), String> {
@@ -74,6 +95,19 @@ impl LayerConfig {
         }
         if !(0.0..1.0).contains(&self.max_unknown) {
             return Err("[traversability] max_unknown must be in [0, 1)".into());
+        }
+        if self.fill_reach > 4 * self.window {
+            return Err(format!(
+                "[traversability] fill_reach must be at most {} cells (4 windows), got {}",
+                4 * self.window,
+                self.fill_reach
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.min_observed) {
+            return Err(format!(
+                "[traversability] min_observed must be in [0, 1], got {}",
+                self.min_observed
+            ));
         }
         if !(0.0..=1.0).contains(&self.tau) {
             return Err("[traversability] tau must be in [0, 1]".into());

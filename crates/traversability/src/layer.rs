@@ -19,6 +19,7 @@ use rayon::prelude::*;
 use trav_birch::Birch;
 use trav_encoder::{Encoder, PATCH_CHANNELS, PATCH_LEN};
 use trav_gridmap::{GridMap, GridMapError};
+use trav_mapping::elevation::ELEVATION;
 
 use crate::changes::{read_changes, Snapshot};
 use crate::config::LayerConfig;
@@ -152,8 +153,20 @@ impl TraversabilityLayer {
             (g.origin()[0] / res).round() as i64,
             (g.origin()[1] / res).round() as i64,
         );
-        let changes = read_changes(map, offset, self.previous.as_ref(), self.spare.take())?;
-        let (inputs, dirty, unknown) = (changes.inputs, changes.changed, changes.unknown);
+        let changes = read_changes(
+            map,
+            offset,
+            self.previous.as_ref(),
+            self.spare.take(),
+            self.config.fill_reach,
+        )?;
+        let (inputs, dirty, unknown, unobserved) = (
+            changes.inputs,
+            changes.changed,
+            changes.unknown,
+            changes.unobserved,
+        );
+        let unobserved_flags = changes.unobserved_flags;
 
         // The window lattice inside the map.
         let (n, s) = (self.config.window as i64, self.config.step as i64);
@@ -189,20 +202,24 @@ impl TraversabilityLayer {
             ..UpdateStats::default()
         };
         let max_unknown = self.max_unknown_cells as u32;
+        let max_unobserved = self.config.max_unobserved_cells() as u32;
         let mut todo = Vec::new();
         // Of those, the ones that had a latent: candidates to keep it.
         let mut had_latent = Vec::new();
         for i in 0..lat.len() {
             let (ix, iy) = local(lat.position(i));
             if lat.windows[i].state == State::New || dirty.in_window(ix, iy) > 0 {
-                if lat.windows[i].has_latent() {
-                    had_latent.push(i);
-                }
+                let had = lat.windows[i].has_latent();
                 lat.windows[i] = Window::NEW;
-                // `read` would count the same cells and refuse: not copied.
-                if unknown.in_window(ix, iy) > max_unknown {
+                // `read` would count the same unknown cells and refuse: not copied.
+                if unknown.in_window(ix, iy) > max_unknown
+                    || unobserved.in_window(ix, iy) > max_unobserved
+                {
                     lat.windows[i].state = State::Refused;
                 } else {
+                    if had {
+                        had_latent.push(i);
+                    }
                     todo.push(i);
                 }
             }
@@ -369,7 +386,9 @@ impl TraversabilityLayer {
         self.centres = centres;
         self.merged.recompute(&tiles, &self.windows, &self.kernel);
         let merged = self.merged.values();
-        let elevation = inputs.layer(3); // INPUTS: r, g, b, elevation
+        // Written on observed cells only: the fill feeds the encoder, it observes
+        // nothing.
+        let elevation = map.layer(ELEVATION)?.data();
         let mut layer = vec![0.0f32; nx * ny];
         layer
             .par_chunks_mut(4096)
@@ -389,6 +408,7 @@ impl TraversabilityLayer {
             ny,
             resolution: res,
             inputs: inputs.into_buffers(),
+            unobserved: unobserved_flags,
         });
         self.spare = previous.map(|p| p.inputs);
         Ok((stats, layer))

@@ -11,7 +11,8 @@ use crate::patches::InputLayers;
 /// What a learning step did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct LearnStats {
-    /// Windows encoded and inserted into the model.
+    /// Windows encoded and inserted into the model (each with its rotations and
+    /// mirror images when [`LayerConfig::learn_symmetries`] is on).
     pub inserted: usize,
     /// Windows with too many unknown cells, or not 16 × 16 inside the map.
     pub skipped: usize,
@@ -21,6 +22,7 @@ pub struct LearnStats {
 /// windows the footprint tracker hands over.
 pub struct Learner {
     max_unknown_cells: usize,
+    symmetries: bool,
 }
 
 impl Learner {
@@ -28,6 +30,7 @@ impl Learner {
         config.validate()?;
         Ok(Learner {
             max_unknown_cells: config.max_unknown_cells(),
+            symmetries: config.learn_symmetries,
         })
     }
 
@@ -72,7 +75,13 @@ impl Learner {
                 && r.start.ix + PATCH_SIZE <= size.nx
                 && r.start.iy + PATCH_SIZE <= size.ny;
             if fits && inputs.read(r.start.ix, r.start.iy, self.max_unknown_cells, &mut patch) {
-                batch.extend_from_slice(&patch);
+                if self.symmetries {
+                    for k in 0..SYMMETRIES {
+                        batch.extend(dihedral(&patch, k));
+                    }
+                } else {
+                    batch.extend_from_slice(&patch);
+                }
                 stats.inserted += 1;
             } else {
                 stats.skipped += 1;
@@ -80,5 +89,60 @@ impl Learner {
         }
         let latents = encoder.encode(&batch)?;
         Ok((stats, latents))
+    }
+}
+
+/// The square's symmetries: four rotations, each also mirrored.
+const SYMMETRIES: usize = 8;
+
+/// Symmetry `k` (0 = identity) of a channel-major patch: every channel plane rotated by
+/// `k % 4` quarter turns, then mirrored across its columns when `k ≥ 4`. Why: the robot
+/// learns a ground from the few windows under it, all seen at the heading it drove;
+/// the same ground at other orientations (a path that bends, grass seen from the
+/// side) is the same ground.
+fn dihedral(patch: &[f32], k: usize) -> impl Iterator<Item = f32> + '_ {
+    let n = PATCH_SIZE;
+    (0..PATCH_LEN).map(move |o| {
+        let (c, row, col) = (o / (n * n), (o / n) % n, o % n);
+        let col = if k >= 4 { n - 1 - col } else { col };
+        let (r, q) = match k % 4 {
+            0 => (row, col),
+            1 => (col, n - 1 - row),
+            2 => (n - 1 - row, n - 1 - col),
+            _ => (n - 1 - col, row),
+        };
+        patch[c * n * n + r * n + q]
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The eight symmetries are distinct for an asymmetric patch, each a permutation of
+    /// every channel's plane, and four quarter turns bring a patch back.
+    #[test]
+    fn the_eight_symmetries_permute_each_plane_and_are_distinct() {
+        let patch: Vec<f32> = (0..PATCH_LEN).map(|i| i as f32).collect();
+        let all: Vec<Vec<f32>> = (0..SYMMETRIES)
+            .map(|k| dihedral(&patch, k).collect())
+            .collect();
+        assert_eq!(all[0], patch);
+        for (k, a) in all.iter().enumerate() {
+            for (j, b) in all.iter().enumerate().skip(k + 1) {
+                assert_ne!(a, b, "symmetries {k} and {j}");
+            }
+            let n2 = PATCH_SIZE * PATCH_SIZE;
+            for c in 0..PATCH_LEN / n2 {
+                let mut plane: Vec<f32> = a[c * n2..(c + 1) * n2].to_vec();
+                plane.sort_by(f32::total_cmp);
+                assert_eq!(plane, patch[c * n2..(c + 1) * n2], "channel {c} of {k}");
+            }
+        }
+        let mut turned = patch.clone();
+        for _ in 0..4 {
+            turned = dihedral(&turned, 1).collect();
+        }
+        assert_eq!(turned, patch);
     }
 }

@@ -13,6 +13,7 @@ pub mod changes;
 pub mod config;
 pub mod counts;
 pub mod distance;
+pub mod fill;
 pub mod geometry;
 pub mod kernel;
 pub mod lattice;

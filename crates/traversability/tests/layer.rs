@@ -126,8 +126,25 @@ fn same_layer(a: &GridMap, b: &GridMap) -> bool {
 
 #[test]
 fn incremental_updates_equal_a_full_recompute_bit_for_bit() {
+    // The gap fill on and off, and a bound on the observed cells that binds.
+    for config in [
+        LayerConfig::default(),
+        LayerConfig {
+            fill_reach: 0,
+            ..LayerConfig::default()
+        },
+        LayerConfig {
+            min_observed: 0.8,
+            step: 3,
+            ..LayerConfig::default()
+        },
+    ] {
+        incremental_equals_full(config);
+    }
+}
+
+fn incremental_equals_full(config: LayerConfig) {
     let encoder = VaeEncoder::default_model().unwrap();
-    let config = LayerConfig::default();
     let learner = Learner::new(&config).unwrap();
     let mut experience = model(&encoder);
     let g = GridGeometry::new(0.1, Size::new(100, 70), [0.0, 0.0]).unwrap();
