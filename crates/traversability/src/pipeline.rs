@@ -523,9 +523,6 @@ impl Pipeline {
         let stats = self
             .layer
             .update(self.fuser.map_mut(), &self.model, self.encoder.as_ref())?;
-        if std::env::var_os("TRAV_DEBUG_STATS").is_some() {
-            eprintln!("STATS {stats:?}");
-        }
         self.stats.layer_updates += 1;
         self.apply_veto()?;
         Ok(Some(stats))
