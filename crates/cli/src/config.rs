@@ -180,7 +180,8 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "input_reliability",
         "sensor subscriptions: \"best_effort\" (ROS 2 sensor-data QoS, matches every publisher) or \"reliable\"",
     ),
-    ("node", "occupancy_topic", "nav_msgs/OccupancyGrid for Nav2 (transient local), after every layer update"),
+    ("node", "occupancy_topic", "nav_msgs/OccupancyGrid for Nav2 (transient local), after every layer update: trav's decision, 0 free, 100 lethal, -1 unknown"),
+    ("node", "cost_topic", "the graded cost grid (transient local): 100 below tau, 0-99 above, -1 unknown; for StaticLayer with trinary_costmap: false"),
     ("node", "grid_map_topic", "grid_map_msgs/GridMap with every layer (transient local)"),
     ("node", "grid_map_period", "seconds between two GridMaps (0: every layer update)"),
     ("node", "diagnostics_topic", "diagnostic_msgs/DiagnosticArray: model size, latency, drops"),
@@ -389,6 +390,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "learn_symmetries",
         "the learner also inserts each window's rotations and mirror images",
     ),
+
     (
         "traversability",
         "tau",

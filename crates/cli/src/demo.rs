@@ -50,7 +50,8 @@ pub struct Options {
     /// Folder for report.md, report.json, figures and the simulated bags.
     #[arg(long, default_value = "trav-demo")]
     out: PathBuf,
-    /// Also run the VAE method at 0.05 m and 0.20 m cells (the paper's ablation).
+    /// Also run the VAE method at 0.05 m and 0.20 m cells (the paper's ablation) and
+    /// score it against whole pillars (canopies included), on the first seed.
     #[arg(long)]
     ablation: bool,
     /// Simulate at most this many seconds of each drive (a quick look).
@@ -77,7 +78,52 @@ const RESOLUTION: f64 = 0.1;
 /// scripts/tune.sh`): f0.5 road / road + meadow 0.961/0.930 at 0.5,
 /// 0.974/0.964 at 0.75, 0.854/0.968 at 1, 0.529/0.971 at 2.
 const HANDCRAFTED_EPSILON: f32 = 0.75;
-const ABLATION: [f64; 2] = [0.05, 0.2];
+/// The ablation's runs of the VAE method: (cell size, ground-truth clearance): the
+/// paper's cell sizes, and the truth from whole pillars (canopies included).
+const ABLATION: [(f64, f64); 3] = [(0.05, 2.0), (0.2, 2.0), (0.1, f64::INFINITY)];
+
+/// One ablation run: f0.5 over every observed cell at the end.
+#[derive(Serialize)]
+struct AblationRun {
+    resolution: f64,
+    /// Points above this are left out of the truth's pillars (m); `null`: none are.
+    clearance: Option<f64>,
+    f05_observed: Option<f64>,
+}
+
+/// The VAE method over `bag` at each of [`ABLATION`]'s settings, two at a time.
+fn run_ablation(spec: &WorldSpec, bag: &Path, o: &Options, tau: f32) -> Result<Vec<AblationRun>> {
+    let runs: Vec<Result<AblationRun>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = ABLATION
+            .iter()
+            .map(|&(resolution, clearance)| {
+                scope.spawn(move || -> Result<AblationRun> {
+                    let mut config = config_for(&o.base, spec, resolution, EncoderKind::Vae);
+                    config.evaluation.clearance = clearance;
+                    let truth = ground_truth_from_bag(bag, &truth_options(&config, resolution))?;
+                    let mut evaluator =
+                        Evaluator::new(&truth, tau, config.evaluation.sample_period);
+                    let m = evaluator.add_method(VAE);
+                    run_method(bag, &config, &mut evaluator, m, None)?;
+                    let r = evaluator.results().pop().context("ablation result")?;
+                    Ok(AblationRun {
+                        resolution,
+                        clearance: clearance.is_finite().then_some(clearance),
+                        f05_observed: r.last.as_ref().and_then(|s| s.scores.f05),
+                    })
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(anyhow::anyhow!("an ablation run panicked")))
+            })
+            .collect()
+    });
+    runs.into_iter().collect()
+}
 /// "Near the drive", for the coverage figure (m).
 pub const NEAR_DRIVE: f64 = 12.0;
 
@@ -151,7 +197,7 @@ struct ScenarioResult {
     classes: Vec<String>,
     results: Vec<MethodResult>,
     targets: Vec<TargetCheck>,
-    ablation: Vec<(f64, Option<f64>)>,
+    ablation: Vec<AblationRun>,
     /// Per encoder: the share of the observed cells within [`NEAR_DRIVE`] m of the
     /// drive that the layer judged, at the end.
     coverage_near_drive: Vec<(String, Option<f64>)>,
@@ -293,6 +339,8 @@ struct World {
 struct Simulated {
     name: String,
     description: String,
+    /// The run's index among the scenario's seeds, and the world seed it used.
+    k: u64,
     seed: u64,
     spec: WorldSpec,
     bag: PathBuf,
@@ -321,6 +369,7 @@ fn simulate_scenario(world: &World, k: u64, o: &Options) -> Result<Simulated> {
     Ok(Simulated {
         name: name.clone(),
         description: world.description.clone(),
+        k,
         seed: spec.seed,
         spec,
         bag,
@@ -343,6 +392,7 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
     let Simulated {
         name,
         description,
+        k,
         seed,
         spec,
         bag,
@@ -444,39 +494,12 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
         )?;
     }
 
-    let mut ablation = Vec::new();
-    if o.ablation {
-        eprintln!("{name}: VAE at {ABLATION:?} m cells…");
-        let runs: Vec<Result<(f64, Option<f64>)>> = std::thread::scope(|scope| {
-            let handles: Vec<_> = ABLATION
-                .iter()
-                .map(|&resolution| {
-                    let (spec, bag) = (&spec, &bag);
-                    scope.spawn(move || -> Result<(f64, Option<f64>)> {
-                        let config = config_for(&o.base, spec, resolution, EncoderKind::Vae);
-                        let truth =
-                            ground_truth_from_bag(bag, &truth_options(&config, resolution))?;
-                        let mut evaluator =
-                            Evaluator::new(&truth, tau, config.evaluation.sample_period);
-                        let m = evaluator.add_method(VAE);
-                        run_method(bag, &config, &mut evaluator, m, None)?;
-                        let r = evaluator.results().pop().context("ablation result")?;
-                        Ok((resolution, r.last.as_ref().and_then(|s| s.scores.f05)))
-                    })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| {
-                    h.join()
-                        .unwrap_or_else(|_| Err(anyhow::anyhow!("an ablation run panicked")))
-                })
-                .collect()
-        });
-        for r in runs {
-            ablation.push(r?);
-        }
-    }
+    let ablation = if o.ablation && k == 0 {
+        eprintln!("{name}: the VAE at other cell sizes and on whole pillars…");
+        run_ablation(&spec, &bag, o, tau)?
+    } else {
+        Vec::new()
+    };
     let vae_result = &results[vae];
     let targets = targets_for(&name, vae_result.checkpoints.len())
         .into_iter()
@@ -676,36 +699,47 @@ fn report(scenarios: &[ScenarioRuns], o: &Options, seconds: f64) -> String {
         }
     }
     if o.ablation {
-        md.push_str("\n## Cell-size ablation (VAE, f0.5 at the end, mean over scenarios)\n\n| cell size (m) | mean f0.5 | scenarios |\n|---:|---:|---|\n");
-        let mut rows: Vec<(f64, Vec<f64>)> = vec![(RESOLUTION, Vec::new())];
-        for r in ABLATION {
-            rows.push((r, Vec::new()));
-        }
-        for s in scenarios.iter().filter_map(|s| s.runs.first()) {
-            if let Some(v) = vae_value(s) {
-                rows[0].1.push(v);
-            }
-            for (r, v) in &s.ablation {
-                if let (Some(row), Some(v)) = (rows.iter_mut().find(|x| x.0 == *r), v) {
-                    row.1.push(*v);
-                }
-            }
-        }
-        rows.sort_by(|a, b| a.0.total_cmp(&b.0));
-        for (r, values) in rows {
-            let mean = values.iter().sum::<f64>() / values.len().max(1) as f64;
-            md.push_str(&format!(
-                "| {r:.2} | {} | {} |\n",
-                if values.is_empty() {
-                    "–".into()
-                } else {
-                    format!("{mean:.3}")
-                },
-                values.len()
-            ));
-        }
+        ablation_table(&mut md, scenarios);
     }
     md
+}
+
+/// The ablation (first seed of each scenario): the VAE's f0.5 at the end at each
+/// cell size, and with the truth from whole pillars, mean over the scenarios.
+fn ablation_table(md: &mut String, scenarios: &[ScenarioRuns]) {
+    md.push_str("\n## Ablation (VAE, f0.5 over every observed cell at the end, first seed, mean over scenarios)\n\n| cell size (m) | ground truth | mean f0.5 | scenarios |\n|---:|---|---:|---:|\n");
+    let mut rows: Vec<(f64, Option<f64>, Vec<f64>)> = vec![(RESOLUTION, Some(2.0), Vec::new())];
+    for (r, c) in ABLATION {
+        rows.push((r, c.is_finite().then_some(c), Vec::new()));
+    }
+    for s in scenarios.iter().filter_map(|s| s.runs.first()) {
+        if let Some(v) = vae_value(s) {
+            rows[0].2.push(v);
+        }
+        for a in &s.ablation {
+            let row = rows
+                .iter_mut()
+                .find(|x| x.0 == a.resolution && x.1 == a.clearance);
+            if let (Some(row), Some(v)) = (row, a.f05_observed) {
+                row.2.push(v);
+            }
+        }
+    }
+    for (r, c, values) in rows {
+        let mean = values.iter().sum::<f64>() / values.len().max(1) as f64;
+        md.push_str(&format!(
+            "| {r:.2} | {} | {} | {} |\n",
+            c.map_or("whole pillars".into(), |c| format!(
+                "points ≤ {c} m above ground"
+            )),
+            if values.is_empty() {
+                "–".into()
+            } else {
+                format!("{mean:.3}")
+            },
+            values.len()
+        ));
+    }
 }
 
 /// The worlds to run: the user's files (`--world`), else the built-in scenarios.

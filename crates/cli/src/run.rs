@@ -10,6 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use trav_gridmap::{ColorMap, GridMap};
 use trav_rosbag::mcap_bag::{BagReader, BagWriter, Durability};
 use trav_rosbag::msg::{GridMapMsg, OccupancyGrid};
+use trav_traversability::nav2::{cost_grid, decision_grid};
 use trav_traversability::TRAVERSABILITY;
 
 use crate::config::TravConfig;
@@ -39,10 +40,16 @@ pub struct Options {
 const PNG_LAYERS: &str = "traversability.png";
 /// The output bag's topics.
 pub const TOPIC_GRID_MAP: &str = "/traversability/grid_map";
+/// trav's decision for Nav2: 0 free, 100 lethal, −1 unknown ([`trav_traversability::nav2`]).
 pub const TOPIC_OCCUPANCY: &str = "/traversability/occupancy";
+/// The graded cost grid, for Nav2's StaticLayer with `trinary_costmap: false`.
+pub const TOPIC_COST: &str = "/traversability/cost";
 
-/// Writes the traversability layer as a Nav2 map_server map: `map.pgm` (trinary:
-/// traversable 254, not 0, unknown 205) and `map.yaml`.
+/// Writes trav's decision as a Nav2 map_server map: `map.pgm` (traversable 254,
+/// not 0, unknown 205) and `map.yaml` in trinary mode. map_server reads a pixel p as
+/// occupancy 1 − p/255 (negate 0): 0.004 is below free_thresh 0.1 (free), 1 above
+/// occupied_thresh 0.65 (occupied), 0.196 between the two (unknown), with margins
+/// either side.
 fn write_nav2_map(map: &GridMap, tau: f32, dir: &Path) -> Result<()> {
     let layer = map.layer(TRAVERSABILITY)?;
     let size = map.size();
@@ -62,7 +69,7 @@ fn write_nav2_map(map: &GridMap, tau: f32, dir: &Path) -> Result<()> {
     std::fs::write(dir.join("map.pgm"), pgm).context("cannot write map.pgm")?;
     let o = map.geometry().origin();
     let yaml = format!(
-        "image: map.pgm\nmode: trinary\nresolution: {}\norigin: [{}, {}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+        "image: map.pgm\nmode: trinary\nresolution: {}\norigin: [{}, {}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.1\n",
         map.resolution(),
         o[0],
         o[1]
@@ -74,24 +81,29 @@ fn write_nav2_map(map: &GridMap, tau: f32, dir: &Path) -> Result<()> {
 /// A message for the output bag, at its log time.
 enum Output {
     Occupancy(u64, OccupancyGrid),
+    Cost(u64, OccupancyGrid),
     GridMap(u64, GridMapMsg),
 }
 
 /// Output messages waiting for the writer (a GridMap of a 40 m map is ≈ 5 MB).
 const WRITE_AHEAD: usize = 4;
 
-/// The maps after a layer update: an OccupancyGrid always, a GridMap when
+/// The maps after a layer update: the decision and cost grids always, a GridMap when
 /// `period_ns` has passed since the last one. They are built from the map here and
 /// serialised, compressed and written on the writer's thread, while this one goes on.
 fn publish(
     out: &std::sync::mpsc::SyncSender<Output>,
     map: &GridMap,
     t: u64,
+    tau: f32,
     last_grid_map: &mut Option<u64>,
     period_ns: u64,
 ) -> Result<()> {
-    let occ = map.to_occupancy_grid_inverted(TRAVERSABILITY, 0.0, 1.0)?;
-    out.send(Output::Occupancy(t, OccupancyGrid::from(&occ)))
+    let decision = decision_grid(map, tau)?;
+    out.send(Output::Occupancy(t, OccupancyGrid::from(&decision)))
+        .map_err(|_| writer_stopped())?;
+    let cost = cost_grid(map, tau)?;
+    out.send(Output::Cost(t, OccupancyGrid::from(&cost)))
         .map_err(|_| writer_stopped())?;
     if last_grid_map.is_none_or(|last| t.saturating_sub(last) >= period_ns) {
         let msg = map.to_grid_map_msg(None)?;
@@ -116,6 +128,7 @@ fn write_outputs(
     for m in messages {
         match m {
             Output::Occupancy(t, msg) => writer.write(TOPIC_OCCUPANCY, t, &msg)?,
+            Output::Cost(t, msg) => writer.write(TOPIC_COST, t, &msg)?,
             Output::GridMap(t, msg) => writer.write(TOPIC_GRID_MAP, t, &msg)?,
         }
     }
@@ -159,6 +172,7 @@ pub fn run(o: Options) -> Result<()> {
     let mut writer = BagWriter::create_with_level(&bag_out, 1)?;
     writer.add_topic::<GridMapMsg>(TOPIC_GRID_MAP, Durability::Volatile)?;
     writer.add_topic::<OccupancyGrid>(TOPIC_OCCUPANCY, Durability::Volatile)?;
+    writer.add_topic::<OccupancyGrid>(TOPIC_COST, Durability::Volatile)?;
     let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) && !o.json {
         ProgressBar::new(1000)
     } else {
@@ -178,7 +192,7 @@ pub fn run(o: Options) -> Result<()> {
         let writing = scope.spawn(move || write_outputs(writer, messages));
         let end = replay(&reader, &inputs, &mut pipeline, &bar, &mut |pipeline, t| {
             last_update = Some(t);
-            publish(&out, pipeline.map(), t, &mut last_grid_map, period_ns)
+            publish(&out, pipeline.map(), t, tau, &mut last_grid_map, period_ns)
         });
         let mut end = match end {
             Ok(end) => end,

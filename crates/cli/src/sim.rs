@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use trav_sim::{record, scenario, RecordOptions, WorldSpec, SCENARIOS};
+use trav_sim::{record, scenario, worlds_dir, RecordOptions, WorldSpec, SCENARIOS};
 
 #[derive(clap::Args)]
 pub struct Options {
@@ -49,9 +49,14 @@ pub struct Options {
 
 pub fn run(o: Options) -> Result<()> {
     if o.list {
+        let dir = worlds_dir();
         for (name, what) in SCENARIOS {
             println!("{name:<16} {what}");
         }
+        println!(
+            "\nWorld files: {} (copy one as a start for your own; `trav demo --world FILE`)",
+            dir.join("<name>.toml").display()
+        );
         return Ok(());
     }
     let mut spec: WorldSpec = match (&o.world, &o.scenario) {

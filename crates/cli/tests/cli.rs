@@ -1,5 +1,10 @@
 use std::process::Command;
 
+#[path = "nav2/rules.rs"]
+mod nav2_rules;
+
+use nav2_rules::{MapYaml, StaticLayer, INSCRIBED, LETHAL_OBSTACLE, NO_INFORMATION};
+
 fn trav(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_trav"))
         .args(args)
@@ -75,6 +80,50 @@ fn eval_and_demo_refuse_bad_input_naming_it() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("moon") && err.contains("park"), "{err}");
+    // A world of the user's that names a missing texture or an impossible value is
+    // refused with the file and the field named, before anything is simulated.
+    let dir = std::env::temp_dir().join(format!("trav-cli-worlds-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let worlds = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/worlds");
+    let park = std::fs::read_to_string(worlds.join("park.toml")).unwrap();
+    let park = park.replace(
+        "../textures",
+        &worlds.join("../textures").display().to_string(),
+    );
+    for (name, from, to, needle) in [
+        (
+            "texture.toml",
+            "grass--temp_grass_mod_04.jpg",
+            "no-such.jpg",
+            "material `lawn`: texture",
+        ),
+        (
+            "tile.toml",
+            "tile_size = 3.0",
+            "tile_size = -3.0",
+            "material `lawn`",
+        ),
+        (
+            "speed.toml",
+            "speed = 1.0",
+            "speed = 0.0",
+            "trajectory: speed",
+        ),
+    ] {
+        let file = dir.join(name);
+        std::fs::write(&file, park.replace(from, to)).unwrap();
+        let out = trav(&[
+            "demo",
+            "--world",
+            file.to_str().unwrap(),
+            "--out",
+            dir.join("out").to_str().unwrap(),
+        ]);
+        assert!(!out.status.success(), "{name}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(name) && err.contains(needle), "{name}: {err}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
@@ -464,7 +513,9 @@ fn run_turns_a_recording_into_maps_and_experience() {
     // 81 clouds: updates after clouds 10, 20, …, 80 (a second apart) and a last one for
     // cloud 81, 0.1 s after the eighth: written too, as the final map.
     assert_eq!(count("/traversability/occupancy"), Some(9), "{v}");
+    assert_eq!(count("/traversability/cost"), Some(9), "{v}");
     assert_eq!(count("/traversability/grid_map"), Some(9), "{v}");
+    nav2_reads_the_decision(&out);
 
     // The same recording in rosbag2's sqlite3 storage (the default before Iron) gives
     // the same maps and the same summary.
@@ -569,6 +620,8 @@ fn demo_scores_every_method_and_eval_of_trav_run_agrees() {
         "campus-grass",
         "--duration",
         "6",
+        "--seeds",
+        "2",
         "--out",
         dir.to_str().unwrap(),
     ]);
@@ -580,7 +633,42 @@ fn demo_scores_every_method_and_eval_of_trav_run_agrees() {
     assert!(String::from_utf8_lossy(&demo.stdout).contains("## campus-grass"));
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("report.json")).unwrap()).unwrap();
-    let results = report[0]["results"].as_array().unwrap();
+    // Two seeds: both runs kept, and per checkpoint and method their mean and range.
+    let runs = report[0]["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 2);
+    assert_ne!(runs[0]["seed"], runs[1]["seed"]);
+    let summary = report[0]["summary"].as_array().unwrap();
+    assert!(!summary.is_empty(), "{}", report[0]["summary"]);
+    for cp in summary {
+        for m in cp["methods"].as_array().unwrap() {
+            let f = &m["f05_observed"];
+            assert!(
+                f["min"].as_f64() <= f["mean"].as_f64() && f["mean"].as_f64() <= f["max"].as_f64(),
+                "{m}"
+            );
+            assert_eq!(f["n"], 2, "{m}");
+        }
+    }
+    let results = runs[0]["results"].as_array().unwrap();
+    // The honest scores beside the judged ones and the trivial predictor, per
+    // checkpoint, with the names report.json promises.
+    for r in results {
+        for cp in r["checkpoints"].as_array().unwrap() {
+            for key in [
+                "f05_observed",
+                "f05_judged",
+                "coverage",
+                "negatives_share",
+                "f05_trivial",
+            ] {
+                assert!(cp.get(key).is_some(), "{key} missing in {cp}");
+            }
+            assert!(cp["coverage"].as_f64().unwrap() <= 1.0);
+        }
+        for a in r["adaptation"].as_array().unwrap() {
+            assert!(a.get("time_to_adapt_s").is_some(), "{a}");
+        }
+    }
     let methods: Vec<&str> = results
         .iter()
         .map(|r| r["method"].as_str().unwrap())
@@ -629,7 +717,7 @@ fn demo_scores_every_method_and_eval_of_trav_run_agrees() {
         "eval of trav run's last map vs the demo's VAE"
     );
     // Where the errors lie: the same places in both, adding up to the confusion.
-    let (demo_places, eval_places) = (&report[0]["error_places"][2], &scored["error_places"][0]);
+    let (demo_places, eval_places) = (&runs[0]["error_places"][2], &scored["error_places"][0]);
     assert_eq!(demo_places[0], "VAE");
     assert_eq!(eval_places["method"], "experience");
     let confusion = &results[2]["last"]["scores"]["confusion"];
@@ -656,4 +744,125 @@ fn demo_scores_every_method_and_eval_of_trav_run_agrees() {
         ]
     );
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The last map of `trav run`'s output bag, its decision and cost grids, and its
+/// map_server files, read the way Nav2 reads them in every configuration the docs
+/// give: non-traversable cells lethal, traversable ones below lethal, unknown unknown.
+fn nav2_reads_the_decision(out: &std::path::Path) {
+    use trav_gridmap::convert::GridMapMsgData;
+    use trav_rosbag::mcap_bag::{BagReader, ReadOrder};
+    use trav_rosbag::msg::{GridMapMsg, OccupancyGrid};
+    let reader = BagReader::open(out.join("maps"))
+        .unwrap()
+        .order(ReadOrder::File);
+    let (mut layer, mut decision, mut cost) = (None, None, None);
+    reader
+        .try_for_each::<trav_rosbag::BagError>(None, None, |m| {
+            match m.topic.as_str() {
+                "/traversability/grid_map" => {
+                    let msg = m.decode::<GridMapMsg>()?;
+                    let map = trav_gridmap::GridMap::from_grid_map_msg(&GridMapMsgData::from(&msg))
+                        .unwrap();
+                    layer = Some(map.layer("traversability").unwrap().data().to_vec());
+                }
+                "/traversability/occupancy" => decision = Some(m.decode::<OccupancyGrid>()?.data),
+                "/traversability/cost" => cost = Some(m.decode::<OccupancyGrid>()?.data),
+                _ => {}
+            }
+            Ok(std::ops::ControlFlow::Continue(()))
+        })
+        .unwrap();
+    let (layer, decision, cost) = (layer.unwrap(), decision.unwrap(), cost.unwrap());
+    let tau = 0.5;
+    assert!(layer.iter().any(|t| *t >= tau) && layer.iter().any(|t| *t < tau));
+    // The static layers of the README snippets, and the non-trinary reading of the
+    // decision grid.
+    let snippet = StaticLayer {
+        track_unknown_space: true,
+        ..StaticLayer::default()
+    };
+    let graded = StaticLayer {
+        trinary_costmap: false,
+        ..snippet
+    };
+    for (name, grid, nav2) in [
+        ("decision, defaults", &decision, snippet),
+        ("decision, trinary_costmap false", &decision, graded),
+        ("cost, trinary_costmap false", &cost, graded),
+    ] {
+        for (i, (&t, &v)) in layer.iter().zip(grid.iter()).enumerate() {
+            let c = nav2.cost(v);
+            let ok = if t.is_nan() {
+                c == NO_INFORMATION
+            } else if t < tau {
+                c == LETHAL_OBSTACLE
+            } else {
+                c < INSCRIBED
+            };
+            assert!(
+                ok,
+                "{name}: cell {i}, traversability {t}, value {v}, cost {c}"
+            );
+        }
+    }
+    // map_server loads the saved map as the same decision (PGM rows top = max y).
+    let yaml = MapYaml::parse(&std::fs::read_to_string(out.join("map.yaml")).unwrap());
+    let pgm = std::fs::read(out.join("map.pgm")).unwrap();
+    let pixels = &pgm[pgm.len() - layer.len()..];
+    let (nx, ny) = (400usize, 400usize);
+    for iy in 0..ny {
+        for ix in 0..nx {
+            let loaded = yaml.load(pixels[(ny - 1 - iy) * nx + ix]);
+            assert_eq!(
+                loaded,
+                decision[iy * nx + ix],
+                "map_server cell ({ix}, {iy})"
+            );
+        }
+    }
+}
+
+/// The costmap snippets of the READMEs set what the Nav2 test reads with: the
+/// decision topic, `track_unknown_space: true` (Nav2's default reads unknown as free),
+/// and the cost topic only with `trinary_costmap: false`.
+#[test]
+fn readme_costmap_snippets_read_the_decision() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    for readme in ["README.md", "crates/node/README.md"] {
+        let text = std::fs::read_to_string(root.join(readme)).unwrap();
+        let blocks: Vec<&str> = text
+            .split("```yaml")
+            .skip(1)
+            .filter_map(|b| b.split("```").next())
+            .filter(|b| b.contains("StaticLayer"))
+            .collect();
+        assert!(!blocks.is_empty(), "{readme}: no costmap snippet");
+        for b in blocks {
+            assert!(b.contains("track_unknown_space: true"), "{readme}: {b}");
+            assert!(b.contains("InflationLayer"), "{readme}: {b}");
+            for layer in b.split("plugin: \"nav2_costmap_2d::StaticLayer\"").skip(1) {
+                let layer = layer.split("plugin:").next().unwrap();
+                if layer.contains("/traversability/cost") {
+                    assert!(
+                        layer.contains("trinary_costmap: false"),
+                        "{readme}: {layer}"
+                    );
+                } else {
+                    assert!(
+                        layer.contains("/traversability/occupancy"),
+                        "{readme}: {layer}"
+                    );
+                    assert!(
+                        !layer.contains("trinary_costmap: false"),
+                        "{readme}: {layer}"
+                    );
+                }
+                assert!(
+                    layer.contains("map_subscribe_transient_local: true"),
+                    "{readme}: {layer}"
+                );
+            }
+        }
+    }
 }

@@ -22,8 +22,12 @@ pub struct NodeConfig {
     pub domain_id: u16,
     /// Sensor subscriptions: "best_effort" (ROS 2 sensor-data QoS) or "reliable".
     pub input_reliability: InputReliability,
-    /// `nav_msgs/OccupancyGrid` for Nav2 (transient local), after every layer update.
+    /// `nav_msgs/OccupancyGrid` for Nav2 (transient local), after every layer update:
+    /// trav's decision, 0 free (traversability ≥ τ), 100 lethal, −1 unknown.
     pub occupancy_topic: String,
+    /// The graded cost grid (transient local): 100 below τ, 0–99 above, −1 unknown,
+    /// for Nav2's StaticLayer with `trinary_costmap: false`.
+    pub cost_topic: String,
     /// `grid_map_msgs/GridMap` with every layer (transient local).
     pub grid_map_topic: String,
     /// Seconds between two GridMaps (0: after every layer update).
@@ -63,6 +67,7 @@ impl Default for NodeConfig {
             domain_id: 0,
             input_reliability: InputReliability::BestEffort,
             occupancy_topic: "/traversability/occupancy".into(),
+            cost_topic: "/traversability/cost".into(),
             grid_map_topic: "/traversability/grid_map".into(),
             grid_map_period: 1.0,
             diagnostics_topic: "/diagnostics".into(),
@@ -91,6 +96,7 @@ impl NodeConfig {
         }
         for (key, topic) in [
             ("occupancy_topic", &self.occupancy_topic),
+            ("cost_topic", &self.cost_topic),
             ("grid_map_topic", &self.grid_map_topic),
             ("diagnostics_topic", &self.diagnostics_topic),
             ("control_prefix", &self.control_prefix),

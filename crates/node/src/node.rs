@@ -22,7 +22,8 @@ use trav_rosbag::msg::{
     Bool, DiagnosticArray, DiagnosticStatus, Experience, GridMapMsg, Header, KeyValue,
     OccupancyGrid, RosMessage, StringMsg, Time,
 };
-use trav_traversability::{Pipeline, TRAVERSABILITY};
+use trav_traversability::nav2::{cost_grid, decision_grid};
+use trav_traversability::Pipeline;
 
 use crate::config::{NodeConfig, SensorQueue};
 use crate::grid_map_sender::GridMapSender;
@@ -147,10 +148,11 @@ pub fn run(
             .map_err(|e| NodeError::Dds(format!("cannot start the reception thread: {e}")))?
     };
     log(format!(
-        "domain {}: {} subscriptions, publishing {} and {}",
+        "domain {}: {} subscriptions, publishing {}, {} and {}",
         participant.domain_id(),
         node.subs.len(),
         config.occupancy_topic,
+        config.cost_topic,
         config.grid_map_topic
     ));
     while !stop.load(Ordering::Relaxed) {
@@ -244,6 +246,7 @@ struct Node<'a> {
     readers: Vec<Reader>,
     inbox: Arc<Inbox>,
     occupancy: Option<Writer>,
+    cost: Option<Writer>,
     grid_map: Option<GridMapSender>,
     diagnostics: Option<Writer>,
     fleet: Option<Writer>,
@@ -366,6 +369,11 @@ impl<'a> Node<'a> {
             OccupancyGrid::type_name(),
             qos::latched(1),
         )?;
+        let cost = writer(
+            &config.cost_topic,
+            OccupancyGrid::type_name(),
+            qos::latched(1),
+        )?;
         let grid_map = writer(
             &config.grid_map_topic,
             GridMapMsg::type_name(),
@@ -405,6 +413,7 @@ impl<'a> Node<'a> {
             readers,
             inbox: Arc::new(Inbox::new(keeps, bounds)),
             occupancy: Some(occupancy),
+            cost: Some(cost),
             grid_map: Some(
                 GridMapSender::start(grid_map)
                     .map_err(|e| NodeError::Dds(format!("cannot start the GridMap sender: {e}")))?,
@@ -517,6 +526,7 @@ impl<'a> Node<'a> {
     fn write(&mut self, which: Output, bytes: Vec<u8>) -> bool {
         let writer = match which {
             Output::Occupancy => &self.occupancy,
+            Output::Cost => &self.cost,
             Output::Diagnostics => &self.diagnostics,
             Output::Fleet => &self.fleet,
         };
@@ -533,16 +543,18 @@ impl<'a> Node<'a> {
     /// (or `force`). The latency is measured from the arrival of the last cloud.
     fn publish_maps(&mut self, pipeline: &Pipeline, force: bool, log: &mut dyn FnMut(String)) {
         let map = pipeline.map();
-        let occ = match map.to_occupancy_grid_inverted(TRAVERSABILITY, 0.0, 1.0) {
-            Ok(o) => o,
-            Err(e) => {
-                log(format!("cannot make the OccupancyGrid: {e}"));
+        let tau = pipeline.tau();
+        let (decision, cost) = match (decision_grid(map, tau), cost_grid(map, tau)) {
+            (Ok(d), Ok(c)) => (d, c),
+            (Err(e), _) | (_, Err(e)) => {
+                log(format!("cannot make the OccupancyGrids: {e}"));
                 return;
             }
         };
-        if self.write(Output::Occupancy, OccupancyGrid::from(&occ).encode()) {
+        if self.write(Output::Occupancy, OccupancyGrid::from(&decision).encode()) {
             self.maps_published += 1;
         }
+        self.write(Output::Cost, OccupancyGrid::from(&cost).encode());
         if let Some(t) = self.last_cloud {
             self.latency.record(t.elapsed());
         }
@@ -788,6 +800,7 @@ impl<'a> Node<'a> {
 #[derive(Clone, Copy)]
 enum Output {
     Occupancy,
+    Cost,
     Diagnostics,
     Fleet,
 }

@@ -35,7 +35,7 @@ pub use preview::preview;
 pub use raycast::{Hit, SurfaceRaster};
 pub use record::{record, RecordError, RecordOptions, RecordSummary};
 pub use rig::{LidarChoice, OdometrySpec, SensorsSpec};
-pub use scenarios::{scenario, SCENARIOS};
+pub use scenarios::{scenario, worlds_dir, SCENARIOS};
 pub use scene::Scene;
 pub use shapes::{Area, P2};
 pub use terrain::Terrain;

@@ -367,14 +367,25 @@ impl WorldSpec {
             message,
         })?;
         let base = path.parent().unwrap_or(Path::new("."));
+        let missing = |field: String, file: &Path| WorldError::Invalid {
+            path: what.clone(),
+            message: format!("{field}: no file {}", file.display()),
+        };
         for m in &mut spec.materials {
             if m.texture.is_relative() {
                 m.texture = base.join(&m.texture);
+            }
+            if !m.texture.is_file() {
+                let field = format!("material `{}`: texture", m.name);
+                return Err(missing(field, &m.texture));
             }
         }
         if let Some(r) = &mut spec.terrain.raster {
             if r.file.is_relative() {
                 r.file = base.join(&r.file);
+            }
+            if !r.file.is_file() {
+                return Err(missing("terrain.raster: file".into(), &r.file));
             }
         }
         Ok(spec)

@@ -4,12 +4,20 @@ use serde::{Deserialize, Serialize};
 use trav_encoder::PATCH_SIZE;
 
 /// Algorithm 1 and the learner's shared window rules.
+///
+/// The defaults of `step`, `kernel_sigma`, `fill_reach`, `min_observed` and
+/// `learn_symmetries` were chosen together on the held-out worlds of
+/// `data/worlds/tuning/` (meadow, orchard, quarry: layouts and textures no reported
+/// scenario uses) by `scripts/tune.sh`, as the best mean f0.5 over every observed cell
+/// across their six checkpoints, both encoders; docs/results.md gives the figures.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LayerConfig {
     /// Window side n in cells (the encoders' patch: 16).
     pub window: usize,
-    /// Cells between window positions s (1 ≤ s < n: windows overlap).
+    /// Cells between window positions s (1 ≤ s < n: windows overlap). With the
+    /// kernel's reach of half a window, 4 judges as well as 2 at a quarter of the
+    /// windows.
     pub step: usize,
     /// ε: latent distance at which a window's score reaches 0. The score is
     /// `max(0, 1 − d / ε)` for the distance d to the nearest learned subcluster. The
@@ -22,7 +30,11 @@ pub struct LayerConfig {
     /// larger ε generalises further over a class once it is driven.
     pub epsilon: f32,
     /// Width of the centre-weighted kernel: a Gaussian of σ = `kernel_sigma` · n cells,
-    /// 1 at the window's centre.
+    /// 1 at the window's centre. At 0.42 a window scoring 1 lifts cells to τ = 0.5 up
+    /// to ≈ 8 cells (half a window) from its centre: a window of one ground reaches
+    /// its own edge, not beyond, and cells beside a class boundary are reached by the
+    /// pure windows next to them (at 0.3 the reach is 5.6 cells, leaving a band the
+    /// mixed windows decide).
     pub kernel_sigma: f64,
     /// Largest share of a window's cells that may be unknown after the gaps are filled
     /// (`fill_reach`); they are filled with the mean of the window's known cells (per
@@ -48,13 +60,13 @@ impl Default for LayerConfig {
     fn default() -> Self {
         LayerConfig {
             window: PATCH_SIZE,
-            step: 2,
+            step: 4,
             epsilon: 3.0,
-            kernel_sigma: 0.3,
+            kernel_sigma: 0.42,
             max_unknown: 0.1,
-            fill_reach: 10,
-            min_observed: 0.5,
-            learn_symmetries: true,
+            fill_reach: 16,
+            min_observed: 0.1,
+            learn_symmetries: false,
             tau: 0.5,
         }
     }

@@ -20,6 +20,7 @@ pub mod lattice;
 pub mod layer;
 pub mod learner;
 pub mod merge;
+pub mod nav2;
 pub mod patches;
 pub mod pipeline;
 pub mod reuse;

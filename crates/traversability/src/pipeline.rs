@@ -230,6 +230,11 @@ impl Pipeline {
         self.fuser.map()
     }
 
+    /// τ: the traversability at and above which a cell is traversable.
+    pub fn tau(&self) -> f32 {
+        self.config.layer.tau
+    }
+
     pub fn model(&self) -> &Birch {
         &self.model
     }
