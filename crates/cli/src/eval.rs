@@ -122,7 +122,7 @@ pub fn run(o: Options) -> Result<()> {
     let mut scored = 0usize;
     // The last map scored and its geometric verdict, for where the errors lie.
     let mut last: Option<(u64, GridMap, Vec<f32>)> = None;
-    reader.try_for_each(
+    let report = reader.try_for_each(
         Some(&[TOPIC_GRID_MAP]),
         None,
         |m| -> Result<ControlFlow<()>> {
@@ -142,6 +142,9 @@ pub fn run(o: Options) -> Result<()> {
             Ok(ControlFlow::Continue(()))
         },
     )?;
+    for w in &report.warnings {
+        eprintln!("warning: the maps bag is damaged, later maps are missing: {w}");
+    }
     let results = evaluator.results();
     let mut error_places = Vec::new();
     if let Some((stamp, map, geo)) = &last {

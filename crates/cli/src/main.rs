@@ -32,7 +32,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Simulate the built-in worlds, run every method, evaluate, and write a report.
-    Demo(demo::Options),
+    Demo(Box<demo::Options>),
     /// Record a rosbag2 (MCAP) of a simulated world with ground truth.
     Sim(sim::Options),
     /// Process a rosbag2 recording into maps and a learned experience model.
@@ -107,7 +107,7 @@ enum BenchGroup {
 fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Command::Demo(options) => {
-            demo::run(options)?;
+            demo::run(*options)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Sim(options) => {

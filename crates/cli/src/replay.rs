@@ -230,6 +230,9 @@ pub struct ReplayEnd {
     pub span: Option<(u64, u64)>,
     /// Why it stopped early, if it did: what was learned is still in the pipeline.
     pub failure: Option<anyhow::Error>,
+    /// What the bag reader found wrong with the recording (a damaged chunk, a file cut
+    /// short): the messages after it may be missing, so the maps may be incomplete.
+    pub bag_warnings: Vec<String>,
 }
 
 /// Plays the bag through `pipeline`, calling `on_update(pipeline, log_time)` after every
@@ -294,11 +297,12 @@ pub fn replay(
         drop(rx);
         reading.join()
     });
-    match read {
-        Ok(result) => {
-            result?;
-        }
+    let bag_warnings = match read {
+        Ok(result) => result?.warnings,
         Err(_) => bail!("the bag reader thread panicked"),
+    };
+    for w in &bag_warnings {
+        bar.suspend(|| eprintln!("warning: the recording is damaged: {w}"));
     }
     if failure.is_none() {
         // The recording has ended: clouds still waiting for images are fused, and the
@@ -313,5 +317,9 @@ pub fn replay(
             Err(e) => failure = Some(anyhow::Error::from(e).context("at the end of the recording")),
         }
     }
-    Ok(ReplayEnd { span, failure })
+    Ok(ReplayEnd {
+        span,
+        failure,
+        bag_warnings,
+    })
 }

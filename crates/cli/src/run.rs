@@ -147,7 +147,11 @@ struct Summary {
     subclusters: usize,
     traversable_cells: usize,
     known_cells: usize,
+    /// Every warning: the fusion's and the damage the bag reader found.
     warnings: u64,
+    /// What the bag reader found wrong with the recording: the maps miss what came
+    /// after it.
+    bag_damage: Vec<String>,
     seconds: f64,
     recording_seconds: f64,
 }
@@ -220,6 +224,7 @@ pub fn run(o: Options) -> Result<()> {
         Ok((end, written))
     })?;
     let span = end.span;
+    let bag_damage = end.bag_warnings;
     let mut failure = end.failure;
     bar.finish_and_clear();
     match written {
@@ -250,7 +255,7 @@ pub fn run(o: Options) -> Result<()> {
     let layer = map.layer(TRAVERSABILITY)?;
     let known = layer.data().iter().filter(|v| !v.is_nan()).count();
     let traversable = layer.data().iter().filter(|v| **v >= tau).count();
-    let warnings = pipeline.fuser().diagnostics().total();
+    let warnings = pipeline.fuser().diagnostics().total() + bag_damage.len() as u64;
     let experience = o
         .experience_out
         .clone()
@@ -277,6 +282,7 @@ pub fn run(o: Options) -> Result<()> {
         traversable_cells: traversable,
         known_cells: known,
         warnings,
+        bag_damage,
         seconds: started.elapsed().as_secs_f64(),
         recording_seconds: span.map_or(0.0, |(a, b)| (b - a) as f64 * 1e-9),
     };

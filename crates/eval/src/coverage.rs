@@ -32,7 +32,7 @@ pub fn coverage_near_drive(
 /// where `source` holds; ∞ where none does. Felzenszwalb and Huttenlocher's two
 /// passes of lower envelopes of parabolas, O(cells).
 fn squared_distance_to(nx: usize, layer: &[f32], source: impl Fn(f32) -> bool) -> Vec<f64> {
-    let ny = if nx == 0 { 0 } else { layer.len() / nx };
+    let ny = layer.len().checked_div(nx).unwrap_or(0);
     let mut d: Vec<f64> = layer
         .iter()
         .map(|&v| if source(v) { 0.0 } else { f64::INFINITY })

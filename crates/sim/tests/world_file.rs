@@ -79,12 +79,23 @@ fn a_park_parses_with_defaults_filled_in() {
 
 #[test]
 fn texture_paths_resolve_against_the_world_files_folder() {
-    let dir = std::env::temp_dir().join(format!("trav-world-{}", std::process::id()));
+    // Two levels down, so that the lawn's `../../data/…` stays inside the scratch folder.
+    let root = std::env::temp_dir().join(format!("trav-world-{}", std::process::id()));
+    let dir = root.join("worlds/park");
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("park.toml");
     std::fs::write(&path, PARK).unwrap();
+    // Loading checks that each texture exists: a missing one is named with its material.
+    let missing = WorldSpec::load(&path).unwrap_err().to_string();
+    assert!(missing.contains("material `lawn`: texture"), "{missing}");
+    let lawn = dir.join("../../data/textures/sim/grass--steppe__grass_01.jpg");
+    std::fs::create_dir_all(lawn.parent().unwrap()).unwrap();
+    std::fs::write(&lawn, b"").unwrap();
+    std::fs::write(dir.join("gravel.jpg"), b"").unwrap();
     let w = WorldSpec::load(&path).unwrap();
     assert_eq!(w.materials[1].texture, dir.join("gravel.jpg"));
+    assert_eq!(w.materials[0].texture, lawn);
+    std::fs::remove_dir_all(&root).unwrap();
     assert!(matches!(
         WorldSpec::load(&dir.join("missing.toml")),
         Err(WorldError::Io { .. })
