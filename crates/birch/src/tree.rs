@@ -485,6 +485,7 @@ impl CfTree {
                         "node {id} holds an entry of the wrong dimension or no samples"
                     ));
                 }
+                cf_is_consistent(cf).map_err(|why| format!("node {id}: {why}"))?;
                 match (node.is_leaf, e.child) {
                     (true, None) => leaf_entries += 1,
                     (false, Some(c)) if c < n => stack.push(c),
@@ -508,4 +509,42 @@ impl CfTree {
         }
         Ok(())
     }
+}
+
+/// A clustering feature that a valid model can hold: finite sums, and a squared sum
+/// no smaller than the linear sum allows (‖LS‖² / n ≤ SS, up to rounding), a centroid
+/// equal to LS / n and its kept squared norm. A file whose checksum is right but whose
+/// sums are NaN or ∞ (written by a buggy tool, or by a pipeline fed NaN) would answer
+/// every query with NaN distances and zero the whole map.
+fn cf_is_consistent(cf: &crate::cf::ClusteringFeature) -> Result<(), String> {
+    let finite = cf
+        .linear_sum
+        .iter()
+        .chain(cf.centroid())
+        .all(|v| v.is_finite())
+        && cf.squared_sum.is_finite()
+        && cf.sq_norm.is_finite();
+    if !finite {
+        return Err("a subcluster holds a NaN or infinite sum".into());
+    }
+    let n = cf.n as f64;
+    let ls2: f64 = cf.linear_sum.iter().map(|v| v * v).sum();
+    let slack = |scale: f64| 1e-6 * scale.abs().max(1.0);
+    if cf.squared_sum < ls2 / n - slack(cf.squared_sum) {
+        return Err(format!(
+            "a subcluster's squared sum {} is below ‖linear sum‖² / n = {}: its spread would be negative",
+            cf.squared_sum,
+            ls2 / n
+        ));
+    }
+    let centre_off = cf
+        .linear_sum
+        .iter()
+        .zip(cf.centroid())
+        .any(|(l, c)| (l / n - c).abs() > slack(*c));
+    let c2: f64 = cf.centroid().iter().map(|v| v * v).sum();
+    if centre_off || (cf.sq_norm - c2).abs() > slack(c2) {
+        return Err("a subcluster's centre disagrees with its linear sum".into());
+    }
+    Ok(())
 }

@@ -431,3 +431,41 @@ fn nearest_is_exact_past_the_f32_range() {
         .collect();
     assert_nearest_exact(&m, &queries);
 }
+
+/// A file whose checksum is right but whose sums cannot come from samples (NaN, ∞, a
+/// squared sum below what its linear sum allows) is refused with the reason: loaded, it
+/// would answer every query with NaN and be saved again.
+#[test]
+fn poisoned_files_with_a_valid_checksum_are_refused() {
+    let mut m = Birch::new(2, params(0.3, 3)).unwrap();
+    m.insert(&[3.0, 4.0]).unwrap();
+    let bytes = m.to_bytes();
+    // Replaces the `nth` occurrence of `from` in the payload (the wire order is n,
+    // linear sum, squared sum, centroid, squared norm) and fixes the checksum.
+    let poison = |from: f64, nth: usize, to: f64| -> Vec<u8> {
+        let mut b = bytes.clone();
+        let (from, to) = (from.to_le_bytes(), to.to_le_bytes());
+        let at = (24..b.len() - 8)
+            .filter(|&i| b[i..i + 8] == from)
+            .nth(nth)
+            .expect("the value is in the payload");
+        b[at..at + 8].copy_from_slice(&to);
+        let crc = crc32fast::hash(&b[24..]);
+        b[20..24].copy_from_slice(&crc.to_le_bytes());
+        b
+    };
+    let path = std::path::Path::new("poisoned.birch");
+    assert!(Birch::from_bytes(&bytes, path).is_ok());
+    for (from, nth, to, why) in [
+        (3.0, 0, f64::NAN, "NaN or infinite"),
+        (3.0, 1, f64::INFINITY, "NaN or infinite"),
+        (25.0, 0, 1.0, "squared sum"),
+        (4.0, 1, 40.0, "centre disagrees"),
+        (25.0, 1, 2.0, "centre disagrees"),
+    ] {
+        match Birch::from_bytes(&poison(from, nth, to), path) {
+            Err(BirchError::BadFile { reason, .. }) => assert!(reason.contains(why), "{reason}"),
+            other => panic!("{from} → {to}: {other:?}"),
+        }
+    }
+}

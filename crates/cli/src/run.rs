@@ -149,6 +149,9 @@ struct Summary {
     known_cells: usize,
     /// Every warning: the fusion's and the damage the bag reader found.
     warnings: u64,
+    /// How many inputs were skipped, per "topic: reason" (an unusable transform, a
+    /// cloud without a transform, an unreadable cloud, …).
+    skipped: std::collections::BTreeMap<String, u64>,
     /// What the bag reader found wrong with the recording: the maps miss what came
     /// after it.
     bag_damage: Vec<String>,
@@ -255,7 +258,12 @@ pub fn run(o: Options) -> Result<()> {
     let layer = map.layer(TRAVERSABILITY)?;
     let known = layer.data().iter().filter(|v| !v.is_nan()).count();
     let traversable = layer.data().iter().filter(|v| **v >= tau).count();
-    let warnings = pipeline.fuser().diagnostics().total() + bag_damage.len() as u64;
+    let diagnostics = pipeline.fuser().diagnostics();
+    let warnings = diagnostics.total() + bag_damage.len() as u64;
+    let skipped = diagnostics
+        .counts()
+        .map(|(p, n)| (format!("{}: {}", p.source, p.reason), n))
+        .collect();
     let experience = o
         .experience_out
         .clone()
@@ -282,6 +290,7 @@ pub fn run(o: Options) -> Result<()> {
         traversable_cells: traversable,
         known_cells: known,
         warnings,
+        skipped,
         bag_damage,
         seconds: started.elapsed().as_secs_f64(),
         recording_seconds: span.map_or(0.0, |(a, b)| (b - a) as f64 * 1e-9),

@@ -38,11 +38,47 @@ fn normalize(q: [f64; 4]) -> [f64; 4] {
     }
 }
 
+/// Why a transform read from a message cannot be used. A real localiser or driver
+/// publishes these when it fails (a zero quaternion before it has a fix, NaN after a
+/// division by zero); using them would move every later point.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum BadTransform {
+    #[error("a translation or rotation value is NaN or infinite")]
+    NotFinite,
+    #[error("the rotation quaternion's norm is below {QUATERNION_MIN_NORM}: no rotation can be read from it")]
+    ZeroQuaternion,
+    #[error("the translation is more than {MAX_TRANSLATION_M} m from the frame's origin")]
+    TooFar,
+}
+
+/// Below this norm a quaternion is taken as unset rather than normalised.
+pub const QUATERNION_MIN_NORM: f64 = 1e-6;
+
+/// Farther than this (100 km) no robot's transform is plausible: such a value is a
+/// unit or encoding error, and would put the map's cells beyond `f32` precision.
+pub const MAX_TRANSLATION_M: f64 = 1e5;
+
 impl Isometry {
     pub const IDENTITY: Isometry = Isometry {
         rotation: [0.0, 0.0, 0.0, 1.0],
         translation: [0.0; 3],
     };
+
+    /// From a message's translation and quaternion (x, y, z, w), refused when either
+    /// cannot be a robot's pose (see [`BadTransform`]); the quaternion is normalised.
+    pub fn checked(translation: [f64; 3], rotation: [f64; 4]) -> Result<Self, BadTransform> {
+        if !translation.iter().chain(&rotation).all(|v| v.is_finite()) {
+            return Err(BadTransform::NotFinite);
+        }
+        let norm = rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if norm < QUATERNION_MIN_NORM {
+            return Err(BadTransform::ZeroQuaternion);
+        }
+        if translation.iter().map(|v| v * v).sum::<f64>().sqrt() > MAX_TRANSLATION_M {
+            return Err(BadTransform::TooFar);
+        }
+        Ok(Self::new(translation, rotation))
+    }
 
     /// From a translation and a quaternion (x, y, z, w), normalised (a zero or
     /// non-finite quaternion becomes the identity rotation).

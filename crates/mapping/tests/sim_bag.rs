@@ -90,8 +90,14 @@ fn fused_elevation_matches_the_simulated_terrain() {
         .unwrap()
         .for_each(None, None, |m| {
             match m.topic.as_str() {
-                "/tf" => insert_tf(fuser.tf_mut(), &m.decode::<TfMessage>()?, false),
-                "/tf_static" => insert_tf(fuser.tf_mut(), &m.decode::<TfMessage>()?, true),
+                "/tf" => assert_eq!(
+                    insert_tf(fuser.tf_mut(), &m.decode::<TfMessage>()?, false),
+                    0
+                ),
+                "/tf_static" => assert_eq!(
+                    insert_tf(fuser.tf_mut(), &m.decode::<TfMessage>()?, true),
+                    0
+                ),
                 "/camera/camera_info" => {
                     let info = m.decode::<CameraInfo>()?;
                     fuser.set_camera_info(0, &camera_intrinsics(&info), m.log_time_ns);

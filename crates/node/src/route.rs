@@ -1,6 +1,7 @@
 //! Serialized ROS messages into pipeline frames: the one decoder of every input topic,
 //! shared by `trav run` (messages from a bag) and `trav node` (messages from DDS).
 
+use trav_mapping::transform::{BadTransform, Isometry};
 use trav_rosbag::frames::{
     camera_intrinsics, compressed_image, image, odometry_transform, points, transforms,
 };
@@ -123,6 +124,9 @@ impl Routes {
         if topic == "/tf" || topic == "/tf_static" {
             let msg = TfMessage::decode(m.bytes).map_err(decode_error)?;
             for (parent, child, stamp_ns, transform) in transforms(&msg) {
+                let Some(transform) = usable(pipeline, topic, child, stamp_ns, transform) else {
+                    continue;
+                };
                 if topic == "/tf" {
                     seen(stamp_ns);
                 }
@@ -139,6 +143,9 @@ impl Routes {
         } else if self.odometry.as_deref() == Some(topic) {
             let msg = Odometry::decode(m.bytes).map_err(decode_error)?;
             let (parent, child, stamp_ns, transform) = odometry_transform(&msg);
+            let Some(transform) = usable(pipeline, topic, child, stamp_ns, transform) else {
+                return Ok(false);
+            };
             updated |= pipeline
                 .push(Frame::Transform {
                     parent,
@@ -224,5 +231,30 @@ impl Routes {
                 .is_some();
         }
         Ok(updated)
+    }
+}
+
+/// The transform, or `None` after counting why it was refused (per topic and reason in
+/// the pipeline's diagnostics): an unusable pose must not move the map.
+fn usable(
+    pipeline: &mut Pipeline,
+    topic: &str,
+    child: &str,
+    stamp_ns: u64,
+    transform: Result<Isometry, BadTransform>,
+) -> Option<Isometry> {
+    match transform {
+        Ok(t) => Some(t),
+        Err(e) => {
+            let reason = match e {
+                BadTransform::NotFinite => "transform not finite",
+                BadTransform::ZeroQuaternion => "zero quaternion",
+                BadTransform::TooFar => "implausible translation",
+            };
+            pipeline
+                .diagnostics_mut()
+                .warn(topic, reason, stamp_ns, || format!("{child}: {e}; skipped"));
+            None
+        }
     }
 }

@@ -95,3 +95,95 @@ fn p_with_odometry(topic: Option<&str>) -> (Routes, Pipeline) {
     routes.odometry = topic.map(str::to_owned);
     (routes, pipeline())
 }
+
+#[test]
+fn unusable_transforms_are_counted_per_topic_and_reason_and_not_used() {
+    use trav_rosbag::msg::{
+        Header, Odometry, Quaternion, TfMessage, Time, Transform, TransformStamped, Vector3,
+    };
+    let stamp = Time::from_nanos(1_000_000_000);
+    let stamped = |child: &str, translation: Vector3, rotation: Quaternion| TransformStamped {
+        header: Header {
+            stamp,
+            frame_id: "odom".into(),
+        },
+        child_frame_id: child.into(),
+        transform: Transform {
+            translation,
+            rotation,
+        },
+    };
+    let origin = Vector3::default();
+    let tf = TfMessage {
+        transforms: vec![
+            stamped(
+                "nan",
+                origin,
+                Quaternion {
+                    x: f64::NAN,
+                    ..Quaternion::default()
+                },
+            ),
+            stamped(
+                "zero",
+                origin,
+                Quaternion {
+                    w: 0.0,
+                    ..Quaternion::default()
+                },
+            ),
+            stamped(
+                "far",
+                Vector3 {
+                    x: 1e12,
+                    y: 0.0,
+                    z: 0.0,
+                },
+                Quaternion::default(),
+            ),
+            stamped("good", origin, Quaternion::default()),
+        ],
+    };
+    let mut odom = Odometry {
+        header: Header {
+            stamp,
+            frame_id: "odom".into(),
+        },
+        child_frame_id: "base_link".into(),
+        ..Odometry::default()
+    };
+    odom.pose.pose.position.z = f64::INFINITY;
+    let (routes, mut p) = p_with_odometry(Some("/odom"));
+    for (topic, type_name, bytes) in [
+        ("/tf", "tf2_msgs/msg/TFMessage", tf.encode()),
+        ("/odom", "nav_msgs/msg/Odometry", odom.encode()),
+    ] {
+        let m = Message {
+            topic,
+            type_name,
+            bytes: &bytes,
+            time_ns: None,
+        };
+        routes.push(m, &mut p).unwrap();
+    }
+    let at = |child: &str| p.fuser().tf().lookup("odom", child, 1_000_000_000).is_ok();
+    assert!(at("good"));
+    for child in ["nan", "zero", "far", "base_link"] {
+        assert!(!at(child), "{child} was used");
+    }
+    let counts: Vec<(String, &str, u64)> = p
+        .fuser()
+        .diagnostics()
+        .counts()
+        .map(|(problem, n)| (problem.source.clone(), problem.reason, n))
+        .collect();
+    assert_eq!(
+        counts,
+        [
+            ("/odom".to_string(), "transform not finite", 1),
+            ("/tf".to_string(), "implausible translation", 1),
+            ("/tf".to_string(), "transform not finite", 1),
+            ("/tf".to_string(), "zero quaternion", 1),
+        ]
+    );
+}

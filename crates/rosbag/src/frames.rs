@@ -4,42 +4,52 @@
 
 use trav_mapping::camera::{CameraIntrinsics, Roi};
 use trav_mapping::image::{Image as MapImage, ImageError};
-use trav_mapping::transform::{Isometry, TfBuffer};
+use trav_mapping::transform::{BadTransform, Isometry, TfBuffer};
 
 use crate::msg::{CameraInfo, CompressedImage, Image, Odometry, PointCloud2, TfMessage};
 use crate::pointcloud::CloudError;
 
 /// One transform of a TF message in plain types: parent, child, stamp (ns) and the
-/// transform taking child-frame points to the parent frame.
-pub fn transforms(msg: &TfMessage) -> impl Iterator<Item = (&str, &str, u64, Isometry)> {
+/// transform taking child-frame points to the parent frame, or why it cannot be used
+/// (NaN, a zero quaternion, an implausible translation).
+pub type StampedTransform<'a> = (&'a str, &'a str, u64, Result<Isometry, BadTransform>);
+
+/// Every transform of a TF message.
+pub fn transforms(msg: &TfMessage) -> impl Iterator<Item = StampedTransform<'_>> {
     msg.transforms.iter().map(|t| {
         let (v, q) = (&t.transform.translation, &t.transform.rotation);
         (
             t.header.frame_id.as_str(),
             t.child_frame_id.as_str(),
             t.header.stamp.to_nanos(),
-            Isometry::new([v.x, v.y, v.z], [q.x, q.y, q.z, q.w]),
+            Isometry::checked([v.x, v.y, v.z], [q.x, q.y, q.z, q.w]),
         )
     })
 }
 
 /// The transform an odometry message states: `header.frame_id` → `child_frame_id` at
 /// its stamp (what a robot without an odometry TF broadcaster would have published).
-pub fn odometry_transform(msg: &Odometry) -> (&str, &str, u64, Isometry) {
+pub fn odometry_transform(msg: &Odometry) -> StampedTransform<'_> {
     let (p, q) = (&msg.pose.pose.position, &msg.pose.pose.orientation);
     (
         msg.header.frame_id.as_str(),
         msg.child_frame_id.as_str(),
         msg.header.stamp.to_nanos(),
-        Isometry::new([p.x, p.y, p.z], [q.x, q.y, q.z, q.w]),
+        Isometry::checked([p.x, p.y, p.z], [q.x, q.y, q.z, q.w]),
     )
 }
 
-/// Every transform of a `/tf` (or, with `is_static`, `/tf_static`) message.
-pub fn insert_tf(buffer: &mut TfBuffer, msg: &TfMessage, is_static: bool) {
+/// Every usable transform of a `/tf` (or, with `is_static`, `/tf_static`) message;
+/// how many were refused as unusable.
+pub fn insert_tf(buffer: &mut TfBuffer, msg: &TfMessage, is_static: bool) -> usize {
+    let mut refused = 0;
     for (parent, child, stamp, iso) in transforms(msg) {
-        buffer.insert(parent, child, stamp, iso, is_static);
+        match iso {
+            Ok(iso) => buffer.insert(parent, child, stamp, iso, is_static),
+            Err(_) => refused += 1,
+        }
     }
+    refused
 }
 
 pub fn camera_intrinsics(info: &CameraInfo) -> CameraIntrinsics {

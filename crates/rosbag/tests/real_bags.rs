@@ -88,7 +88,7 @@ fn check_nav2(path: &Path) {
                 "/amcl_pose" => {
                     last_amcl = Some((m.log_time_ns, m.decode::<PoseWithCovarianceStamped>()?))
                 }
-                "/tf" => insert_tf(&mut tf, &m.decode::<TfMessage>()?, false),
+                "/tf" => assert_eq!(insert_tf(&mut tf, &m.decode::<TfMessage>()?, false), 0),
                 "/tf_static" => {
                     let s: TfMessage = m.decode()?;
                     assert_eq!(s.transforms.len(), 29);

@@ -117,8 +117,14 @@ fn a_bag_holds_every_stream_and_its_labels_match_the_ground_truth() {
     let mut truth: Option<GridMap> = None;
     for m in &all {
         match m.topic.as_str() {
-            "/tf" => insert_tf(&mut tf, &m.decode::<TfMessage>().unwrap(), false),
-            "/tf_static" => insert_tf(&mut tf, &m.decode::<TfMessage>().unwrap(), true),
+            "/tf" => assert_eq!(
+                insert_tf(&mut tf, &m.decode::<TfMessage>().unwrap(), false),
+                0
+            ),
+            "/tf_static" => assert_eq!(
+                insert_tf(&mut tf, &m.decode::<TfMessage>().unwrap(), true),
+                0
+            ),
             "/sim/ground_truth" => {
                 let msg = m.decode::<GridMapMsg>().unwrap();
                 truth = Some(GridMap::from_grid_map_msg(&GridMapMsgData::from(&msg)).unwrap());
@@ -225,8 +231,14 @@ fn the_camera_frame_in_tf_sees_a_known_point_where_camera_info_says() {
     let mut tf = TfBuffer::new(u64::MAX / 4);
     for m in &all {
         match m.topic.as_str() {
-            "/tf" => insert_tf(&mut tf, &m.decode::<TfMessage>().unwrap(), false),
-            "/tf_static" => insert_tf(&mut tf, &m.decode::<TfMessage>().unwrap(), true),
+            "/tf" => assert_eq!(
+                insert_tf(&mut tf, &m.decode::<TfMessage>().unwrap(), false),
+                0
+            ),
+            "/tf_static" => assert_eq!(
+                insert_tf(&mut tf, &m.decode::<TfMessage>().unwrap(), true),
+                0
+            ),
             _ => {}
         }
     }

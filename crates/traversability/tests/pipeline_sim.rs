@@ -106,7 +106,8 @@ fn the_driven_path_is_traversable_ahead_of_the_robot_and_the_grass_is_not() {
                                 parent,
                                 child,
                                 stamp_ns,
-                                transform,
+                                transform: transform
+                                    .expect("the simulator publishes valid transforms"),
                                 is_static: m.topic == "/tf_static",
                             })
                             .unwrap();
