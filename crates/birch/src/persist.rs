@@ -43,6 +43,46 @@ fn bad(path: &Path, reason: impl Into<String>) -> BirchError {
     }
 }
 
+/// The file a chain of symbolic links ends at (the path itself when it is none, or
+/// when a link is broken: then the link's own target is written).
+fn follow_links(path: &Path) -> PathBuf {
+    let mut at = path.to_path_buf();
+    for _ in 0..40 {
+        let is_link = std::fs::symlink_metadata(&at).is_ok_and(|m| m.file_type().is_symlink());
+        let Some(target) = is_link.then(|| std::fs::read_link(&at).ok()).flatten() else {
+            break;
+        };
+        at = match at.parent() {
+            Some(dir) if target.is_relative() => dir.join(target),
+            _ => target,
+        };
+    }
+    at
+}
+
+/// Removes `prefix<pid>` files of processes that no longer run (a save killed between
+/// create and rename). Where process ids cannot be checked (no `/proc`), none is.
+fn remove_stale_temporaries(dir: &Path, prefix: &str) {
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(pid) = name.to_str().and_then(|n| n.strip_prefix(prefix)) else {
+            continue;
+        };
+        let gone = pid.parse::<u32>().is_ok_and(|pid| {
+            pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists()
+        });
+        if gone {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
+}
+
 impl Birch {
     /// The model as file bytes (header + payload).
     pub fn to_bytes(&self) -> Vec<u8> {
@@ -123,9 +163,11 @@ impl Birch {
         ))
     }
 
-    /// Writes the model atomically (temporary file, fsync, rename).
+    /// Writes the model atomically (temporary file, fsync, rename). A symbolic link is
+    /// written through (its target replaced, the link kept), an existing file keeps its
+    /// permissions, and temporary files that killed saves left behind are removed.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<(), BirchError> {
-        let path = path.as_ref();
+        let path = &follow_links(path.as_ref());
         let io = |action: &'static str, p: &Path| {
             let p = p.to_path_buf();
             move |source| BirchError::Io {
@@ -141,13 +183,16 @@ impl Birch {
         let name = path
             .file_name()
             .ok_or_else(|| bad(path, "the path names no file"))?;
-        let tmp = dir.join(format!(
-            ".{}.tmp-{}",
-            name.to_string_lossy(),
-            std::process::id()
-        ));
+        let prefix = format!(".{}.tmp-", name.to_string_lossy());
+        remove_stale_temporaries(&dir, &prefix);
+        let tmp = dir.join(format!("{prefix}{}", std::process::id()));
+        let permissions = std::fs::metadata(path).ok().map(|m| m.permissions());
         let result = (|| {
             let mut f = std::fs::File::create(&tmp).map_err(io("create", &tmp))?;
+            if let Some(p) = permissions {
+                f.set_permissions(p)
+                    .map_err(io("keep the permissions of", path))?;
+            }
             f.write_all(&self.to_bytes()).map_err(io("write", &tmp))?;
             f.sync_all().map_err(io("sync", &tmp))?;
             std::fs::rename(&tmp, path).map_err(io("rename into place", path))?;

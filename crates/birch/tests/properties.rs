@@ -469,3 +469,35 @@ fn poisoned_files_with_a_valid_checksum_are_refused() {
         }
     }
 }
+
+/// Saving onto a symbolic link replaces the file it points to and keeps the link; an
+/// existing file keeps its permissions; a temporary file a killed save left is removed.
+#[cfg(unix)]
+#[test]
+fn saves_write_through_links_keep_permissions_and_clear_stale_temporaries() {
+    use std::os::unix::fs::{symlink, PermissionsExt};
+    let dir = temp_path("links");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(dir.join("store")).unwrap();
+    let target = dir.join("store/experience.birch");
+    let link = dir.join("experience.birch");
+    let mut m = Birch::new(2, params(0.3, 3)).unwrap();
+    m.insert(&[1.0, 2.0]).unwrap();
+    m.save(&target).unwrap();
+    std::fs::set_permissions(&target, std::fs::Permissions::from_mode(0o600)).unwrap();
+    symlink("store/experience.birch", &link).unwrap();
+    // A process id that cannot be running (above Linux's pid_max).
+    let stale = dir.join("store/.experience.birch.tmp-4294967295");
+    std::fs::write(&stale, b"half a model").unwrap();
+    m.insert(&[5.0, 5.0]).unwrap();
+    m.save(&link).unwrap();
+    assert!(std::fs::symlink_metadata(&link)
+        .unwrap()
+        .file_type()
+        .is_symlink());
+    assert_eq!(Birch::load(&target).unwrap(), m);
+    let mode = std::fs::metadata(&target).unwrap().permissions().mode();
+    assert_eq!(mode & 0o777, 0o600);
+    assert!(!stale.exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use trav_eval::report::{adaptation_table, checkpoint_table, error_places_table, final_table};
-use trav_eval::{ground_truth_from_bag, DrivenGate, Evaluator, TruthOptions};
+use trav_eval::{ground_truth_from_bag, DrivenGate, Evaluator, GroundTruth, TruthOptions};
 use trav_gridmap::convert::GridMapMsgData;
 use trav_gridmap::GridMap;
 use trav_mapping::elevation::ELEVATION;
@@ -65,6 +65,64 @@ pub fn truth_options(config: &TravConfig, resolution: f64) -> TruthOptions {
 pub fn observed(map: &GridMap) -> Result<&[f32]> {
     Ok(map.layer(ELEVATION)?.data())
 }
+
+/// Slack on the recording's span: a map is stamped with the cloud that led to it.
+const SPAN_SLACK_NS: u64 = 2_000_000_000;
+
+/// Refuses a map that cannot come from the recording the truth was built from (maps
+/// of another world or another drive would score as if every answer were wrong).
+fn belongs_to(map: &GridMap, stamp_ns: u64, truth: &GroundTruth) -> Result<()> {
+    let (first, last) = truth.span_ns;
+    if stamp_ns + SPAN_SLACK_NS < first || stamp_ns > last.saturating_add(SPAN_SLACK_NS) {
+        bail!(
+            "a map stamped {:.1} s lies outside the recording ({:.1}–{:.1} s)",
+            stamp_ns as f64 * 1e-9,
+            first as f64 * 1e-9,
+            last as f64 * 1e-9
+        );
+    }
+    let (a, b) = (map.geometry(), truth.pillars.geometry());
+    let overlap = (0..2).all(|k| {
+        let lo = a.origin()[k].max(b.origin()[k]);
+        let hi = (a.origin()[k] + a.length()[k]).min(b.origin()[k] + b.length()[k]);
+        hi > lo
+    });
+    if !overlap {
+        bail!(
+            "the map ({:?} + {:?} m) does not overlap the world ({:?} + {:?} m)",
+            a.origin(),
+            a.length(),
+            b.origin(),
+            b.length()
+        );
+    }
+    // The maps were fused from the recording's own clouds, whose labelled points make
+    // the truth: nearly every cell a map observed has a label. Another drive's maps
+    // observed cells this recording never saw.
+    let observed = observed(map)?;
+    let (mut seen, mut labelled) = (0usize, 0usize);
+    for (i, v) in observed.iter().enumerate() {
+        if v.is_nan() {
+            continue;
+        }
+        seen += 1;
+        let index = trav_gridmap::Index::new(i % a.size().nx, i / a.size().nx);
+        labelled += truth
+            .pillars
+            .cell_at(a.cell_center(index))
+            .is_some_and(|c| truth.pillars.classes(c) != 0) as usize;
+    }
+    if seen > 0 && (labelled as f64) < MIN_LABELLED_SHARE * seen as f64 {
+        bail!(
+            "only {labelled} of the {seen} cells a map stamped {:.1} s observed were seen by the recording's LiDAR",
+            stamp_ns as f64 * 1e-9
+        );
+    }
+    Ok(())
+}
+
+/// Least share of a map's observed cells that the recording's labelled LiDAR saw.
+const MIN_LABELLED_SHARE: f64 = 0.5;
 
 /// "Near" for [`trav_eval::ErrorPlaces`]: half a window, so that a window centred on
 /// the cell reaches the edge or the boundary.
@@ -129,6 +187,9 @@ pub fn run(o: Options) -> Result<()> {
             let msg = m.decode::<GridMapMsg>()?;
             let map = GridMap::from_grid_map_msg(&GridMapMsgData::from(&msg))
                 .with_context(|| format!("{TOPIC_GRID_MAP} at {} ns", m.log_time_ns))?;
+            belongs_to(&map, m.log_time_ns, &truth).with_context(|| {
+                format!("{} do not belong to {}", maps.display(), o.bag.display())
+            })?;
             let layer = map
                 .layer(TRAVERSABILITY)
                 .with_context(|| format!("{TOPIC_GRID_MAP} at {} ns", m.log_time_ns))?;

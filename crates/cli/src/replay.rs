@@ -137,6 +137,31 @@ pub fn resolve_topics(bag: &Path, reader: &BagReader, config: &mut TravConfig) -
             bag.display()
         );
     }
+    // A configured camera the bag lacks would leave every cell colourless: nothing
+    // could be judged, and the run would end "successfully" with an empty layer.
+    for camera in &config.fusion.cameras {
+        let image = has(&camera.name, "sensor_msgs/msg/Image")
+            || has(&camera.name, "sensor_msgs/msg/CompressedImage");
+        let info = info_topic(&camera.name);
+        let missing = match (image, has(&info, "sensor_msgs/msg/CameraInfo")) {
+            (true, true) => continue,
+            (false, _) => format!(
+                "no sensor_msgs/Image or CompressedImage topic `{}`",
+                camera.name
+            ),
+            (true, false) => format!("no sensor_msgs/CameraInfo topic `{info}`"),
+        };
+        bail!(
+            "{}: [fusion] cameras names `{}`, but the bag has {missing} (the bag has: {})",
+            bag.display(),
+            camera.name,
+            topics
+                .iter()
+                .map(|t| format!("{} [{}]", t.name, t.type_name))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
     if config.topics.learning == LearningGate::Teleop
         && !has(&config.topics.teleop, "std_msgs/msg/Bool")
     {

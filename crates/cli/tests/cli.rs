@@ -607,6 +607,43 @@ fn run_turns_a_recording_into_maps_and_experience() {
         "{}",
         String::from_utf8_lossy(&e.stderr)
     );
+    // Maps of another drive are refused, not scored as if every answer were wrong.
+    let other = dir.join("other-bag");
+    trav_ok(&[
+        "sim",
+        "--scenario",
+        "park",
+        "--duration",
+        "3",
+        "--out",
+        other.to_str().unwrap(),
+    ]);
+    let e = trav(&[
+        "eval",
+        other.to_str().unwrap(),
+        "--maps",
+        out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&e.stderr);
+    assert!(
+        !e.status.success() && err.contains("do not belong"),
+        "{err}"
+    );
+    // A camera the bag does not have would colour nothing: refused, naming it.
+    std::fs::write(&cfg, "[fusion]\ncameras = [{ name = \"/front/image\" }]\n").unwrap();
+    let e = trav(&[
+        "run",
+        bag.to_str().unwrap(),
+        "--out",
+        dir.join("z").to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&e.stderr);
+    assert!(
+        !e.status.success() && err.contains("`/front/image`"),
+        "{err}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 

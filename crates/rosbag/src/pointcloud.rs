@@ -54,6 +54,7 @@ impl PointCloud2 {
                 ));
             }
         }
+        let mut extents = Vec::with_capacity(self.fields.len());
         for f in &self.fields {
             let Some(size) = PointField::datatype_size(f.datatype) else {
                 return bad(format!(
@@ -66,6 +67,19 @@ impl PointCloud2 {
                 return bad(format!(
                     "field `{}` ends at byte {end}, beyond point_step {ps}",
                     f.name
+                ));
+            }
+            extents.push((f.offset as usize, end, f.name.as_str()));
+        }
+        // Two fields over part of each other's bytes (a driver's wrong datatype, say
+        // FLOAT64 for a FLOAT32 y) read garbage; two over exactly the same bytes are an
+        // alias and read the same value.
+        extents.sort_unstable();
+        for pair in extents.windows(2) {
+            let ((first, end, a), (start, last, b)) = (pair[0], pair[1]);
+            if start < end && (first, end) != (start, last) {
+                return bad(format!(
+                    "fields `{a}` and `{b}` overlap (`{a}` ends at byte {end}, `{b}` starts at {start})"
                 ));
             }
         }

@@ -86,6 +86,13 @@ fn organised_big_endian_clouds_with_padding_and_nan() {
         .unwrap_err()
         .to_string()
         .contains("beyond point_step"));
+    // y (at 4) read as FLOAT64 runs over z: refused. (y and z at one offset with one
+    // type, as above, are an alias.)
+    let mut bad = cloud.clone();
+    bad.fields[1].datatype = PointField::FLOAT64;
+    bad.fields[2].offset = 8;
+    let err = bad.view().unwrap_err().to_string();
+    assert!(err.contains("`y` and `z` overlap"), "{err}");
     let mut bad = cloud;
     bad.fields[0].datatype = 42;
     assert!(bad
