@@ -23,7 +23,7 @@ pub struct Options {
     /// Configuration file (TOML; `trav config --print-defaults`).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Output folder (created; files in it are replaced).
+    /// Output folder (created; what a run writes replaces the same files there only once the run is complete: a failed run leaves it as it was).
     #[arg(long, default_value = "trav-run")]
     out: PathBuf,
     /// Start from this experience file instead of an empty model.
@@ -160,6 +160,75 @@ struct Summary {
 }
 
 pub fn run(o: Options) -> Result<()> {
+    // Written aside and moved into place only when complete: a run that fails leaves
+    // the previous output in `--out` as it was.
+    let stage = beside(&o.out, "partial");
+    let _ = std::fs::remove_dir_all(&stage);
+    let produced = produce(&o, &stage);
+    match produced {
+        Ok(None) => move_into(&stage, &o.out),
+        Ok(Some(failure)) => {
+            let kept = beside(&o.out, "stopped");
+            let _ = std::fs::remove_dir_all(&kept);
+            std::fs::rename(&stage, &kept)
+                .with_context(|| format!("cannot keep the partial output in {}", kept.display()))?;
+            Err(failure.context(format!(
+                "stopped early; {} is as it was, the maps and the experience so far are in {}",
+                o.out.display(),
+                kept.display()
+            )))
+        }
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&stage);
+            Err(e)
+        }
+    }
+}
+
+/// A folder beside `out` (same filesystem, so that renames are atomic):
+/// `.NAME.KIND-PID` for a staging folder, `NAME.stopped` for a kept partial output.
+fn beside(out: &Path, kind: &str) -> PathBuf {
+    let name = out.file_name().map_or_else(
+        || "trav-run".to_owned(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    let parent = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    match kind {
+        "partial" => parent.join(format!(".{name}.{kind}-{}", std::process::id())),
+        _ => parent.join(format!("{name}.{kind}")),
+    }
+}
+
+/// Moves every entry of `stage` into `out`, replacing what is there under the same
+/// names (files of `out` this run did not write stay), then removes `stage`.
+fn move_into(stage: &Path, out: &Path) -> Result<()> {
+    if !out.exists() {
+        return std::fs::rename(stage, out)
+            .with_context(|| format!("cannot move the output into {}", out.display()));
+    }
+    for entry in std::fs::read_dir(stage)? {
+        let entry = entry?;
+        let target = out.join(entry.file_name());
+        if target.is_dir() && !target.is_symlink() {
+            std::fs::remove_dir_all(&target)
+        } else if target.exists() || target.is_symlink() {
+            std::fs::remove_file(&target)
+        } else {
+            Ok(())
+        }
+        .with_context(|| format!("cannot replace {}", target.display()))?;
+        std::fs::rename(entry.path(), &target)
+            .with_context(|| format!("cannot move the output into {}", target.display()))?;
+    }
+    std::fs::remove_dir(stage).with_context(|| format!("cannot remove {}", stage.display()))
+}
+
+/// Everything a run writes, into `dir`; the soft failure (a run that stopped early
+/// with what it had learned) is returned, not raised, so that its output is kept.
+fn produce(o: &Options, dir: &Path) -> Result<Option<anyhow::Error>> {
     let started = std::time::Instant::now();
     let mut config = match &o.config {
         Some(path) => TravConfig::load(path)?,
@@ -168,13 +237,8 @@ pub fn run(o: Options) -> Result<()> {
     let reader = BagReader::open(&o.bag)?;
     let mut inputs = resolve_topics(&o.bag, &reader, &mut config)?;
     let mut pipeline = build_pipeline(&config, o.experience_in.as_deref(), &mut inputs)?;
-    std::fs::create_dir_all(&o.out)
-        .with_context(|| format!("cannot create {}", o.out.display()))?;
-    let bag_out = o.out.join("maps");
-    if bag_out.exists() {
-        std::fs::remove_dir_all(&bag_out)
-            .with_context(|| format!("cannot replace {}", bag_out.display()))?;
-    }
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let bag_out = dir.join("maps");
     // zstd's fastest level: the maps are written while the recording is processed.
     let mut writer = BagWriter::create_with_level(&bag_out, 1)?;
     writer.add_topic::<GridMapMsg>(TOPIC_GRID_MAP, Durability::Volatile)?;
@@ -241,20 +305,20 @@ pub fn run(o: Options) -> Result<()> {
     let map = pipeline.map();
     let stats = pipeline.stats();
     map.save_layer_png(
-        o.out.join(PNG_LAYERS),
+        dir.join(PNG_LAYERS),
         TRAVERSABILITY,
         ColorMap::RedYellowGreen,
         Some((0.0, 1.0)),
     )?;
-    map.save_color_png(o.out.join("colour.png"), ["r", "g", "b"])?;
+    map.save_color_png(dir.join("colour.png"), ["r", "g", "b"])?;
     // An all-unknown elevation layer has no range to colour: no picture then.
     let _ = map.save_layer_png(
-        o.out.join("elevation.png"),
+        dir.join("elevation.png"),
         "elevation",
         ColorMap::Viridis,
         None,
     );
-    write_nav2_map(map, tau, &o.out)?;
+    write_nav2_map(map, tau, dir)?;
     let layer = map.layer(TRAVERSABILITY)?;
     let known = layer.data().iter().filter(|v| !v.is_nan()).count();
     let traversable = layer.data().iter().filter(|v| **v >= tau).count();
@@ -267,16 +331,13 @@ pub fn run(o: Options) -> Result<()> {
     let experience = o
         .experience_out
         .clone()
-        .unwrap_or_else(|| o.out.join("experience.birch"));
+        .unwrap_or_else(|| dir.join("experience.birch"));
     let model = pipeline.into_model();
     model
         .save(&experience)
         .with_context(|| format!("cannot save experience {}", experience.display()))?;
-    if let Some(e) = failure {
-        return Err(e.context(format!(
-            "stopped early; the maps and the experience so far are saved in {}",
-            o.out.display()
-        )));
+    if failure.is_some() {
+        return Ok(failure);
     }
     let summary = Summary {
         bag: o.bag.clone(),
@@ -296,7 +357,7 @@ pub fn run(o: Options) -> Result<()> {
         recording_seconds: span.map_or(0.0, |(a, b)| (b - a) as f64 * 1e-9),
     };
     std::fs::write(
-        o.out.join("summary.json"),
+        dir.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,
     )?;
     if o.json {
@@ -318,5 +379,5 @@ pub fn run(o: Options) -> Result<()> {
             o.out.display()
         )?;
     }
-    Ok(())
+    Ok(None)
 }

@@ -629,13 +629,16 @@ fn run_turns_a_recording_into_maps_and_experience() {
         !e.status.success() && err.contains("do not belong"),
         "{err}"
     );
-    // A camera the bag does not have would colour nothing: refused, naming it.
+    // A camera the bag does not have would colour nothing: refused, naming it; the
+    // failed run leaves the earlier output in its folder as it was.
     std::fs::write(&cfg, "[fusion]\ncameras = [{ name = \"/front/image\" }]\n").unwrap();
+    let before = std::fs::read(out.join("summary.json")).unwrap();
+    let maps_before = std::fs::read_dir(out.join("maps")).unwrap().count();
     let e = trav(&[
         "run",
         bag.to_str().unwrap(),
         "--out",
-        dir.join("z").to_str().unwrap(),
+        out.to_str().unwrap(),
         "--config",
         cfg.to_str().unwrap(),
     ]);
@@ -644,6 +647,22 @@ fn run_turns_a_recording_into_maps_and_experience() {
         !e.status.success() && err.contains("`/front/image`"),
         "{err}"
     );
+    assert_eq!(std::fs::read(out.join("summary.json")).unwrap(), before);
+    assert_eq!(
+        std::fs::read_dir(out.join("maps")).unwrap().count(),
+        maps_before
+    );
+    let staged = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .file_name()
+                .to_string_lossy()
+                .contains(".partial-")
+        })
+        .count();
+    assert_eq!(staged, 0, "no staging folder is left behind");
     std::fs::remove_dir_all(&dir).ok();
 }
 
