@@ -562,6 +562,16 @@ impl WorldSpec {
         }
         if let Some(t) = &self.trajectory {
             crate::trajectory::Trajectory::new(t)?;
+            // Outside the extent there is no ground: the LiDAR would record nothing.
+            let outside = t.waypoints.iter().position(|p| {
+                !(e.min[0]..=e.max[0]).contains(&p[0]) || !(e.min[1]..=e.max[1]).contains(&p[1])
+            });
+            if let Some(i) = outside {
+                return Err(format!(
+                    "trajectory: waypoint {i} {:?} lies outside the extent ({:?} to {:?})",
+                    t.waypoints[i], e.min, e.max
+                ));
+            }
         }
         let r = &self.robot;
         if !(r.length > 0.0 && r.width > 0.0 && r.base_height >= 0.0) {

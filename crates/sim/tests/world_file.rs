@@ -129,6 +129,10 @@ fn impossible_worlds_name_what_is_wrong() {
         (PARK.replace("density = 0.5", "density = -3.0"), "density"),
         (PARK.replace("speed = 1.5", "speed = 0.0"), "speed"),
         (
+            PARK.replace("[38.0, 15.0]", "[38.0, 150.0]"),
+            "waypoint 1 [38.0, 150.0] lies outside the extent",
+        ),
+        (
             PARK.replace("name = \"tiny-park\"", "name = \"x\"\ncolour = 3"),
             "unknown field",
         ),
