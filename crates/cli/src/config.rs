@@ -25,6 +25,41 @@ pub struct TravConfig {
     pub safety: SafetyConfig,
     pub evaluation: EvaluationConfig,
     pub node: NodeConfig,
+    pub limits: LimitsConfig,
+}
+
+/// What a run may plan to use, checked before anything is allocated.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LimitsConfig {
+    /// Most memory the map may take (MiB); 0: half of the machine's memory.
+    pub max_memory_mib: u64,
+}
+
+/// Memory a map takes per cell, all layers and the layer's caches included. A run's
+/// peak resident memory grew by ≈ 300 B per cell of `[map]` between 40 m and 120 m or
+/// 200 m maps (`/usr/bin/time trav run` of 10 s of park), and by ≈ 420 B per cell at
+/// 1 km; the estimate takes the larger.
+pub const MAP_BYTES_PER_CELL: u64 = 420;
+
+impl LimitsConfig {
+    /// The limit in bytes: the configured one, or half of `MemTotal`; `None` where
+    /// neither is known.
+    pub fn max_bytes(&self) -> Option<u64> {
+        if self.max_memory_mib > 0 {
+            return Some(self.max_memory_mib << 20);
+        }
+        let meminfo = std::fs::read_to_string("/proc/meminfo").ok()?;
+        let kib: u64 = meminfo
+            .lines()
+            .find_map(|l| l.strip_prefix("MemTotal:"))?
+            .trim()
+            .trim_end_matches("kB")
+            .trim()
+            .parse()
+            .ok()?;
+        Some(kib * 1024 / 2)
+    }
 }
 
 /// The optional geometric safety veto on the learned layer.
@@ -325,6 +360,11 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "[[start, end], …] seconds after the first message during which the robot learns (learning = \"spans\")",
     ),
     (
+        "limits",
+        "max_memory_mib",
+        "most memory the map may take (MiB), checked before anything is allocated; 0: half of the machine's memory",
+    ),
+    (
         "safety",
         "veto",
         "true: cells beyond the [geometric] limits are never traversable (off: comparable with the paper)",
@@ -486,6 +526,10 @@ const SECTION_DOCS: &[(&str, &str)] = &[
         "evaluation",
         "How `trav eval` / `trav demo` score maps against a simulated ground truth.",
     ),
+    (
+        "limits",
+        "What a run may plan to use: refused with the estimate before it allocates.",
+    ),
 ];
 
 impl TravConfig {
@@ -545,6 +589,19 @@ impl TravConfig {
                 self.traversability.window
             );
         }
+        let planned = (cells[0] as u64)
+            .saturating_mul(cells[1] as u64)
+            .saturating_mul(MAP_BYTES_PER_CELL);
+        if let Some(limit) = self.limits.max_bytes().filter(|l| planned > *l) {
+            bail!(
+                "[map] a {}×{}-cell map needs about {} MiB ({MAP_BYTES_PER_CELL} B per cell), more than the {} MiB allowed: \
+                 lower [map] length or raise resolution, or raise [limits] max_memory_mib",
+                cells[0],
+                cells[1],
+                planned >> 20,
+                limit >> 20
+            );
+        }
         Ok(())
     }
 
@@ -600,6 +657,20 @@ mod tests {
         assert!(err.contains("resolutoin"), "{err}");
         let err = TravConfig::parse("[mapp]\n").unwrap_err().to_string();
         assert!(err.contains("mapp"), "{err}");
+        // A 1 km map: 10⁸ cells, ≈ 40 GB. Refused with the estimate and the keys.
+        let err = TravConfig::parse(
+            "[map]\nlength = [1000.0, 1000.0]\n[limits]\nmax_memory_mib = 8192\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("40054 MiB") && err.contains("8192 MiB") && err.contains("max_memory_mib"),
+            "{err}"
+        );
+        assert!(TravConfig::parse(
+            "[map]\nlength = [100.0, 100.0]\n[limits]\nmax_memory_mib = 8192\n"
+        )
+        .is_ok());
         let err = TravConfig::parse("[map]\nresolution = -0.1\n")
             .unwrap_err()
             .to_string();
