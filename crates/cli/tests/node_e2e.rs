@@ -352,3 +352,34 @@ fn one_robots_drive_teaches_the_fleet_and_control_topics_work() {
     assert_eq!(on_shutdown.samples_seen(), sb["samples"].as_u64().unwrap());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A replay slowed to a crawl still ends within a second of SIGTERM (it used to sleep
+/// until the next message was due).
+#[test]
+#[ignore = "needs net.core.rmem_max ≥ 4 MiB: scripts/test.sh runs it"]
+fn play_ends_within_a_second_of_sigterm() {
+    let dir = scratch("play-term");
+    let bag = park_drive(&dir, "1");
+    let domain = domain(1);
+    let mut play = Running::spawn(
+        Command::new(TRAV)
+            .args(["play", bag.to_str().unwrap(), "--domain", &domain])
+            .args(["--rate", "1e-9", "--wait", "0"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped()),
+    );
+    std::thread::sleep(Duration::from_secs(2));
+    let term = Command::new("kill")
+        .args(["-TERM", &play.pid().to_string()])
+        .status()
+        .expect("kill -TERM");
+    assert!(term.success());
+    let asked = Instant::now();
+    play.wait(Duration::from_secs(5));
+    assert!(
+        asked.elapsed() < Duration::from_secs(1),
+        "ended {:?} after SIGTERM",
+        asked.elapsed()
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

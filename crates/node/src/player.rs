@@ -67,6 +67,9 @@ pub struct PlaySummary {
 
 type Writer = DataWriter<RawCdr, RawCdrAdapter>;
 
+/// How often a replay waiting for a message's time checks whether it must stop.
+const STOP_POLL: Duration = Duration::from_millis(100);
+
 /// Publishes `reader`'s bag; stops early when `stop` is set.
 pub fn play(
     reader: &BagReader,
@@ -164,7 +167,15 @@ pub fn play(
             let due = start + Duration::from_secs_f64((t - t0) as f64 * 1e-9 / options.rate);
             let now = Instant::now();
             if due > now {
-                std::thread::sleep(due - now);
+                // In slices: SIGINT or SIGTERM must end even a very slow replay at once.
+                while Instant::now() < due && !stop.load(Ordering::Relaxed) {
+                    std::thread::sleep(
+                        due.saturating_duration_since(Instant::now()).min(STOP_POLL),
+                    );
+                }
+                if stop.load(Ordering::Relaxed) {
+                    return Ok(ControlFlow::Break(()));
+                }
             } else {
                 summary.max_lag_ms = summary.max_lag_ms.max((now - due).as_secs_f64() * 1e3);
             }
