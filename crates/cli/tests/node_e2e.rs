@@ -130,10 +130,14 @@ fn write_config(dir: &Path, name: &str, node: &str) -> PathBuf {
 }
 
 fn last_occupancy(maps: &Path) -> OccupancyGrid {
+    last_grid(maps, "/traversability/occupancy")
+}
+
+fn last_grid(maps: &Path, topic: &str) -> OccupancyGrid {
     let reader = BagReader::open(maps).unwrap();
     let mut last = None;
     reader
-        .for_each(Some(&["/traversability/occupancy"]), None, |m| {
+        .for_each(Some(&[topic]), None, |m| {
             last = Some(m.decode::<OccupancyGrid>()?);
             Ok(())
         })
@@ -211,19 +215,26 @@ fn node_over_dds_publishes_what_trav_run_computes() {
     let run: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
     let expected = last_occupancy(&dir.join("run/maps"));
 
+    let expected_cost = last_grid(&dir.join("run/maps"), "/traversability/cost");
+
     let d = domain(0);
     let grid_file = dir.join("occupancy.json");
-    let mut listener = Running::spawn(
-        Command::new(python())
-            .args([
-                &peer("occupancy_listener.py"),
-                &d,
-                "/traversability/occupancy",
-                grid_file.to_str().unwrap(),
-                "180",
-            ])
-            .stderr(Stdio::piped()),
-    );
+    let cost_file = dir.join("cost.json");
+    let listen = |topic: &str, file: &Path| {
+        Running::spawn(
+            Command::new(python())
+                .args([
+                    &peer("occupancy_listener.py"),
+                    &d,
+                    topic,
+                    file.to_str().unwrap(),
+                    "180",
+                ])
+                .stderr(Stdio::piped()),
+        )
+    };
+    let mut listener = listen("/traversability/occupancy", &grid_file);
+    let mut cost_listener = listen("/traversability/cost", &cost_file);
     let experience = dir.join("experience.birch");
     let node = Running::spawn(&mut node_cmd(&config, &d, &experience));
     play(&bag, &d);
@@ -288,8 +299,28 @@ fn node_over_dds_publishes_what_trav_run_computes() {
     let differ = data.iter().zip(&want).filter(|(a, b)| a != b).count();
     assert_eq!(data.len(), want.len());
     assert_eq!(differ, 0, "{differ} cells differ from trav run's map");
-    // …and a map worth comparing: known cells, some free, some not.
-    assert!(want.iter().any(|&v| (0..20).contains(&v)) && want.iter().any(|&v| v > 80));
+    // …and a map worth comparing, holding trav's decision only: free, lethal, unknown.
+    assert!(want.contains(&0) && want.contains(&100));
+    assert!(want.iter().all(|v| [0, 100, -1].contains(v)));
+
+    // The graded cost grid arrives as trav run wrote it too.
+    std::fs::write(dir.join("cost.json.stop"), "").unwrap();
+    let heard = cost_listener.wait(Duration::from_secs(30));
+    assert!(
+        heard.status.success(),
+        "the cost listener failed: {}",
+        String::from_utf8_lossy(&heard.stderr)
+    );
+    let got: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&cost_file).expect("a cost grid arrived")).unwrap();
+    let data: Vec<i64> = got["data"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_i64().unwrap())
+        .collect();
+    let want: Vec<i64> = expected_cost.data.iter().map(|&v| i64::from(v)).collect();
+    assert_eq!(data, want, "the cost grid differs from trav run's");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
