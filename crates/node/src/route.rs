@@ -212,12 +212,8 @@ impl Routes {
             let pts = match points(&cloud) {
                 Ok(p) => p,
                 Err(e) => {
-                    pipeline.diagnostics_mut().warn(
-                        topic,
-                        "unreadable cloud",
-                        time_or(cloud.header.stamp.to_nanos()),
-                        || e.to_string(),
-                    );
+                    let stamp = time_or(cloud.header.stamp.to_nanos());
+                    pipeline.skip_unreadable_cloud(topic, stamp, e.to_string());
                     return Ok(false);
                 }
             };

@@ -187,3 +187,36 @@ fn unusable_transforms_are_counted_per_topic_and_reason_and_not_used() {
         ]
     );
 }
+
+#[test]
+fn clouds_with_a_broken_layout_are_counted_as_skipped() {
+    use trav_rosbag::msg::{Header, PointField};
+    use trav_rosbag::pointcloud::build_cloud;
+    let f32_ = PointField::FLOAT32;
+    let mut cloud = build_cloud(
+        Header::default(),
+        &[("x", f32_), ("y", f32_), ("z", f32_)],
+        &[1.0, 2.0, 3.0],
+    )
+    .unwrap();
+    // y read as FLOAT64 runs over z.
+    cloud.fields[1].datatype = PointField::FLOAT64;
+    let mut routes = Routes::for_learning(LearningGate::Always, "/teleop", "/joy", 0);
+    routes.clouds = vec!["/points".into()];
+    let mut p = pipeline();
+    let bytes = cloud.encode();
+    let m = Message {
+        topic: "/points",
+        type_name: "sensor_msgs/msg/PointCloud2",
+        bytes: &bytes,
+        time_ns: None,
+    };
+    assert!(!routes.push(m, &mut p).unwrap());
+    assert_eq!((p.stats().clouds, p.stats().clouds_skipped), (0, 1));
+    let counts: Vec<_> = p.fuser().diagnostics().counts().collect();
+    assert_eq!(counts.len(), 1);
+    assert_eq!(
+        (counts[0].0.source.as_str(), counts[0].0.reason, counts[0].1),
+        ("/points", "unreadable cloud", 1)
+    );
+}

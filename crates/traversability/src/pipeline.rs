@@ -305,6 +305,15 @@ impl Pipeline {
         self.fuser.diagnostics_mut()
     }
 
+    /// Counts a cloud an adapter could not read (a broken layout) as skipped, beside
+    /// the ones the fusion skips, and warns of it under `source`.
+    pub fn skip_unreadable_cloud(&mut self, source: &str, stamp_ns: u64, why: String) {
+        self.stats.clouds_skipped += 1;
+        self.fuser
+            .diagnostics_mut()
+            .warn(source, "unreadable cloud", stamp_ns, || why);
+    }
+
     pub fn fuser(&self) -> &Fuser {
         &self.fuser
     }
