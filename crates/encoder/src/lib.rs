@@ -1,4 +1,4 @@
-//! Patch encoders: turn 4-channel 16×16 sub-maps into feature vectors (DESIGN.md, step 2).
+//! Patch encoders: turn 4-channel 16×16 sub-maps into feature vectors (docs/architecture.md, step 2).
 //!
 //! # The patch contract
 //! A patch is `PATCH_LEN` = 4 × 16 × 16 `f32`, channel-major (the layout of
@@ -12,7 +12,7 @@
 //! cell, or ±Inf) encodes to a row of NaN: it is never silently turned into a
 //! plausible-looking vector, and the rest of the batch is unaffected. Filling a few
 //! unknown cells before encoding is the caller's policy (the traversability layer does
-//! it, DESIGN.md step 4).
+//! it, docs/architecture.md step 4).
 //!
 //! # Encoders
 //! - [`VaeEncoder`]: the encoder half of a small VAE (3 convolutions, kernel 4, stride 2,

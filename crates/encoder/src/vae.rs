@@ -1,6 +1,6 @@
 //! VAE encoder inference: folded batch norm, im2col + GEMM, rayon over fixed chunks.
 //!
-//! Why hand-written: the encoder runs on every window of every map update (DESIGN.md
+//! Why hand-written: the encoder runs on every window of every map update (docs/architecture.md
 //! step 4), so it is the system's hot loop. Folding batch norm into the convolutions
 //! and running each layer as one GEMM over a chunk of patches (NHWC activations, so
 //! the output of one layer *is* the next layer's input without a transpose) beats

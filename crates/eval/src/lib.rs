@@ -1,4 +1,4 @@
-//! The paper's evaluation in map space (DESIGN.md step 6): a ground truth of labelled
+//! The paper's evaluation in map space (docs/architecture.md step 6): a ground truth of labelled
 //! LiDAR pillars whose traversable classes are those the robot has driven so far,
 //! precision / recall / f0.5 / f1 / IoU over the cells both maps observe, at every
 //! change of the driven set and over time, and the time a new class takes to be learned.

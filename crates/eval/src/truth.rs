@@ -1,4 +1,4 @@
-//! The ground truth of DESIGN.md step 6, in map space: which classes each cell's vertical
+//! The ground truth of docs/architecture.md step 6, in map space: which classes each cell's vertical
 //! pillar of labelled LiDAR points holds, and which ground classes the robot has driven
 //! so far. A cell is traversable when it holds points, none of an obstacle class, and
 //! every ground class in it has been driven: mixed cells are conservatively not.

@@ -1,4 +1,4 @@
-//! LiDAR + camera fusion into trav's multi-layer grid map (DESIGN.md, step 1), the way
+//! LiDAR + camera fusion into trav's multi-layer grid map (docs/architecture.md, step 1), the way
 //! elevation_mapping users expect it, fast on a CPU.
 //!
 //! * [`transform`]: rigid transforms and a TF buffer (static and dynamic, interpolated).

@@ -59,7 +59,7 @@ impl Scene {
                         let ground = self.ground.ground_height(c);
                         // The centre, and the cell's point nearest the part's axis:
                         // a cell the part touches is an obstacle cell (mixed cells
-                        // are conservative, DESIGN.md step 6).
+                        // are conservative, docs/architecture.md step 6).
                         let h = geometry.resolution() / 2.0;
                         let a = part.axis_point(c);
                         let near = [

@@ -63,7 +63,7 @@ pub struct Extent {
 pub struct ClassSpec {
     pub name: String,
     /// Obstacles (trunks, rocks, walls, water) make a cell non-traversable whatever
-    /// the robot has driven (DESIGN.md step 6).
+    /// the robot has driven (docs/architecture.md step 6).
     #[serde(default)]
     pub obstacle: bool,
     /// Colour of the class in pictures, `[r, g, b]` 0–255.
