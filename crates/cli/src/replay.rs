@@ -110,7 +110,16 @@ pub fn fill_open_inputs(config: &mut TravConfig, topics: &[(String, String)]) {
 /// PointCloud2; the configured cameras, or every image topic with a sibling
 /// CameraInfo (both written into `config`). Fails naming what is missing.
 pub fn resolve_topics(bag: &Path, reader: &BagReader, config: &mut TravConfig) -> Result<Inputs> {
-    let (topics, _) = reader.topics()?;
+    let (topics, report) = reader.topics()?;
+    // A damaged bag's missing topics are a consequence: name the damage first.
+    let damage = if report.warnings.is_empty() {
+        String::new()
+    } else {
+        format!(
+            "the bag is damaged ({}), so what follows it is missing: ",
+            report.warnings.join("; ")
+        )
+    };
     let has = |name: &str, ty: &str| topics.iter().any(|t| t.name == name && t.type_name == ty);
     let pairs: Vec<(String, String)> = topics
         .iter()
@@ -121,7 +130,7 @@ pub fn resolve_topics(bag: &Path, reader: &BagReader, config: &mut TravConfig) -
     for c in &clouds {
         if !has(c, "sensor_msgs/msg/PointCloud2") {
             bail!(
-                "{}: no PointCloud2 topic `{c}` (the bag has: {})",
+                "{}: {damage}no PointCloud2 topic `{c}` (the bag has: {})",
                 bag.display(),
                 topics
                     .iter()
@@ -133,7 +142,7 @@ pub fn resolve_topics(bag: &Path, reader: &BagReader, config: &mut TravConfig) -
     }
     if clouds.is_empty() {
         bail!(
-            "{}: the bag has no PointCloud2 topic to fuse",
+            "{}: {damage}the bag has no PointCloud2 topic to fuse",
             bag.display()
         );
     }

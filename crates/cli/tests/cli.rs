@@ -593,6 +593,31 @@ fn run_turns_a_recording_into_maps_and_experience() {
         "{}",
         String::from_utf8_lossy(&e.stderr)
     );
+    // A bag cut short before its first cloud: the error names the damage first.
+    let cut = dir.join("cut-bag");
+    std::fs::create_dir_all(&cut).unwrap();
+    for entry in std::fs::read_dir(&bag).unwrap() {
+        let path = entry.unwrap().path();
+        let to = cut.join(path.file_name().unwrap());
+        std::fs::copy(&path, &to).unwrap();
+        if path.extension().is_some_and(|e| e == "mcap") {
+            let bytes = std::fs::read(&to).unwrap();
+            std::fs::write(&to, &bytes[..2000]).unwrap();
+        }
+    }
+    let e = trav(&[
+        "run",
+        cut.to_str().unwrap(),
+        "--out",
+        dir.join("cut-out").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&e.stderr);
+    assert!(!e.status.success(), "{err}");
+    let (damage, missing) = (err.find("damaged"), err.find("PointCloud2"));
+    assert!(
+        damage.is_some() && missing.is_some() && damage < missing,
+        "{err}"
+    );
     let cfg = dir.join("bad.toml");
     std::fs::write(&cfg, "[traversability]\nstep = 20\n").unwrap();
     let e = trav(&[
