@@ -2,6 +2,7 @@
 //! per checkpoint and method as the mean and range of each figure.
 
 use serde::Serialize;
+use trav_eval::report::table_head;
 use trav_eval::{Checkpoint, MethodResult};
 
 /// Mean and range of one figure over the seeds that have it.
@@ -151,15 +152,12 @@ pub fn summary_table(summary: &[CheckpointSummary]) -> String {
     let Some(first) = summary.first() else {
         return String::new();
     };
-    let mut out = String::from("| checkpoint: classes driven | not traversable |");
-    for m in &first.methods {
-        out.push_str(&format!(" {} |", m.method));
-    }
-    out.push_str(" all traversable |\n|---|---:|");
-    for _ in 0..=first.methods.len() {
-        out.push_str("---:|");
-    }
-    out.push('\n');
+    let mut out = table_head(
+        ["checkpoint: classes driven", "not traversable"]
+            .into_iter()
+            .chain(first.methods.iter().map(|m| m.method.as_str()))
+            .chain(["all traversable"]),
+    );
     for cp in summary {
         let share = cp.negatives_share.map_or("–".into(), |s| {
             format!(
@@ -190,15 +188,7 @@ pub fn adaptation_summary_table(rows: &[AdaptationSummary]) -> String {
             classes.push(&r.class);
         }
     }
-    let mut out = String::from("| class |");
-    for m in &methods {
-        out.push_str(&format!(" {m} |"));
-    }
-    out.push_str("\n|---|");
-    for _ in &methods {
-        out.push_str("---:|");
-    }
-    out.push('\n');
+    let mut out = table_head(std::iter::once("class").chain(methods.iter().copied()));
     for c in classes {
         out.push_str(&format!("| {c} |"));
         for m in &methods {

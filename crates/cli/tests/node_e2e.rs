@@ -173,6 +173,42 @@ fn play(bag: &Path, domain: &str) {
     ]);
 }
 
+/// Stops a Cyclone DDS listener (`occupancy_listener.py`) and reads the newest grid it
+/// wrote to `file`; `node_log` goes with a failure.
+fn newest_heard(listener: &mut Running, file: &Path, node_log: &str) -> serde_json::Value {
+    let mut stop = file.as_os_str().to_owned();
+    stop.push(".stop");
+    std::fs::write(stop, "").unwrap();
+    let heard = listener.wait(Duration::from_secs(30));
+    assert!(
+        heard.status.success(),
+        "the Cyclone DDS listener of {} failed: {}",
+        file.display(),
+        String::from_utf8_lossy(&heard.stderr)
+    );
+    let got = std::fs::read(file).unwrap_or_else(|e| {
+        panic!(
+            "the listener got no grid ({e}); it said:\n{}\nthe node:\n{node_log}",
+            String::from_utf8_lossy(&heard.stderr)
+        )
+    });
+    serde_json::from_slice(&got).unwrap()
+}
+
+/// A grid's cells as the listener wrote them.
+fn heard_cells(grid: &serde_json::Value) -> Vec<i64> {
+    grid["data"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_i64().unwrap())
+        .collect()
+}
+
+fn cells(grid: &OccupancyGrid) -> Vec<i64> {
+    grid.data.iter().map(|&v| i64::from(v)).collect()
+}
+
 fn summary(out: &Output) -> serde_json::Value {
     assert!(
         out.status.success(),
@@ -266,21 +302,7 @@ fn node_over_dds_publishes_what_trav_run_computes() {
     assert_eq!(saved.len() as u64, s["subclusters"].as_u64().unwrap());
 
     // The independent subscriber's newest map is trav run's last one, cell for cell.
-    std::fs::write(dir.join("occupancy.json.stop"), "").unwrap();
-    let heard = listener.wait(Duration::from_secs(30));
-    assert!(
-        heard.status.success(),
-        "the Cyclone DDS listener failed: {}",
-        String::from_utf8_lossy(&heard.stderr)
-    );
-    let got = std::fs::read(&grid_file).unwrap_or_else(|e| {
-        panic!(
-            "the listener got no map ({e}); it said:\n{}\nthe node:\n{}",
-            String::from_utf8_lossy(&heard.stderr),
-            warnings
-        )
-    });
-    let got: serde_json::Value = serde_json::from_slice(&got).unwrap();
+    let got = newest_heard(&mut listener, &grid_file, &warnings);
     assert_eq!(got["width"], expected.info.width);
     assert_eq!(got["height"], expected.info.height);
     assert_eq!(got["stamp"][0], expected.header.stamp.sec);
@@ -289,13 +311,7 @@ fn node_over_dds_publishes_what_trav_run_computes() {
     let origin = &expected.info.origin.position;
     assert_eq!(got["origin"][0].as_f64().unwrap(), origin.x);
     assert_eq!(got["origin"][1].as_f64().unwrap(), origin.y);
-    let data: Vec<i64> = got["data"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_i64().unwrap())
-        .collect();
-    let want: Vec<i64> = expected.data.iter().map(|&v| i64::from(v)).collect();
+    let (data, want) = (heard_cells(&got), cells(&expected));
     let differ = data.iter().zip(&want).filter(|(a, b)| a != b).count();
     assert_eq!(data.len(), want.len());
     assert_eq!(differ, 0, "{differ} cells differ from trav run's map");
@@ -304,23 +320,12 @@ fn node_over_dds_publishes_what_trav_run_computes() {
     assert!(want.iter().all(|v| [0, 100, -1].contains(v)));
 
     // The graded cost grid arrives as trav run wrote it too.
-    std::fs::write(dir.join("cost.json.stop"), "").unwrap();
-    let heard = cost_listener.wait(Duration::from_secs(30));
-    assert!(
-        heard.status.success(),
-        "the cost listener failed: {}",
-        String::from_utf8_lossy(&heard.stderr)
+    let got = newest_heard(&mut cost_listener, &cost_file, &warnings);
+    assert_eq!(
+        heard_cells(&got),
+        cells(&expected_cost),
+        "the cost grid differs from trav run's"
     );
-    let got: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(&cost_file).expect("a cost grid arrived")).unwrap();
-    let data: Vec<i64> = got["data"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_i64().unwrap())
-        .collect();
-    let want: Vec<i64> = expected_cost.data.iter().map(|&v| i64::from(v)).collect();
-    assert_eq!(data, want, "the cost grid differs from trav run's");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -9,6 +9,18 @@ fn fmt(v: Option<f64>) -> String {
     v.map_or("–".into(), |v| format!("{v:.3}"))
 }
 
+/// A Markdown table's header and alignment rows: the first column is a label (left),
+/// every other one a figure (right-aligned).
+pub fn table_head<S: AsRef<str>>(columns: impl IntoIterator<Item = S>) -> String {
+    let mut names = String::from("|");
+    let mut align = String::from("|");
+    for (i, c) in columns.into_iter().enumerate() {
+        names.push_str(&format!(" {} |", c.as_ref()));
+        align.push_str(if i == 0 { "---|" } else { "---:|" });
+    }
+    format!("{names}\n{align}\n")
+}
+
 /// The f0.5 at each checkpoint, per method, over every observed cell (unjudged cells
 /// count as non-traversable), beside "every observed cell traversable" and the share
 /// of non-traversable cells; a checkpoint with fewer than 10 % of them is marked
@@ -18,24 +30,14 @@ pub fn checkpoint_table(methods: &[MethodResult], targets: &[Option<f64>]) -> St
     let Some(first) = methods.first() else {
         return String::new();
     };
-    let mut out = String::from("| checkpoint: classes driven | t (s) | not trav. |");
-    for m in methods {
-        out.push_str(&format!(" {} |", m.method));
-    }
-    out.push_str(" all traversable |");
     let with_targets = targets.iter().any(Option::is_some);
-    if with_targets {
-        out.push_str(" paper |");
-    }
-    out.push_str("\n|---|---:|---:|");
-    for _ in methods {
-        out.push_str("---:|");
-    }
-    out.push_str("---:|");
-    if with_targets {
-        out.push_str("---:|");
-    }
-    out.push('\n');
+    let mut out = table_head(
+        ["checkpoint: classes driven", "t (s)", "not trav."]
+            .into_iter()
+            .chain(methods.iter().map(|m| m.method.as_str()))
+            .chain(["all traversable"])
+            .chain(with_targets.then_some("paper")),
+    );
     for (row, cp) in first.checkpoints.iter().enumerate() {
         let mut values: Vec<Option<f64>> = methods
             .iter()
@@ -69,15 +71,13 @@ pub fn judged_table(methods: &[MethodResult]) -> String {
     let Some(first) = methods.first() else {
         return String::new();
     };
-    let mut out = String::from("| checkpoint: classes driven |");
-    for m in methods {
-        out.push_str(&format!(" {}: f0.5 judged, coverage |", m.method));
-    }
-    out.push_str("\n|---|");
-    for _ in methods {
-        out.push_str("---:|");
-    }
-    out.push('\n');
+    let mut out = table_head(
+        std::iter::once("checkpoint: classes driven".to_string()).chain(
+            methods
+                .iter()
+                .map(|m| format!("{}: f0.5 judged, coverage", m.method)),
+        ),
+    );
     for cp in &first.checkpoints {
         out.push_str(&format!("| {} |", cp.driven.join(" + ")));
         for m in methods {
@@ -172,15 +172,11 @@ pub fn adaptation_table(methods: &[MethodResult]) -> String {
     let Some(first) = methods.first() else {
         return String::new();
     };
-    let mut out = String::from("| class | first driven (s) |");
-    for m in methods {
-        out.push_str(&format!(" {} |", m.method));
-    }
-    out.push_str("\n|---|---:|");
-    for _ in methods {
-        out.push_str("---:|");
-    }
-    out.push('\n');
+    let mut out = table_head(
+        ["class", "first driven (s)"]
+            .into_iter()
+            .chain(methods.iter().map(|m| m.method.as_str())),
+    );
     for (i, a) in first.adaptation.iter().enumerate() {
         out.push_str(&format!("| {} | {:.0} |", a.class, a.first_driven));
         for m in methods {
@@ -204,15 +200,16 @@ pub fn error_places_table(methods: &[(&str, ErrorPlaces)]) -> String {
     let Some((_, first)) = methods.first() else {
         return String::new();
     };
-    let mut out = String::from("| where | traversable cells | not traversable |");
-    for (name, _) in methods {
-        out.push_str(&format!(" {name}: recall, false alarms |"));
-    }
-    out.push_str("\n|---|---:|---:|");
-    for _ in methods {
-        out.push_str("---:|");
-    }
-    out.push('\n');
+    let mut out = table_head(
+        ["where", "traversable cells", "not traversable"]
+            .into_iter()
+            .map(String::from)
+            .chain(
+                methods
+                    .iter()
+                    .map(|(name, _)| format!("{name}: recall, false alarms")),
+            ),
+    );
     for (k, (label, p)) in first.places().into_iter().enumerate() {
         out.push_str(&format!("| {label} | {} | {} |", p.positives, p.negatives));
         for (_, e) in methods {
