@@ -162,13 +162,13 @@ struct Summary {
 pub fn run(o: Options) -> Result<()> {
     // Written aside and moved into place only when complete: a run that fails leaves
     // the previous output in `--out` as it was.
-    let stage = beside(&o.out, "partial");
+    let stage = beside(&o.out, |n| format!(".{n}.partial-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&stage);
     let produced = produce(&o, &stage);
     match produced {
         Ok(None) => move_into(&stage, &o.out),
         Ok(Some(failure)) => {
-            let kept = beside(&o.out, "stopped");
+            let kept = beside(&o.out, |n| format!("{n}.stopped"));
             let _ = std::fs::remove_dir_all(&kept);
             std::fs::rename(&stage, &kept)
                 .with_context(|| format!("cannot keep the partial output in {}", kept.display()))?;
@@ -185,10 +185,10 @@ pub fn run(o: Options) -> Result<()> {
     }
 }
 
-/// A folder beside `out` (same filesystem, so that renames are atomic):
-/// `.NAME.KIND-PID` for a staging folder, `NAME.stopped` for a kept partial output.
-fn beside(out: &Path, kind: &str) -> PathBuf {
-    let name = out.file_name().map_or_else(
+/// The folder named `name(NAME)` beside `out` (same filesystem, so that renames are
+/// atomic), NAME being `out`'s own name.
+fn beside(out: &Path, name: impl FnOnce(&str) -> String) -> PathBuf {
+    let own = out.file_name().map_or_else(
         || "trav-run".to_owned(),
         |n| n.to_string_lossy().into_owned(),
     );
@@ -196,10 +196,7 @@ fn beside(out: &Path, kind: &str) -> PathBuf {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    match kind {
-        "partial" => parent.join(format!(".{name}.{kind}-{}", std::process::id())),
-        _ => parent.join(format!("{name}.{kind}")),
-    }
+    parent.join(name(&own))
 }
 
 /// Moves every entry of `stage` into `out`, replacing what is there under the same
