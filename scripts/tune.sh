@@ -24,16 +24,20 @@ while [ $# -gt 0 ]; do
   "${TRAV_PYTHON:-python3}" - "$work/$name.json" "$name" <<'PY'
 import json, sys
 name = sys.argv[2]
+means = {}
 for s in json.load(open(sys.argv[1])):
     for cp in s["summary"]:
         f = {m["method"]: m["f05_observed"]["mean"] if m["f05_observed"] else float("nan") for m in cp["methods"]}
         trivial = cp["methods"][0]["f05_trivial"]["mean"]
+        for m in ("hand-crafted", "VAE", "invariant VAE"):
+            means.setdefault(m, []).append(f[m])
         print(f"{name:>12} {s['scenario']:>8} {' + '.join(cp['driven']):<22} "
               f"not-trav {100 * cp['negatives_share']['mean']:5.1f} %  geo {f['geometric']:.3f}  "
-              f"hand {f['hand-crafted']:.3f}  VAE {f['VAE']:.3f}  all {trivial:.3f}")
+              f"hand {f['hand-crafted']:.3f}  VAE {f['VAE']:.3f}  invariant {f['invariant VAE']:.3f}  all {trivial:.3f}")
     near = {m: c for m, c in s["runs"][0]["coverage_near_drive"]}
-    adapt = ", ".join(f"{a['class']} {a['time_to_adapt_s']['mean']:.0f} s" if a["time_to_adapt_s"] else f"{a['class']} –"
-                      for a in s["adaptation"] if a["method"] == "VAE")
-    print(f"{name:>12} {s['scenario']:>8} near-drive coverage VAE {100 * (near['VAE'] or 0):.1f} %; VAE adapts: {adapt}")
+    adapt = "; ".join(f"{m}: " + ", ".join(f"{a['class']} {a['time_to_adapt_s']['mean']:.0f} s" if a["time_to_adapt_s"] else f"{a['class']} –"
+                      for a in s["adaptation"] if a["method"] == m) for m in ("hand-crafted", "invariant VAE"))
+    print(f"{name:>12} {s['scenario']:>8} near-drive coverage {100 * (near['invariant VAE'] or 0):.1f} %; adapts {adapt}")
+print(f"{name:>12} mean over the checkpoints: " + ", ".join(f"{m} {sum(v) / len(v):.3f}" for m, v in means.items()))
 PY
 done

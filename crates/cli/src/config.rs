@@ -132,9 +132,10 @@ impl Default for TopicsConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ExperienceConfig {
-    /// "vae" (the shipped weights, or `weights`) or "handcrafted".
+    /// "vae" (the paper's VAE), "invariant" (the same VAE trained to be invariant to
+    /// the view) or "handcrafted".
     pub encoder: EncoderKind,
-    /// VAE weights file; empty: the shipped model.
+    /// VAE weights file for "vae" or "invariant"; empty: the shipped model.
     pub weights: String,
     /// "int8" (default: the quantised engine, AMX where the CPU has it) or "f32".
     pub precision: Precision,
@@ -147,8 +148,24 @@ pub struct ExperienceConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum EncoderKind {
+    /// The paper's patch VAE (reconstruction + KL).
     Vae,
+    /// The same VAE architecture trained also to give two views of one ground the
+    /// same latent (`trav train-encoder --invariance`).
+    Invariant,
+    /// Fifteen colour, texture and relief statistics.
     Handcrafted,
+}
+
+impl EncoderKind {
+    /// The shipped weights of a learned encoder.
+    pub fn builtin(self) -> Option<trav_encoder::BuiltinVae> {
+        match self {
+            EncoderKind::Vae => Some(trav_encoder::BuiltinVae::Paper),
+            EncoderKind::Invariant => Some(trav_encoder::BuiltinVae::Invariant),
+            EncoderKind::Handcrafted => None,
+        }
+    }
 }
 
 /// The arithmetic the VAE runs in.
@@ -175,9 +192,13 @@ impl ExperienceConfig {
 }
 
 impl Default for ExperienceConfig {
+    /// The invariant VAE: of the learned encoders, the best on the held-out worlds of
+    /// `data/worlds/tuning/` (`scripts/tune.sh`, mean f0.5 over every observed cell of
+    /// their six checkpoints: invariant VAE 0.884, the paper's VAE 0.839; the
+    /// hand-crafted encoder, not learned, 0.904).
     fn default() -> Self {
         ExperienceConfig {
-            encoder: EncoderKind::Vae,
+            encoder: EncoderKind::Invariant,
             weights: String::new(),
             precision: Precision::Int8,
             threshold: 0.3,
@@ -330,7 +351,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "footprint",
         "window_spacing",
-        "spacing of learner windows over a footprint larger than one window (m)",
+        "spacing of the learner's window centres inside the footprint (m): 0.3 takes nine under a Husky",
     ),
     (
         "topics",
@@ -372,12 +393,12 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "experience",
         "encoder",
-        "patch encoder: \"vae\" (the paper's) or \"handcrafted\" (15 features; set [traversability] epsilon = 0.75 with it, chosen on the held-out world)",
+        "patch encoder: \"vae\" (the paper's), \"invariant\" (the same VAE trained to be invariant to the view) or \"handcrafted\" (15 features)",
     ),
     (
         "experience",
         "weights",
-        "VAE weights file (trav train-encoder); \"\" = the shipped model",
+        "weights file of a learned encoder (trav train-encoder); \"\" = the shipped model",
     ),
     (
         "experience",
@@ -403,7 +424,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "traversability",
         "epsilon",
-        "latent distance at which a window's score reaches 0: score = max(0, 1 − d/ε)",
+        "latent distance at which a window's score reaches 0: score = max(0, 1 − d/ε); unset: the encoder's own (vae 3, handcrafted 0.75)",
     ),
     (
         "traversability",

@@ -70,14 +70,30 @@ pub struct Options {
 
 pub const HANDCRAFTED: &str = "hand-crafted";
 pub const VAE: &str = "VAE";
-pub const VAE_VETO: &str = "VAE + veto";
+pub const INVARIANT: &str = "invariant VAE";
+
+/// The experience methods every scenario runs, one per encoder.
+const LEARNED: [EncoderKind; 3] = [
+    EncoderKind::Handcrafted,
+    EncoderKind::Vae,
+    EncoderKind::Invariant,
+];
+
+/// A learned method's name in the report.
+pub fn method_name(kind: EncoderKind) -> &'static str {
+    match kind {
+        EncoderKind::Handcrafted => HANDCRAFTED,
+        EncoderKind::Vae => VAE,
+        EncoderKind::Invariant => INVARIANT,
+    }
+}
+
+/// The default method under the safety veto.
+fn veto_name(kind: EncoderKind) -> String {
+    format!("{} + veto", method_name(kind))
+}
 
 const RESOLUTION: f64 = 0.1;
-/// ε for the hand-crafted features, whose distances are on another scale than the
-/// VAE's: chosen like the default on the held-out world (`ENCODER=handcrafted
-/// scripts/tune.sh`): f0.5 road / road + meadow 0.961/0.930 at 0.5,
-/// 0.974/0.964 at 0.75, 0.854/0.968 at 1, 0.529/0.971 at 2.
-const HANDCRAFTED_EPSILON: f32 = 0.75;
 /// The ablation's runs of the VAE method: (cell size, ground-truth clearance): the
 /// paper's cell sizes, and the truth from whole pillars (canopies included).
 const ABLATION: [(f64, f64); 3] = [(0.05, 2.0), (0.2, 2.0), (0.1, f64::INFINITY)];
@@ -128,15 +144,38 @@ fn run_ablation(spec: &WorldSpec, bag: &Path, o: &Options, tau: f32) -> Result<V
 pub const NEAR_DRIVE: f64 = 12.0;
 
 /// The share of the observed cells within [`NEAR_DRIVE`] of the drive that `map`'s
-/// layer judged.
-fn near_drive(map: &GridMap) -> Result<Option<f64>> {
-    Ok(coverage_near_drive(
-        map.size().nx,
-        observed(map)?,
+/// layer judged: of all of them, and of those the camera also saw (an appearance
+/// encoder cannot judge a cell only the LiDAR saw); and the share the camera saw.
+fn near_drive(map: &GridMap) -> Result<NearDrive> {
+    let (nx, radius) = (map.size().nx, NEAR_DRIVE / map.geometry().resolution());
+    let (values, driven) = (
         map.layer(TRAVERSABILITY)?.data(),
         map.layer(TRAVERSED)?.data(),
-        NEAR_DRIVE / map.geometry().resolution(),
-    ))
+    );
+    let elevation = observed(map)?;
+    let red = map.layer(RED)?.data();
+    let both: Vec<f32> = elevation
+        .iter()
+        .zip(red)
+        .map(|(e, r)| if r.is_nan() { f32::NAN } else { *e })
+        .collect();
+    let coloured: Vec<f32> = both
+        .iter()
+        .map(|v| if v.is_nan() { f32::NAN } else { 0.0 })
+        .collect();
+    Ok(NearDrive {
+        judged: coverage_near_drive(nx, elevation, values, driven, radius),
+        judged_camera_seen: coverage_near_drive(nx, &both, values, driven, radius),
+        camera_seen: coverage_near_drive(nx, elevation, &coloured, driven, radius),
+    })
+}
+
+/// Coverage near the drive ([`near_drive`]).
+#[derive(Clone, Copy, Debug, Serialize)]
+struct NearDrive {
+    judged: Option<f64>,
+    judged_camera_seen: Option<f64>,
+    camera_seen: Option<f64>,
 }
 
 /// The paper's f0.5 per checkpoint (its Tables 2 and 4): NEGS-UGV Park, Hill (and the
@@ -195,12 +234,17 @@ struct ScenarioResult {
     seed: u64,
     description: String,
     classes: Vec<String>,
+    /// The method `trav run` uses with this configuration (its encoder).
+    default_method: String,
     results: Vec<MethodResult>,
     targets: Vec<TargetCheck>,
     ablation: Vec<AblationRun>,
     /// Per encoder: the share of the observed cells within [`NEAR_DRIVE`] m of the
     /// drive that the layer judged, at the end.
     coverage_near_drive: Vec<(String, Option<f64>)>,
+    /// The same of the cells the camera also saw, and the share the camera saw.
+    coverage_near_drive_camera: Vec<(String, Option<f64>)>,
+    camera_seen_near_drive: Option<f64>,
     /// Per method, where its errors lie at the end.
     error_places: Vec<(String, ErrorPlaces)>,
     timing: Timing,
@@ -238,9 +282,6 @@ fn config_for(
     encoder: EncoderKind,
 ) -> TravConfig {
     let mut config = base.clone();
-    if encoder == EncoderKind::Handcrafted {
-        config.traversability.epsilon = HANDCRAFTED_EPSILON;
-    }
     let (lo, hi) = (spec.extent.min, spec.extent.max);
     config.map.follow_robot = false;
     config.map.resolution = resolution;
@@ -322,9 +363,79 @@ fn colour(method: &str) -> RGBColor {
     match method {
         GEOMETRIC => RGBColor(120, 120, 120),
         HANDCRAFTED => RGBColor(230, 140, 20),
-        VAE_VETO => RGBColor(150, 40, 160),
-        _ => RGBColor(30, 100, 200),
+        VAE => RGBColor(30, 100, 200),
+        INVARIANT => RGBColor(20, 150, 80),
+        _ => RGBColor(150, 40, 160),
     }
+}
+
+/// The experience methods' runs over one bag, with the geometric baseline and the
+/// veto scored on the default method's maps (the fused map is the same in every run).
+struct LearnedRuns {
+    geometric: MethodResult,
+    /// Per learned method: its name, result, final map and seconds.
+    learned: Vec<(&'static str, MethodResult, GridMap, f64)>,
+    veto: MethodResult,
+}
+
+/// Runs every encoder of [`LEARNED`] over `bag`, each on its own thread scoring into
+/// its own evaluator.
+fn run_learned(
+    bag: &Path,
+    truth: &GroundTruth,
+    o: &Options,
+    spec: &WorldSpec,
+    tau: f32,
+    period: f64,
+) -> Result<LearnedRuns> {
+    let default = o.base.experience.encoder;
+    type Outcome = Result<(Vec<MethodResult>, GridMap, f64)>;
+    let outcomes: Vec<Outcome> = std::thread::scope(|scope| {
+        let handles: Vec<_> = LEARNED
+            .iter()
+            .map(|&kind| {
+                scope.spawn(move || -> Outcome {
+                    let config = config_for(&o.base, spec, RESOLUTION, kind);
+                    let mut evaluator = Evaluator::new(truth, tau, period);
+                    let (method, baselines) = if kind == default {
+                        let g = evaluator.add_method(GEOMETRIC);
+                        let m = evaluator.add_method(method_name(kind));
+                        let v = evaluator.add_method(&veto_name(kind));
+                        (m, Some((g, v)))
+                    } else {
+                        (evaluator.add_method(method_name(kind)), None)
+                    };
+                    let (map, s) = run_method(bag, &config, &mut evaluator, method, baselines)?;
+                    Ok((evaluator.results(), map, s))
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(anyhow::anyhow!("a method's run panicked")))
+            })
+            .collect()
+    });
+    let (mut geometric, mut veto, mut learned) = (None, None, Vec::new());
+    for (kind, outcome) in LEARNED.iter().zip(outcomes) {
+        let (mut results, map, seconds) = outcome?;
+        if *kind == default {
+            veto = results.pop();
+            let own = results.pop().context("the default method's result")?;
+            geometric = results.pop();
+            learned.push((method_name(*kind), own, map, seconds));
+        } else {
+            let own = results.pop().context("a method's result")?;
+            learned.push((method_name(*kind), own, map, seconds));
+        }
+    }
+    Ok(LearnedRuns {
+        geometric: geometric.context("the geometric baseline's result")?,
+        learned,
+        veto: veto.context("the veto's result")?,
+    })
 }
 
 /// A world to run: a built-in scenario or a user's file.
@@ -403,72 +514,60 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
     let dir = bag
         .parent()
         .map_or_else(|| o.out.join(&name), Path::to_path_buf);
-    let vae_config = config_for(&o.base, &spec, RESOLUTION, EncoderKind::Vae);
-    let tau = vae_config.traversability.tau;
-    let period = vae_config.evaluation.sample_period;
-    // The two encoders run side by side (two cores), each scoring into its own
-    // evaluator; the geometric baseline is scored on the VAE run's maps.
-    let mut hand_eval = Evaluator::new(&truth, tau, period);
-    let handcrafted = hand_eval.add_method(HANDCRAFTED);
-    let mut vae_eval = Evaluator::new(&truth, tau, period);
-    let geometric = vae_eval.add_method(GEOMETRIC);
-    let vae = vae_eval.add_method(VAE);
-    let vae_veto = vae_eval.add_method(VAE_VETO);
-    eprintln!("{name}: hand-crafted and VAE encoders (and the geometric baseline)…");
-    let hand_config = config_for(&o.base, &spec, RESOLUTION, EncoderKind::Handcrafted);
-    let (hand, vae_run) = std::thread::scope(|scope| {
-        let hand =
-            scope.spawn(|| run_method(&bag, &hand_config, &mut hand_eval, handcrafted, None));
-        let vae_run = run_method(
-            &bag,
-            &vae_config,
-            &mut vae_eval,
-            vae,
-            Some((geometric, vae_veto)),
-        );
-        (hand.join(), vae_run)
-    });
-    let (hand_map, hand_s) =
-        hand.map_err(|_| anyhow::anyhow!("the hand-crafted run panicked"))??;
-    let (vae_map, vae_s) = vae_run?;
-    let mut by_method = vae_eval.results();
-    let veto_result = by_method.pop().context("VAE + veto result")?;
-    let vae_result = by_method.pop().context("VAE result")?;
-    let geometric_result = by_method.pop().context("geometric result")?;
-    let hand_result = hand_eval.results().pop().context("hand-crafted result")?;
-    let results = vec![geometric_result, hand_result, vae_result, veto_result];
-    let vae = 2;
+    let default = o.base.experience.encoder;
+    let default_config = config_for(&o.base, &spec, RESOLUTION, default);
+    let tau = default_config.traversability.tau;
+    let period = default_config.evaluation.sample_period;
+    eprintln!(
+        "{name}: the hand-crafted, VAE and invariant VAE encoders (and the geometric baseline)…"
+    );
+    let runs = run_learned(&bag, &truth, o, &spec, tau, period)?;
+    let mut results = vec![runs.geometric];
+    let mut maps = Vec::new();
+    let mut seconds = Vec::new();
+    for (method, result, map, s) in runs.learned {
+        results.push(result);
+        maps.push((method, map));
+        seconds.push((method.to_string(), s));
+    }
+    results.push(runs.veto);
+    let default_map = &maps
+        .iter()
+        .find(|(m, _)| *m == method_name(default))
+        .context("the default method's map")?
+        .1;
 
     // Figure and curves.
-    let geo = geometric_verdict(&vae_map, &vae_config.geometric)?;
+    let geo = geometric_verdict(default_map, &default_config.geometric)?;
+    let cover = observed(default_map)?;
+    let mut vetoed = default_map.layer(TRAVERSABILITY)?.data().to_vec();
+    apply_veto(&mut vetoed, &geo);
+    let mut verdicts: Vec<(&str, &[f32])> = vec![(GEOMETRIC, &geo)];
+    for (method, map) in &maps {
+        verdicts.push((method, map.layer(TRAVERSABILITY)?.data()));
+    }
     // Where each method's errors lie in the last scored map, on the cells all were
     // scored on.
     let mut error_places = Vec::new();
-    if let Some(stamp) = results[vae].last.as_ref().map(|s| s.stamp_ns) {
-        let cover = observed(&vae_map)?;
-        let reach = error_reach(&vae_config);
-        let mut vetoed = vae_map.layer(TRAVERSABILITY)?.data().to_vec();
-        apply_veto(&mut vetoed, &geo);
-        for (name, values) in [
-            (GEOMETRIC, &geo[..]),
-            (HANDCRAFTED, hand_map.layer(TRAVERSABILITY)?.data()),
-            (VAE, vae_map.layer(TRAVERSABILITY)?.data()),
-            (VAE_VETO, &vetoed[..]),
-        ] {
-            let places = vae_eval.error_places(stamp, &vae_map, values, cover, reach)?;
-            error_places.push((name.to_string(), places));
+    if let Some(stamp) = results[0].last.as_ref().map(|s| s.stamp_ns) {
+        let reach = error_reach(&default_config);
+        let places = Evaluator::new(&truth, tau, period);
+        let veto = veto_name(default);
+        for (name, values) in verdicts
+            .iter()
+            .copied()
+            .chain([(veto.as_str(), &vetoed[..])])
+        {
+            let at = places.error_places(stamp, default_map, values, cover, reach)?;
+            error_places.push((name.to_string(), at));
         }
     }
     scenario_figure(
         &dir.join("maps.png"),
-        &vae_map,
+        default_map,
         &truth,
-        observed(&vae_map)?,
-        &[
-            (GEOMETRIC, &geo),
-            (HANDCRAFTED, hand_map.layer(TRAVERSABILITY)?.data()),
-            (VAE, vae_map.layer(TRAVERSABILITY)?.data()),
-        ],
+        cover,
+        &verdicts,
         tau,
     )?;
     let series: Vec<Series> = results
@@ -500,7 +599,10 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
     } else {
         Vec::new()
     };
-    let vae_result = &results[vae];
+    let vae_result = results
+        .iter()
+        .find(|r| r.method == VAE)
+        .context("the VAE's result")?;
     let targets = targets_for(&name, vae_result.checkpoints.len())
         .into_iter()
         .zip(&vae_result.checkpoints)
@@ -515,6 +617,10 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
             })
         })
         .collect();
+    let near = maps
+        .iter()
+        .map(|(m, map)| Ok((m.to_string(), near_drive(map)?)))
+        .collect::<Result<Vec<_>>>()?;
     let recording = truth.span_ns.1.saturating_sub(truth.span_ns.0) as f64 * 1e-9;
     Ok(ScenarioResult {
         scenario: name,
@@ -526,18 +632,21 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
             .iter()
             .map(|c| c.name.clone())
             .collect(),
+        default_method: method_name(default).to_string(),
         results,
         targets,
         ablation,
-        coverage_near_drive: vec![
-            (HANDCRAFTED.into(), near_drive(&hand_map)?),
-            (VAE.into(), near_drive(&vae_map)?),
-        ],
+        coverage_near_drive: near.iter().map(|(m, n)| (m.clone(), n.judged)).collect(),
+        coverage_near_drive_camera: near
+            .iter()
+            .map(|(m, n)| (m.clone(), n.judged_camera_seen))
+            .collect(),
+        camera_seen_near_drive: near.first().and_then(|(_, n)| n.camera_seen),
         error_places,
         timing: Timing {
             simulate: simulate_s,
             truth: truth_s,
-            methods: vec![(HANDCRAFTED.into(), hand_s), (VAE.into(), vae_s)],
+            methods: seconds,
             recording,
         },
     })
@@ -562,22 +671,27 @@ fn run_details(md: &mut String, s: &ScenarioResult) {
     md.push_str(&checkpoint_table(&s.results, &targets));
     md.push_str("\nOn the judged cells only (f0.5, and the share of observed cells judged):\n\n");
     md.push_str(&judged_table(&s.results));
-    md.push_str(&format!(
-        "\nCells judged at the end, of those observed within {NEAR_DRIVE} m of the drive: {}.\n",
-        s.coverage_near_drive
-            .iter()
-            .map(|(m, c)| format!(
-                "{m} {}",
-                c.map_or("–".into(), |c| format!("{:.1} %", 100.0 * c))
-            ))
+    let shares = |list: &[(String, Option<f64>)]| {
+        list.iter()
+            .map(|(m, c)| format!("{m} {}", percent(*c)))
             .collect::<Vec<_>>()
             .join(", ")
+    };
+    md.push_str(&format!(
+        "\nCells judged at the end, of those observed within {NEAR_DRIVE} m of the drive: {}; \
+         of those the camera also saw ({} of them): {}.\n",
+        shares(&s.coverage_near_drive),
+        percent(s.camera_seen_near_drive),
+        shares(&s.coverage_near_drive_camera),
     ));
     md.push_str("\nAt the end of the recording (every observed cell):\n\n");
     md.push_str(&final_table(&s.results));
-    if let Some(vae) = s.results.iter().find(|r| r.method == VAE) {
-        md.push_str("\nWhere the VAE's errors lie, by ground class, at each checkpoint:\n\n");
-        md.push_str(&class_errors_table(vae));
+    for r in s.results.iter().filter(|r| r.method == s.default_method) {
+        md.push_str(&format!(
+            "\nWhere the {}'s errors lie, by ground class, at each checkpoint:\n\n",
+            r.method
+        ));
+        md.push_str(&class_errors_table(r));
     }
     md.push_str("\nTime to adapt (from first driving onto a class until 80 % of its observed cells are traversable):\n\n");
     md.push_str(&adaptation_table(&s.results));
@@ -596,11 +710,15 @@ fn run_details(md: &mut String, s: &ScenarioResult) {
             .collect();
         md.push_str(&error_places_table(&rows));
     }
+    let panels = std::iter::once(GEOMETRIC)
+        .chain(LEARNED.iter().map(|k| method_name(*k)))
+        .collect::<Vec<_>>()
+        .join(" | ");
     md.push_str(&format!(
-        "\n![{0}: colour | ground truth | geometric | hand-crafted | VAE]({0}/maps.png)\n\n\
-         Colour of the fused map | ground truth at the end | geometric | hand-crafted | VAE \
+        "\n![{0}: colour | ground truth | {1}]({0}/maps.png)\n\n\
+         Colour of the fused map | ground truth at the end | {1} \
          (green traversable, red not, grey not scored).\n\n![{0}: f0.5 over time]({0}/f05.png)\n\n",
-        s.scenario
+        s.scenario, panels
     ));
     let t = &s.timing;
     md.push_str(&format!(
@@ -622,16 +740,19 @@ fn run_details(md: &mut String, s: &ScenarioResult) {
 }
 
 fn report(scenarios: &[ScenarioRuns], o: &Options, seconds: f64) -> String {
+    let default = method_name(o.base.experience.encoder);
     let mut md =
         String::from("# trav demo: experience-based traversability on simulated worlds\n\n");
     md.push_str(&format!(
         "Generated by `trav demo {}{}{} --seeds {}` in {seconds:.0} s. Each scenario is simulated \
          (LiDAR with per-point class labels, camera, poses), then run through the same pipeline \
-         and metric with three methods: **geometric** (slope, step and roughness limits of a \
+         and metric with four methods: **geometric** (slope, step and roughness limits of a \
          Husky on the fused elevation — the LiDAR-geometry family NAEX belongs to), experience \
-         with the **hand-crafted** encoder, and experience with the **VAE** encoder (the paper's \
-         method); **VAE + veto** is the VAE under trav's optional safety veto (`[safety] veto`: \
-         cells beyond the geometric limits are set to 0), to show what the veto changes. Maps are scored as in the paper: f0.5 in map space, a cell being traversable in \
+         with the **hand-crafted** encoder, with the **VAE** encoder (the paper's method) and \
+         with the **invariant VAE** (the same network trained also to give two views of one \
+         ground the same latent); **{default} + veto** is the default method ({default}) under \
+         trav's optional safety veto (`[safety] veto`: cells beyond the geometric limits are \
+         set to 0), to show what the veto changes. Maps are scored as in the paper: f0.5 in map space, a cell being traversable in \
          the ground truth when every class in its pillar of labelled points has been driven over \
          by the robot *so far* and none is an obstacle. Every method is scored on every cell the \
          fused map observed (it has an elevation); a cell the method left unknown counts as \
@@ -886,6 +1007,10 @@ pub fn run(mut o: Options) -> Result<()> {
     writeln!(out, "{md}")?;
     writeln!(out, "→ {}", o.out.join("report.md").display())?;
     Ok(())
+}
+
+fn percent(share: Option<f64>) -> String {
+    share.map_or("–".into(), |c| format!("{:.1} %", 100.0 * c))
 }
 
 fn fmt_last(r: &MethodResult) -> String {

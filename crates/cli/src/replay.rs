@@ -16,7 +16,7 @@ use trav_rosbag::mcap_bag::{BagMessage, BagReader};
 use trav_rosbag::msg::{Image, RosMessage};
 use trav_traversability::{LearningGate, Pipeline, PipelineConfig};
 
-use crate::config::{EncoderKind, Precision, TravConfig};
+use crate::config::{Precision, TravConfig};
 
 /// The sibling `camera_info` topic of an image topic (`/ns/image_raw` → `/ns/camera_info`).
 pub fn info_topic(image: &str) -> String {
@@ -28,13 +28,13 @@ pub fn info_topic(image: &str) -> String {
 
 pub fn encoder(config: &TravConfig) -> Result<Box<dyn Encoder>> {
     let exp = &config.experience;
-    if exp.encoder == EncoderKind::Handcrafted {
+    let Some(builtin) = exp.encoder.builtin() else {
         return Ok(Box::new(HandcraftedEncoder::default()));
-    }
+    };
     if exp.weights.is_empty() {
         return Ok(match exp.precision {
-            Precision::Int8 => Box::new(QuantisedVae::default_model()?),
-            Precision::F32 => Box::new(VaeEncoder::default_model()?),
+            Precision::Int8 => Box::new(QuantisedVae::builtin(builtin)?),
+            Precision::F32 => Box::new(VaeEncoder::builtin(builtin)?),
         });
     }
     let path = Path::new(&exp.weights);

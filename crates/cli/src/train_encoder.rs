@@ -42,6 +42,15 @@ pub struct Options {
     /// Weight of the height channel in the reconstruction loss (default 4).
     #[arg(long)]
     pub height_weight: Option<f64>,
+    /// Weight of the invariance term: each step draws pairs of views of one ground
+    /// and pulls their latents together (default 0: the paper's plain VAE).
+    #[arg(long)]
+    pub invariance: Option<f64>,
+    /// ε to record in the weights file: the latent distance at which the
+    /// traversability layer's score reaches 0 with this model (default: none, the
+    /// paper VAE's 3 is used).
+    #[arg(long)]
+    pub epsilon: Option<f32>,
     /// Fraction of procedural patches (default 0.3).
     #[arg(long)]
     pub procedural: Option<f32>,
@@ -100,6 +109,7 @@ pub fn run(o: Options) -> Result<()> {
         c.lr = o.lr.unwrap_or(c.lr);
         c.beta = o.beta.unwrap_or(c.beta);
         c.height_weight = o.height_weight.unwrap_or(c.height_weight);
+        c.invariance = o.invariance.unwrap_or(c.invariance);
         c.augment.procedural_fraction = o.procedural.unwrap_or(c.augment.procedural_fraction);
         Trainer::new(c, textures)?
     };
@@ -130,19 +140,20 @@ pub fn run(o: Options) -> Result<()> {
         let p = trainer.train_step()?;
         bar.set_position(p.step);
         bar.set_message(format!(
-            "loss {:.2} (recon {:.2}, kl {:.2})",
-            p.total, p.recon, p.kl
+            "loss {:.2} (recon {:.2}, kl {:.2}, invariance {:.2})",
+            p.total, p.recon, p.kl, p.invariance
         ));
         if p.step % o.checkpoint_every == 0 || p.step == steps {
             let v = trainer.validate()?;
             trainer.save_checkpoint(&checkpoint)?;
             let line = format!(
-                "step {}: train loss {:.3}, validation {:.3} (recon {:.3}, kl {:.3}); checkpoint {}",
+                "step {}: train loss {:.3}, validation {:.3} (recon {:.3}, kl {:.3}, invariance {:.3}); checkpoint {}",
                 p.step,
                 p.total,
                 v.total,
                 v.recon,
                 v.kl,
+                v.invariance,
                 checkpoint.display()
             );
             if bar.is_hidden() {
@@ -153,7 +164,7 @@ pub fn run(o: Options) -> Result<()> {
         }
     }
     bar.finish_and_clear();
-    trainer.export_weights(&o.out)?;
+    trainer.export_weights_with_epsilon(&o.out, o.epsilon)?;
     let history = trainer.history();
     write_loss_csv(&sibling(&o.out, "loss.csv"), trainer.history())?;
     let smooth = |pts: Vec<(f64, f64)>| -> Vec<(f64, f64)> {
@@ -167,7 +178,7 @@ pub fn run(o: Options) -> Result<()> {
             })
             .collect()
     };
-    let series = [
+    let mut series = vec![
         Series {
             name: "train total",
             points: smooth(
@@ -202,6 +213,18 @@ pub fn run(o: Options) -> Result<()> {
             colour: RGBColor(148, 103, 189),
         },
         Series {
+            name: "train invariance",
+            points: smooth(
+                history
+                    .train
+                    .iter()
+                    .filter(|p| p.invariance > 0.0)
+                    .map(|p| (p.step as f64, p.invariance))
+                    .collect(),
+            ),
+            colour: RGBColor(23, 190, 207),
+        },
+        Series {
             name: "validation total",
             points: history
                 .validation
@@ -211,6 +234,7 @@ pub fn run(o: Options) -> Result<()> {
             colour: RGBColor(214, 39, 40),
         },
     ];
+    series.retain(|s| !s.points.is_empty());
     let png = sibling(&o.out, "loss.png");
     if history.train.len() >= 2 {
         line_plot(
@@ -248,12 +272,12 @@ pub fn run(o: Options) -> Result<()> {
 }
 
 fn write_loss_csv(path: &Path, h: &trav_encoder::train::History) -> Result<()> {
-    let mut s = String::from("split,step,total,recon,kl\n");
+    let mut s = String::from("split,step,total,recon,kl,invariance\n");
     for (split, pts) in [("train", &h.train), ("validation", &h.validation)] {
         for p in pts.iter() {
             s.push_str(&format!(
-                "{split},{},{},{},{}\n",
-                p.step, p.total, p.recon, p.kl
+                "{split},{},{},{},{},{}\n",
+                p.step, p.total, p.recon, p.kl, p.invariance
             ));
         }
     }

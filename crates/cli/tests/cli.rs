@@ -754,7 +754,16 @@ fn demo_scores_every_method_and_eval_of_trav_run_agrees() {
         .iter()
         .map(|r| r["method"].as_str().unwrap())
         .collect();
-    assert_eq!(methods, ["geometric", "hand-crafted", "VAE", "VAE + veto"]);
+    assert_eq!(
+        methods,
+        [
+            "geometric",
+            "hand-crafted",
+            "VAE",
+            "invariant VAE",
+            "invariant VAE + veto"
+        ]
+    );
     for r in results {
         let cells = r["last"]["scores"]["cells"].as_u64().unwrap();
         assert!(cells > 1000, "{r}");
@@ -764,7 +773,7 @@ fn demo_scores_every_method_and_eval_of_trav_run_agrees() {
     }
 
     // `trav run` + `trav eval` on the same bag and map geometry score the same final
-    // map as the demo's VAE run.
+    // map as the demo's run of the default method (the invariant VAE).
     let bag = dir.join("campus-grass").join("bag");
     let config = dir.join("fixed.toml");
     std::fs::write(
@@ -794,14 +803,14 @@ fn demo_scores_every_method_and_eval_of_trav_run_agrees() {
     let experience = &scored["results"][0];
     assert_eq!(experience["method"], "experience");
     assert_eq!(
-        experience["last"]["scores"]["confusion"], results[2]["last"]["scores"]["confusion"],
-        "eval of trav run's last map vs the demo's VAE"
+        experience["last"]["scores"]["confusion"], results[3]["last"]["scores"]["confusion"],
+        "eval of trav run's last map vs the demo's invariant VAE"
     );
     // Where the errors lie: the same places in both, adding up to the confusion.
-    let (demo_places, eval_places) = (&runs[0]["error_places"][2], &scored["error_places"][0]);
-    assert_eq!(demo_places[0], "VAE");
+    let (demo_places, eval_places) = (&runs[0]["error_places"][3], &scored["error_places"][0]);
+    assert_eq!(demo_places[0], "invariant VAE");
     assert_eq!(eval_places["method"], "experience");
-    let confusion = &results[2]["last"]["scores"]["confusion"];
+    let confusion = &results[3]["last"]["scores"]["confusion"];
     let field = |c: &serde_json::Value, k: &str| c[k].as_u64().unwrap();
     let mut sums = [0u64; 4];
     for place in ["near_edge", "near_boundary", "elsewhere"] {

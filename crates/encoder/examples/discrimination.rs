@@ -14,6 +14,11 @@
 //! Metrics: nearest-centroid accuracy on the test patches, and the ratio of the mean
 //! distance between class centroids to the mean distance of a test patch to its own
 //! class centroid (scale-free, higher separates better).
+//!
+//! Robustness: the mean distance between a test patch and a copy of it turned a
+//! quarter, cut ±20 % larger or smaller, relit (brightness ×0.7 and ×1.3) or
+//! white-balanced (red and blue gains 0.9 / 1.1), divided by the mean distance between
+//! the texture classes' centroids (scale-free, lower is more invariant).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -86,6 +91,116 @@ fn cut(img: &Image, x0: usize, y0: usize, out: &mut [f32]) {
             }
         }
     }
+}
+
+/// Point-sampled colour of a patch cut at `px` pixels per cell around the centre of
+/// the 16 × 16-cell patch at (x0, y0) (4 samples per cell and axis).
+fn cut_scaled(img: &Image, x0: usize, y0: usize, px: f32, out: &mut [f32]) {
+    let centre = (x0 as f32 + SPAN as f32 / 2.0, y0 as f32 + SPAN as f32 / 2.0);
+    for cy in 0..16 {
+        for cx in 0..16 {
+            let mut acc = [0.0f32; 3];
+            for sy in 0..4 {
+                for sx in 0..4 {
+                    let u = centre.0 + (cx as f32 - 8.0 + (sx as f32 + 0.5) / 4.0) * px;
+                    let v = centre.1 + (cy as f32 - 8.0 + (sy as f32 + 0.5) / 4.0) * px;
+                    let x = (u.max(0.0) as usize).min(img.width - 1);
+                    let y = (v.max(0.0) as usize).min(img.height - 1);
+                    for (c, a) in acc.iter_mut().enumerate() {
+                        *a += img.rgb[(y * img.width + x) * 3 + c] / 16.0;
+                    }
+                }
+            }
+            for (c, a) in acc.iter().enumerate() {
+                out[c * 256 + cy * 16 + cx] = *a;
+            }
+        }
+    }
+}
+
+/// The robustness transformations: name and what they do to a flat test patch.
+type Transform = fn(&Image, usize, usize, &mut [f32]);
+const TRANSFORMS: [(&str, Transform); 4] = [
+    ("quarter turn", |img, x, y, out| {
+        let mut p = vec![0.0f32; PATCH_LEN];
+        cut(img, x, y, &mut p);
+        for c in 0..4 {
+            for r in 0..16 {
+                for q in 0..16 {
+                    out[c * 256 + r * 16 + q] = p[c * 256 + q * 16 + (15 - r)];
+                }
+            }
+        }
+    }),
+    ("scale ±20 %", |img, x, y, out| {
+        let px = PX_PER_CELL as f32
+            * if (x / STRIDE + y / STRIDE).is_multiple_of(2) {
+                1.2
+            } else {
+                0.8
+            };
+        cut_scaled(img, x, y, px, out);
+    }),
+    ("brightness ×0.7 / ×1.3", |img, x, y, out| {
+        cut(img, x, y, out);
+        let f = if (x / STRIDE + y / STRIDE).is_multiple_of(2) {
+            1.3
+        } else {
+            0.7
+        };
+        for v in &mut out[..768] {
+            *v = (*v * f).min(1.0);
+        }
+    }),
+    ("white balance ±10 %", |img, x, y, out| {
+        cut(img, x, y, out);
+        let (r, b) = if (x / STRIDE + y / STRIDE).is_multiple_of(2) {
+            (1.1, 0.9)
+        } else {
+            (0.9, 1.1)
+        };
+        for v in &mut out[..256] {
+            *v = (*v * r).min(1.0);
+        }
+        for v in &mut out[512..768] {
+            *v = (*v * b).min(1.0);
+        }
+    }),
+];
+
+/// Per transformation: mean latent distance between a test patch and its transformed
+/// copy over the mean distance between texture class centroids.
+fn robustness(enc: &dyn Encoder, images: &[Image], between: f64) -> Vec<f64> {
+    let dim = enc.dim();
+    TRANSFORMS
+        .iter()
+        .map(|(_, transform)| {
+            let (mut plain, mut changed) = (Vec::new(), Vec::new());
+            for img in images {
+                for (x, y) in positions(img, true) {
+                    let (mut a, mut b) = (vec![0.0f32; PATCH_LEN], vec![0.0f32; PATCH_LEN]);
+                    cut(img, x, y, &mut a);
+                    transform(img, x, y, &mut b);
+                    // Flat ground at one height for both (the heights are not what changes).
+                    a[768..].fill(0.0);
+                    b[768..].fill(0.0);
+                    plain.extend(a);
+                    changed.extend(b);
+                }
+            }
+            let (za, zb) = (
+                enc.encode(&plain).expect("encode"),
+                enc.encode(&changed).expect("encode"),
+            );
+            let n = za.len() / dim;
+            let total: f64 = za
+                .chunks_exact(dim)
+                .zip(zb.chunks_exact(dim))
+                .map(|(p, q)| dist(p, q))
+                .sum();
+            total / n.max(1) as f64 / between
+        })
+        .collect()
 }
 
 /// Grid positions in the top (fit) or bottom (test) half of an image.
@@ -200,8 +315,9 @@ fn dist(a: &[f32], b: &[f32]) -> f64 {
         .sqrt()
 }
 
-/// (accuracy, between/within ratio, per-class accuracy).
-fn score(enc: &dyn Encoder, d: &Dataset) -> (f64, f64, Vec<f64>) {
+/// (accuracy, between/within ratio, per-class accuracy, mean distance between class
+/// centroids).
+fn score(enc: &dyn Encoder, d: &Dataset) -> (f64, f64, Vec<f64>, f64) {
     let dim = enc.dim();
     let fit = enc.encode(&d.fit.0).expect("encode fit set");
     let test = enc.encode(&d.test.0).expect("encode test set");
@@ -249,7 +365,8 @@ fn score(enc: &dyn Encoder, d: &Dataset) -> (f64, f64, Vec<f64>) {
         .zip(&total)
         .map(|(&r, &t)| r as f64 / t.max(1) as f64)
         .collect();
-    (acc, between.0 / between.1 as f64 / within, per_class)
+    let between = between.0 / between.1 as f64;
+    (acc, between / within, per_class, between)
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -303,12 +420,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("| encoder | texture accuracy | texture between/within | geometry accuracy | geometry between/within |");
         println!("|---|---|---|---|---|");
     }
+    let mut robust = Vec::new();
     for (name, enc) in &encoders {
-        let (ta, tr, tpc) = score(enc.as_ref(), &texture);
-        let (ga, gr, gpc) = score(enc.as_ref(), &geometry);
+        let (ta, tr, tpc, between) = score(enc.as_ref(), &texture);
+        let (ga, gr, gpc, _) = score(enc.as_ref(), &geometry);
         if !json {
             println!("| {name} | {ta:.3} | {tr:.2} | {ga:.3} | {gr:.2} |");
         }
+        let r = robustness(enc.as_ref(), &images, between);
+        robust.push((name.clone(), r.clone()));
         report.insert(
             name.clone(),
             serde_json::json!({
@@ -316,6 +436,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                             "per_class": texture.classes.iter().zip(tpc).collect::<BTreeMap<_, _>>()},
                 "geometry": {"accuracy": ga, "between_within": gr,
                              "per_class": geometry.classes.iter().zip(gpc).collect::<BTreeMap<_, _>>()},
+                "robustness": TRANSFORMS.iter().map(|t| t.0).zip(r).collect::<BTreeMap<_, _>>(),
             }),
         );
     }
@@ -327,6 +448,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             1.0 / texture.classes.len() as f64,
             0.25
         );
+        println!(
+            "\nRobustness: distance to a transformed copy / distance between texture classes (lower is more invariant):\n"
+        );
+        let head: Vec<&str> = TRANSFORMS.iter().map(|t| t.0).collect();
+        println!("| encoder | {} |", head.join(" | "));
+        println!("|---|{}", "---|".repeat(head.len()));
+        for (name, r) in &robust {
+            let cells: Vec<String> = r.iter().map(|v| format!("{v:.2}")).collect();
+            println!("| {name} | {} |", cells.join(" | "));
+        }
     }
     Ok(())
 }

@@ -25,6 +25,12 @@ use crate::{check_batch, patch_is_finite, EncodeError, Encoder, PATCH_LEN, PATCH
 /// Length of a hand-crafted feature vector.
 pub const HANDCRAFTED_FEATURES: usize = 15;
 
+/// The hand-crafted features' ε ([`Encoder::epsilon`]), chosen on the held-out meadow
+/// world (`data/worlds/tuning/meadow.toml`, `scripts/tune.sh`): f0.5 after driving the
+/// road / after also crossing the meadow 0.961/0.930 at 0.5, 0.974/0.964 at 0.75,
+/// 0.854/0.968 at 1, 0.529/0.971 at 2.
+pub const HANDCRAFTED_EPSILON: f32 = 0.75;
+
 /// Colour, texture and geometry statistics of a patch.
 #[derive(Clone, Copy, Debug)]
 pub struct HandcraftedEncoder {
@@ -175,6 +181,11 @@ impl Encoder for HandcraftedEncoder {
 
     fn name(&self) -> &str {
         "handcrafted"
+    }
+
+    /// Chosen on the held-out meadow world (`scripts/tune.sh`).
+    fn epsilon(&self) -> f32 {
+        HANDCRAFTED_EPSILON
     }
 
     fn encode_into(&self, patches: &[f32], out: &mut [f32]) -> Result<(), EncodeError> {

@@ -35,12 +35,12 @@ mod weights;
 
 pub use arch::{VaeArch, HEIGHT_SCALE_M, RGB_MEAN, RGB_SCALE};
 pub use error::{EncodeError, WeightsError};
-pub use handcrafted::{HandcraftedEncoder, HANDCRAFTED_FEATURES};
+pub use handcrafted::{HandcraftedEncoder, HANDCRAFTED_EPSILON, HANDCRAFTED_FEATURES};
 pub use int8::{calibration_text, Kernel, QuantisedVae, CALIBRATION_PATCHES, HEIGHT_STEP_M};
 pub use patch::{
     normalise_patch, patch_is_finite, relative_height, PATCH_CHANNELS, PATCH_LEN, PATCH_SIZE,
 };
-pub use vae::{VaeEncoder, CHUNK_PATCHES};
+pub use vae::{BuiltinVae, VaeEncoder, CHUNK_PATCHES, VAE_EPSILON};
 pub use weights::{VaeWeights, WEIGHTS_FORMAT, WEIGHTS_VERSION};
 
 /// Something that turns patches into fixed-length feature vectors.
@@ -55,6 +55,12 @@ pub trait Encoder: Send + Sync {
 
     /// A short name for reports and configuration (`vae`, `handcrafted`).
     fn name(&self) -> &str;
+
+    /// ε: the latent distance at which a window's score reaches 0, on this encoder's
+    /// own scale (each encoder spreads its latents differently). The traversability
+    /// layer uses it unless the configuration sets one. The built-in encoders' values
+    /// were chosen on held-out worlds (`data/worlds/tuning/`).
+    fn epsilon(&self) -> f32;
 
     /// Encodes `patches.len() / PATCH_LEN` patches into `out` (`dim()` values each,
     /// patch-major). An empty batch is fine and does nothing.

@@ -50,17 +50,71 @@ pub struct VaeEncoder {
     /// `[flat][latent]` with `flat` in NHWC order `(y·2 + x)·c₂ + c`.
     pub(crate) head_weight: Vec<f32>,
     pub(crate) head_bias: Vec<f32>,
+    epsilon: f32,
 }
 
-/// The shipped default model (see `weights/MODEL_CARD.md`).
-static DEFAULT_WEIGHTS: &[u8] = include_bytes!("../weights/vae-default.safetensors");
+/// ε of a weights file that does not say ([`VaeWeights`] metadata `epsilon`): the
+/// shipped paper VAE's, chosen on the held-out meadow world
+/// (`data/worlds/tuning/meadow.toml`, `scripts/tune.sh`, BIRCH threshold 0.3): f0.5
+/// after driving the road / after also crossing the meadow 0.948/0.636 at ε = 1.5,
+/// 0.963/0.694 at 2, 0.952/0.915 at 3, 0.759/0.956 at 4 and 0.551/0.962 at 5.
+pub const VAE_EPSILON: f32 = 3.0;
+
+/// The models trained and shipped with trav (see `weights/MODEL_CARD.md`): one
+/// architecture, two objectives.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum BuiltinVae {
+    /// The paper's VAE: reconstruction + KL (`weights/vae-default.safetensors`).
+    Paper,
+    /// The same VAE trained also to give two views of one ground (another place,
+    /// heading, scale, exposure, white balance, range noise) the same µ
+    /// (`weights/vae-invariant.safetensors`).
+    Invariant,
+}
+
+impl BuiltinVae {
+    pub const ALL: [BuiltinVae; 2] = [BuiltinVae::Paper, BuiltinVae::Invariant];
+
+    /// The weights file's bytes.
+    pub fn weights(self) -> &'static [u8] {
+        match self {
+            BuiltinVae::Paper => include_bytes!("../weights/vae-default.safetensors"),
+            BuiltinVae::Invariant => include_bytes!("../weights/vae-invariant.safetensors"),
+        }
+    }
+
+    /// The int8 engine's activation maxima on the calibration set
+    /// ([`crate::calibration_text`]: `cargo run -p trav-encoder --example calibrate`).
+    /// Why kept rather than measured at start-up: measuring takes ≈ 0.3 s of two cores
+    /// in every process, and the kept bits do not depend on this machine's
+    /// `exp`/`sin`/`cos`. A test checks they are what measuring gives.
+    pub fn calibration(self) -> &'static str {
+        match self {
+            BuiltinVae::Paper => include_str!("../weights/vae-default.calibration"),
+            BuiltinVae::Invariant => include_str!("../weights/vae-invariant.calibration"),
+        }
+    }
+
+    /// The file name of its weights under `crates/encoder/weights/`.
+    pub fn file(self) -> &'static str {
+        match self {
+            BuiltinVae::Paper => "vae-default",
+            BuiltinVae::Invariant => "vae-invariant",
+        }
+    }
+}
 
 impl VaeEncoder {
-    /// The model trained and shipped with trav.
+    /// The paper's VAE as trained and shipped with trav.
     pub fn default_model() -> Result<Self, WeightsError> {
+        Self::builtin(BuiltinVae::Paper)
+    }
+
+    /// A model shipped with trav.
+    pub fn builtin(model: BuiltinVae) -> Result<Self, WeightsError> {
         Self::from_weights(&VaeWeights::from_bytes(
-            DEFAULT_WEIGHTS,
-            "the built-in VAE weights",
+            model.weights(),
+            &format!("the built-in weights {}.safetensors", model.file()),
         )?)
     }
 
@@ -109,11 +163,23 @@ impl VaeEncoder {
         }
         let head_bias = w.get("enc.mu.bias", &[latent])?.to_vec();
         let convs: [FoldedConv; 3] = convs.try_into().expect("three convolutions were built");
+        let epsilon = match w.metadata().get("epsilon") {
+            None => VAE_EPSILON,
+            Some(text) => text
+                .parse::<f32>()
+                .ok()
+                .filter(|e| *e > 0.0 && e.is_finite())
+                .ok_or_else(|| WeightsError::BadArchitecture {
+                    what: w.what().to_owned(),
+                    reason: format!("metadata `epsilon` = {text:?} is not a positive number"),
+                })?,
+        };
         Ok(VaeEncoder {
             arch,
             convs,
             head_weight,
             head_bias,
+            epsilon,
         })
     }
 
@@ -398,6 +464,11 @@ impl Encoder for VaeEncoder {
 
     fn name(&self) -> &str {
         "vae"
+    }
+
+    /// The weights file's `epsilon` metadata, else [`VAE_EPSILON`].
+    fn epsilon(&self) -> f32 {
+        self.epsilon
     }
 
     fn encode_into(&self, patches: &[f32], out: &mut [f32]) -> Result<(), EncodeError> {

@@ -172,6 +172,11 @@ impl VaeWeights {
         self.bn_eps
     }
 
+    /// What the file is, as errors name it (its path, or "the built-in VAE weights").
+    pub fn what(&self) -> &str {
+        &self.what
+    }
+
     /// All metadata entries (format, version, arch, bn_eps, training, …).
     pub fn metadata(&self) -> &HashMap<String, String> {
         &self.metadata
@@ -198,6 +203,11 @@ pub type NamedTensor = (String, Vec<usize>, Vec<f32>);
 
 /// Writes a version-1 weights file atomically (temporary file, then rename), so a
 /// crash mid-write never leaves a truncated model behind.
+///
+/// The file's bytes are a function of its content: the header's entries are written in
+/// sorted order (safetensors takes the metadata as a `HashMap`, whose order changes
+/// from one process to the next), so a training run re-creates a shipped file byte for
+/// byte.
 pub fn write_weights(
     path: &Path,
     arch: VaeArch,
@@ -227,8 +237,55 @@ pub fn write_weights(
             .map_err(|e| err(format!("tensor `{name}`: {e}")))?;
         views.push((name.clone(), view));
     }
-    let out = safetensors::serialize(views, Some(metadata)).map_err(|e| err(e.to_string()))?;
+    let mut out = safetensors::serialize(views, Some(metadata)).map_err(|e| err(e.to_string()))?;
+    sort_header(&mut out).map_err(err)?;
     let tmp = path.with_extension("safetensors.tmp");
     std::fs::write(&tmp, &out).map_err(|e| err(e.to_string()))?;
     std::fs::rename(&tmp, path).map_err(|e| err(e.to_string()))
+}
+
+/// Rewrites a serialised safetensors file's JSON header with its keys sorted, at every
+/// level, in the same length (the header's padding absorbs nothing: the same entries in
+/// another order serialise to the same number of bytes).
+fn sort_header(file: &mut [u8]) -> Result<(), String> {
+    let len = file
+        .get(..8)
+        .and_then(|b| <[u8; 8]>::try_from(b).ok())
+        .map(u64::from_le_bytes)
+        .ok_or("a serialised file without a header length")? as usize;
+    let header = file
+        .get(8..8 + len)
+        .ok_or("a header longer than the file")?;
+    let value: serde_json::Value =
+        serde_json::from_slice(header).map_err(|e| format!("the header: {e}"))?;
+    if !value.is_object() {
+        return Err("the header is not a JSON object".into());
+    }
+    let text = canonical(&value)?;
+    if text.len() > len {
+        return Err("the sorted header is longer than the written one".into());
+    }
+    let slot = &mut file[8..8 + len];
+    slot.fill(b' ');
+    slot[..text.len()].copy_from_slice(text.as_bytes());
+    Ok(())
+}
+
+/// JSON text of a value with every object's keys in sorted order.
+fn canonical(v: &serde_json::Value) -> Result<String, String> {
+    match v {
+        serde_json::Value::Object(map) => {
+            let mut keys: Vec<&String> = map.keys().collect();
+            keys.sort();
+            let entries: Result<Vec<String>, String> = keys
+                .into_iter()
+                .map(|k| {
+                    let key = serde_json::to_string(k).map_err(|e| e.to_string())?;
+                    Ok(format!("{key}:{}", canonical(&map[k])?))
+                })
+                .collect();
+            Ok(format!("{{{}}}", entries?.join(",")))
+        }
+        other => serde_json::to_string(other).map_err(|e| e.to_string()),
+    }
 }

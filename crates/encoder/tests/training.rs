@@ -2,8 +2,10 @@
 
 use std::path::PathBuf;
 
-use trav_encoder::train::{DataError, TextureSet, TrainConfig, Trainer};
-use trav_encoder::{VaeArch, VaeWeights};
+use trav_encoder::train::{
+    draw_patch, draw_views, Augment, DataError, TextureSet, TrainConfig, Trainer, ViewAugment,
+};
+use trav_encoder::{Encoder, VaeArch, VaeEncoder, VaeWeights, PATCH_LEN};
 
 fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("trav-train-{}-{name}", std::process::id()));
@@ -124,6 +126,118 @@ fn same_seed_same_weights_and_resume_equals_an_unbroken_run() {
     );
 }
 
+/// Two views of one ground are drawn from the seed alone, differ from each other (place,
+/// heading, jitter), and are closer to each other than two patches of different draws
+/// (their colour and relief come from one texture and one relief).
+#[test]
+fn two_views_of_one_ground_are_alike_and_reproducible() {
+    let set = TextureSet::load_dir(&dtd_folder("dtd-views")).unwrap();
+    let (aug, view) = (Augment::default(), ViewAugment::default());
+    let draw = |seed: u64| {
+        let (mut a, mut b) = (vec![0.0f32; PATCH_LEN], vec![0.0f32; PATCH_LEN]);
+        draw_views(&set, &aug, &view, seed, &mut a, &mut b);
+        (a, b)
+    };
+    // Per channel: mean colour and relief range, the statistics two views share.
+    let summary = |p: &[f32]| -> Vec<f32> {
+        p.chunks_exact(PATCH_LEN / 4)
+            .enumerate()
+            .map(|(c, plane)| {
+                let (lo, hi) = plane
+                    .iter()
+                    .fold((f32::MAX, f32::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
+                if c < 3 {
+                    plane.iter().sum::<f32>() / plane.len() as f32
+                } else {
+                    hi - lo
+                }
+            })
+            .collect()
+    };
+    let dist = |x: &[f32], y: &[f32]| -> f32 {
+        summary(x)
+            .iter()
+            .zip(summary(y))
+            .map(|(p, q)| (p - q).abs())
+            .sum()
+    };
+    let (mut same, mut other) = (0.0, 0.0);
+    for seed in 0..200u64 {
+        let (a, b) = draw(seed);
+        assert_eq!(
+            (a.clone(), b.clone()),
+            draw(seed),
+            "seed {seed} redraws the same pair"
+        );
+        assert_ne!(a, b, "the two views of seed {seed} are two different cuts");
+        let (c, _) = draw(seed + 1000);
+        same += dist(&a, &b);
+        other += dist(&a, &c);
+    }
+    assert!(
+        same < 0.6 * other,
+        "views {same} vs different grounds {other}"
+    );
+    // The plain VAE's patches do not depend on the views' drawing.
+    let (mut p, mut q) = (vec![0.0f32; PATCH_LEN], vec![0.0f32; PATCH_LEN]);
+    draw_patch(&set, &aug, 7, &mut p);
+    draw_patch(&set, &aug, 7, &mut q);
+    assert_eq!(p, q);
+}
+
+/// With an invariance term the two views' latents are pulled together: after training,
+/// their µ are closer (relative to the latents' spread) than without it, from the same
+/// seed and steps.
+#[test]
+fn the_invariance_term_brings_two_views_together() {
+    let set = TextureSet::load_dir(&dtd_folder("dtd-invariance")).unwrap();
+    let dir = temp_dir("invariance");
+    let trained = |invariance: f64, name: &str| -> VaeEncoder {
+        let mut t = Trainer::new(
+            TrainConfig {
+                invariance,
+                ..small(40)
+            },
+            set.clone(),
+        )
+        .unwrap();
+        for _ in 0..40 {
+            let p = t.train_step().unwrap();
+            assert!(p.total.is_finite());
+            assert_eq!(p.invariance > 0.0, invariance > 0.0, "{p:?}");
+        }
+        let path = dir.join(format!("{name}.safetensors"));
+        t.export_weights(&path).unwrap();
+        VaeEncoder::from_weights(&VaeWeights::load(&path).unwrap()).unwrap()
+    };
+    let (aug, view) = (Augment::default(), ViewAugment::default());
+    let ratio = |enc: &VaeEncoder| -> f32 {
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for seed in 0..64u64 {
+            let (mut x, mut y) = (vec![0.0f32; PATCH_LEN], vec![0.0f32; PATCH_LEN]);
+            draw_views(&set, &aug, &view, 50_000 + seed, &mut x, &mut y);
+            a.extend(x);
+            b.extend(y);
+        }
+        let (za, zb) = (enc.encode(&a).unwrap(), enc.encode(&b).unwrap());
+        let d = enc.dim();
+        let sq = |p: &[f32], q: &[f32]| p.iter().zip(q).map(|(u, v)| (u - v).powi(2)).sum::<f32>();
+        let n = za.len() / d;
+        let views: f32 = (0..n)
+            .map(|i| sq(&za[i * d..][..d], &zb[i * d..][..d]))
+            .sum();
+        let others: f32 = (0..n)
+            .map(|i| sq(&za[i * d..][..d], &zb[((i + 1) % n) * d..][..d]))
+            .sum();
+        views / others
+    };
+    let (plain, invariant) = (ratio(&trained(0.0, "plain")), ratio(&trained(10.0, "inv")));
+    assert!(
+        invariant < 0.8 * plain,
+        "view distance / other distance: plain {plain}, invariant {invariant}"
+    );
+}
+
 #[test]
 fn impossible_configurations_are_refused() {
     for bad in [
@@ -137,6 +251,15 @@ fn impossible_configurations_are_refused() {
         },
         TrainConfig {
             beta: f64::NAN,
+            ..small(1)
+        },
+        TrainConfig {
+            invariance: -1.0,
+            ..small(1)
+        },
+        TrainConfig {
+            invariance: 1.0,
+            batch: 33,
             ..small(1)
         },
         TrainConfig {

@@ -129,3 +129,46 @@ fn non_finite_weights_are_rejected() {
         "{e}"
     );
 }
+
+/// A file's bytes are a function of its content: the same model written several times
+/// (each write a fresh metadata map, in a fresh hash order) is the same bytes, with the
+/// header's keys in sorted order, and it loads with the ε it was given.
+#[test]
+fn the_same_model_is_written_as_the_same_bytes() {
+    let files: Vec<Vec<u8>> = (0..4).map(|_| small_weights()).collect();
+    for f in &files[1..] {
+        assert_eq!(f, &files[0]);
+    }
+    let n = u64::from_le_bytes(files[0][..8].try_into().unwrap()) as usize;
+    let header = std::str::from_utf8(&files[0][8..8 + n]).unwrap();
+    let keys = [
+        "\"arch\"",
+        "\"bn_eps\"",
+        "\"format\"",
+        "\"training\"",
+        "\"version\"",
+    ];
+    let at: Vec<usize> = keys.iter().map(|k| header.find(k).unwrap()).collect();
+    assert!(at.windows(2).all(|w| w[0] < w[1]), "{header}");
+    let config = TrainConfig {
+        arch: VaeArch {
+            channels: [4, 8, 8],
+            latent: 3,
+        },
+        batch: 4,
+        validation_patches: 4,
+        ..TrainConfig::default()
+    };
+    let t = Trainer::new(config, TextureSet::default()).unwrap();
+    let path = std::env::temp_dir().join(format!(
+        "trav-weights-eps-{}.safetensors",
+        std::process::id()
+    ));
+    t.export_weights_with_epsilon(&path, Some(0.75)).unwrap();
+    let enc = trav_encoder::VaeEncoder::from_weights(&VaeWeights::load(&path).unwrap()).unwrap();
+    assert_eq!(trav_encoder::Encoder::epsilon(&enc), 0.75);
+    assert!(t
+        .export_weights_with_epsilon(&path, Some(f32::NAN))
+        .is_err());
+    let _ = std::fs::remove_file(&path);
+}

@@ -17,7 +17,12 @@ pub struct FootprintConfig {
     /// Distance driven between two takes of the windows under the robot (m).
     pub every: f64,
     /// Spacing of window centres over the footprint (m); the centre window is always
-    /// taken, more where the footprint is larger than one window.
+    /// taken, and the others inside the polygon. Why several: one window per take sees
+    /// one cut of the ground's appearance, and windows elsewhere fall on other cuts.
+    /// The default 0.3 (nine windows under a Husky, against one at 0.8) was chosen on
+    /// the held-out worlds of `data/worlds/tuning/` (`scripts/tune.sh`, mean f0.5 over
+    /// every observed cell of their six checkpoints): invariant VAE 0.858 → 0.884, VAE
+    /// 0.836 → 0.839, hand-crafted 0.907 → 0.904.
     pub window_spacing: f64,
 }
 
@@ -32,7 +37,7 @@ impl Default for FootprintConfig {
                 [0.495, -0.335],
             ],
             every: 0.2,
-            window_spacing: 0.8,
+            window_spacing: 0.3,
         }
     }
 }

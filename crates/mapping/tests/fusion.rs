@@ -1,6 +1,6 @@
 //! Fusion on synthetic clouds with known geometry and colours.
 
-use trav_gridmap::GridMap;
+use trav_gridmap::{GridMap, Index};
 use trav_mapping::elevation::{BLUE, COLOUR_OBSERVATIONS, ELEVATION, OBSERVATIONS, RED, TRAVERSED};
 use trav_mapping::{
     CameraConfig, CameraIntrinsics, Estimator, FootprintConfig, FootprintTracker, Fuser,
@@ -552,9 +552,45 @@ fn the_footprint_marks_its_path_and_takes_windows_every_so_often() {
     // A take at the start, then each time a metre has been driven (every 3rd pose).
     let at_poses: Vec<usize> = takes.iter().map(|(k, _)| *k).collect();
     assert_eq!(at_poses, [0, 3, 6, 9, 12]);
-    for (_, windows) in &takes {
-        assert_eq!(windows.len(), 1, "a Husky is covered by one 1.6 m window");
-        assert_eq!((windows[0].size.nx, windows[0].size.ny), (16, 16));
+    // Window centres 0.3 m apart inside the 0.99 × 0.67 m Husky: a 3 × 3 grid, the
+    // centre first, each a 16 × 16 window (1.6 m) whose centre is the cell of its
+    // point under the robot (the robot drives along +x, so x is the centre's offset
+    // forward, y sideways).
+    for (k, windows) in &takes {
+        assert_eq!(windows.len(), 9, "nine windows at take {k}");
+        let robot = [-3.0 + 0.35 * *k as f64, 1.0];
+        let centres: Vec<[i64; 2]> = windows
+            .iter()
+            .map(|w| {
+                assert_eq!((w.size.nx, w.size.ny), (16, 16));
+                let c = map.geometry().cell_center(Index {
+                    ix: w.start.ix + 8,
+                    iy: w.start.iy + 8,
+                });
+                [
+                    ((c[0] - robot[0]) / 0.1).round() as i64,
+                    ((c[1] - robot[1]) / 0.1).round() as i64,
+                ]
+            })
+            .collect();
+        assert!(
+            centres[0][0].abs() <= 1 && centres[0][1].abs() <= 1,
+            "{centres:?}"
+        );
+        // Each 0.3 m offset is 3 cells, give or take the cell a start rounds to.
+        let mut offsets: Vec<[i64; 2]> = centres
+            .iter()
+            .map(|c| {
+                [c[0] - centres[0][0], c[1] - centres[0][1]]
+                    .map(|d| (d as f64 / 3.0).round() as i64)
+            })
+            .collect();
+        offsets.sort_unstable();
+        let want: Vec<[i64; 2]> = [-1i64, 0, 1]
+            .iter()
+            .flat_map(|&x| [-1i64, 0, 1].map(|y| [x, y]))
+            .collect();
+        assert_eq!(offsets, want, "take {k}: {centres:?}");
     }
 }
 

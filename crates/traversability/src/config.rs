@@ -20,15 +20,13 @@ pub struct LayerConfig {
     /// windows.
     pub step: usize,
     /// ε: latent distance at which a window's score reaches 0. The score is
-    /// `max(0, 1 − d / ε)` for the distance d to the nearest learned subcluster. The
-    /// default 3.0 (shipped VAE, BIRCH threshold 0.3) was chosen on a held-out world
-    /// (`data/worlds/tuning/meadow.toml`, textures no reported scenario uses) by
-    /// `scripts/tune.sh`: the VAE's f0.5 after driving the road, then after
-    /// also crossing the meadow, was 0.948/0.636 at ε = 1.5, 0.963/0.694 at 2,
-    /// 0.952/0.915 at 3, 0.759/0.956 at 4 and 0.551/0.962 at 5 — 3 has the best mean.
-    /// Smaller ε is more conservative (undriven look-alikes stay non-traversable),
-    /// larger ε generalises further over a class once it is driven.
-    pub epsilon: f32,
+    /// `max(0, 1 − d / ε)` for the distance d to the nearest learned subcluster.
+    /// `None` (the default): the encoder's own ([`trav_encoder::Encoder::epsilon`]),
+    /// since every encoder spreads its latents on its own scale; those were chosen on
+    /// the held-out worlds of `data/worlds/tuning/` by `scripts/tune.sh`. Smaller ε is
+    /// more conservative (undriven look-alikes stay non-traversable), larger ε
+    /// generalises further over a class once it is driven.
+    pub epsilon: Option<f32>,
     /// Width of the centre-weighted kernel: a Gaussian of σ = `kernel_sigma` · n cells,
     /// 1 at the window's centre. At 0.42 a window scoring 1 lifts cells to τ = 0.5 up
     /// to ≈ 8 cells (half a window) from its centre: a window of one ground reaches
@@ -61,7 +59,7 @@ impl Default for LayerConfig {
         LayerConfig {
             window: PATCH_SIZE,
             step: 4,
-            epsilon: 3.0,
+            epsilon: None,
             kernel_sigma: 0.42,
             max_unknown: 0.1,
             fill_reach: 16,
@@ -96,10 +94,9 @@ impl LayerConfig {
                 self.window, self.step
             ));
         }
-        if !(self.epsilon > 0.0 && self.epsilon.is_finite()) {
+        if let Some(e) = self.epsilon.filter(|e| !(*e > 0.0 && e.is_finite())) {
             return Err(format!(
-                "[traversability] epsilon must be positive, got {}",
-                self.epsilon
+                "[traversability] epsilon must be positive, got {e}"
             ));
         }
         if !(self.kernel_sigma > 0.0 && self.kernel_sigma.is_finite()) {

@@ -369,7 +369,7 @@ impl TraversabilityLayer {
 
         // The score each window merges; where one changed, the merge is brought up to
         // date.
-        let eps = self.config.epsilon;
+        let eps = self.config.epsilon.unwrap_or_else(|| encoder.epsilon());
         for i in 0..lat.len() {
             let e = &lat.windows[i];
             let sc = if e.has_latent() {

@@ -268,7 +268,7 @@ fn impossible_layer_configurations_are_refused() {
         ),
         (
             LayerConfig {
-                epsilon: 0.0,
+                epsilon: Some(0.0),
                 ..LayerConfig::default()
             },
             "epsilon",

@@ -42,8 +42,8 @@ use crate::patch::PLANE;
 use crate::train::{draw_patch, Augment, TextureSet};
 use crate::vae::FoldedConv;
 use crate::{
-    check_batch, patch_is_finite, EncodeError, Encoder, VaeArch, VaeEncoder, HEIGHT_SCALE_M,
-    PATCH_CHANNELS, PATCH_LEN, RGB_SCALE,
+    check_batch, patch_is_finite, BuiltinVae, EncodeError, Encoder, VaeArch, VaeEncoder,
+    HEIGHT_SCALE_M, PATCH_CHANNELS, PATCH_LEN, RGB_SCALE,
 };
 
 /// Patches per chunk (as the `f32` engine: fixed shapes make results batch-invariant).
@@ -88,6 +88,7 @@ pub struct QuantisedVae {
     head: PackedB,
     head_mul: Vec<f32>,
     head_bias: Vec<f32>,
+    epsilon: f32,
     /// Scratch buffers (≈ 1.3 MiB each) kept between calls: rayon starts a job per
     /// split, and fresh zeroed buffers for each cost more than the encoding.
     pool: std::sync::Mutex<Vec<Scratch>>,
@@ -102,6 +103,7 @@ impl Clone for QuantisedVae {
             head: self.head.clone(),
             head_mul: self.head_mul.clone(),
             head_bias: self.head_bias.clone(),
+            epsilon: self.epsilon,
             pool: std::sync::Mutex::new(Vec::new()),
         }
     }
@@ -168,6 +170,7 @@ impl QuantisedVae {
             head: PackedB::new(&q, flat, latent),
             head_mul,
             head_bias: f32_encoder.head_bias.clone(),
+            epsilon: f32_encoder.epsilon(),
             pool: std::sync::Mutex::new(Vec::new()),
         }
     }
@@ -180,22 +183,32 @@ impl QuantisedVae {
         }
     }
 
-    /// The shipped model, quantised (once per process).
+    /// The paper's VAE as shipped, quantised (once per process).
     pub fn default_model() -> Result<Self, crate::WeightsError> {
-        static DEFAULT: std::sync::OnceLock<QuantisedVae> = std::sync::OnceLock::new();
-        if let Some(m) = DEFAULT.get() {
+        Self::builtin(BuiltinVae::Paper)
+    }
+
+    /// A shipped model, quantised with its kept calibration (once per process).
+    pub fn builtin(which: BuiltinVae) -> Result<Self, crate::WeightsError> {
+        static MODELS: [std::sync::OnceLock<QuantisedVae>; 2] =
+            [std::sync::OnceLock::new(), std::sync::OnceLock::new()];
+        let slot = &MODELS[which as usize];
+        if let Some(m) = slot.get() {
             return Ok(m.clone());
         }
-        let f32_encoder = VaeEncoder::default_model()?;
+        let f32_encoder = VaeEncoder::builtin(which)?;
         let maxima =
-            parse_calibration(SHIPPED_CALIBRATION, f32_encoder.arch()).map_err(|reason| {
+            parse_calibration(which.calibration(), f32_encoder.arch()).map_err(|reason| {
                 crate::WeightsError::BadArchitecture {
-                    what: "the built-in VAE calibration (weights/vae-default.calibration)".into(),
+                    what: format!(
+                        "the built-in calibration weights/{}.calibration",
+                        which.file()
+                    ),
                     reason,
                 }
             })?;
         let model = QuantisedVae::with_maxima(&f32_encoder, &maxima);
-        Ok(DEFAULT.get_or_init(|| model).clone())
+        Ok(slot.get_or_init(|| model).clone())
     }
 
     /// The same model on another kernel (tests compare them; benchmarks time them);
@@ -605,13 +618,6 @@ fn quantise_conv(
     }
 }
 
-/// The shipped model's activation maxima on the calibration set, as
-/// [`calibration_text`] writes them (`cargo run -p trav-encoder --example calibrate`).
-/// Why kept rather than measured at start-up: measuring takes ≈ 0.3 s of two cores in
-/// every process, and the kept bits do not depend on this machine's `exp`/`sin`/`cos`
-/// (see the module notes). A test checks they are what measuring gives.
-static SHIPPED_CALIBRATION: &str = include_str!("../../weights/vae-default.calibration");
-
 /// Each conv layer's per-channel maximum activation over the calibration set.
 fn calibration_maxima(f32_encoder: &VaeEncoder) -> [Vec<f32>; 3] {
     f32_encoder.activation_maxima(&calibration_patches())
@@ -722,6 +728,11 @@ impl Encoder for QuantisedVae {
         "vae-int8"
     }
 
+    /// The `f32` model's: the int8 latents are its, to within the quantisation.
+    fn epsilon(&self) -> f32 {
+        self.epsilon
+    }
+
     /// The codes `encode_chunk_body` quantises a finite patch to (a patch with a NaN
     /// encodes to NaN whatever its other values: no codes).
     fn input_codes(&self, patch: &[f32], codes: &mut [u8]) -> bool {
@@ -758,16 +769,24 @@ mod tests {
     /// example after retraining the shipped model), so the shipped model quantises as
     /// `QuantisedVae::new` would.
     #[test]
-    fn the_shipped_calibration_is_the_shipped_weights_calibration() {
-        let f32_encoder = VaeEncoder::default_model().unwrap();
+    fn the_shipped_calibrations_are_the_shipped_weights_calibrations() {
+        for which in BuiltinVae::ALL {
+            check_shipped_calibration(which);
+        }
+    }
+
+    fn check_shipped_calibration(which: BuiltinVae) {
+        let f32_encoder = VaeEncoder::builtin(which).unwrap();
         assert_eq!(
-            SHIPPED_CALIBRATION,
+            which.calibration(),
             calibration_text(&f32_encoder),
-            "weights/vae-default.calibration is stale: \
-             cargo run --release -p trav-encoder --example calibrate > crates/encoder/weights/vae-default.calibration"
+            "weights/{0}.calibration is stale: cargo run --release -p trav-encoder \
+             --example calibrate crates/encoder/weights/{0}.safetensors \
+             > crates/encoder/weights/{0}.calibration",
+            which.file()
         );
         let measured = QuantisedVae::new(&f32_encoder);
-        let shipped = QuantisedVae::default_model().unwrap();
+        let shipped = QuantisedVae::builtin(which).unwrap();
         let mut batch = vec![0.0; 40 * PATCH_LEN];
         for (i, p) in batch.chunks_exact_mut(PATCH_LEN).enumerate() {
             draw_patch(&TextureSet::default(), &Augment::default(), i as u64, p);

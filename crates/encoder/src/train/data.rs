@@ -182,10 +182,106 @@ pub fn draw_patch(set: &TextureSet, aug: &Augment, seed: u64, out: &mut [f32]) {
     synthesise_height(&mut rng, &mut out[3 * PLANE..]);
 }
 
-fn cut_from_texture(tex: &Texture, aug: &Augment, rng: &mut Pcg64Mcg, out: &mut [f32]) {
+/// How the two views of one ground differ, for the invariance objective: what changes
+/// between two looks at the same ground from a robot (where the window falls, the
+/// heading, the distance's effect on scale, exposure and white balance, range noise).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ViewAugment {
+    /// Largest relative scale change of a view (±): 0.2 is ±20 %.
+    pub scale: f32,
+    /// Uniform height noise added to each view independently (± metres).
+    pub height_noise: f32,
+}
+
+impl Default for ViewAugment {
+    fn default() -> Self {
+        ViewAugment {
+            scale: 0.2,
+            height_noise: 0.01,
+        }
+    }
+}
+
+/// Draws two raw views of one ground into `a` and `b`: the same texture (or procedural
+/// pattern) and the same relief, each cut at its own place, heading (rotation and
+/// mirror), scale within `view.scale`, colour jitter and height noise.
+pub fn draw_views(
+    set: &TextureSet,
+    aug: &Augment,
+    view: &ViewAugment,
+    seed: u64,
+    a: &mut [f32],
+    b: &mut [f32],
+) {
+    debug_assert_eq!((a.len(), b.len()), (PATCH_LEN, PATCH_LEN));
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
+    let texture = (!set.textures.is_empty() && rng.random::<f32>() >= aug.procedural_fraction)
+        .then(|| &set.textures[rng.random_range(0..set.textures.len())]);
+    let scale = texture.map(|t| pick_scale(t, aug, &mut rng));
+    let (pattern_seed, relief_seed): (u64, u64) = (rng.random(), rng.random());
+    for out in [a, b] {
+        let mut v = Pcg64Mcg::seed_from_u64(rng.random());
+        let (rgb, h) = out.split_at_mut(3 * PLANE);
+        match (texture, scale) {
+            (Some(tex), Some(s)) => {
+                let k = (1.0 + view.scale).ln();
+                let s = s * v.random_range(-k..=k).exp();
+                cut_at_scale(tex, s, &mut v, rgb);
+            }
+            _ => {
+                procedural::draw(&mut Pcg64Mcg::seed_from_u64(pattern_seed), rgb);
+                let (rot, flip) = (v.random_range(0..4u8), v.random::<bool>());
+                for plane in rgb.chunks_exact_mut(PLANE) {
+                    turn_plane(plane, rot, flip);
+                }
+            }
+        }
+        jitter_colour(aug.colour_jitter, &mut v, rgb);
+        synthesise_height(&mut Pcg64Mcg::seed_from_u64(relief_seed), h);
+        turn_plane(h, v.random_range(0..4u8), v.random::<bool>());
+        if view.height_noise > 0.0 {
+            for x in h.iter_mut() {
+                *x += v.random_range(-view.height_noise..=view.height_noise);
+            }
+        }
+    }
+}
+
+/// A plane turned by `rot` quarter turns, then mirrored across its columns if `flip`.
+fn turn_plane(plane: &mut [f32], rot: u8, flip: bool) {
+    let n = PATCH_SIZE;
+    let src: Vec<f32> = plane.to_vec();
+    for row in 0..n {
+        for col in 0..n {
+            let c = if flip { n - 1 - col } else { col };
+            let (r, q) = match rot % 4 {
+                0 => (row, c),
+                1 => (c, n - 1 - row),
+                2 => (n - 1 - row, n - 1 - c),
+                _ => (n - 1 - c, row),
+            };
+            plane[row * n + col] = src[r * n + q];
+        }
+    }
+}
+
+/// Source pixels per cell, log-uniform in the augmentation's range (capped so a patch
+/// fits in the texture).
+fn pick_scale(tex: &Texture, aug: &Augment, rng: &mut Pcg64Mcg) -> f32 {
     let max_scale = (tex.width.min(tex.height) as f32 / PATCH_SIZE as f32).max(0.25);
     let (lo, hi) = (aug.scale.0.min(max_scale), aug.scale.1.min(max_scale));
-    let scale = (rng.random_range(lo.ln()..=hi.ln().max(lo.ln()))).exp();
+    (rng.random_range(lo.ln()..=hi.ln().max(lo.ln()))).exp()
+}
+
+fn cut_from_texture(tex: &Texture, aug: &Augment, rng: &mut Pcg64Mcg, out: &mut [f32]) {
+    let scale = pick_scale(tex, aug, rng);
+    cut_at_scale(tex, scale, rng, out);
+}
+
+/// Cuts a patch at `scale` source pixels per cell, at a random place, rotation and
+/// mirror.
+fn cut_at_scale(tex: &Texture, scale: f32, rng: &mut Pcg64Mcg, out: &mut [f32]) {
     let span = scale * PATCH_SIZE as f32;
     let x0 = rng.random_range(0.0..=(tex.width as f32 - span).max(0.0));
     let y0 = rng.random_range(0.0..=(tex.height as f32 - span).max(0.0));

@@ -22,7 +22,9 @@ use rand_pcg::Pcg64Mcg;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-pub use data::{draw_patch, Augment, DataError, Texture, TextureSet, MAX_TEXTURE_SIDE};
+pub use data::{
+    draw_patch, draw_views, Augment, DataError, Texture, TextureSet, ViewAugment, MAX_TEXTURE_SIDE,
+};
 pub use model::{VaeModel, BN_EPS};
 pub use optim::AdamW;
 
@@ -52,6 +54,14 @@ pub struct TrainConfig {
     pub augment: Augment,
     /// Patches of the fixed validation set, drawn with the same augmentation.
     pub validation_patches: usize,
+    /// Weight of the invariance term (0: the plain VAE). Above 0 every step draws
+    /// `batch / 2` pairs of views of one ground ([`ViewAugment`]) and adds this times
+    /// the squared distance between their µ to the VAE's loss.
+    #[serde(default)]
+    pub invariance: f64,
+    /// How the two views of a pair differ.
+    #[serde(default)]
+    pub views: ViewAugment,
 }
 
 fn unit_weight() -> f64 {
@@ -75,6 +85,8 @@ impl Default for TrainConfig {
             seed: 1,
             augment: Augment::default(),
             validation_patches: 2048,
+            invariance: 0.0,
+            views: ViewAugment::default(),
         }
     }
 }
@@ -97,6 +109,16 @@ impl TrainConfig {
         }
         if !(self.height_weight >= 0.0 && self.height_weight.is_finite()) {
             return bad("height_weight must be a non-negative number");
+        }
+        if !(self.invariance >= 0.0 && self.invariance.is_finite()) {
+            return bad("invariance must be a non-negative number");
+        }
+        if self.invariance > 0.0 && !self.batch.is_multiple_of(2) {
+            return bad("with an invariance term the batch holds pairs: it must be even");
+        }
+        if !(0.0..1.0).contains(&self.views.scale) || !(0.0..1.0).contains(&self.views.height_noise)
+        {
+            return bad("views.scale and views.height_noise must be in [0, 1)");
         }
         let a = &self.augment;
         if !(0.0..=1.0).contains(&a.procedural_fraction) {
@@ -130,6 +152,9 @@ pub struct LossPoint {
     pub total: f64,
     pub recon: f64,
     pub kl: f64,
+    /// Squared µ distance between two views of one ground (0 for the plain VAE).
+    #[serde(default)]
+    pub invariance: f64,
 }
 
 /// Losses over the run: every training step, and the validation set now and then.
@@ -321,6 +346,72 @@ impl Trainer {
         Ok(model::batch_tensor(data, &self.device)?)
     }
 
+    /// The normalised pairs of views of step `step` (or of the validation set).
+    fn pair_batch(&self, step: u64, pairs: usize) -> Result<(Tensor, Tensor), TrainError> {
+        let mut a = vec![0.0f32; pairs * PATCH_LEN];
+        let mut b = vec![0.0f32; pairs * PATCH_LEN];
+        a.par_chunks_mut(PATCH_LEN)
+            .zip(b.par_chunks_mut(PATCH_LEN))
+            .enumerate()
+            .for_each(|(i, (oa, ob))| {
+                let (mut ra, mut rb) = ([0.0f32; PATCH_LEN], [0.0f32; PATCH_LEN]);
+                draw_views(
+                    &self.textures,
+                    &self.config.augment,
+                    &self.config.views,
+                    mix(&[self.config.seed, step, i as u64, 0x7A1E]),
+                    &mut ra,
+                    &mut rb,
+                );
+                normalise_patch(&ra, oa);
+                normalise_patch(&rb, ob);
+            });
+        Ok((
+            model::batch_tensor(a, &self.device)?,
+            model::batch_tensor(b, &self.device)?,
+        ))
+    }
+
+    /// Losses of `count` patches of step `step` (pairs of views with an invariance
+    /// term), `noise` the reparameterisation's.
+    fn losses(
+        &self,
+        step: u64,
+        count: usize,
+        noise: &Tensor,
+        train: bool,
+    ) -> Result<(Tensor, LossPoint), TrainError> {
+        let c = &self.config;
+        let (total, recon, kl, inv) = if c.invariance > 0.0 {
+            let (xa, xb) = self.pair_batch(step, count / 2)?;
+            let l = self.model.pair_loss(
+                &xa,
+                &xb,
+                noise,
+                c.beta,
+                c.height_weight,
+                c.invariance,
+                train,
+            )?;
+            (l.total, l.recon, l.kl, Some(l.invariance))
+        } else {
+            let x = self.batch(step, count)?;
+            let l = self.model.loss(&x, noise, c.beta, c.height_weight, train)?;
+            (l.total, l.recon, l.kl, None)
+        };
+        let point = LossPoint {
+            step: self.opt.step,
+            total: total.to_scalar::<f32>()? as f64,
+            recon: recon.to_scalar::<f32>()? as f64,
+            kl: kl.to_scalar::<f32>()? as f64,
+            invariance: match inv {
+                Some(t) => t.to_scalar::<f32>()? as f64,
+                None => 0.0,
+            },
+        };
+        Ok((total, point))
+    }
+
     fn noise(&self, step: u64, count: usize) -> Result<Tensor, TrainError> {
         let latent = self.config.arch.latent;
         let mut rng = Pcg64Mcg::seed_from_u64(mix(&[self.config.seed, step, 0x004E_015E]));
@@ -338,49 +429,26 @@ impl Trainer {
     /// Runs one optimisation step; returns its losses.
     pub fn train_step(&mut self) -> Result<LossPoint, TrainError> {
         let step = self.opt.step + 1;
-        let x = self.batch(step, self.config.batch)?;
         let noise = self.noise(step, self.config.batch)?;
-        let loss = self.model.loss(
-            &x,
-            &noise,
-            self.config.beta,
-            self.config.height_weight,
-            true,
-        )?;
-        let total = loss.total.to_scalar::<f32>()? as f64;
-        if !total.is_finite() {
-            return Err(TrainError::Diverged { step, loss: total });
+        let (loss, mut point) = self.losses(step, self.config.batch, &noise, true)?;
+        if !point.total.is_finite() {
+            return Err(TrainError::Diverged {
+                step,
+                loss: point.total,
+            });
         }
-        let grads = loss.total.backward()?;
+        let grads = loss.backward()?;
         self.opt.step(&grads, self.config.lr_at(step))?;
-        let point = LossPoint {
-            step,
-            total,
-            recon: loss.recon.to_scalar::<f32>()? as f64,
-            kl: loss.kl.to_scalar::<f32>()? as f64,
-        };
+        point.step = step;
         self.history.train.push(point);
         Ok(point)
     }
 
     /// Losses on the fixed validation set (batch norm in inference mode, z = µ).
     pub fn validate(&mut self) -> Result<LossPoint, TrainError> {
-        let n = self.config.validation_patches.max(1);
-        let x = self.batch(VALIDATION_STEP, n)?;
+        let n = self.config.validation_patches.max(2) & !1;
         let noise = Tensor::zeros((n, self.config.arch.latent), DType::F32, &self.device)?;
-        let loss = self.model.loss(
-            &x,
-            &noise,
-            self.config.beta,
-            self.config.height_weight,
-            false,
-        )?;
-        let point = LossPoint {
-            step: self.opt.step,
-            total: loss.total.to_scalar::<f32>()? as f64,
-            recon: loss.recon.to_scalar::<f32>()? as f64,
-            kl: loss.kl.to_scalar::<f32>()? as f64,
-        };
+        let (_, point) = self.losses(VALIDATION_STEP, n, &noise, false)?;
         self.history.validation.push(point);
         Ok(point)
     }
@@ -422,12 +490,33 @@ impl Trainer {
 
     /// The model alone (encoder and decoder, no optimiser state): the file to ship.
     pub fn export_weights(&self, path: &Path) -> Result<(), TrainError> {
+        self.export_weights_with_epsilon(path, None)
+    }
+
+    /// [`Trainer::export_weights`], recording the ε the traversability layer should
+    /// use with these weights (metadata `epsilon`, read by
+    /// [`crate::Encoder::epsilon`]): a model trained with an invariance term spreads
+    /// its latents on another scale than the plain VAE's.
+    pub fn export_weights_with_epsilon(
+        &self,
+        path: &Path,
+        epsilon: Option<f32>,
+    ) -> Result<(), TrainError> {
+        let mut metadata = self.metadata()?;
+        if let Some(e) = epsilon {
+            if !(e > 0.0 && e.is_finite()) {
+                return Err(TrainError::Config(format!(
+                    "epsilon must be a positive number, got {e}"
+                )));
+            }
+            metadata.push(("epsilon".into(), e.to_string()));
+        }
         write_weights(
             path,
             self.config.arch,
             BN_EPS as f32,
             &self.model_tensors()?,
-            &self.metadata()?,
+            &metadata,
         )?;
         Ok(())
     }

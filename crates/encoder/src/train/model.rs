@@ -153,7 +153,22 @@ impl VaeModel {
         train: bool,
     ) -> Result<VaeLoss> {
         let (mu, logvar) = self.encode(x, train)?;
-        let z = (&mu + (logvar.affine(0.5, 0.0)?.exp()? * noise)?)?;
+        let (recon, kl) = self.vae_terms(x, &mu, &logvar, noise, height_weight, train)?;
+        let total = (&recon + kl.affine(beta, 0.0)?)?;
+        Ok(VaeLoss { total, recon, kl })
+    }
+
+    /// Reconstruction error and KL divergence (means over the batch) of an encoded batch.
+    fn vae_terms(
+        &self,
+        x: &Tensor,
+        mu: &Tensor,
+        logvar: &Tensor,
+        noise: &Tensor,
+        height_weight: f64,
+        train: bool,
+    ) -> Result<(Tensor, Tensor)> {
+        let z = (mu + (logvar.affine(0.5, 0.0)?.exp()? * noise)?)?;
         let xhat = self.decode(&z, train)?;
         let weights = Tensor::from_vec(
             vec![1.0f32, 1.0, 1.0, height_weight as f32],
@@ -166,13 +181,56 @@ impl VaeModel {
             .flatten_from(1)?
             .sum(D::Minus1)?
             .mean_all()?;
-        let kl = ((logvar.exp()? + mu.sqr()?)? - &logvar)?
+        let kl = ((logvar.exp()? + mu.sqr()?)? - logvar)?
             .affine(1.0, -1.0)?
             .sum(D::Minus1)?
             .mean_all()?
             .affine(0.5, 0.0)?;
-        let total = (&recon + kl.affine(beta, 0.0)?)?;
-        Ok(VaeLoss { total, recon, kl })
+        Ok((recon, kl))
+    }
+}
+
+/// Loss terms of a batch of view pairs (means over the pairs' patches).
+pub struct PairLoss {
+    pub total: Tensor,
+    pub recon: Tensor,
+    pub kl: Tensor,
+    /// Squared distance between the two views' µ, summed over the latent.
+    pub invariance: Tensor,
+}
+
+impl VaeModel {
+    /// The VAE's loss on both views of every pair, plus `invariance` times the squared
+    /// distance between the two views' µ: two looks at one ground should land on one
+    /// latent, which the traversability layer compares by distance. `xa`, `xb`:
+    /// `[B, 4, 16, 16]`, pair `i` is (`xa[i]`, `xb[i]`); `noise`: `[2B, latent]`. The
+    /// views share one batch-norm batch.
+    #[allow(clippy::too_many_arguments)]
+    pub fn pair_loss(
+        &self,
+        xa: &Tensor,
+        xb: &Tensor,
+        noise: &Tensor,
+        beta: f64,
+        height_weight: f64,
+        invariance: f64,
+        train: bool,
+    ) -> Result<PairLoss> {
+        let b = xa.dim(0)?;
+        let x = Tensor::cat(&[xa, xb], 0)?;
+        let (mu, logvar) = self.encode(&x, train)?;
+        let (recon, kl) = self.vae_terms(&x, &mu, &logvar, noise, height_weight, train)?;
+        let inv = (mu.narrow(0, 0, b)? - mu.narrow(0, b, b)?)?
+            .sqr()?
+            .sum(D::Minus1)?
+            .mean_all()?;
+        let total = ((&recon + kl.affine(beta, 0.0)?)? + inv.affine(invariance, 0.0)?)?;
+        Ok(PairLoss {
+            total,
+            recon,
+            kl,
+            invariance: inv,
+        })
     }
 }
 
