@@ -27,6 +27,44 @@ fn format_err(path: &Path, reason: impl std::fmt::Display) -> BagError {
     }
 }
 
+/// A bag folder's storage files, and those beside them `metadata.yaml` does not list.
+fn folder_files(dir: &Path) -> Result<(Vec<PathBuf>, Vec<PathBuf>), BagError> {
+    let mut found: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(io("list", dir))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "mcap" || x == "db3"))
+        .collect();
+    found.sort();
+    let listed = std::fs::read_to_string(dir.join("metadata.yaml"))
+        .ok()
+        .and_then(|yaml| crate::metadata::listed_files(&yaml));
+    let Some(listed) = listed else {
+        if found.is_empty() {
+            return Err(format_err(dir, "holds no .mcap or .db3 file"));
+        }
+        return Ok((found, Vec::new()));
+    };
+    let mut files = Vec::with_capacity(listed.len());
+    for name in &listed {
+        let file = dir.join(name);
+        if !file.is_file() {
+            return Err(format_err(
+                dir,
+                format!("its metadata.yaml lists {name}, which is not in the folder"),
+            ));
+        }
+        if !file.extension().is_some_and(|x| x == "mcap" || x == "db3") {
+            return Err(format_err(
+                dir,
+                format!("its metadata.yaml lists {name}: only .mcap and .db3 files are read (decompress it first)"),
+            ));
+        }
+        files.push(file);
+    }
+    let unlisted = found.into_iter().filter(|f| !files.contains(f)).collect();
+    Ok((files, unlisted))
+}
+
 /// QoS of a recorded topic, as rosbag2 stores it for `ros2 bag play`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Durability {
@@ -285,6 +323,9 @@ pub enum ReadOrder {
 #[derive(Debug, Clone)]
 pub struct BagReader {
     files: Vec<PathBuf>,
+    /// Storage files beside the listed ones that `metadata.yaml` does not list: not
+    /// read, and named in every read's warnings.
+    unlisted: Vec<PathBuf>,
     order: ReadOrder,
     /// Whether the whole bag is in log-time order (found by the first log-time read).
     in_log_order: std::sync::OnceLock<bool>,
@@ -297,29 +338,22 @@ pub struct ReadReport {
 }
 
 impl BagReader {
-    /// Opens a bag: a folder, or one `.mcap` or `.db3` file. A folder's storage files
-    /// are read in name order (rosbag2 names split files `<name>_0.mcap`,
-    /// `<name>_1.mcap`, …); `metadata.yaml` is not required, so a bag whose recorder
-    /// died before writing it still opens.
+    /// Opens a bag: a folder, or one `.mcap` or `.db3` file. A folder is read as its
+    /// `metadata.yaml` lists its storage files (a listed file that is missing is an
+    /// error; a storage file it does not list is left out, with a warning); without a
+    /// `metadata.yaml` (a recorder that died before writing it) its storage files are
+    /// read in name order (rosbag2 names split files `<name>_0.mcap`, `<name>_1.mcap`, …).
     pub fn open(path: impl AsRef<Path>) -> Result<Self, BagError> {
         let path = path.as_ref();
         let meta = std::fs::metadata(path).map_err(io("open", path))?;
-        let files = if meta.is_dir() {
-            let mut files: Vec<PathBuf> = std::fs::read_dir(path)
-                .map_err(io("list", path))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| p.extension().is_some_and(|x| x == "mcap" || x == "db3"))
-                .collect();
-            files.sort();
-            if files.is_empty() {
-                return Err(format_err(path, "holds no .mcap or .db3 file"));
-            }
-            files
+        let (files, unlisted) = if meta.is_dir() {
+            folder_files(path)?
         } else {
-            vec![path.to_path_buf()]
+            (vec![path.to_path_buf()], Vec::new())
         };
         Ok(Self {
             files,
+            unlisted,
             order: ReadOrder::default(),
             in_log_order: std::sync::OnceLock::new(),
         })
@@ -407,13 +441,29 @@ impl BagReader {
         }
     }
 
+    /// A read's report before any message: the files left out.
+    fn new_report(&self) -> ReadReport {
+        ReadReport {
+            warnings: self
+                .unlisted
+                .iter()
+                .map(|p| {
+                    format!(
+                        "{} is not listed in the bag's metadata.yaml: not read",
+                        p.display()
+                    )
+                })
+                .collect(),
+        }
+    }
+
     fn for_each_in_file_order(
         &self,
         topics: Option<&[&str]>,
         time_range_ns: Option<(u64, u64)>,
         mut visit: impl FnMut(BagMessage) -> Result<(), BagError>,
     ) -> Result<ReadReport, BagError> {
-        let mut report = ReadReport::default();
+        let mut report = self.new_report();
         for path in &self.files {
             if path.extension().is_some_and(|x| x == "db3") {
                 crate::sqlite_bag::for_each(path, topics, time_range_ns, &mut report, &mut visit)?;
@@ -447,7 +497,7 @@ impl BagReader {
     /// says why) or has no statistics record.
     fn topics_from_summaries(&self) -> Option<(Vec<TopicInfo>, ReadReport)> {
         let mut topics: Vec<TopicInfo> = Vec::new();
-        let mut report = ReadReport::default();
+        let mut report = self.new_report();
         for path in &self.files {
             if path.extension().is_some_and(|x| x == "db3") {
                 return None;

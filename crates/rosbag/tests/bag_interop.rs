@@ -446,3 +446,55 @@ fn topics_from_the_summary_equal_counting_the_messages() {
     assert_eq!(listed.len(), 2);
     std::fs::remove_dir_all(&bag).ok();
 }
+
+/// A folder is read as its metadata.yaml lists it: a storage file beside the listed one
+/// is left out and named in the read's warnings; a listed file that is missing is an
+/// error naming it; without a metadata.yaml every storage file is read.
+#[test]
+fn a_bag_folder_is_read_as_its_metadata_lists_it() {
+    let bag = temp("listed");
+    let mut w = BagWriter::create(&bag).unwrap();
+    for i in 0..10u64 {
+        w.write("/points", i * 1_000_000, &PointCloud2::default())
+            .unwrap();
+    }
+    let dir = w.finish().unwrap();
+    let name = dir.file_name().unwrap().to_string_lossy().to_string();
+    let listed = dir.join(format!("{name}_0.mcap"));
+    let stray = dir.join("stray.mcap");
+    std::fs::copy(&listed, &stray).unwrap();
+    let count = |reader: &BagReader| {
+        let mut n = 0;
+        let report = reader
+            .for_each(None, None, |_| {
+                n += 1;
+                Ok(())
+            })
+            .unwrap();
+        (n, report.warnings)
+    };
+    let reader = BagReader::open(&dir).unwrap();
+    assert_eq!(reader.files(), std::slice::from_ref(&listed));
+    let (n, warnings) = count(&reader);
+    assert_eq!(n, 10, "the stray copy is not read");
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("stray.mcap") && warnings[0].contains("metadata.yaml"));
+    let (topics, report) = reader.topics().unwrap();
+    assert_eq!((topics[0].message_count, report.warnings.len()), (10, 1));
+
+    std::fs::rename(&listed, dir.join("renamed.mcap")).unwrap();
+    let err = BagReader::open(&dir).unwrap_err().to_string();
+    assert!(
+        err.contains(&format!("{name}_0.mcap")) && err.contains("metadata.yaml"),
+        "{err}"
+    );
+
+    std::fs::remove_file(dir.join("metadata.yaml")).unwrap();
+    let (n, warnings) = count(&BagReader::open(&dir).unwrap());
+    assert_eq!(
+        (n, warnings.len()),
+        (20, 0),
+        "without metadata.yaml: every storage file"
+    );
+    std::fs::remove_dir_all(&bag).ok();
+}
