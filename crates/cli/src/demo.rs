@@ -983,13 +983,15 @@ pub fn run(mut o: Options) -> Result<()> {
         });
         for sim in receive {
             let s = run_scenario(sim?, o)?;
+            let scores: Vec<String> = s.results[..s.results.len() - 1]
+                .iter()
+                .map(|r| format!("{} {}", r.method, fmt_last(r)))
+                .collect();
             eprintln!(
-                "{} (seed {}): f0.5 geometric {} | hand-crafted {} | VAE {}",
+                "{} (seed {}): f0.5 {}",
                 s.scenario,
                 s.seed,
-                fmt_last(&s.results[0]),
-                fmt_last(&s.results[1]),
-                fmt_last(&s.results[2])
+                scores.join(" | ")
             );
             results.push(s);
         }
