@@ -269,6 +269,7 @@ fn simulate(spec: &WorldSpec, dir: &Path, options: &Options) -> Result<(PathBuf,
         duration: options.duration,
         ..RecordOptions::default()
     };
+    crate::sim::check_memory(spec, &record_options)?;
     record(spec, &bag, &record_options, &mut |_, _| {})?;
     std::fs::write(&key_path, key)?;
     Ok((bag, started.elapsed().as_secs_f64()))

@@ -6,6 +6,8 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use trav_sim::{record, scenario, worlds_dir, RecordOptions, WorldSpec, SCENARIOS};
 
+use crate::config::LimitsConfig;
+
 #[derive(clap::Args)]
 pub struct Options {
     /// World description (TOML).
@@ -47,6 +49,38 @@ pub struct Options {
     json: bool,
 }
 
+/// Memory a recording takes per sample of the ground surface (the world's extent over
+/// `surface_resolution`²): a park world's peak resident memory grew by ≈ 24 B per
+/// sample from 160 × 160 m to 320 × 320 m at 0.05 m (`/usr/bin/time -v trav sim …
+/// --duration 0.5`, 340 MB → 1 058 MB); the estimate keeps a margin.
+const SIM_BYTES_PER_SAMPLE: f64 = 28.0;
+
+/// Refuses a world too big to simulate on this machine, with the estimate, before
+/// anything is allocated.
+pub fn check_memory(spec: &WorldSpec, options: &RecordOptions) -> Result<()> {
+    let (lo, hi) = (spec.extent.min, spec.extent.max);
+    let area = (hi[0] - lo[0]).abs() * (hi[1] - lo[1]).abs();
+    let samples = area / (options.surface_resolution * options.surface_resolution);
+    let planned = samples * SIM_BYTES_PER_SAMPLE;
+    if let Some(limit) = LimitsConfig::default()
+        .max_bytes()
+        .filter(|l| planned > *l as f64)
+    {
+        anyhow::bail!(
+            "world `{}`: a {:.0} × {:.0} m extent sampled every {} m needs about {:.0} MiB \
+             ({SIM_BYTES_PER_SAMPLE} B per surface sample), more than the {} MiB allowed (half of \
+             this machine's memory): shrink its extent or coarsen --surface-resolution",
+            spec.name,
+            hi[0] - lo[0],
+            hi[1] - lo[1],
+            options.surface_resolution,
+            planned / (1u64 << 20) as f64,
+            limit >> 20
+        );
+    }
+    Ok(())
+}
+
 pub fn run(o: Options) -> Result<()> {
     if o.list {
         let dir = worlds_dir();
@@ -85,6 +119,7 @@ pub fn run(o: Options) -> Result<()> {
         no_camera: o.no_camera,
         ..RecordOptions::default()
     };
+    check_memory(&spec, &options)?;
     let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) && !o.json {
         ProgressBar::new(1000)
     } else {

@@ -8,6 +8,7 @@ use plotters::style::RGBColor;
 use trav_encoder::train::{TextureSet, TrainConfig, Trainer};
 use trav_encoder::VaeArch;
 
+use crate::config::LimitsConfig;
 use crate::plot::{line_plot, Series};
 
 /// The command line of `trav train-encoder`.
@@ -75,11 +76,35 @@ fn sibling(out: &Path, suffix: &str) -> PathBuf {
     out.with_file_name(format!("{stem}.{suffix}"))
 }
 
+/// Memory a training step takes per patch of the batch (or of the validation set),
+/// activations and gradients included: a run's peak resident memory grew by ≈ 300 KB
+/// per patch from a batch of 256 to 2 048 and by ≈ 400 KB from 2 048 to 4 096
+/// (`/usr/bin/time -v trav train-encoder … --steps 2`); the estimate takes the larger.
+const TRAIN_BYTES_PER_PATCH: u64 = 400 << 10;
+
+/// Refuses a batch (or validation set) too big for the machine, with the estimate,
+/// before anything is allocated.
+fn check_memory(batch: usize, validation: usize) -> Result<()> {
+    let patches = batch.max(validation) as u64;
+    let planned = patches.saturating_mul(TRAIN_BYTES_PER_PATCH);
+    if let Some(limit) = LimitsConfig::default().max_bytes().filter(|l| planned > *l) {
+        anyhow::bail!(
+            "a step over {patches} patches needs about {} MiB ({} KB per patch), more than the {} MiB \
+             allowed (half of this machine's memory): lower --batch",
+            planned >> 20,
+            TRAIN_BYTES_PER_PATCH >> 10,
+            limit >> 20
+        );
+    }
+    Ok(())
+}
+
 pub fn run(o: Options) -> Result<()> {
     anyhow::ensure!(
         o.checkpoint_every >= 1,
         "--checkpoint-every must be at least 1"
     );
+
     let textures = TextureSet::load_dir(&o.data)?;
     for (path, why) in &textures.skipped {
         eprintln!("warning: skipped {}: {why}", path.display());
@@ -113,6 +138,7 @@ pub fn run(o: Options) -> Result<()> {
         c.augment.procedural_fraction = o.procedural.unwrap_or(c.augment.procedural_fraction);
         Trainer::new(c, textures)?
     };
+    check_memory(trainer.config().batch, trainer.config().validation_patches)?;
     let steps = trainer.config().steps;
     eprintln!(
         "training VAE {:?} on {} textures from {} (+{:.0}% procedural), batch {}, {} steps",

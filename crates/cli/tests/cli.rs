@@ -194,6 +194,21 @@ fn train_encoder_trains_checkpoints_resumes_and_plots() {
     let missing = trav(&["train-encoder", "/nonexistent/textures"]);
     assert_eq!(missing.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&missing.stderr).contains("/nonexistent/textures"));
+    // A batch no machine here can hold is refused with its estimate, before training.
+    let huge = trav(&[
+        "train-encoder",
+        data,
+        "--out",
+        out_s,
+        "--batch",
+        "100000000",
+    ]);
+    assert_eq!(huge.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&huge.stderr);
+    assert!(
+        err.contains("100000000 patches") && err.contains("MiB") && err.contains("--batch"),
+        "{err}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -955,4 +970,57 @@ fn readme_costmap_snippets_read_the_decision() {
             }
         }
     }
+}
+
+/// A world too big for this machine's memory is refused with its estimate, before the
+/// simulator allocates anything (`trav sim` and `trav demo --world` alike).
+#[test]
+fn a_world_too_big_to_simulate_is_refused_with_its_estimate() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let park = std::fs::read_to_string(root.join("data/worlds/park.toml")).unwrap();
+    let textures = root.join("data/textures");
+    let big = park
+        .replace(
+            "extent = { min = [0.0, 0.0], max = [80.0, 70.0] }",
+            "extent = { min = [0.0, 0.0], max = [2000.0, 2000.0] }",
+        )
+        .replace("\"../textures", &format!("\"{}", textures.display()));
+    assert_ne!(big, park);
+    let dir = std::env::temp_dir().join(format!("trav-cli-bigworld-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let world = dir.join("big.toml");
+    std::fs::write(&world, big).unwrap();
+    for args in [
+        // 2 km at 1 cm: ≈ 1 TB, whatever the machine.
+        vec![
+            "sim",
+            "--world",
+            world.to_str().unwrap(),
+            "--surface-resolution",
+            "0.01",
+            "--out",
+            dir.join("bag").to_str().unwrap(),
+        ],
+        // 2 km at the default 5 cm: ≈ 44 GB, over half of the 24 GB machines here.
+        vec![
+            "demo",
+            "--world",
+            world.to_str().unwrap(),
+            "--seeds",
+            "1",
+            "--out",
+            dir.join("demo").to_str().unwrap(),
+        ],
+    ] {
+        let out = trav(&args);
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("2000 × 2000 m") && err.contains("MiB"),
+            "{args:?}: {err}"
+        );
+    }
+    assert!(!dir.join("bag").exists());
+    std::fs::remove_dir_all(&dir).ok();
 }
