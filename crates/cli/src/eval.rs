@@ -163,11 +163,22 @@ pub fn run(o: Options) -> Result<()> {
     // The truth is built at the maps' cell size, known from the first map; then the
     // maps are scored one by one as they are read.
     let mut resolution = None;
-    let _ = reader.try_for_each::<trav_rosbag::BagError>(Some(&[TOPIC_GRID_MAP]), None, |m| {
+    let first = reader.try_for_each::<trav_rosbag::BagError>(Some(&[TOPIC_GRID_MAP]), None, |m| {
         resolution = m.decode::<GridMapMsg>().ok().map(|msg| msg.info.resolution);
         Ok(ControlFlow::Break(()))
     });
     let Some(resolution) = resolution else {
+        // Damage first: it is why there is no map, when there is damage.
+        let damage = match &first {
+            Ok(report) => report.warnings.join("; "),
+            Err(e) => e.to_string(),
+        };
+        if !damage.is_empty() {
+            bail!(
+                "{}: the maps bag is damaged before its first readable {TOPIC_GRID_MAP} message: {damage}",
+                maps.display()
+            );
+        }
         bail!(
             "{}: no readable {TOPIC_GRID_MAP} message to score (is it the output of `trav run`?)",
             maps.display()

@@ -669,6 +669,28 @@ fn run_turns_a_recording_into_maps_and_experience() {
         !e.status.success() && err.contains("do not belong"),
         "{err}"
     );
+    // Maps cut short before their first map: the damage is named, not a missing map.
+    let cut = dir.join("cut-maps");
+    std::fs::create_dir_all(&cut).unwrap();
+    for entry in std::fs::read_dir(out.join("maps")).unwrap() {
+        let path = entry.unwrap().path();
+        let mut bytes = std::fs::read(&path).unwrap();
+        if path.extension().is_some_and(|x| x == "mcap") {
+            bytes.truncate(300);
+        }
+        std::fs::write(cut.join(path.file_name().unwrap()), bytes).unwrap();
+    }
+    let e = trav(&[
+        "eval",
+        bag.to_str().unwrap(),
+        "--maps",
+        cut.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&e.stderr);
+    assert!(
+        !e.status.success() && err.contains("damaged before its first readable"),
+        "{err}"
+    );
     // A camera the bag does not have would colour nothing: refused, naming it; the
     // failed run leaves the earlier output in its folder as it was.
     std::fs::write(&cfg, "[fusion]\ncameras = [{ name = \"/front/image\" }]\n").unwrap();
