@@ -60,6 +60,26 @@ impl LimitsConfig {
             .ok()?;
         Some(kib * 1024 / 2)
     }
+
+    /// Refuses a plan that would take `planned` bytes, more than the limit, before
+    /// anything is allocated: "`what` needs about … MiB (`rate`), more than the … MiB
+    /// allowed: `remedy`". Every size check of trav (map, training batch, simulated
+    /// world) words its refusal through here.
+    pub fn check(&self, planned: u64, what: &str, rate: &str, remedy: &str) -> Result<()> {
+        if let Some(limit) = self.max_bytes().filter(|l| planned > *l) {
+            let whose = if self.max_memory_mib > 0 {
+                ""
+            } else {
+                " (half of this machine's memory)"
+            };
+            bail!(
+                "{what} needs about {} MiB ({rate}), more than the {} MiB allowed{whose}: {remedy}",
+                planned >> 20,
+                limit >> 20
+            );
+        }
+        Ok(())
+    }
 }
 
 /// The optional geometric safety veto on the learned layer.
@@ -613,17 +633,12 @@ impl TravConfig {
         let planned = (cells[0] as u64)
             .saturating_mul(cells[1] as u64)
             .saturating_mul(MAP_BYTES_PER_CELL);
-        if let Some(limit) = self.limits.max_bytes().filter(|l| planned > *l) {
-            bail!(
-                "[map] a {}×{}-cell map needs about {} MiB ({MAP_BYTES_PER_CELL} B per cell), more than the {} MiB allowed: \
-                 lower [map] length or raise resolution, or raise [limits] max_memory_mib",
-                cells[0],
-                cells[1],
-                planned >> 20,
-                limit >> 20
-            );
-        }
-        Ok(())
+        self.limits.check(
+            planned,
+            &format!("[map] a {}×{}-cell map", cells[0], cells[1]),
+            &format!("{MAP_BYTES_PER_CELL} B per cell"),
+            "lower [map] length or raise resolution, or raise [limits] max_memory_mib",
+        )
     }
 
     /// The defaults as commented TOML; the values come from `Default`, so they cannot

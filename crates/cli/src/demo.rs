@@ -420,17 +420,17 @@ fn run_learned(
             .collect()
     });
     let (mut geometric, mut veto, mut learned) = (None, None, Vec::new());
-    for (kind, outcome) in LEARNED.iter().zip(outcomes) {
+    for (&kind, outcome) in LEARNED.iter().zip(outcomes) {
+        // The default method's evaluator holds [geometric, method, veto].
         let (mut results, map, seconds) = outcome?;
-        if *kind == default {
+        if kind == default {
             veto = results.pop();
-            let own = results.pop().context("the default method's result")?;
-            geometric = results.pop();
-            learned.push((method_name(*kind), own, map, seconds));
-        } else {
-            let own = results.pop().context("a method's result")?;
-            learned.push((method_name(*kind), own, map, seconds));
         }
+        let own = results.pop().context("a method's result")?;
+        if kind == default {
+            geometric = results.pop();
+        }
+        learned.push((method_name(kind), own, map, seconds));
     }
     Ok(LearnedRuns {
         geometric: geometric.context("the geometric baseline's result")?,
@@ -519,8 +519,10 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
     let default_config = config_for(&o.base, &spec, RESOLUTION, default);
     let tau = default_config.traversability.tau;
     let period = default_config.evaluation.sample_period;
+    let methods: Vec<&str> = LEARNED.iter().map(|k| method_name(*k)).collect();
     eprintln!(
-        "{name}: the hand-crafted, VAE and invariant VAE encoders (and the geometric baseline)…"
+        "{name}: the {} encoders (and the geometric baseline)…",
+        methods.join(", ")
     );
     let runs = run_learned(&bag, &truth, o, &spec, tau, period)?;
     let mut results = vec![runs.geometric];
@@ -687,7 +689,7 @@ fn run_details(md: &mut String, s: &ScenarioResult) {
     ));
     md.push_str("\nAt the end of the recording (every observed cell):\n\n");
     md.push_str(&final_table(&s.results));
-    for r in s.results.iter().filter(|r| r.method == s.default_method) {
+    if let Some(r) = s.results.iter().find(|r| r.method == s.default_method) {
         md.push_str(&format!(
             "\nWhere the {}'s errors lie, by ground class, at each checkpoint:\n\n",
             r.method

@@ -61,24 +61,19 @@ pub fn check_memory(spec: &WorldSpec, options: &RecordOptions) -> Result<()> {
     let (lo, hi) = (spec.extent.min, spec.extent.max);
     let area = (hi[0] - lo[0]).abs() * (hi[1] - lo[1]).abs();
     let samples = area / (options.surface_resolution * options.surface_resolution);
-    let planned = samples * SIM_BYTES_PER_SAMPLE;
-    if let Some(limit) = LimitsConfig::default()
-        .max_bytes()
-        .filter(|l| planned > *l as f64)
-    {
-        anyhow::bail!(
-            "world `{}`: a {:.0} × {:.0} m extent sampled every {} m needs about {:.0} MiB \
-             ({SIM_BYTES_PER_SAMPLE} B per surface sample), more than the {} MiB allowed (half of \
-             this machine's memory): shrink its extent or coarsen --surface-resolution",
+    LimitsConfig::default().check(
+        // Saturates at u64::MAX for an absurd extent or resolution.
+        (samples * SIM_BYTES_PER_SAMPLE) as u64,
+        &format!(
+            "world `{}`: a {:.0} × {:.0} m extent sampled every {} m",
             spec.name,
             hi[0] - lo[0],
             hi[1] - lo[1],
-            options.surface_resolution,
-            planned / (1u64 << 20) as f64,
-            limit >> 20
-        );
-    }
-    Ok(())
+            options.surface_resolution
+        ),
+        &format!("{SIM_BYTES_PER_SAMPLE} B per surface sample"),
+        "shrink its extent or coarsen --surface-resolution",
+    )
 }
 
 pub fn run(o: Options) -> Result<()> {

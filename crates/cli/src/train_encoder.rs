@@ -86,17 +86,12 @@ const TRAIN_BYTES_PER_PATCH: u64 = 400 << 10;
 /// before anything is allocated.
 fn check_memory(batch: usize, validation: usize) -> Result<()> {
     let patches = batch.max(validation) as u64;
-    let planned = patches.saturating_mul(TRAIN_BYTES_PER_PATCH);
-    if let Some(limit) = LimitsConfig::default().max_bytes().filter(|l| planned > *l) {
-        anyhow::bail!(
-            "a step over {patches} patches needs about {} MiB ({} KB per patch), more than the {} MiB \
-             allowed (half of this machine's memory): lower --batch",
-            planned >> 20,
-            TRAIN_BYTES_PER_PATCH >> 10,
-            limit >> 20
-        );
-    }
-    Ok(())
+    LimitsConfig::default().check(
+        patches.saturating_mul(TRAIN_BYTES_PER_PATCH),
+        &format!("a step over {patches} patches"),
+        &format!("{} KB per patch", TRAIN_BYTES_PER_PATCH >> 10),
+        "lower --batch",
+    )
 }
 
 pub fn run(o: Options) -> Result<()> {

@@ -38,7 +38,8 @@ pub use error::{EncodeError, WeightsError};
 pub use handcrafted::{HandcraftedEncoder, HANDCRAFTED_EPSILON, HANDCRAFTED_FEATURES};
 pub use int8::{calibration_text, Kernel, QuantisedVae, CALIBRATION_PATCHES, HEIGHT_STEP_M};
 pub use patch::{
-    normalise_patch, patch_is_finite, relative_height, PATCH_CHANNELS, PATCH_LEN, PATCH_SIZE,
+    normalise_patch, patch_is_finite, relative_height, turned_source, PATCH_CHANNELS, PATCH_LEN,
+    PATCH_SIZE,
 };
 pub use vae::{BuiltinVae, VaeEncoder, CHUNK_PATCHES, VAE_EPSILON};
 pub use weights::{VaeWeights, WEIGHTS_FORMAT, WEIGHTS_VERSION};

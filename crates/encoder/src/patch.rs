@@ -9,6 +9,22 @@ pub const PATCH_LEN: usize = PATCH_CHANNELS * PATCH_SIZE * PATCH_SIZE;
 
 pub(crate) const PLANE: usize = PATCH_SIZE * PATCH_SIZE;
 
+/// The cell of a patch plane that a symmetry of the square puts at (`row`, `col`): the
+/// plane mirrored across its columns when `mirror`, then turned by `quarter_turns`.
+/// One mapping for every use (the training views, the learner's symmetries), so "the
+/// same ground at another heading" means the same thing everywhere.
+#[inline]
+pub fn turned_source(row: usize, col: usize, quarter_turns: u8, mirror: bool) -> (usize, usize) {
+    let n = PATCH_SIZE;
+    let col = if mirror { n - 1 - col } else { col };
+    match quarter_turns % 4 {
+        0 => (row, col),
+        1 => (col, n - 1 - row),
+        2 => (n - 1 - row, n - 1 - col),
+        _ => (n - 1 - col, row),
+    }
+}
+
 /// Whether every value of a patch is finite (encoders map other patches to NaN rows).
 #[inline]
 pub fn patch_is_finite(patch: &[f32]) -> bool {

@@ -245,8 +245,9 @@ pub fn write_weights(
 }
 
 /// Rewrites a serialised safetensors file's JSON header with its keys sorted, at every
-/// level, in the same length (the header's padding absorbs nothing: the same entries in
-/// another order serialise to the same number of bytes).
+/// level, in the same length (the same entries in another order serialise to the same
+/// number of bytes). `serde_json::Value` keeps objects in key order (the workspace does
+/// not enable serde_json's `preserve_order`; a test checks the written order).
 fn sort_header(file: &mut [u8]) -> Result<(), String> {
     let len = file
         .get(..8)
@@ -261,7 +262,7 @@ fn sort_header(file: &mut [u8]) -> Result<(), String> {
     if !value.is_object() {
         return Err("the header is not a JSON object".into());
     }
-    let text = canonical(&value)?;
+    let text = serde_json::to_string(&value).map_err(|e| e.to_string())?;
     if text.len() > len {
         return Err("the sorted header is longer than the written one".into());
     }
@@ -269,23 +270,4 @@ fn sort_header(file: &mut [u8]) -> Result<(), String> {
     slot.fill(b' ');
     slot[..text.len()].copy_from_slice(text.as_bytes());
     Ok(())
-}
-
-/// JSON text of a value with every object's keys in sorted order.
-fn canonical(v: &serde_json::Value) -> Result<String, String> {
-    match v {
-        serde_json::Value::Object(map) => {
-            let mut keys: Vec<&String> = map.keys().collect();
-            keys.sort();
-            let entries: Result<Vec<String>, String> = keys
-                .into_iter()
-                .map(|k| {
-                    let key = serde_json::to_string(k).map_err(|e| e.to_string())?;
-                    Ok(format!("{key}:{}", canonical(&map[k])?))
-                })
-                .collect();
-            Ok(format!("{{{}}}", entries?.join(",")))
-        }
-        other => serde_json::to_string(other).map_err(|e| e.to_string()),
-    }
 }

@@ -3,7 +3,8 @@
 use trav_encoder::train::{TextureSet, TrainConfig, Trainer};
 use trav_encoder::{VaeArch, VaeWeights, WeightsError};
 
-fn small_weights() -> Vec<u8> {
+/// A tiny untrained model.
+fn small_trainer() -> Trainer {
     let config = TrainConfig {
         arch: VaeArch {
             channels: [4, 8, 8],
@@ -13,7 +14,11 @@ fn small_weights() -> Vec<u8> {
         validation_patches: 4,
         ..TrainConfig::default()
     };
-    let t = Trainer::new(config, TextureSet::default()).unwrap();
+    Trainer::new(config, TextureSet::default()).unwrap()
+}
+
+fn small_weights() -> Vec<u8> {
+    let t = small_trainer();
     // One file per call: the tests run in parallel.
     static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
     let n = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -150,16 +155,7 @@ fn the_same_model_is_written_as_the_same_bytes() {
     ];
     let at: Vec<usize> = keys.iter().map(|k| header.find(k).unwrap()).collect();
     assert!(at.windows(2).all(|w| w[0] < w[1]), "{header}");
-    let config = TrainConfig {
-        arch: VaeArch {
-            channels: [4, 8, 8],
-            latent: 3,
-        },
-        batch: 4,
-        validation_patches: 4,
-        ..TrainConfig::default()
-    };
-    let t = Trainer::new(config, TextureSet::default()).unwrap();
+    let t = small_trainer();
     let path = std::env::temp_dir().join(format!(
         "trav-weights-eps-{}.safetensors",
         std::process::id()

@@ -1,7 +1,7 @@
 //! The learner: patches under the robot, encoded and inserted into the experience.
 
 use trav_birch::Birch;
-use trav_encoder::{Encoder, PATCH_LEN, PATCH_SIZE};
+use trav_encoder::{turned_source, Encoder, PATCH_LEN, PATCH_SIZE};
 use trav_gridmap::{GridMap, Region};
 
 use crate::config::LayerConfig;
@@ -104,13 +104,7 @@ fn dihedral(patch: &[f32], k: usize) -> impl Iterator<Item = f32> + '_ {
     let n = PATCH_SIZE;
     (0..PATCH_LEN).map(move |o| {
         let (c, row, col) = (o / (n * n), (o / n) % n, o % n);
-        let col = if k >= 4 { n - 1 - col } else { col };
-        let (r, q) = match k % 4 {
-            0 => (row, col),
-            1 => (col, n - 1 - row),
-            2 => (n - 1 - row, n - 1 - col),
-            _ => (n - 1 - col, row),
-        };
+        let (r, q) = turned_source(row, col, (k % 4) as u8, k >= 4);
         patch[c * n * n + r * n + q]
     })
 }

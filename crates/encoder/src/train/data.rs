@@ -13,7 +13,7 @@ use rand_pcg::Pcg64Mcg;
 
 use super::procedural;
 use crate::patch::PLANE;
-use crate::{PATCH_LEN, PATCH_SIZE};
+use crate::{turned_source, PATCH_LEN, PATCH_SIZE};
 
 /// A decoded texture: 8-bit sRGB, row-major RGB (bytes, not floats: DTD's 5 640 images
 /// would take 20 GB as f32).
@@ -254,13 +254,7 @@ fn turn_plane(plane: &mut [f32], rot: u8, flip: bool) {
     let src: Vec<f32> = plane.to_vec();
     for row in 0..n {
         for col in 0..n {
-            let c = if flip { n - 1 - col } else { col };
-            let (r, q) = match rot % 4 {
-                0 => (row, c),
-                1 => (c, n - 1 - row),
-                2 => (n - 1 - row, n - 1 - c),
-                _ => (n - 1 - c, row),
-            };
+            let (r, q) = turned_source(row, col, rot, flip);
             plane[row * n + col] = src[r * n + q];
         }
     }
