@@ -1,4 +1,6 @@
 mod common;
+#[path = "../../../fuzz/mutate.rs"]
+mod mutate;
 
 use proptest::prelude::*;
 use trav_birch::{Birch, BirchError, BirchParams};
@@ -500,4 +502,37 @@ fn saves_write_through_links_keep_permissions_and_clear_stale_temporaries() {
     assert_eq!(mode & 0o777, 0o600);
     assert!(!stale.exists());
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The experience loader on damaged copies of a real model file, half of them with the
+/// checksum made right so that the damage reaches the decoder and the checks behind
+/// it: an error, or a model that answers queries with finite distances.
+#[test]
+fn the_loader_survives_damaged_model_files() {
+    let mut m = Birch::new(3, params(0.2, 4)).unwrap();
+    let data: Vec<f32> = (0..300u32)
+        .map(|i| (i.wrapping_mul(2_654_435_761) % 1000) as f32 / 250.0)
+        .collect();
+    m.insert_batch(&data).unwrap();
+    let seeds = vec![
+        m.to_bytes(),
+        Birch::new(3, params(0.2, 4)).unwrap().to_bytes(),
+    ];
+    let path = std::path::Path::new("fuzzed.birch");
+    let mut fixed = false;
+    let cases = mutate::fuzz("experience_file", &seeds, |input| {
+        let mut bytes = input.to_vec();
+        fixed = !fixed;
+        if fixed && bytes.len() >= 24 {
+            let crc = crc32fast::hash(&bytes[24..]);
+            bytes[20..24].copy_from_slice(&crc.to_le_bytes());
+        }
+        if let Ok(model) = Birch::from_bytes(&bytes, path) {
+            let query = vec![0.5; model.dim()];
+            if let Some((_, d2)) = model.nearest(&query).unwrap() {
+                assert!(d2.is_finite(), "a loaded model answered {d2}");
+            }
+        }
+    });
+    assert!(cases > 1000, "{cases} cases");
 }

@@ -673,9 +673,60 @@ impl TravConfig {
     }
 }
 
+/// The fuzzer `cargo test` runs on the configuration loader.
+#[cfg(test)]
+#[path = "../../../fuzz/mutate.rs"]
+mod mutate;
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The configuration loader on damaged copies of the printed defaults: byte damage,
+    /// and a number replaced by a value that breaks arithmetic. Each parses or is
+    /// refused; none panics, and none that parses holds a value validation forbids.
+    #[test]
+    fn the_loader_survives_damaged_configurations() {
+        const BAD: [&str; 10] = [
+            "0",
+            "-1",
+            "1e308",
+            "-1e308",
+            "nan",
+            "inf",
+            "-inf",
+            "1e-300",
+            "4294967296",
+            "-0.0",
+        ];
+        let text = TravConfig::defaults_toml().unwrap();
+        let numbers: Vec<(usize, usize)> = text
+            .match_indices(|c: char| c.is_ascii_digit())
+            .filter(|(at, _)| {
+                !text[..*at].ends_with(|c: char| c.is_ascii_alphanumeric() || ".-_".contains(c))
+            })
+            .map(|(at, _)| {
+                let end = text[at..]
+                    .find(|c: char| !(c.is_ascii_digit() || c == '.' || c == 'e' || c == '-'))
+                    .map_or(text.len(), |n| at + n);
+                (at, end)
+            })
+            .collect();
+        let mut k = 0usize;
+        let cases = mutate::fuzz("config", &[text.clone().into_bytes()], |input| {
+            k += 1;
+            let candidate = if k.is_multiple_of(2) {
+                String::from_utf8_lossy(input).into_owned()
+            } else {
+                let (at, end) = numbers[(k / 2 * 7919) % numbers.len()];
+                format!("{}{}{}", &text[..at], BAD[k / 2 % BAD.len()], &text[end..])
+            };
+            if let Ok(config) = TravConfig::parse(&candidate) {
+                config.validate().unwrap();
+            }
+        });
+        assert!(cases > 200, "{cases} cases");
+    }
 
     #[test]
     fn printed_defaults_parse_back_to_the_defaults() {

@@ -32,6 +32,9 @@ pub struct Options {
     /// Print the results as JSON.
     #[arg(long)]
     json: bool,
+    /// Refuse a damaged maps bag instead of scoring the maps that can be read.
+    #[arg(long)]
+    strict: bool,
 }
 
 /// Method names in tables.
@@ -159,7 +162,8 @@ pub fn run(o: Options) -> Result<()> {
     };
     let reader = BagReader::open(&maps)
         .with_context(|| format!("cannot open the maps {}", maps.display()))?
-        .order(ReadOrder::File);
+        .order(ReadOrder::File)
+        .strict(o.strict);
     // The truth is built at the maps' cell size, known from the first map; then the
     // maps are scored one by one as they are read.
     let mut resolution = None;

@@ -56,6 +56,9 @@ pub struct PlayArgs {
     /// Print a JSON summary.
     #[arg(long)]
     json: bool,
+    /// Refuse a damaged bag instead of playing what can be read (and warning).
+    #[arg(long)]
+    strict: bool,
 }
 
 fn ros_domain_id() -> Result<Option<u16>> {
@@ -220,7 +223,7 @@ pub fn play_bag(o: PlayArgs) -> Result<()> {
     let started = Instant::now();
     let mut log = logger(started);
     let stop = stop_on_signals()?;
-    let reader = BagReader::open(&o.bag)?;
+    let reader = BagReader::open(&o.bag)?.strict(o.strict);
     let options = PlayOptions {
         domain_id: o.domain.or(ros_domain_id()?).unwrap_or(0),
         rate: o.rate,

@@ -35,6 +35,10 @@ pub struct Options {
     /// Print a JSON summary.
     #[arg(long)]
     json: bool,
+    /// Refuse a damaged bag (a damaged or cut-off file, a storage file metadata.yaml
+    /// does not list) instead of reading past the damage with a warning.
+    #[arg(long)]
+    strict: bool,
 }
 
 const PNG_LAYERS: &str = "traversability.png";
@@ -223,6 +227,25 @@ fn move_into(stage: &Path, out: &Path) -> Result<()> {
     std::fs::remove_dir(stage).with_context(|| format!("cannot remove {}", stage.display()))
 }
 
+/// The layer's pictures and the Nav2 map.
+fn write_pictures(map: &GridMap, tau: f32, dir: &Path) -> Result<()> {
+    map.save_layer_png(
+        dir.join(PNG_LAYERS),
+        TRAVERSABILITY,
+        ColorMap::RedYellowGreen,
+        Some((0.0, 1.0)),
+    )?;
+    map.save_color_png(dir.join("colour.png"), ["r", "g", "b"])?;
+    // An all-unknown elevation layer has no range to colour: no picture then.
+    let _ = map.save_layer_png(
+        dir.join("elevation.png"),
+        "elevation",
+        ColorMap::Viridis,
+        None,
+    );
+    write_nav2_map(map, tau, dir)
+}
+
 /// Everything a run writes, into `dir`; the soft failure (a run that stopped early
 /// with what it had learned) is returned, not raised, so that its output is kept.
 fn produce(o: &Options, dir: &Path) -> Result<Option<anyhow::Error>> {
@@ -231,7 +254,7 @@ fn produce(o: &Options, dir: &Path) -> Result<Option<anyhow::Error>> {
         Some(path) => TravConfig::load(path)?,
         None => TravConfig::default(),
     };
-    let reader = BagReader::open(&o.bag)?;
+    let reader = BagReader::open(&o.bag)?.strict(o.strict);
     let mut inputs = resolve_topics(&o.bag, &reader, &mut config)?;
     let mut pipeline = build_pipeline(&config, o.experience_in.as_deref(), &mut inputs)?;
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
@@ -301,24 +324,18 @@ fn produce(o: &Options, dir: &Path) -> Result<Option<anyhow::Error>> {
 
     let map = pipeline.map();
     let stats = pipeline.stats();
-    map.save_layer_png(
-        dir.join(PNG_LAYERS),
-        TRAVERSABILITY,
-        ColorMap::RedYellowGreen,
-        Some((0.0, 1.0)),
-    )?;
-    map.save_color_png(dir.join("colour.png"), ["r", "g", "b"])?;
-    // An all-unknown elevation layer has no range to colour: no picture then.
-    let _ = map.save_layer_png(
-        dir.join("elevation.png"),
-        "elevation",
-        ColorMap::Viridis,
-        None,
-    );
-    write_nav2_map(map, tau, dir)?;
-    let layer = map.layer(TRAVERSABILITY)?;
-    let known = layer.data().iter().filter(|v| !v.is_nan()).count();
-    let traversable = layer.data().iter().filter(|v| **v >= tau).count();
+    // A run that failed before its first layer update has no map to draw: its failure
+    // is what it reports, not the missing layer.
+    let (known, traversable) = if failure.is_none() || map.has_layer(TRAVERSABILITY) {
+        write_pictures(map, tau, dir)?;
+        let layer = map.layer(TRAVERSABILITY)?;
+        (
+            layer.data().iter().filter(|v| !v.is_nan()).count(),
+            layer.data().iter().filter(|v| **v >= tau).count(),
+        )
+    } else {
+        (0, 0)
+    };
     let diagnostics = pipeline.fuser().diagnostics();
     let warnings = diagnostics.total() + bag_damage.len() as u64;
     let skipped = diagnostics

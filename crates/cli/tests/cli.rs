@@ -1,5 +1,6 @@
 use std::process::Command;
 
+mod bad_input;
 #[path = "nav2/rules.rs"]
 mod nav2_rules;
 

@@ -63,8 +63,13 @@ impl MapSpec {
         if self.frame_id.is_empty() {
             return Err("[map] frame_id must not be empty".into());
         }
-        if !(self.center[0].is_finite() && self.center[1].is_finite()) {
-            return Err("[map] center must be finite".into());
+        // 10 000 km: any projected coordinate on Earth (UTM northings reach 10⁷ m);
+        // beyond it cell indices lose their precision.
+        if !self.center.iter().all(|c| c.is_finite() && c.abs() <= 1e7) {
+            return Err(format!(
+                "[map] center must be finite and within 10 000 km of the frame's origin, got {:?}",
+                self.center
+            ));
         }
         Ok(())
     }

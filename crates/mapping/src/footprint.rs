@@ -47,6 +47,14 @@ impl FootprintConfig {
         if self.polygon.len() < 3 || !self.polygon.iter().flatten().all(|v| v.is_finite()) {
             return Err("[footprint] the polygon needs at least three finite corners".into());
         }
+        if let Some((i, j)) = crossing_edges(&self.polygon) {
+            return Err(format!(
+                "[footprint] the polygon crosses itself (edges {i} and {j}): give its corners in order around it"
+            ));
+        }
+        if polygon_area(&self.polygon).abs() < 1e-4 {
+            return Err("[footprint] the polygon encloses no area".into());
+        }
         if !(self.every > 0.0 && self.every.is_finite()) {
             return Err("[footprint] `every` must be a positive distance".into());
         }
@@ -55,6 +63,49 @@ impl FootprintConfig {
         }
         Ok(())
     }
+}
+
+/// Shoelace area (positive counter-clockwise).
+fn polygon_area(p: &[[f64; 2]]) -> f64 {
+    let n = p.len();
+    (0..n)
+        .map(|i| {
+            let (a, b) = (p[i], p[(i + 1) % n]);
+            a[0] * b[1] - b[0] * a[1]
+        })
+        .sum::<f64>()
+        / 2.0
+}
+
+/// Two edges of the closed polygon that are not neighbours and cross or touch: a
+/// bow-tie footprint would sweep cells the robot never covers.
+fn crossing_edges(p: &[[f64; 2]]) -> Option<(usize, usize)> {
+    let n = p.len();
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let meet = |a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]| {
+        let (d1, d2) = (cross(c, d, a), cross(c, d, b));
+        let (d3, d4) = (cross(a, b, c), cross(a, b, d));
+        if d1 == 0.0 && d2 == 0.0 {
+            // On one line: they meet where their extents overlap.
+            let overlap =
+                |k: usize| a[k].min(b[k]) <= c[k].max(d[k]) && c[k].min(d[k]) <= a[k].max(b[k]);
+            return overlap(0) && overlap(1);
+        }
+        d1 * d2 <= 0.0 && d3 * d4 <= 0.0
+    };
+    for i in 0..n {
+        for j in i + 2..n {
+            if i == 0 && j == n - 1 {
+                continue; // neighbours through the closing edge
+            }
+            if meet(p[i], p[(i + 1) % n], p[j], p[(j + 1) % n]) {
+                return Some((i, j));
+            }
+        }
+    }
+    None
 }
 
 /// Follows the robot's poses.
@@ -212,4 +263,38 @@ fn inside(poly: &[[f64; 2]], p: [f64; 2]) -> bool {
         }
     }
     odd
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn check(polygon: &[[f64; 2]]) -> Result<(), String> {
+        FootprintConfig {
+            polygon: polygon.to_vec(),
+            ..FootprintConfig::default()
+        }
+        .validate()
+    }
+
+    #[test]
+    fn footprints_that_cross_themselves_or_enclose_nothing_are_refused() {
+        assert!(check(&FootprintConfig::default().polygon).is_ok());
+        // A U with two edges on one line is still a simple polygon.
+        let u = [
+            [0.0, 0.0],
+            [1.0, 0.0],
+            [1.0, 1.0],
+            [2.0, 1.0],
+            [2.0, 0.0],
+            [3.0, 0.0],
+            [3.0, 2.0],
+            [0.0, 2.0],
+        ];
+        assert!(check(&u).is_ok());
+        let bow_tie = [[-1.0, -1.0], [1.0, 1.0], [1.0, -1.0], [-1.0, 1.0]];
+        assert!(check(&bow_tie).unwrap_err().contains("crosses itself"));
+        let flat = [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]];
+        assert!(check(&flat).is_err());
+    }
 }

@@ -480,7 +480,6 @@ impl<'a> Node<'a> {
                         Ok(())
                     }
                     Ok(false) => Ok(()),
-                    Err(e @ RouteError::Decode { .. }) => Err(e.to_string()),
                     Err(RouteError::Pipeline(e)) => Err(format!("{topic}: {e}")),
                 }
             }

@@ -63,6 +63,8 @@ pub struct PlaySummary {
     pub write_errors: u64,
     /// How far behind its schedule the latest message was, at worst (ms).
     pub max_lag_ms: f64,
+    /// What the bag reader could not read (damage it read past), once per pass.
+    pub bag_damage: Vec<String>,
 }
 
 type Writer = DataWriter<RawCdr, RawCdrAdapter>;
@@ -146,13 +148,14 @@ pub fn play(
         seconds: 0.0,
         write_errors: 0,
         max_lag_ms: 0.0,
+        bag_damage: Vec::new(),
     };
     let mut first_log: Option<u64> = None;
     let mut last_log = 0u64;
     let mut offset_ns = 0u64;
     for pass in 0..options.loops {
         let mut pass_first: Option<u64> = None;
-        reader.try_for_each::<PlayError>(None, None, |m| {
+        let report = reader.try_for_each::<PlayError>(None, None, |m| {
             if stop.load(Ordering::Relaxed) {
                 return Ok(ControlFlow::Break(()));
             }
@@ -194,6 +197,12 @@ pub fn play(
             summary.messages += 1;
             Ok(ControlFlow::Continue(()))
         })?;
+        if pass == 0 {
+            for w in &report.warnings {
+                log(format!("warning: the recording is damaged: {w}"));
+            }
+            summary.bag_damage = report.warnings;
+        }
         if stop.load(Ordering::Relaxed) {
             break;
         }

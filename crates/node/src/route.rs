@@ -8,7 +8,6 @@ use trav_rosbag::frames::{
 use trav_rosbag::msg::{
     Bool, CameraInfo, CompressedImage, Image, Joy, Odometry, PointCloud2, RosMessage, TfMessage,
 };
-use trav_rosbag::CdrError;
 use trav_traversability::{Frame, LearningGate, Pipeline, PipelineError};
 
 /// A camera: its image topic, its camera_info topic, its index in the pipeline.
@@ -40,12 +39,6 @@ pub struct Routes {
 /// Why a message did not reach the pipeline, or what the pipeline refused.
 #[derive(Debug, thiserror::Error)]
 pub enum RouteError {
-    #[error("cannot decode {type_name} on {topic}: {source}")]
-    Decode {
-        topic: String,
-        type_name: String,
-        source: CdrError,
-    },
     #[error(transparent)]
     Pipeline(#[from] PipelineError),
 }
@@ -109,11 +102,9 @@ impl Routes {
     /// routed are ignored. An unreadable point cloud is a pipeline warning, not an
     /// error.
     pub fn push(&self, m: Message<'_>, pipeline: &mut Pipeline) -> Result<bool, RouteError> {
-        let decode_error = |source| RouteError::Decode {
-            topic: m.topic.to_owned(),
-            type_name: m.type_name.to_owned(),
-            source,
-        };
+        // An undecodable message is counted and skipped, as an unusable one is: one
+        // damaged message must not end a run or stop a robot's map.
+        let stamp_now = m.time_ns.unwrap_or(self.last_stamp.get());
         let mut updated = false;
         let topic = m.topic;
         let seen = |stamp: u64| {
@@ -122,7 +113,9 @@ impl Routes {
         };
         let time_or = |stamp: u64| m.time_ns.unwrap_or(stamp);
         if topic == "/tf" || topic == "/tf_static" {
-            let msg = TfMessage::decode(m.bytes).map_err(decode_error)?;
+            let Some(msg) = decoded::<TfMessage>(&m, pipeline, stamp_now) else {
+                return Ok(false);
+            };
             for (parent, child, stamp_ns, transform) in transforms(&msg) {
                 let Some(transform) = usable(pipeline, topic, child, stamp_ns, transform) else {
                     continue;
@@ -141,7 +134,9 @@ impl Routes {
                     .is_some();
             }
         } else if self.odometry.as_deref() == Some(topic) {
-            let msg = Odometry::decode(m.bytes).map_err(decode_error)?;
+            let Some(msg) = decoded::<Odometry>(&m, pipeline, stamp_now) else {
+                return Ok(false);
+            };
             let (parent, child, stamp_ns, transform) = odometry_transform(&msg);
             let Some(transform) = usable(pipeline, topic, child, stamp_ns, transform) else {
                 return Ok(false);
@@ -157,11 +152,15 @@ impl Routes {
                 .is_some();
         } else if let Some(camera) = self.cameras.iter().find(|c| c.image == topic) {
             let (stamp, frame, decoded) = if m.type_name == "sensor_msgs/msg/CompressedImage" {
-                let msg = CompressedImage::decode(m.bytes).map_err(decode_error)?;
+                let Some(msg) = decoded::<CompressedImage>(&m, pipeline, stamp_now) else {
+                    return Ok(false);
+                };
                 let img = compressed_image(&msg).map_err(|e| e.to_string());
                 (msg.header.stamp.to_nanos(), msg.header.frame_id, img)
             } else {
-                let msg = Image::decode(m.bytes).map_err(decode_error)?;
+                let Some(msg) = decoded::<Image>(&m, pipeline, stamp_now) else {
+                    return Ok(false);
+                };
                 let img = image(&msg).map_err(|e| e.to_string());
                 (
                     msg.header.stamp.to_nanos(),
@@ -178,7 +177,9 @@ impl Routes {
                 })?
                 .is_some();
         } else if let Some(camera) = self.cameras.iter().find(|c| c.info == topic) {
-            let msg = CameraInfo::decode(m.bytes).map_err(decode_error)?;
+            let Some(msg) = decoded::<CameraInfo>(&m, pipeline, stamp_now) else {
+                return Ok(false);
+            };
             let info = camera_intrinsics(&msg);
             updated |= pipeline
                 .push(Frame::CameraInfo {
@@ -191,7 +192,9 @@ impl Routes {
             && m.type_name == "sensor_msgs/msg/Joy"
         {
             let button = self.joy.as_ref().map_or(0, |j| j.1);
-            let msg = Joy::decode(m.bytes).map_err(decode_error)?;
+            let Some(msg) = decoded::<Joy>(&m, pipeline, stamp_now) else {
+                return Ok(false);
+            };
             let held = msg.button_held(button);
             updated |= pipeline
                 .push(Frame::Teleop {
@@ -200,7 +203,10 @@ impl Routes {
                 })?
                 .is_some();
         } else if self.teleop.as_deref() == Some(topic) && m.type_name == "std_msgs/msg/Bool" {
-            let on = Bool::decode(m.bytes).map_err(decode_error)?.data;
+            let Some(flag) = decoded::<Bool>(&m, pipeline, stamp_now) else {
+                return Ok(false);
+            };
+            let on = flag.data;
             updated |= pipeline
                 .push(Frame::Teleop {
                     stamp_ns: time_or(self.last_stamp.get()),
@@ -208,7 +214,9 @@ impl Routes {
                 })?
                 .is_some();
         } else if self.is_cloud(topic) {
-            let cloud = PointCloud2::decode(m.bytes).map_err(decode_error)?;
+            let Some(cloud) = decoded::<PointCloud2>(&m, pipeline, stamp_now) else {
+                return Ok(false);
+            };
             let pts = match points(&cloud) {
                 Ok(p) => p,
                 Err(e) => {
@@ -227,6 +235,22 @@ impl Routes {
                 .is_some();
         }
         Ok(updated)
+    }
+}
+
+/// The message decoded as `M`, or `None` after counting it (per topic, in the
+/// pipeline's diagnostics) as undecodable.
+fn decoded<M: RosMessage>(m: &Message<'_>, pipeline: &mut Pipeline, stamp_ns: u64) -> Option<M> {
+    match M::decode(m.bytes) {
+        Ok(msg) => Some(msg),
+        Err(e) => {
+            pipeline
+                .diagnostics_mut()
+                .warn(m.topic, "undecodable message", stamp_ns, || {
+                    format!("cannot decode {}: {e}; skipped", m.type_name)
+                });
+            None
+        }
     }
 }
 

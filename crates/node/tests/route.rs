@@ -1,9 +1,9 @@
-//! Broken messages from the wire are errors that name the topic and type, never a
-//! panic, and leave the pipeline as it was.
+//! Broken messages from the wire are counted per topic and skipped, never a panic or
+//! the end of a run, and leave the pipeline as it was.
 
 use trav_birch::{Birch, BirchParams};
 use trav_encoder::{Encoder, HandcraftedEncoder};
-use trav_node::{Message, RouteError, Routes};
+use trav_node::{Message, Routes};
 use trav_rosbag::msg::{RosMessage, StringMsg};
 use trav_traversability::{LearningGate, Pipeline, PipelineConfig};
 
@@ -14,7 +14,7 @@ fn pipeline() -> Pipeline {
 }
 
 #[test]
-fn malformed_messages_are_named_errors_and_change_nothing() {
+fn malformed_messages_are_counted_skips_and_change_nothing() {
     let mut routes = Routes::for_learning(LearningGate::Teleop, "/teleop", "/joy", 0);
     routes.clouds = vec!["/points".into()];
     let mut p = pipeline();
@@ -39,15 +39,34 @@ fn malformed_messages_are_named_errors_and_change_nothing() {
             bytes,
             time_ns: None,
         };
-        match routes.push(m, &mut p) {
-            Err(e @ RouteError::Decode { .. }) => {
-                let text = e.to_string();
-                assert!(text.contains(topic) && text.contains(type_name), "{text}");
-            }
-            other => panic!("{topic}: {other:?}"),
-        }
+        assert!(!routes.push(m, &mut p).unwrap(), "{topic}");
+    }
+    // Said once per topic and reason (rate-limited), naming the type.
+    let said = p.diagnostics_mut().drain_messages();
+    assert_eq!(said.len(), 3, "{said:?}");
+    for (topic, type_name, _) in &cases[..3] {
+        assert!(
+            said.iter()
+                .any(|m| m.contains(topic) && m.contains(type_name)),
+            "{said:?}"
+        );
     }
     assert_eq!(p.stats().clouds + p.stats().clouds_skipped, 0);
+    let counted: Vec<(String, u64)> = p
+        .fuser()
+        .diagnostics()
+        .counts()
+        .map(|(problem, n)| (format!("{}: {}", problem.source, problem.reason), n))
+        .collect();
+    assert_eq!(
+        counted,
+        [
+            ("/points: undecodable message".to_owned(), 2),
+            ("/teleop: undecodable message".to_owned(), 1),
+            ("/tf: undecodable message".to_owned(), 1),
+        ],
+        "per topic and reason"
+    );
     // A topic nobody routes is ignored.
     let m = Message {
         topic: "/elsewhere",

@@ -36,6 +36,9 @@ pub enum BagError {
         stamp_ns: u64,
         cause: CdrError,
     },
+    /// Damage found by a strict read ([`crate::mcap_bag::BagReader::strict`]).
+    #[error("{0} (a strict read refuses any damage)")]
+    Damaged(String),
     #[error("topic {topic} has type {actual}, not {expected}")]
     WrongType {
         topic: String,

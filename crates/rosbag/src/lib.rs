@@ -12,6 +12,7 @@ pub mod cdr;
 mod error;
 pub mod frames;
 pub mod mcap_bag;
+mod mcap_read;
 mod metadata;
 pub mod msg;
 pub mod pointcloud;

@@ -1,6 +1,7 @@
 //! rosbag2 bags in MCAP storage: writing (chunked, zstd, `ros2msg` schemas, CDR, plus
-//! `metadata.yaml`) and reading (linear scan, so bags without a summary or cut short
-//! by a crash still yield every complete message).
+//! `metadata.yaml`) and reading (a linear scan that reads past damaged chunks, so bags
+//! without a summary, cut short by a crash or hit by a bad sector still yield every
+//! whole message: [`crate::mcap_read`]).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -329,12 +330,26 @@ pub struct BagReader {
     order: ReadOrder,
     /// Whether the whole bag is in log-time order (found by the first log-time read).
     in_log_order: std::sync::OnceLock<bool>,
+    strict: bool,
 }
 
 /// What a read found beyond the messages: a file cut short, for instance.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct ReadReport {
     pub warnings: Vec<String>,
+    /// Damage is an error rather than a warning ([`BagReader::strict`]).
+    strict: bool,
+}
+
+impl ReadReport {
+    /// Records damage: a warning, or in a strict read the error that ends it.
+    pub(crate) fn damage(&mut self, warning: String) -> Result<(), BagError> {
+        if self.strict {
+            return Err(BagError::Damaged(warning));
+        }
+        self.warnings.push(warning);
+        Ok(())
+    }
 }
 
 impl BagReader {
@@ -356,12 +371,22 @@ impl BagReader {
             unlisted,
             order: ReadOrder::default(),
             in_log_order: std::sync::OnceLock::new(),
+            strict: false,
         })
     }
 
     /// Chooses the delivery order (default: log time).
     pub fn order(mut self, order: ReadOrder) -> Self {
         self.order = order;
+        self
+    }
+
+    /// Makes any damage (a damaged or cut-off file, a storage file `metadata.yaml` does
+    /// not list) an error that ends the read, instead of a warning after which reading
+    /// goes on. Topics in another encoding than CDR are still skipped with a warning:
+    /// they are not damage.
+    pub fn strict(mut self, strict: bool) -> Self {
+        self.strict = strict;
         self
     }
 
@@ -442,19 +467,18 @@ impl BagReader {
     }
 
     /// A read's report before any message: the files left out.
-    fn new_report(&self) -> ReadReport {
-        ReadReport {
-            warnings: self
-                .unlisted
-                .iter()
-                .map(|p| {
-                    format!(
-                        "{} is not listed in the bag's metadata.yaml: not read",
-                        p.display()
-                    )
-                })
-                .collect(),
+    fn new_report(&self) -> Result<ReadReport, BagError> {
+        let mut report = ReadReport {
+            warnings: Vec::new(),
+            strict: self.strict,
+        };
+        for p in &self.unlisted {
+            report.damage(format!(
+                "{} is not listed in the bag's metadata.yaml: not read",
+                p.display()
+            ))?;
         }
+        Ok(report)
     }
 
     fn for_each_in_file_order(
@@ -463,7 +487,7 @@ impl BagReader {
         time_range_ns: Option<(u64, u64)>,
         mut visit: impl FnMut(BagMessage) -> Result<(), BagError>,
     ) -> Result<ReadReport, BagError> {
-        let mut report = self.new_report();
+        let mut report = self.new_report()?;
         for path in &self.files {
             if path.extension().is_some_and(|x| x == "db3") {
                 crate::sqlite_bag::for_each(path, topics, time_range_ns, &mut report, &mut visit)?;
@@ -497,7 +521,7 @@ impl BagReader {
     /// says why) or has no statistics record.
     fn topics_from_summaries(&self) -> Option<(Vec<TopicInfo>, ReadReport)> {
         let mut topics: Vec<TopicInfo> = Vec::new();
-        let mut report = self.new_report();
+        let mut report = self.new_report().ok()?;
         for path in &self.files {
             if path.extension().is_some_and(|x| x == "db3") {
                 return None;
@@ -508,7 +532,7 @@ impl BagReader {
             let map = unsafe { memmap2::Mmap::map(&file) }.ok()?;
             let bytes: &[u8] = &map;
             if !bytes.starts_with(mcap::MAGIC)
-                || whole_records(bytes) + mcap::MAGIC.len() < bytes.len()
+                || crate::mcap_read::whole_records(bytes) + mcap::MAGIC.len() < bytes.len()
             {
                 return None;
             }
@@ -601,198 +625,25 @@ fn mcap_for_each(
             "not an MCAP file (its first bytes are not the MCAP magic)",
         ));
     }
-    // Hand the decoder only whole top-level records: mcap 0.26 panics on a record
-    // length near u64::MAX (found by our fuzz target), and a cut-off file ends mid-record.
-    let whole = whole_records(bytes);
-    if whole + mcap::MAGIC.len() < bytes.len() {
-        report.warnings.push(format!(
-            "{}: damaged or cut off at byte {whole} of {}; reading the records before it",
-            path.display(),
-            bytes.len()
-        ));
-    }
-    // Chunk CRCs checked, so damaged chunk contents are refused before mcap parses the
-    // records inside them.
-    let options = enumset::enum_set!(
-        mcap::read::Options::IgnoreEndMagic | mcap::read::Options::ValidateChunkCrcs
-    );
-    let mut stream = mcap::MessageStream::new_with_options(&bytes[..whole], options)
-        .map_err(|e| format_err(path, e))?;
     let mut skipped: Vec<String> = Vec::new();
-    for count in 0.. {
-        // A panic inside the decoder (on damaged chunk contents) becomes a warning: the
-        // messages before it are kept.
-        let next = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| stream.next()));
-        let message = match next {
-            Ok(None) => break,
-            Ok(Some(Ok(m))) => m,
-            Ok(Some(Err(e))) => {
-                report.warnings.push(format!(
-                    "{}: stopped after {count} messages: {e}",
-                    path.display()
-                ));
-                break;
-            }
-            Err(_) => {
-                report.warnings.push(format!(
-                    "{}: stopped after {count} messages: the MCAP decoder failed on damaged data",
-                    path.display()
-                ));
-                break;
-            }
-        };
-        let channel = &message.channel;
+    let mut cdr_report = ReadReport::default();
+    crate::mcap_read::for_each_message(path, bytes, report, &mut |channel, log_time, data| {
         if topics.is_some_and(|t| !t.contains(&channel.topic.as_str())) {
-            continue;
+            return Ok(());
         }
-        if time_range_ns.is_some_and(|(a, b)| message.log_time < a || message.log_time > b) {
-            continue;
+        if time_range_ns.is_some_and(|(a, b)| log_time < a || log_time > b) {
+            return Ok(());
         }
-        if !is_cdr(path, channel, &mut skipped, report) {
-            continue;
+        if !is_cdr(path, channel, &mut skipped, &mut cdr_report) {
+            return Ok(());
         }
         visit(BagMessage {
             topic: channel.topic.clone(),
             type_name: type_name(channel),
-            log_time_ns: message.log_time,
-            data: message.data.into_owned(),
-        })?;
-    }
+            log_time_ns: log_time,
+            data: data.to_vec(),
+        })
+    })?;
+    report.warnings.append(&mut cdr_report.warnings);
     Ok(())
-}
-
-/// Length of the longest prefix of an MCAP file that is the magic followed by whole,
-/// plausible records (opcode byte, u64 length, body): lengths inside the records that
-/// mcap parses at the top level (header, schema, channel, attachment, metadata) must fit
-/// in their record, since mcap 0.26 would otherwise allocate whatever a corrupt length
-/// field says (found by our fuzz target) or panic on a record length near 2⁶⁴.
-fn whole_records(bytes: &[u8]) -> usize {
-    mcap::MAGIC.len() + plausible_records(&bytes[mcap::MAGIC.len().min(bytes.len())..], false)
-}
-
-/// Length of the longest prefix of `bytes` made of whole, plausible records. Inside a
-/// chunk (`in_chunk`) a chunk record is not plausible: MCAP does not nest them.
-fn plausible_records(bytes: &[u8], in_chunk: bool) -> usize {
-    let mut pos = 0;
-    while let Some(header) = bytes.get(pos..pos + 9) {
-        let len = u64::from_le_bytes(header[1..9].try_into().unwrap_or([0xFF; 8]));
-        let left = (bytes.len() - pos - 9) as u64;
-        if len > left || (in_chunk && header[0] == 0x06) {
-            break;
-        }
-        let body = &bytes[pos + 9..pos + 9 + len as usize];
-        if !plausible_record(header[0], body) {
-            break;
-        }
-        pos += 9 + len as usize;
-    }
-    pos
-}
-
-/// A chunk's fields fit its body; an uncompressed chunk's records are whole and
-/// plausible too (compressed ones are checked by their CRC while decoding).
-fn plausible_chunk(body: &[u8]) -> bool {
-    // start, end, uncompressed size (u64 each), uncompressed crc (u32), compression.
-    let Some(b) = body.get(28..32) else {
-        return false;
-    };
-    let name_len = u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize;
-    let Some(compression) = body.get(32..32usize.saturating_add(name_len)) else {
-        return false;
-    };
-    let at = 32 + name_len;
-    let Some(len) = body
-        .get(at..at + 8)
-        .and_then(|b| b.try_into().ok())
-        .map(u64::from_le_bytes)
-    else {
-        return false;
-    };
-    let Some(records) = usize::try_from(len)
-        .ok()
-        .and_then(|n| body.get(at + 8..(at + 8).checked_add(n)?))
-    else {
-        return false;
-    };
-    if !compression.is_empty() {
-        return true;
-    }
-    plausible_records(records, true) == records.len()
-}
-
-/// A map of strings (u32-prefixed keys and values, in pairs) that its strings fit in.
-fn plausible_string_map(map: &[u8]) -> bool {
-    let mut at = 0usize;
-    let mut strings = 0usize;
-    while at < map.len() {
-        let Some(b) = map.get(at..at + 4) else {
-            return false;
-        };
-        at = at.saturating_add(4 + u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
-        strings += 1;
-        if at > map.len() {
-            return false;
-        }
-    }
-    strings.is_multiple_of(2)
-}
-
-/// Whether the length-prefixed fields of a top-level record fit inside its body.
-fn plausible_record(opcode: u8, body: &[u8]) -> bool {
-    // Field kinds: 2/4/8 = fixed bytes, S = u32-prefixed string, map or array,
-    // B = u32-prefixed bytes, L = u64-prefixed bytes, M = u32-prefixed map of strings,
-    // I = u32-prefixed map of (u16, u64), R = u32-prefixed array of (u64, u64).
-    let layout: &[u8] = match opcode {
-        0x01 => b"SS",    // Header: profile, library
-        0x03 => b"2SSB",  // Schema: id, name, encoding, data
-        0x04 => b"22SSM", // Channel: id, schema id, topic, encoding, metadata map
-        0x06 => return plausible_chunk(body),
-        0x07 => b"2R",        // Message index: channel id, (time, offset) records
-        0x08 => b"8888I8S88", // Chunk index
-        0x09 => b"88SSL4",    // Attachment: times, name, media type, data, crc
-        0x0A => b"88888SS",   // Attachment index
-        0x0B => b"82444488I", // Statistics (…, channel message counts)
-        0x0C => b"SM",        // Metadata: name, map
-        0x0D => b"88S",       // Metadata index
-        _ => return true,
-    };
-    let mut at = 0usize;
-    for &kind in layout {
-        let size = match kind {
-            b'2' => 2,
-            b'4' => 4,
-            b'8' => 8,
-            b'S' | b'B' | b'M' | b'I' | b'R' => match body.get(at..at + 4) {
-                Some(b) => {
-                    let n = u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize;
-                    if kind == b'M'
-                        && !plausible_string_map(
-                            body.get(at + 4..(at + 4).saturating_add(n)).unwrap_or(&[]),
-                        )
-                    {
-                        return false;
-                    }
-                    if (kind == b'I' && !n.is_multiple_of(10))
-                        || (kind == b'R' && !n.is_multiple_of(16))
-                    {
-                        return false;
-                    }
-                    4 + n
-                }
-                None => return false,
-            },
-            _ => match body.get(at..at + 8).and_then(|b| b.try_into().ok()) {
-                Some(b) => match usize::try_from(u64::from_le_bytes(b)) {
-                    Ok(n) => n.saturating_add(8),
-                    Err(_) => return false,
-                },
-                None => return false,
-            },
-        };
-        at = at.saturating_add(size);
-        if at > body.len() {
-            return false;
-        }
-    }
-    true
 }

@@ -1,7 +1,10 @@
 //! Bad input never panics: every decoder on damaged copies of real messages, absurd
-//! length fields, and random bytes as bag files.
+//! length fields, random bytes as bag files, and the fuzz targets' checks on damaged
+//! copies of whole bags for a bounded time.
 
 mod common;
+#[path = "../../../fuzz/mutate.rs"]
+mod mutate;
 
 use common::{decode_json, fixtures, hex};
 use proptest::prelude::*;
@@ -136,4 +139,74 @@ fn a_decode_error_names_the_topic_and_says_its_cause_once() {
     assert_eq!(text.matches("CDR").count(), 1, "{text}");
     // Not chained as a source as well, or `{:#}` would print the cause twice.
     assert!(e.source().is_none());
+}
+
+/// Small bags of every message type the fixtures hold: zstd chunks, uncompressed
+/// chunks (damage then reaches the records inside), and no chunks at all.
+fn seed_bags() -> Vec<Vec<u8>> {
+    let samples = samples();
+    [Some(mcap::Compression::Zstd), None]
+        .into_iter()
+        .flat_map(|compression| [(compression, Some(1024u64)), (compression, None)])
+        .map(|(compression, chunk_size)| {
+            let mut out = std::io::Cursor::new(Vec::new());
+            let mut w = mcap::WriteOptions::new()
+                .profile("ros2")
+                .compression(compression)
+                .chunk_size(chunk_size)
+                .use_chunks(chunk_size.is_some())
+                .create(&mut out)
+                .unwrap();
+            for (i, (ty, bytes)) in samples.iter().enumerate().step_by(2) {
+                let schema = w.add_schema(ty, "ros2msg", b"").unwrap();
+                let channel = w
+                    .add_channel(schema, &format!("/t{i}"), "cdr", &Default::default())
+                    .unwrap();
+                let header = mcap::records::MessageHeader {
+                    channel_id: channel,
+                    sequence: 0,
+                    log_time: i as u64,
+                    publish_time: i as u64,
+                };
+                w.write_to_known_channel(&header, bytes).unwrap();
+            }
+            w.finish().unwrap();
+            drop(w);
+            out.into_inner()
+        })
+        .collect()
+}
+
+/// The `bag_reader` fuzz target's property on damaged copies of whole bags: the reader
+/// returns (messages, warnings or an error) and every message decodes or fails cleanly.
+#[test]
+fn the_bag_reader_survives_damaged_bags() {
+    let dir = std::env::temp_dir().join(format!("trav-rosbag-fuzz-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("input.mcap");
+    let cases = mutate::fuzz("bag_reader", &seed_bags(), |input| {
+        std::fs::write(&path, input).unwrap();
+        if let Ok(reader) = BagReader::open(&path) {
+            let _ = reader.topics();
+            let _ = reader.for_each(None, None, |m| {
+                let _ = decode_json(&m.type_name, &m.data);
+                Ok(())
+            });
+        }
+    });
+    assert!(cases > 100, "{cases} cases");
+}
+
+/// The `cdr_decode` fuzz target's property on damaged copies of every fixture message.
+#[test]
+fn every_decoder_survives_damaged_messages() {
+    let all = samples();
+    let seeds: Vec<Vec<u8>> = all.iter().map(|(_, b)| b.clone()).collect();
+    let mut k = 0;
+    let cases = mutate::fuzz("cdr_decode", &seeds, |input| {
+        // Every type on every damaged message, not only its own.
+        let _ = decode_json(&all[k % all.len()].0, input);
+        k += 1;
+    });
+    assert!(cases > 1000, "{cases} cases");
 }
