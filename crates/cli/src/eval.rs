@@ -32,7 +32,7 @@ pub struct Options {
     /// Print the results as JSON.
     #[arg(long)]
     json: bool,
-    /// Refuse a damaged maps bag instead of scoring the maps that can be read.
+    /// Refuse a damaged maps bag or recording instead of scoring what can be read.
     #[arg(long)]
     strict: bool,
 }
@@ -58,6 +58,7 @@ pub fn truth_options(config: &TravConfig, resolution: f64) -> TruthOptions {
             },
             LearningGate::Spans => DrivenGate::Spans(config.topics.spans.clone()),
         },
+        strict: false,
     }
 }
 
@@ -188,7 +189,12 @@ pub fn run(o: Options) -> Result<()> {
             maps.display()
         );
     };
-    let truth = ground_truth_from_bag(&o.bag, &truth_options(&config, resolution))?;
+    let mut options = truth_options(&config, resolution);
+    options.strict = o.strict;
+    let truth = ground_truth_from_bag(&o.bag, &options)?;
+    for w in &truth.bag_damage {
+        eprintln!("warning: the recording is damaged, its ground truth misses what was lost: {w}");
+    }
     let mut evaluator = Evaluator::new(&truth, config.traversability.tau, 0.0);
     let experience = evaluator.add_method("experience");
     let geometric = evaluator.add_method(GEOMETRIC);
@@ -219,7 +225,7 @@ pub fn run(o: Options) -> Result<()> {
         },
     )?;
     for w in &report.warnings {
-        eprintln!("warning: the maps bag is damaged, later maps are missing: {w}");
+        eprintln!("warning: the maps bag is damaged, some maps are missing: {w}");
     }
     let results = evaluator.results();
     let mut error_places = Vec::new();

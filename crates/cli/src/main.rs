@@ -6,6 +6,7 @@ mod config;
 mod demo;
 mod eval;
 mod figures;
+mod interrupt;
 mod node;
 mod plot;
 mod replay;

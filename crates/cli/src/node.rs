@@ -2,8 +2,6 @@
 //! over DDS for it (or any ROS 2 stack) as `ros2 bag play` would.
 
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
@@ -70,18 +68,6 @@ fn ros_domain_id() -> Result<Option<u16>> {
         }
         _ => Ok(None),
     }
-}
-
-/// SIGINT or SIGTERM sets the flag (a second SIGINT ends the process at once).
-fn stop_on_signals() -> Result<Arc<AtomicBool>> {
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register_conditional_shutdown(sig, 1, stop.clone())
-            .context("cannot install a signal handler")?;
-        signal_hook::flag::register(sig, stop.clone())
-            .context("cannot install a signal handler")?;
-    }
-    Ok(stop)
 }
 
 /// RustDDS asks for 8 MiB socket receive buffers and Linux silently clamps the request
@@ -157,7 +143,7 @@ pub fn run(o: Options) -> Result<()> {
         config.node.experience = e.display().to_string();
     }
     config.validate()?;
-    let stop = stop_on_signals()?;
+    let stop = crate::interrupt::flag()?;
     warn_if_small_socket_buffers(&mut log);
     let participant = trav_node::join(config.node.domain_id)?;
     let topics = discover_inputs(&mut config, &participant, o.discover, &mut log)?;
@@ -222,7 +208,7 @@ pub fn run(o: Options) -> Result<()> {
 pub fn play_bag(o: PlayArgs) -> Result<()> {
     let started = Instant::now();
     let mut log = logger(started);
-    let stop = stop_on_signals()?;
+    let stop = crate::interrupt::flag()?;
     let reader = BagReader::open(&o.bag)?.strict(o.strict);
     let options = PlayOptions {
         domain_id: o.domain.or(ros_domain_id()?).unwrap_or(0),

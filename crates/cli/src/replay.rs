@@ -299,6 +299,13 @@ pub fn replay(
             })
         });
         for m in rx.iter() {
+            if crate::interrupt::requested() {
+                failure = Some(anyhow::anyhow!(
+                    "interrupted (SIGINT or SIGTERM) at {} ns",
+                    m.log_time_ns
+                ));
+                break;
+            }
             seen += 1;
             if seen.is_multiple_of(64) {
                 bar.set_position(seen * 1000 / inputs.messages.max(1));

@@ -167,6 +167,8 @@ pub fn run(o: Options) -> Result<()> {
     // Written aside and moved into place only when complete: a run that fails leaves
     // the previous output in `--out` as it was.
     let stage = beside(&o.out, |n| format!(".{n}.partial-{}", std::process::id()));
+    // SIGINT or SIGTERM stops the replay: what was learned is kept, as after a failure.
+    crate::interrupt::flag()?;
     let _ = std::fs::remove_dir_all(&stage);
     let produced = produce(&o, &stage);
     match produced {

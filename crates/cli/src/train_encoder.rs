@@ -157,7 +157,17 @@ pub fn run(o: Options) -> Result<()> {
     );
     bar.set_position(trainer.step());
     let started = std::time::Instant::now();
+    crate::interrupt::flag()?;
     while trainer.step() < steps {
+        if crate::interrupt::requested() {
+            trainer.save_checkpoint(&checkpoint)?;
+            bar.finish_and_clear();
+            anyhow::bail!(
+                "interrupted at step {} of {steps}; resume with --resume {}",
+                trainer.step(),
+                checkpoint.display()
+            );
+        }
         let p = trainer.train_step()?;
         bar.set_position(p.step);
         bar.set_message(format!(

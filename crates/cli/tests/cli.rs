@@ -1047,3 +1047,49 @@ fn a_world_too_big_to_simulate_is_refused_with_its_estimate() {
     assert!(!dir.join("bag").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// SIGTERM (as systemd or a launch file sends it) ends `trav run` within a second,
+/// keeping the maps and the experience learned so far beside the untouched output.
+#[test]
+fn an_interrupted_run_ends_at_once_and_keeps_what_it_learned() {
+    let dir = std::env::temp_dir().join(format!("trav-cli-sigterm-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let bag = dir.join("bag");
+    trav_ok(&[
+        "sim",
+        "--scenario",
+        "park",
+        "--duration",
+        "20",
+        "--out",
+        bag.to_str().unwrap(),
+    ]);
+    let out = dir.join("out");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_trav"))
+        .args(["run", bag.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run ended before the signal: make the recording longer"
+    );
+    let sent = std::time::Instant::now();
+    let kill = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let status = child.wait().unwrap();
+    let took = sent.elapsed();
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    assert!(took.as_secs_f64() < 1.0, "ended {took:?} after SIGTERM");
+    assert!(!status.success() && err.contains("interrupted"), "{err}");
+    let kept = dir.join("out.stopped");
+    assert!(kept.join("experience.birch").is_file(), "{err}");
+    assert!(!out.exists(), "the output is left as it was (absent)");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -35,6 +35,8 @@ pub struct TruthOptions {
     pub base_frame: String,
     /// Which driving counts: the same signal the run's learning follows.
     pub gate: DrivenGate,
+    /// Refuse a damaged recording instead of building the truth from what can be read.
+    pub strict: bool,
 }
 
 /// When the robot's driving counts as experience (as the learning gate of the run).
@@ -62,6 +64,7 @@ impl Default for TruthOptions {
             map_frame: "map".into(),
             base_frame: "base_link".into(),
             gate: DrivenGate::Always,
+            strict: false,
         }
     }
 }
@@ -75,7 +78,7 @@ pub fn ground_truth_from_bag(bag: &Path, options: &TruthOptions) -> Result<Groun
             options.resolution
         )));
     }
-    let reader = BagReader::open(bag)?;
+    let reader = BagReader::open(bag)?.strict(options.strict);
     let mut state = State {
         bag: bag.to_path_buf(),
         options: options.clone(),
@@ -88,7 +91,7 @@ pub fn ground_truth_from_bag(bag: &Path, options: &TruthOptions) -> Result<Groun
         span: None,
         labelled_points: 0,
     };
-    reader.try_for_each(None, None, |m| {
+    let report = reader.try_for_each(None, None, |m| {
         state.span = Some(
             state
                 .span
@@ -126,7 +129,9 @@ pub fn ground_truth_from_bag(bag: &Path, options: &TruthOptions) -> Result<Groun
         };
         step.map(|()| ControlFlow::Continue(()))
     })?;
-    state.finish()
+    let mut truth = state.finish()?;
+    truth.bag_damage = report.warnings;
+    Ok(truth)
 }
 
 struct State {
@@ -288,6 +293,7 @@ impl State {
             pillars,
             timeline: driven.into_timeline(),
             span_ns: self.span.unwrap_or((0, 0)),
+            bag_damage: Vec::new(),
         })
     }
 }

@@ -273,6 +273,8 @@ pub struct GroundTruth {
     pub timeline: DrivenTimeline,
     /// Stamp of the first and the last message of the recording.
     pub span_ns: (u64, u64),
+    /// What the bag reader could not read of the recording (the truth misses it).
+    pub bag_damage: Vec<String>,
 }
 
 /// A geometry of cell size `resolution` over the same area as `like`.

@@ -70,6 +70,7 @@ fn truth() -> GroundTruth {
             changes: vec![(T0 + 10_000_000_000, 0b01), (T0 + 20_000_000_000, 0b11)],
         },
         span_ns: (T0, T0 + 30_000_000_000),
+        bag_damage: Vec::new(),
     }
 }
 
