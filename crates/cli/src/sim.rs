@@ -112,6 +112,8 @@ pub fn run(o: Options) -> Result<()> {
         ground_truth_resolution: o.truth_resolution,
         surface_resolution: o.surface_resolution,
         no_camera: o.no_camera,
+        // SIGINT or SIGTERM ends the drive early with a whole, shorter bag.
+        stop: Some(crate::interrupt::flag()?),
         ..RecordOptions::default()
     };
     check_memory(&spec, &options)?;
@@ -150,5 +152,11 @@ pub fn run(o: Options) -> Result<()> {
             summary.seconds_write
         );
     }
+    anyhow::ensure!(
+        !summary.interrupted,
+        "interrupted (SIGINT or SIGTERM): {} holds the first {:.1} s of the drive, finished and readable",
+        summary.bag.display(),
+        summary.duration_s
+    );
     Ok(())
 }

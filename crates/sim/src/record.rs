@@ -66,6 +66,9 @@ pub struct RecordOptions {
     pub start_ns: u64,
     /// Leave the camera out (LiDAR-only recordings are ~2× faster).
     pub no_camera: bool,
+    /// Raised (by a signal handler, say), the recording ends after the current frame
+    /// and the bag is finished: a shorter, whole recording.
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 impl Default for RecordOptions {
@@ -76,6 +79,7 @@ impl Default for RecordOptions {
             surface_resolution: 0.05,
             // 2025-01-01T00:00:00Z: a fixed start keeps bags reproducible.
             start_ns: 1_735_689_600_000_000_000,
+            stop: None,
             no_camera: false,
         }
     }
@@ -86,7 +90,10 @@ impl Default for RecordOptions {
 pub struct RecordSummary {
     pub bag: PathBuf,
     pub world: String,
+    /// Seconds of drive recorded (less than asked when the recording was stopped).
     pub duration_s: f64,
+    /// Whether [`RecordOptions::stop`] ended the recording early.
+    pub interrupted: bool,
     pub scans: usize,
     pub points: usize,
     pub images: usize,
@@ -408,6 +415,7 @@ pub fn record(
         bag: out.to_path_buf(),
         world: spec.name.clone(),
         duration_s: duration,
+        interrupted: false,
         scans: 0,
         points: 0,
         images: 0,
@@ -451,6 +459,7 @@ pub fn record(
             &queue,
             &mut odometry,
             &mut summary,
+            options.stop.as_deref(),
             progress,
         );
         drop(queue);
@@ -494,6 +503,7 @@ fn sense_and_queue<'a>(
     queue: &std::sync::mpsc::SyncSender<Job<'a>>,
     odometry: &mut OdometryIntegrator,
     summary: &mut RecordSummary,
+    stop: Option<&std::sync::atomic::AtomicBool>,
     progress: &mut dyn FnMut(f64, f64),
 ) -> Result<(), RecordError> {
     let send = |job: Job<'a>| {
@@ -508,6 +518,11 @@ fn sense_and_queue<'a>(
     let mut image_written_at: Option<u64> = None;
     for (i, &(t_ns, stream)) in events.iter().enumerate() {
         let t = t_ns as f64 * 1e-9;
+        if stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
+            summary.interrupted = true;
+            summary.duration_s = t;
+            break;
+        }
         let stamp = t0 + t_ns;
         let base = trajectory.base_pose(t, &rig.scene.ground, &spec.robot);
         match stream {
