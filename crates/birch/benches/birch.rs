@@ -52,7 +52,7 @@ fn nearest(c: &mut Criterion) {
     group.throughput(Throughput::Elements(60_000));
     for threshold in [1.67, 1.35] {
         let m = model(&samples, threshold);
-        m.index();
+        m.centres();
         group.bench_with_input(BenchmarkId::new("subclusters", m.len()), &m, |b, m| {
             b.iter(|| black_box(m.nearest_batch(&queries).unwrap()))
         });

@@ -1,6 +1,5 @@
 //! The public model: parameters, insertion, the memory bound, merging, queries.
 
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::OnceLock;
 
 use rayon::prelude::*;
@@ -8,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::cf::ClusteringFeature;
 use crate::error::BirchError;
-use crate::nearest::{NearestIndex, Scratch};
+use crate::search::Centres;
 use crate::tree::CfTree;
 
 /// BIRCH parameters, with scikit-learn's meaning and defaults.
@@ -81,7 +80,7 @@ pub struct Birch {
     pub(crate) params: BirchParams,
     pub(crate) samples_seen: u64,
     pub(crate) rebuilds: u32,
-    index: OnceLock<NearestIndex>,
+    search: OnceLock<Centres>,
 }
 
 impl PartialEq for Birch {
@@ -148,7 +147,7 @@ impl Birch {
             params,
             samples_seen,
             rebuilds,
-            index: OnceLock::new(),
+            search: OnceLock::new(),
         }
     }
 
@@ -202,7 +201,7 @@ impl Birch {
     }
 
     fn changed(&mut self) {
-        self.index = OnceLock::new();
+        self.search = OnceLock::new();
     }
 
     /// Inserts one sample.
@@ -287,55 +286,44 @@ impl Birch {
         Ok(())
     }
 
-    /// The search index over the current centres (built on first use after a change).
-    pub fn index(&self) -> &NearestIndex {
-        self.index.get_or_init(|| {
-            let tree = &self.tree;
-            NearestIndex::build(
-                tree.dim,
-                tree.leaves()
-                    .map(|l| tree.nodes[l].entries.iter().map(|e| &e.cf).collect()),
-            )
-        })
+    /// The search over the current centres (built on first use after a change): the
+    /// one the traversability layer uses too.
+    pub fn centres(&self) -> &Centres {
+        self.search
+            .get_or_init(|| Centres::from_f64(self.dim(), &self.centers()))
     }
 
     /// The nearest subcluster to `query`: its number and Euclidean distance (exact, as
     /// an f64 search gives it, rounded to f32). `Ok(None)` when the model is empty.
     pub fn nearest(&self, query: &[f32]) -> Result<Option<(usize, f32)>, BirchError> {
         check_vector(query, self.dim())?;
-        if self.is_empty() {
-            return Ok(None);
-        }
-        let mut out = [(0, 0.0)];
-        // Finite: checked above.
-        let _ = self
-            .index()
-            .nearest_tile(query, &mut out, &mut Scratch::default());
-        Ok(Some((out[0].0, out[0].1 as f32)))
+        Ok(self
+            .centres()
+            .nearest_exact(query, &mut Vec::new())
+            .map(|(d2, i)| (i, d2.sqrt() as f32)))
     }
 
     /// [`nearest`](Self::nearest) for many queries stored row-major, on all cores.
     /// Returns one `(subcluster, distance)` per query; empty model → `Ok(vec![])`
     /// only if there are no queries, otherwise an error.
     pub fn nearest_batch(&self, queries: &[f32]) -> Result<Vec<(u32, f32)>, BirchError> {
-        self.search_batch(queries, false, |(i, d)| (i as u32, d as f32))
+        self.search_batch(queries, |(d2, i)| (i as u32, d2.sqrt() as f32))
     }
 
     /// The nearest subcluster of each query (row-major), as scikit-learn's
     /// `Birch.predict` with `n_clusters=None` labels them: the indices of
-    /// [`nearest_batch`](Self::nearest_batch), bit for bit, without the distances
-    /// (where the bounds leave one candidate, its exact distance is not computed).
+    /// [`nearest_batch`](Self::nearest_batch).
     pub fn predict(&self, queries: &[f32]) -> Result<Vec<u32>, BirchError> {
-        self.search_batch(queries, true, |(i, _)| i as u32)
+        self.search_batch(queries, |(_, i)| i as u32)
     }
 
     /// The batched search of [`nearest_batch`](Self::nearest_batch) and
-    /// [`predict`](Self::predict): each answer `(index, distance)` through `answer`.
+    /// [`predict`](Self::predict): each answer `(squared distance, index)` through
+    /// `answer`.
     fn search_batch<T: Copy + Default + Send>(
         &self,
         queries: &[f32],
-        labels_only: bool,
-        answer: impl Fn((usize, f64)) -> T + Sync,
+        answer: impl Fn((f64, usize)) -> T + Sync,
     ) -> Result<Vec<T>, BirchError> {
         let dim = self.dim();
         if !queries.len().is_multiple_of(dim) {
@@ -353,40 +341,21 @@ impl Birch {
                 "nearest search on a model with no subclusters".into(),
             ));
         }
-        let index = self.index();
-        // At least two tiles per thread, so that a small batch still uses every core,
-        // and whole rounds of tiles, so that no thread is left with one more tile than
-        // the others at the end (60 000 queries in tiles of 4 096 are 15 tiles).
-        let threads = rayon::current_num_threads().max(1);
-        let tile = index.tile_size().min(n.div_ceil(2 * threads)).max(1);
-        let tile = n
-            .div_ceil(n.div_ceil(tile).next_multiple_of(threads))
-            .max(1);
-        let mut out = vec![T::default(); n];
-        // Each tile checks its own queries, in parallel and while it reads them anyway
-        // (checked up front, in one thread, they were ≈ 5 % of a search).
-        let non_finite = AtomicBool::new(false);
-        out.par_chunks_mut(tile)
-            .zip(queries.par_chunks(tile * dim))
-            .for_each_init(
-                || (Scratch::default(), Vec::new()),
-                |(scratch, found), (out, qs)| {
-                    found.resize(out.len(), (0, 0.0));
-                    scratch.labels_only = labels_only;
-                    if !index.nearest_tile(qs, found, scratch) {
-                        non_finite.store(true, Ordering::Relaxed);
-                        return;
-                    }
-                    for (o, &f) in out.iter_mut().zip(found.iter()) {
-                        *o = answer(f);
-                    }
-                },
-            );
-        if non_finite.load(Ordering::Relaxed) {
-            for q in queries.chunks_exact(dim) {
-                check_vector(q, dim)?;
-            }
+        for q in queries.chunks_exact(dim) {
+            check_vector(q, dim)?;
         }
+        let centres = self.centres();
+        let mut out = vec![T::default(); n];
+        out.par_chunks_mut(256)
+            .zip(queries.par_chunks(256 * dim))
+            .for_each_init(Vec::new, |scratch, (out, qs)| {
+                for (o, q) in out.iter_mut().zip(qs.chunks_exact(dim)) {
+                    // Not empty: checked above.
+                    if let Some(found) = centres.nearest_exact(q, scratch) {
+                        *o = answer(found);
+                    }
+                }
+            });
         Ok(out)
     }
 }

@@ -597,9 +597,9 @@ impl Mirror {
         let ni = self.norms32[i];
         #[cfg(target_arch = "x86_64")]
         if crate::simd::selected() != Kernel::Portable {
+            let first = i + 1;
             // SAFETY: `selected` returns AVX2 or AVX-512 only when the CPU supports
             // AVX2 and FMA (AVX-512F implies both); sizes asserted above.
-            let first = i + 1;
             return unsafe {
                 match pad {
                     8 => row_distances32_avx2::<8>(self, first, n, x32, ni, out),

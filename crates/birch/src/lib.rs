@@ -4,9 +4,9 @@
 //! * [`Birch::insert`] / [`Birch::insert_batch`]: incremental clustering into a CF-tree
 //!   with scikit-learn's `threshold` and `branching_factor`; clustering features kept
 //!   in f64.
-//! * [`Birch::nearest`] / [`Birch::nearest_batch`]: exact nearest subcluster (what
-//!   `predict` returns), pruned by the tree's own leaves and scored with an f32 block
-//!   kernel, multi-threaded; see [`nearest`] for why it is exact.
+//! * [`Birch::nearest`] / [`Birch::nearest_batch`] / [`Birch::predict`]: the exact
+//!   nearest subcluster, multi-threaded, through [`search::Centres`], the one search the
+//!   traversability layer uses too; see [`search`] for why it is exact.
 //! * [`Birch::merge`]: CF additivity, so two robots' (or sessions') experience combine.
 //! * [`Birch::save`] / [`Birch::load`]: a versioned, checksummed file written
 //!   atomically; see [`persist`] for the layout.
@@ -16,8 +16,8 @@ mod birch;
 mod cf;
 mod closest;
 mod error;
-pub mod nearest;
 pub mod persist;
+pub mod search;
 pub mod simd;
 pub mod synthetic;
 mod tree;
@@ -25,4 +25,4 @@ mod tree;
 pub use birch::{Birch, BirchParams, MAX_BRANCHING_FACTOR};
 pub use cf::ClusteringFeature;
 pub use error::BirchError;
-pub use nearest::NearestIndex;
+pub use search::Centres;

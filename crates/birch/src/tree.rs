@@ -166,17 +166,18 @@ impl CfTree {
             let kernel = crate::simd::selected();
             let bits = std::arch::is_x86_feature_detected!("popcnt")
                 && std::arch::is_x86_feature_detected!("bmi1");
-            // SAFETY: `selected` returns AVX-512 only when the CPU has AVX-512F, AVX2
-            // only when it has AVX2 and FMA (AVX-512F implies both); the rest are
-            // checked here.
+            // `selected` returns AVX-512 only when the CPU has AVX-512F, AVX2 only when
+            // it has AVX2 and FMA (AVX-512F implies both); the rest are checked here.
             if kernel == Kernel::Avx512
                 && bits
                 && std::arch::is_x86_feature_detected!("avx512vl")
                 && std::arch::is_x86_feature_detected!("avx512dq")
             {
+                // SAFETY: AVX-512F/VL/DQ, POPCNT and BMI1 are present (checked above).
                 return unsafe { self.insert_avx512(incoming) };
             }
             if kernel != Kernel::Portable && bits {
+                // SAFETY: AVX2, FMA, POPCNT and BMI1 are present (checked above).
                 return unsafe { self.insert_avx2(incoming) };
             }
         }
@@ -462,6 +463,9 @@ impl CfTree {
         let n = self.nodes.len();
         if self.root >= n || self.first_leaf >= n {
             return Err("root or first leaf outside the node table".into());
+        }
+        if self.dim == 0 {
+            return Err("a model of dimension 0".into());
         }
         let factor_ok = (2..=crate::birch::MAX_BRANCHING_FACTOR).contains(&self.branching_factor);
         if !(self.threshold.is_finite() && self.threshold > 0.0 && factor_ok) {

@@ -121,9 +121,7 @@ fn bad_samples_are_refused_and_change_nothing() {
 }
 
 #[test]
-fn bad_queries_are_found_where_cells_check_them_from_their_codes() {
-    // Blobs in 32-d: most queries lie in a cell, and where the CPU has the 8-bit
-    // cells a query's place is checked from its code, with no ‖q‖² taken up front.
+fn bad_queries_deep_in_a_batch_are_found() {
     use trav_birch::synthetic::{blob_centers, blob_samples, Rng};
     let dim = 32;
     let mut rng = Rng::new(5);
@@ -131,10 +129,6 @@ fn bad_queries_are_found_where_cells_check_them_from_their_codes() {
     let mut m = Birch::new(dim, params(1.5, 50)).unwrap();
     m.insert_batch(&blob_samples(&mut rng, &blobs, dim, 6_000, 0.3))
         .unwrap();
-    assert!(m.index().leaves_taking_queries() > 0);
-    if trav_birch::nearest::int8_supported() {
-        assert!(m.index().quantized_cells() > 0);
-    }
     let mut batch = blob_samples(&mut rng, &blobs, dim, 20_000, 0.3);
     let row = 13_457;
     for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
@@ -342,7 +336,6 @@ fn nearest_is_exact_across_leaf_borders() {
         })
         .collect();
     m.insert_batch(&data).unwrap();
-    assert!(m.index().leaves() > 100);
     let queries: Vec<f32> = (0..4000u32)
         .map(|i| (i.wrapping_mul(40_503) % 10_007) as f32 * 0.001)
         .collect();
@@ -370,11 +363,6 @@ fn nearest_is_exact_with_grouped_leaves() {
     }
     let mut m = Birch::new(dim, params(1.35, 50)).unwrap();
     m.insert_batch(&samples).unwrap();
-    assert!(
-        m.index().groups() > 1,
-        "{} leaves in one group",
-        m.index().leaves()
-    );
     queries.extend(m.centers().iter().take(dim * 300).map(|&c| c as f32));
     assert_nearest_exact(&m, &queries);
 }
@@ -393,7 +381,6 @@ fn nearest_is_exact_at_group_rims() {
         })
         .collect();
     m.insert_batch(&data).unwrap();
-    assert!(m.index().groups() > 10, "{} groups", m.index().groups());
     let queries: Vec<f32> = m.centers().iter().map(|&c| c as f32 + 1e-6).collect();
     assert_nearest_exact(&m, &queries);
 }
@@ -406,7 +393,6 @@ fn nearest_is_exact_in_a_leaf_of_doubling_distances() {
     let data: Vec<f32> = (0..50).flat_map(|i| [2f32.powi(i), 1.0]).collect();
     m.insert_batch(&data).unwrap();
     assert_eq!(m.len(), 50);
-    assert!(m.index().leaves() > 40, "{} leaves", m.index().leaves());
     let queries: Vec<f32> = data.iter().map(|x| x * 1.01).collect();
     for (q, (i, _)) in queries.chunks(2).zip(m.nearest_batch(&queries).unwrap()) {
         let (bi, _) = brute_nearest(&m, q);
@@ -427,7 +413,6 @@ fn nearest_is_exact_past_the_f32_range() {
         })
         .collect();
     m.insert_batch(&data).unwrap();
-    assert!(m.index().groups() > 1);
     let queries: Vec<f32> = (0..600u32)
         .map(|i| (i.wrapping_mul(40_503) % 10_007) as f32 * 1e17)
         .collect();

@@ -212,7 +212,7 @@ pub fn birch(data: Option<&Path>, repeats: usize) -> Result<Vec<BenchResult>> {
     }
     for threshold in NEAREST_THRESHOLDS {
         let model = fit(&samples, threshold)?;
-        model.index();
+        model.centres();
         let mut result = measure(
             &format!("birch.nearest_{nq}x{BIRCH_DIM}_t{threshold}"),
             "queries",

@@ -1,4 +1,5 @@
 //! `trav`: learn where an outdoor robot can drive from where it has driven.
+#![forbid(unsafe_code)]
 
 mod bag_info;
 mod bench;

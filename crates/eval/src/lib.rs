@@ -2,6 +2,7 @@
 //! LiDAR pillars whose traversable classes are those the robot has driven so far,
 //! precision / recall / f0.5 / f1 / IoU over the cells both maps observe, at every
 //! change of the driven set and over time, and the time a new class takes to be learned.
+#![forbid(unsafe_code)]
 
 pub mod bag_truth;
 pub mod coverage;

@@ -39,6 +39,7 @@
 //!
 //! Unknown is NaN. Colour layers hold values in [0, 1] (sRGB-encoded, as a camera
 //! delivers them, divided by 255).
+#![forbid(unsafe_code)]
 
 pub mod convert;
 mod error;

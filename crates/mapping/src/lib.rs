@@ -15,6 +15,7 @@
 //!
 //! No ROS types and no I/O: adapters (bags, the simulator, a live node) convert their
 //! messages into the plain types here.
+#![forbid(unsafe_code)]
 
 #[doc(hidden)]
 pub mod bench_support;

@@ -3,6 +3,7 @@
 //! `pkg::msg::dds_::Type_`) and QoS profiles; messages cross as CDR bytes that
 //! `trav-rosbag`'s codecs read and write, so a bag and the wire share one decoder
 //! ([`route`]). The same [`trav_traversability::Pipeline`] as `trav run` does the work.
+#![forbid(unsafe_code)]
 
 pub mod config;
 pub mod discovery;

@@ -9,6 +9,7 @@
 //! pinhole camera renders textures with sun shading and cast shadows ([`Renderer`]).
 //! [`record()`] drives the robot and writes the bag (`trav sim`); [`scenario()`] loads the
 //! built-in worlds; [`preview()`] draws their pictures.
+#![forbid(unsafe_code)]
 
 pub mod camera;
 pub mod ground;

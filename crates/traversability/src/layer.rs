@@ -9,7 +9,7 @@
 //! the model changed it compares cached latents only against the subclusters that are
 //! new or moved — except for windows whose nearest subcluster moved or vanished, which
 //! are searched in full. Every distance is computed by the same function
-//! ([`crate::distance::dist2`]) and the max-merge is order-free (and redone only in
+//! ([`trav_birch::search::dist2`]) and the max-merge is order-free (and redone only in
 //! the tiles a changed window covers, [`crate::merge`]), so the result equals a full
 //! recompute bit for bit (tested).
 
@@ -23,12 +23,12 @@ use trav_mapping::elevation::ELEVATION;
 
 use crate::changes::{read_changes, Snapshot};
 use crate::config::LayerConfig;
-use crate::distance::Centres;
 use crate::kernel::{centre_kernel, score};
 use crate::lattice::{Lattice, State, Window};
 use crate::merge::{MergedLayer, Placement};
 use crate::patches::InputLayers;
 use crate::reuse::same_codes;
+use trav_birch::search::Centres;
 
 /// Name of the output layer: scores in [0, 1], NaN where the map is unknown or no
 /// window could be scored.
@@ -224,7 +224,7 @@ impl TraversabilityLayer {
                 }
             }
         }
-        let centres = Centres::from_f64(model.dim(), &model.centers());
+        let centres = model.centres().clone();
         // Changed windows whose encoder input codes did not change keep their latent
         // (searched against every subcluster, as an encoded one is).
         if let Some(p) = self.previous.as_ref().filter(|_| !had_latent.is_empty()) {

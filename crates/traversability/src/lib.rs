@@ -1,9 +1,9 @@
+#![forbid(unsafe_code)]
 #![doc = include_str!("../README.md")]
 
 pub mod changes;
 pub mod config;
 pub mod counts;
-pub mod distance;
 pub mod fill;
 pub mod geometry;
 pub mod kernel;

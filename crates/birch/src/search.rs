@@ -1,0 +1,287 @@
+//! The one nearest-subcluster search: of the traversability layer (f32, bit-defined,
+//! so that an incremental update and a full recompute agree to the bit) and of
+//! [`Birch::predict`](crate::Birch::predict) (exact, as an exhaustive f64 search).
+//!
+//! The f32 definition: `Σ_d (a_d − b_d)²` summed in dimension order from 0. The
+//! search against every centre computes the same sums sixty-four centres at a time
+//! (one vector lane each, centres stored dimension-major), so each lane does exactly
+//! the scalar operations of [`dist2`] and gives its bits. Why one flat scan: the
+//! models a robot learns hold a few hundred subclusters, where any index costs more
+//! to consult than the scan it saves.
+//!
+//! The exact search runs the f32 scan, then re-scores in f64 every centre whose f32
+//! distance lies within a rigorous rounding bound of the best (see [`f32_error`]);
+//! ties go to the lowest index. Its answer is the exhaustive f64 search's.
+
+/// Centres per step of the batched search: four AVX-512 registers of `f32`, so four
+/// independent sums are in flight (one would wait on its own additions).
+const LANES: usize = 64;
+
+/// Squared Euclidean distance, summed in dimension order.
+#[inline]
+pub fn dist2(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = 0.0f32;
+    for (x, y) in a.iter().zip(b) {
+        let d = x - y;
+        acc += d * d;
+    }
+    acc
+}
+
+/// Squared Euclidean distance of an f32 query to an f64 centre, in f64.
+#[inline]
+fn dist2_exact(q: &[f32], c: &[f64]) -> f64 {
+    q.iter()
+        .zip(c)
+        .map(|(&x, &y)| {
+            let d = x as f64 - y;
+            d * d
+        })
+        .sum()
+}
+
+/// The subcluster centres (rounded to f32), row-major for single lookups and
+/// dimension-major in groups of [`LANES`] for the full search, with the f64 centres
+/// the exact search re-scores against.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Centres {
+    pub dim: usize,
+    pub data: Vec<f32>,
+    /// `[group][d][lane]`: centre `group · LANES + lane`, dimension `d`; lanes past
+    /// the last centre hold 0 and are never read back.
+    by_dim: Vec<f32>,
+    exact: Vec<f64>,
+    /// ‖centre‖ per centre (f64), for the rounding bound.
+    norms: Vec<f64>,
+}
+
+impl Centres {
+    pub fn from_f64(dim: usize, centres: &[f64]) -> Self {
+        let data: Vec<f32> = centres.iter().map(|&v| v as f32).collect();
+        let n = data.len().checked_div(dim).unwrap_or(0);
+        let groups = n.div_ceil(LANES);
+        let mut by_dim = vec![0.0f32; groups * dim * LANES];
+        for i in 0..n {
+            let (g, lane) = (i / LANES, i % LANES);
+            for d in 0..dim {
+                by_dim[(g * dim + d) * LANES + lane] = data[i * dim + d];
+            }
+        }
+        let norms = centres
+            .chunks_exact(dim.max(1))
+            .map(|c| c.iter().map(|v| v * v).sum::<f64>().sqrt())
+            .collect();
+        Centres {
+            dim,
+            data,
+            by_dim,
+            exact: centres.to_vec(),
+            norms,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.data.len().checked_div(self.dim).unwrap_or(0)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    pub fn get(&self, i: usize) -> &[f32] {
+        &self.data[i * self.dim..(i + 1) * self.dim]
+    }
+
+    /// The nearest of `candidates` (indices into self) to `v`: (squared distance,
+    /// index), the first one on ties; `None` when there are no candidates.
+    pub fn nearest_among(
+        &self,
+        v: &[f32],
+        candidates: impl Iterator<Item = usize>,
+    ) -> Option<(f32, usize)> {
+        let mut best: Option<(f32, usize)> = None;
+        for i in candidates {
+            let d = dist2(v, self.get(i));
+            if best.is_none_or(|(b, _)| d < b) {
+                best = Some((d, i));
+            }
+        }
+        best
+    }
+
+    /// The nearest of every centre: `nearest_among(v, 0..len())`, same bits, sixty-four
+    /// centres per step.
+    pub fn nearest(&self, v: &[f32]) -> Option<(f32, usize)> {
+        let mut best: Option<(f32, usize)> = None;
+        self.scan(v, &mut |d, i| {
+            if best.is_none_or(|(b, _)| d < b) {
+                best = Some((d, i));
+            }
+        });
+        best
+    }
+
+    /// The nearest centre as an exhaustive f64 search finds it: (squared distance in
+    /// f64, index), the lowest index on ties. `scratch` holds the f32 distances between
+    /// calls (one per centre).
+    pub fn nearest_exact(&self, v: &[f32], scratch: &mut Vec<f32>) -> Option<(f64, usize)> {
+        scratch.clear();
+        scratch.resize(self.len(), 0.0);
+        self.scan(v, &mut |d, i| scratch[i] = d);
+        let q_norm = v.iter().map(|&x| (x as f64).powi(2)).sum::<f64>().sqrt();
+        let error = |i: usize, d: f32| f32_error(self.dim, d as f64, self.norms[i], q_norm);
+        // No centre whose distance could be below the smallest upper bound is left out.
+        let limit = scratch
+            .iter()
+            .enumerate()
+            .map(|(i, &d)| d as f64 + error(i, d))
+            .fold(f64::INFINITY, f64::min);
+        let mut best: Option<(f64, usize)> = None;
+        for (i, &d) in scratch.iter().enumerate() {
+            if d as f64 - error(i, d) > limit {
+                continue;
+            }
+            let exact = dist2_exact(v, &self.exact[i * self.dim..(i + 1) * self.dim]);
+            if best.is_none_or(|(b, _)| exact < b) {
+                best = Some((exact, i));
+            }
+        }
+        best
+    }
+
+    /// Calls `found(d, i)` with every centre's f32 distance, in index order.
+    fn scan(&self, v: &[f32], found: &mut dyn FnMut(f32, usize)) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if avx512() {
+                // SAFETY: the CPU reported AVX-512 F, the only feature the function
+                // is compiled for.
+                unsafe { self.scan_avx512(v, found) };
+                return;
+            }
+        }
+        self.scan_body(v, found)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn scan_avx512(&self, v: &[f32], found: &mut dyn FnMut(f32, usize)) {
+        self.scan_body(v, found)
+    }
+
+    #[inline(always)]
+    fn scan_body(&self, v: &[f32], found: &mut dyn FnMut(f32, usize)) {
+        let (n, dim) = (self.len(), self.dim);
+        if n == 0 {
+            return;
+        }
+        for (g, group) in self.by_dim.chunks_exact(dim * LANES).enumerate() {
+            let mut acc = [0.0f32; LANES];
+            for (d, centre_d) in group.chunks_exact(LANES).enumerate() {
+                let x = v[d];
+                for (a, &c) in acc.iter_mut().zip(centre_d) {
+                    let t = x - c;
+                    *a += t * t;
+                }
+            }
+            for (lane, &d) in acc.iter().enumerate().take(n - g * LANES) {
+                found(d, g * LANES + lane);
+            }
+        }
+    }
+}
+
+/// A bound on |D̂ − D|, D̂ the f32 distance of [`dist2`] between an f32 query and a
+/// centre rounded to f32, D the exact distance to the f64 centre; `d32` is D̂, `c` the
+/// centre's norm, `q` the query's. Each difference d_k is off by at most
+/// u·(|c_k| + |d_k|) (the centre's rounding, then the subtraction's; u = 2⁻²⁴), so its
+/// square by 2u·(|c_k||d_k| + d_k²) and the n-term sum by n·u·D more: in all
+/// u·((n + 3)·D + 2‖c‖·√D) to first order. √D is bounded from D̂ and the differences'
+/// error (2u·√n·(‖c‖ + ‖q‖) at most), and the whole taken twice, so that second-order
+/// terms and cancellation (a query almost on a far centre) cannot break it.
+fn f32_error(dim: usize, d32: f64, c: f64, q: f64) -> f64 {
+    const U: f64 = 1.0 / (1u64 << 24) as f64;
+    let n = dim as f64;
+    let root = d32.sqrt() * (1.0 + 1e-6) + 2.0 * U * n.sqrt() * (c + q);
+    2.0 * U * ((n + 3.0) * root * root + 2.0 * (c + q) * root) + f64::MIN_POSITIVE
+}
+
+#[cfg(target_arch = "x86_64")]
+fn avx512() -> bool {
+    static YES: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *YES.get_or_init(|| std::arch::is_x86_feature_detected!("avx512f"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn random(seed: &mut u64) -> f64 {
+        *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
+        ((*seed >> 40) as f64 / (1u64 << 24) as f64) * 4.0 - 2.0
+    }
+
+    /// The batched search gives the scalar search's distance bits and index, ties
+    /// included, for counts around the lane width.
+    #[test]
+    fn batched_search_equals_the_scalar_definition() {
+        let mut seed = 1u64;
+        for n in [0usize, 1, 15, 16, 17, 40, 64, 65, 130] {
+            let dim = 32;
+            let mut raw: Vec<f64> = (0..n * dim).map(|_| random(&mut seed)).collect();
+            if n > 3 {
+                let (a, b) = raw.split_at_mut(3 * dim);
+                b[..dim].copy_from_slice(&a[..dim]); // centre 3 duplicates centre 0
+            }
+            let c = Centres::from_f64(dim, &raw);
+            for _ in 0..50 {
+                let v: Vec<f32> = (0..dim).map(|_| random(&mut seed) as f32).collect();
+                let want = c.nearest_among(&v, 0..n);
+                let got = c.nearest(&v);
+                assert_eq!(
+                    want.map(|w| (w.0.to_bits(), w.1)),
+                    got.map(|g| (g.0.to_bits(), g.1))
+                );
+            }
+        }
+    }
+
+    /// The exact search answers as the exhaustive f64 search, on near-ties that f32
+    /// cannot tell apart too.
+    #[test]
+    fn exact_search_equals_the_exhaustive_f64_search() {
+        let mut seed = 7u64;
+        let dim = 16;
+        let mut scratch = Vec::new();
+        for n in [1usize, 3, 64, 100] {
+            let mut raw: Vec<f64> = (0..n * dim).map(|_| 100.0 + random(&mut seed)).collect();
+            // Centres 1 and 2: centre 0 moved by less than f32 can hold.
+            if n > 2 {
+                for d in 0..dim {
+                    raw[dim + d] = raw[d] + 1e-9;
+                    raw[2 * dim + d] = raw[d] - 1e-9 * (d as f64);
+                }
+            }
+            let c = Centres::from_f64(dim, &raw);
+            for k in 0..200 {
+                let v: Vec<f32> = if k % 2 == 0 {
+                    (0..dim).map(|d| raw[d] as f32).collect()
+                } else {
+                    (0..dim)
+                        .map(|_| (100.0 + random(&mut seed)) as f32)
+                        .collect()
+                };
+                let want = (0..n)
+                    .map(|i| (dist2_exact(&v, &raw[i * dim..(i + 1) * dim]), i))
+                    .fold(None, |b: Option<(f64, usize)>, (d, i)| {
+                        if b.is_none_or(|(bd, _)| d < bd) {
+                            Some((d, i))
+                        } else {
+                            b
+                        }
+                    });
+                assert_eq!(c.nearest_exact(&v, &mut scratch), want, "n {n}, query {k}");
+            }
+        }
+    }
+}
