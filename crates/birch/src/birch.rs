@@ -348,12 +348,11 @@ impl Birch {
         let mut out = vec![T::default(); n];
         out.par_chunks_mut(256)
             .zip(queries.par_chunks(256 * dim))
-            .for_each_init(Vec::new, |scratch, (out, qs)| {
-                for (o, q) in out.iter_mut().zip(qs.chunks_exact(dim)) {
-                    // Not empty: checked above.
-                    if let Some(found) = centres.nearest_exact(q, scratch) {
-                        *o = answer(found);
-                    }
+            .for_each_init(Vec::new, |found, (out, qs)| {
+                found.resize(out.len(), (0.0, 0));
+                centres.nearest_exact_batch(qs, found);
+                for (o, &f) in out.iter_mut().zip(found.iter()) {
+                    *o = answer(f);
                 }
             });
         Ok(out)

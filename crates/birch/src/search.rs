@@ -15,7 +15,15 @@
 
 /// Centres per step of the batched search: four AVX-512 registers of `f32`, so four
 /// independent sums are in flight (one would wait on its own additions).
+use std::cell::Cell;
+
 const LANES: usize = 64;
+
+/// Queries per pass of the batched exact search.
+pub const TILE: usize = 4;
+
+/// Dimensions up to which a short tile is padded into a whole one on the stack.
+const MAX_TILE_DIM: usize = 256;
 
 /// Squared Euclidean distance, summed in dimension order.
 #[inline]
@@ -149,8 +157,162 @@ impl Centres {
         best
     }
 
+    /// [`nearest_exact`](Self::nearest_exact) of each query of `queries` (row-major,
+    /// [`TILE`] of them at a time: each pass over the centres scores them all, so the
+    /// centres are read from memory once per tile rather than once per query).
+    pub fn nearest_exact_batch(&self, queries: &[f32], out: &mut [(f64, usize)]) {
+        let dim = self.dim;
+        let mut candidates: Vec<Vec<(f32, usize)>> = vec![Vec::new(); TILE];
+        for (qs, out) in queries.chunks(TILE * dim).zip(out.chunks_mut(TILE)) {
+            self.tile_exact(qs, out, &mut candidates);
+        }
+    }
+
+    fn tile_exact(
+        &self,
+        qs: &[f32],
+        out: &mut [(f64, usize)],
+        candidates: &mut [Vec<(f32, usize)>],
+    ) {
+        let (dim, t) = (self.dim, out.len());
+        let c_max = self.norms.iter().copied().fold(0.0f64, f64::max);
+        let q_norms: Vec<f64> = qs
+            .chunks_exact(dim)
+            .map(|q| q.iter().map(|&x| (x as f64).powi(2)).sum::<f64>().sqrt())
+            .collect();
+        // A centre can be the nearest only within twice the widest rounding bound of
+        // the running best; the final bound is applied after the scan.
+        let margin = |q: usize, d: f32| -> f64 { f32_error(dim, d as f64, c_max, q_norms[q]) };
+        let mut best = [f32::INFINITY; TILE];
+        // best[q] + twice its margin, recomputed only when the best moves (rarely);
+        // the scan skips groups whose nearest lies beyond it (rounded up to f32).
+        let mut within = [f64::INFINITY; TILE];
+        let skip_above: [Cell<f32>; TILE] = std::array::from_fn(|_| Cell::new(f32::INFINITY));
+        for c in candidates.iter_mut() {
+            c.clear();
+        }
+        self.scan_tile(qs, &skip_above, &mut |q, d, i| {
+            if d < best[q] {
+                best[q] = d;
+                within[q] = d as f64 + 2.0 * margin(q, d);
+                skip_above[q].set((within[q] as f32).next_up());
+            }
+            if (d as f64) <= within[q] {
+                candidates[q].push((d, i));
+            }
+        });
+        for (q, o) in out.iter_mut().enumerate().take(t) {
+            let limit = best[q] as f64 + 2.0 * margin(q, best[q]);
+            let v = &qs[q * dim..(q + 1) * dim];
+            let mut found: Option<(f64, usize)> = None;
+            for &(d, i) in &candidates[q] {
+                if d as f64 > limit {
+                    continue;
+                }
+                let exact = dist2_exact(v, &self.exact[i * dim..(i + 1) * dim]);
+                if found.is_none_or(|(b, bi)| exact < b || (exact == b && i < bi)) {
+                    found = Some((exact, i));
+                }
+            }
+            if let Some(f) = found {
+                *o = f;
+            }
+        }
+    }
+
+    /// Calls `found(query, d, i)` with every centre's f32 distance to each query of
+    /// the tile, in index order per query.
+    fn scan_tile<F: FnMut(usize, f32, usize)>(
+        &self,
+        qs: &[f32],
+        skip_above: &[Cell<f32>; TILE],
+        found: &mut F,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if avx512() {
+                // SAFETY: the CPU reported AVX-512 F, the only feature the function
+                // is compiled for.
+                unsafe { self.scan_tile_avx512(qs, skip_above, found) };
+                return;
+            }
+        }
+        self.scan_tile_body(qs, skip_above, found)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn scan_tile_avx512<F: FnMut(usize, f32, usize)>(
+        &self,
+        qs: &[f32],
+        skip_above: &[Cell<f32>; TILE],
+        found: &mut F,
+    ) {
+        self.scan_tile_body(qs, skip_above, found)
+    }
+
+    /// [`scan_body`](Self::scan_body) for up to [`TILE`] queries at once, the same
+    /// operations per lane (so the same bits).
+    #[inline(always)]
+    fn scan_tile_body<F: FnMut(usize, f32, usize)>(
+        &self,
+        qs: &[f32],
+        skip_above: &[Cell<f32>; TILE],
+        found: &mut F,
+    ) {
+        let (n, dim) = (self.len(), self.dim);
+        let t = qs.len() / dim.max(1);
+        if n == 0 || t == 0 {
+            return;
+        }
+        // A whole tile, the missing queries as zeros (scored, never reported), so
+        // that every loop below has a constant count and the sums stay in registers.
+        let mut tile = [0.0f32; TILE * MAX_TILE_DIM];
+        let padded: &[f32] = if dim <= MAX_TILE_DIM {
+            tile[..qs.len()].copy_from_slice(qs);
+            &tile[..TILE * dim]
+        } else {
+            qs
+        };
+        for (g, group) in self.by_dim.chunks_exact(dim * LANES).enumerate() {
+            let mut acc = [[0.0f32; LANES]; TILE];
+            if padded.len() == TILE * dim {
+                for (d, centre_d) in group.chunks_exact(LANES).enumerate() {
+                    let centre_d: &[f32; LANES] = centre_d.try_into().unwrap_or(&[0.0; LANES]);
+                    for (q, acc) in acc.iter_mut().enumerate() {
+                        let x = padded[q * dim + d];
+                        for (a, &c) in acc.iter_mut().zip(centre_d) {
+                            let diff = x - c;
+                            *a += diff * diff;
+                        }
+                    }
+                }
+            } else {
+                for (d, centre_d) in group.chunks_exact(LANES).enumerate() {
+                    for (q, acc) in acc.iter_mut().enumerate().take(t) {
+                        let x = qs[q * dim + d];
+                        for (a, &c) in acc.iter_mut().zip(centre_d) {
+                            let diff = x - c;
+                            *a += diff * diff;
+                        }
+                    }
+                }
+            }
+            let valid = (n - g * LANES).min(LANES);
+            for (q, acc) in acc.iter().enumerate().take(t) {
+                // Most groups hold no centre near enough: one vector minimum says so.
+                if lane_min(acc, valid) > skip_above[q].get() {
+                    continue;
+                }
+                for (lane, &d) in acc.iter().enumerate().take(valid) {
+                    found(q, d, g * LANES + lane);
+                }
+            }
+        }
+    }
+
     /// Calls `found(d, i)` with every centre's f32 distance, in index order.
-    fn scan(&self, v: &[f32], found: &mut dyn FnMut(f32, usize)) {
+    fn scan<F: FnMut(f32, usize)>(&self, v: &[f32], found: &mut F) {
         #[cfg(target_arch = "x86_64")]
         {
             if avx512() {
@@ -165,12 +327,12 @@ impl Centres {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
-    unsafe fn scan_avx512(&self, v: &[f32], found: &mut dyn FnMut(f32, usize)) {
+    unsafe fn scan_avx512<F: FnMut(f32, usize)>(&self, v: &[f32], found: &mut F) {
         self.scan_body(v, found)
     }
 
     #[inline(always)]
-    fn scan_body(&self, v: &[f32], found: &mut dyn FnMut(f32, usize)) {
+    fn scan_body<F: FnMut(f32, usize)>(&self, v: &[f32], found: &mut F) {
         let (n, dim) = (self.len(), self.dim);
         if n == 0 {
             return;
@@ -189,6 +351,22 @@ impl Centres {
             }
         }
     }
+}
+
+/// The smallest of the first `valid` lanes, sixteen lanes at a time (so that it
+/// compiles to vector minima).
+#[inline(always)]
+fn lane_min(acc: &[f32; LANES], valid: usize) -> f32 {
+    if valid < LANES {
+        return acc[..valid].iter().copied().fold(f32::INFINITY, f32::min);
+    }
+    let mut m = [f32::INFINITY; 16];
+    for chunk in acc.chunks_exact(16) {
+        for (m, &d) in m.iter_mut().zip(chunk) {
+            *m = if d < *m { d } else { *m };
+        }
+    }
+    m.iter().copied().fold(f32::INFINITY, f32::min)
 }
 
 /// A bound on |D̂ − D|, D̂ the f32 distance of [`dist2`] between an f32 query and a
@@ -253,6 +431,7 @@ mod tests {
         let mut seed = 7u64;
         let dim = 16;
         let mut scratch = Vec::new();
+        let (mut batch, mut wanted) = (Vec::new(), Vec::new());
         for n in [1usize, 3, 64, 100] {
             let mut raw: Vec<f64> = (0..n * dim).map(|_| 100.0 + random(&mut seed)).collect();
             // Centres 1 and 2: centre 0 moved by less than f32 can hold.
@@ -281,7 +460,15 @@ mod tests {
                         }
                     });
                 assert_eq!(c.nearest_exact(&v, &mut scratch), want, "n {n}, query {k}");
+                batch.extend_from_slice(&v);
+                wanted.push(want.unwrap_or((0.0, 0)));
             }
+            // In tiles, the batch of those queries and a remainder: the same answers.
+            let mut got = vec![(0.0, 0); wanted.len() - 1];
+            c.nearest_exact_batch(&batch[..(wanted.len() - 1) * dim], &mut got);
+            assert_eq!(got, wanted[..wanted.len() - 1], "n {n}");
+            batch.clear();
+            wanted.clear();
         }
     }
 }
