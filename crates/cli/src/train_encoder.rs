@@ -99,17 +99,62 @@ pub fn run(o: Options) -> Result<()> {
         o.checkpoint_every >= 1,
         "--checkpoint-every must be at least 1"
     );
-
     let textures = TextureSet::load_dir(&o.data)?;
     for (path, why) in &textures.skipped {
         eprintln!("warning: skipped {}: {why}", path.display());
     }
     let checkpoint = sibling(&o.out, "ckpt.safetensors");
-    let mut trainer = if let Some(resume) = &o.resume {
+    let mut trainer = trainer(&o, textures)?;
+    check_memory(trainer.config().batch, trainer.config().validation_patches)?;
+    let steps = trainer.config().steps;
+    eprintln!(
+        "training VAE {:?} on {} textures from {} (+{:.0}% procedural), batch {}, {} steps",
+        trainer.config().arch,
+        trainer.textures().textures.len(),
+        o.data.display(),
+        trainer.config().augment.procedural_fraction * 100.0,
+        trainer.config().batch,
+        steps
+    );
+    let started = std::time::Instant::now();
+    train(&o, &mut trainer, &checkpoint, steps)?;
+    trainer.export_weights_with_epsilon(&o.out, o.epsilon)?;
+    let history = trainer.history();
+    write_loss_csv(&sibling(&o.out, "loss.csv"), trainer.history())?;
+    let png = sibling(&o.out, "loss.png");
+    plot_loss(history, &png)?;
+    let last = history.validation.last().copied();
+    if o.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "weights": o.out,
+                "checkpoint": checkpoint,
+                "steps": trainer.step(),
+                "seconds": started.elapsed().as_secs_f64(),
+                "validation": last,
+                "config": trainer.config(),
+            }))?
+        );
+    } else {
+        eprintln!(
+            "wrote {} ({} steps in {:.0} s); loss curve {}",
+            o.out.display(),
+            trainer.step(),
+            started.elapsed().as_secs_f64(),
+            png.display()
+        );
+    }
+    Ok(())
+}
+
+/// A new trainer from the options, or the one a checkpoint resumes.
+fn trainer(o: &Options, textures: TextureSet) -> Result<Trainer> {
+    if let Some(resume) = &o.resume {
         let t = Trainer::resume(resume, textures, o.steps)
             .with_context(|| format!("resuming from {}", resume.display()))?;
         eprintln!("resumed at step {} of {}", t.step(), t.config().steps);
-        t
+        Ok(t)
     } else {
         let mut c = TrainConfig::default();
         if let Some(ch) = &o.channels {
@@ -131,19 +176,13 @@ pub fn run(o: Options) -> Result<()> {
         c.height_weight = o.height_weight.unwrap_or(c.height_weight);
         c.invariance = o.invariance.unwrap_or(c.invariance);
         c.augment.procedural_fraction = o.procedural.unwrap_or(c.augment.procedural_fraction);
-        Trainer::new(c, textures)?
-    };
-    check_memory(trainer.config().batch, trainer.config().validation_patches)?;
-    let steps = trainer.config().steps;
-    eprintln!(
-        "training VAE {:?} on {} textures from {} (+{:.0}% procedural), batch {}, {} steps",
-        trainer.config().arch,
-        trainer.textures().textures.len(),
-        o.data.display(),
-        trainer.config().augment.procedural_fraction * 100.0,
-        trainer.config().batch,
-        steps
-    );
+        Ok(Trainer::new(c, textures)?)
+    }
+}
+
+/// The optimisation steps, with progress, validation and a checkpoint every
+/// `--checkpoint-every` steps; SIGINT or SIGTERM saves the checkpoint and stops.
+fn train(o: &Options, trainer: &mut Trainer, checkpoint: &Path, steps: u64) -> Result<()> {
     let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) && !o.json {
         ProgressBar::new(steps)
     } else {
@@ -156,11 +195,10 @@ pub fn run(o: Options) -> Result<()> {
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar.set_position(trainer.step());
-    let started = std::time::Instant::now();
     crate::interrupt::flag()?;
     while trainer.step() < steps {
         if crate::interrupt::requested() {
-            trainer.save_checkpoint(&checkpoint)?;
+            trainer.save_checkpoint(checkpoint)?;
             bar.finish_and_clear();
             anyhow::bail!(
                 "interrupted at step {} of {steps}; resume with --resume {}",
@@ -176,7 +214,7 @@ pub fn run(o: Options) -> Result<()> {
         ));
         if p.step % o.checkpoint_every == 0 || p.step == steps {
             let v = trainer.validate()?;
-            trainer.save_checkpoint(&checkpoint)?;
+            trainer.save_checkpoint(checkpoint)?;
             let line = format!(
                 "step {}: train loss {:.3}, validation {:.3} (recon {:.3}, kl {:.3}, invariance {:.3}); checkpoint {}",
                 p.step,
@@ -195,9 +233,12 @@ pub fn run(o: Options) -> Result<()> {
         }
     }
     bar.finish_and_clear();
-    trainer.export_weights_with_epsilon(&o.out, o.epsilon)?;
-    let history = trainer.history();
-    write_loss_csv(&sibling(&o.out, "loss.csv"), trainer.history())?;
+    Ok(())
+}
+
+/// The loss curves (train total, reconstruction, KL, invariance; validation total)
+/// as a PNG, when there are at least two steps to draw.
+fn plot_loss(history: &trav_encoder::train::History, png: &Path) -> Result<()> {
     let smooth = |pts: Vec<(f64, f64)>| -> Vec<(f64, f64)> {
         let w = (pts.len() / 100).max(1);
         pts.chunks(w)
@@ -266,38 +307,15 @@ pub fn run(o: Options) -> Result<()> {
         },
     ];
     series.retain(|s| !s.points.is_empty());
-    let png = sibling(&o.out, "loss.png");
     if history.train.len() >= 2 {
         line_plot(
-            &png,
+            png,
             "VAE training loss",
             "step",
             "loss per patch",
             &series,
             true,
         )?;
-    }
-    let last = history.validation.last().copied();
-    if o.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&serde_json::json!({
-                "weights": o.out,
-                "checkpoint": checkpoint,
-                "steps": trainer.step(),
-                "seconds": started.elapsed().as_secs_f64(),
-                "validation": last,
-                "config": trainer.config(),
-            }))?
-        );
-    } else {
-        eprintln!(
-            "wrote {} ({} steps in {:.0} s); loss curve {}",
-            o.out.display(),
-            trainer.step(),
-            started.elapsed().as_secs_f64(),
-            png.display()
-        );
     }
     Ok(())
 }
