@@ -549,22 +549,17 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
     for (method, map) in &maps {
         verdicts.push((method, map.layer(TRAVERSABILITY)?.data()));
     }
-    // Where each method's errors lie in the last scored map, on the cells all were
-    // scored on.
-    let mut error_places = Vec::new();
-    if let Some(stamp) = results[0].last.as_ref().map(|s| s.stamp_ns) {
-        let reach = error_reach(&default_config);
-        let places = Evaluator::new(&truth, tau, period);
-        let veto = veto_name(default);
-        for (name, values) in verdicts
-            .iter()
-            .copied()
-            .chain([(veto.as_str(), &vetoed[..])])
-        {
-            let at = places.error_places(stamp, default_map, values, cover, reach)?;
-            error_places.push((name.to_string(), at));
-        }
-    }
+    let mut named: Vec<(String, &[f32])> =
+        verdicts.iter().map(|&(n, v)| (n.to_string(), v)).collect();
+    named.push((veto_name(default), &vetoed));
+    let error_places = errors_by_place(
+        results[0].last.as_ref().map(|s| s.stamp_ns),
+        &truth,
+        &default_config,
+        default_map,
+        &named,
+        cover,
+    )?;
     scenario_figure(
         &dir.join("maps.png"),
         default_map,
@@ -573,28 +568,7 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
         &verdicts,
         tau,
     )?;
-    let series: Vec<Series> = results
-        .iter()
-        .map(|r| Series {
-            name: &r.method,
-            points: r
-                .curve
-                .iter()
-                .filter_map(|s| Some((s.t, s.scores.f05?)))
-                .collect(),
-            colour: colour(&r.method),
-        })
-        .collect();
-    if series.iter().any(|s| !s.points.is_empty()) {
-        line_plot(
-            &dir.join("f05.png"),
-            &format!("{name}: f0.5 over time"),
-            "time (s)",
-            "f0.5",
-            &series,
-            false,
-        )?;
-    }
+    f05_plot(&dir.join("f05.png"), &name, &results)?;
 
     let ablation = if o.ablation && k == 0 {
         eprintln!("{name}: the VAE at other cell sizes and on whole pillars…");
@@ -602,24 +576,7 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
     } else {
         Vec::new()
     };
-    let vae_result = results
-        .iter()
-        .find(|r| r.method == VAE)
-        .context("the VAE's result")?;
-    let targets = targets_for(&name, vae_result.checkpoints.len())
-        .into_iter()
-        .zip(&vae_result.checkpoints)
-        .filter_map(|(t, cp)| {
-            let paper = t?;
-            let vae = cp.scores.f05;
-            Some(TargetCheck {
-                checkpoint: cp.driven.join(" + "),
-                paper,
-                vae,
-                met: vae.is_some_and(|v| v >= paper),
-            })
-        })
-        .collect();
+    let targets = checks_against_paper(&name, &results)?;
     let near = maps
         .iter()
         .map(|(m, map)| Ok((m.to_string(), near_drive(map)?)))
@@ -653,6 +610,83 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
             recording,
         },
     })
+}
+
+/// Where each method's errors lie in the last scored map (at `stamp`), on the cells
+/// all were scored on.
+fn errors_by_place(
+    stamp: Option<u64>,
+    truth: &GroundTruth,
+    config: &TravConfig,
+    map: &GridMap,
+    verdicts: &[(String, &[f32])],
+    cover: &[f32],
+) -> Result<Vec<(String, ErrorPlaces)>> {
+    let Some(stamp) = stamp else {
+        return Ok(Vec::new());
+    };
+    let reach = error_reach(config);
+    let places = Evaluator::new(
+        truth,
+        config.traversability.tau,
+        config.evaluation.sample_period,
+    );
+    verdicts
+        .iter()
+        .map(|(name, values)| {
+            let at = places.error_places(stamp, map, values, cover, reach)?;
+            Ok((name.clone(), at))
+        })
+        .collect()
+}
+
+/// Every method's f0.5 over the recording, as a PNG (when any was scored).
+fn f05_plot(png: &Path, name: &str, results: &[MethodResult]) -> Result<()> {
+    let series: Vec<Series> = results
+        .iter()
+        .map(|r| Series {
+            name: &r.method,
+            points: r
+                .curve
+                .iter()
+                .filter_map(|s| Some((s.t, s.scores.f05?)))
+                .collect(),
+            colour: colour(&r.method),
+        })
+        .collect();
+    if series.iter().any(|s| !s.points.is_empty()) {
+        line_plot(
+            png,
+            &format!("{name}: f0.5 over time"),
+            "time (s)",
+            "f0.5",
+            &series,
+            false,
+        )?;
+    }
+    Ok(())
+}
+
+/// The VAE's f0.5 at each checkpoint against the paper's figure for its scene.
+fn checks_against_paper(name: &str, results: &[MethodResult]) -> Result<Vec<TargetCheck>> {
+    let vae_result = results
+        .iter()
+        .find(|r| r.method == VAE)
+        .context("the VAE's result")?;
+    Ok(targets_for(name, vae_result.checkpoints.len())
+        .into_iter()
+        .zip(&vae_result.checkpoints)
+        .filter_map(|(t, cp)| {
+            let paper = t?;
+            let vae = cp.scores.f05;
+            Some(TargetCheck {
+                checkpoint: cp.driven.join(" + "),
+                paper,
+                vae,
+                met: vae.is_some_and(|v| v >= paper),
+            })
+        })
+        .collect())
 }
 
 fn vae_value(s: &ScenarioResult) -> Option<f64> {
