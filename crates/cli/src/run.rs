@@ -229,6 +229,100 @@ fn move_into(stage: &Path, out: &Path) -> Result<()> {
     std::fs::remove_dir(stage).with_context(|| format!("cannot remove {}", stage.display()))
 }
 
+/// The output bag, its topics declared: zstd's fastest level, since the maps are
+/// written while the recording is processed.
+fn output_bag(path: &Path) -> Result<BagWriter> {
+    let mut writer = BagWriter::create_with_level(path, 1)?;
+    writer.add_topic::<GridMapMsg>(TOPIC_GRID_MAP, Durability::Volatile)?;
+    writer.add_topic::<OccupancyGrid>(TOPIC_OCCUPANCY, Durability::Volatile)?;
+    writer.add_topic::<OccupancyGrid>(TOPIC_COST, Durability::Volatile)?;
+    Ok(writer)
+}
+
+fn progress_bar(o: &Options) -> ProgressBar {
+    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) && !o.json {
+        ProgressBar::new(1000)
+    } else {
+        ProgressBar::hidden()
+    };
+    if let Ok(style) = ProgressStyle::with_template("{msg} [{bar:40}] {percent}% ({elapsed})") {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_message(format!("trav run {}", o.bag.display()));
+    bar
+}
+
+/// Replays the recording through the pipeline while a thread of its own writes each
+/// update's maps into `writer`; the final maps always reach the bag, whatever the
+/// GridMap period. Returns how the replay ended and the writer (or its error).
+fn replay_into(
+    reader: &BagReader,
+    inputs: &crate::replay::Inputs,
+    pipeline: &mut trav_traversability::Pipeline,
+    bar: &ProgressBar,
+    writer: BagWriter,
+    tau: f32,
+    period_ns: u64,
+) -> Result<(crate::replay::ReplayEnd, Result<BagWriter>)> {
+    let mut last_grid_map: Option<u64> = None;
+    let mut last_update: Option<u64> = None;
+    std::thread::scope(|scope| -> Result<_> {
+        let (out, messages) = std::sync::mpsc::sync_channel(WRITE_AHEAD);
+        let writing = scope.spawn(move || write_outputs(writer, messages));
+        let end = replay(reader, inputs, pipeline, bar, &mut |pipeline, t| {
+            last_update = Some(t);
+            publish(&out, pipeline.map(), t, tau, &mut last_grid_map, period_ns)
+        });
+        let mut end = match end {
+            Ok(end) => end,
+            Err(e) => {
+                drop(out);
+                let _ = writing.join();
+                return Err(e);
+            }
+        };
+        if let Some(t) = last_update.filter(|t| last_grid_map.is_none_or(|g| g < *t)) {
+            let msg = pipeline.map().to_grid_map_msg(None)?;
+            if out
+                .send(Output::GridMap(t, GridMapMsg::from(&msg)))
+                .is_err()
+                && end.failure.is_none()
+            {
+                end.failure = Some(writer_stopped());
+            }
+        }
+        drop(out);
+        let written = writing
+            .join()
+            .map_err(|_| anyhow::anyhow!("the output bag's writer panicked"))?;
+        Ok((end, written))
+    })
+}
+
+/// The run's summary on stdout: JSON with `--json`, else one line.
+fn print_summary(o: &Options, summary: &Summary, tau: f32) -> Result<()> {
+    if o.json {
+        println!("{}", serde_json::to_string_pretty(summary)?);
+    } else {
+        let mut out = std::io::stdout().lock();
+        writeln!(
+            out,
+            "{}: {} clouds ({} skipped), {} windows learned → {} subclusters; {} of {} known cells traversable (τ = {tau}); {:.1} s for {:.1} s of recording → {}",
+            o.bag.display(),
+            summary.clouds,
+            summary.clouds_skipped,
+            summary.windows_learned,
+            summary.subclusters,
+            summary.traversable_cells,
+            summary.known_cells,
+            summary.seconds,
+            summary.recording_seconds,
+            o.out.display()
+        )?;
+    }
+    Ok(())
+}
+
 /// The layer's pictures and the Nav2 map.
 fn write_pictures(map: &GridMap, tau: f32, dir: &Path) -> Result<()> {
     map.save_layer_png(
@@ -260,58 +354,18 @@ fn produce(o: &Options, dir: &Path) -> Result<Option<anyhow::Error>> {
     let mut inputs = resolve_topics(&o.bag, &reader, &mut config)?;
     let mut pipeline = build_pipeline(&config, o.experience_in.as_deref(), &mut inputs)?;
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let bag_out = dir.join("maps");
-    // zstd's fastest level: the maps are written while the recording is processed.
-    let mut writer = BagWriter::create_with_level(&bag_out, 1)?;
-    writer.add_topic::<GridMapMsg>(TOPIC_GRID_MAP, Durability::Volatile)?;
-    writer.add_topic::<OccupancyGrid>(TOPIC_OCCUPANCY, Durability::Volatile)?;
-    writer.add_topic::<OccupancyGrid>(TOPIC_COST, Durability::Volatile)?;
-    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) && !o.json {
-        ProgressBar::new(1000)
-    } else {
-        ProgressBar::hidden()
-    };
-    bar.set_style(
-        ProgressStyle::with_template("{msg} [{bar:40}] {percent}% ({elapsed})")?
-            .progress_chars("=> "),
-    );
-    bar.set_message(format!("trav run {}", o.bag.display()));
-    let period_ns = (config.output.grid_map_period * 1e9) as u64;
+    let writer = output_bag(&dir.join("maps"))?;
+    let bar = progress_bar(o);
     let tau = config.traversability.tau;
-    let mut last_grid_map: Option<u64> = None;
-    let mut last_update: Option<u64> = None;
-    let (end, written) = std::thread::scope(|scope| -> Result<_> {
-        let (out, messages) = std::sync::mpsc::sync_channel(WRITE_AHEAD);
-        let writing = scope.spawn(move || write_outputs(writer, messages));
-        let end = replay(&reader, &inputs, &mut pipeline, &bar, &mut |pipeline, t| {
-            last_update = Some(t);
-            publish(&out, pipeline.map(), t, tau, &mut last_grid_map, period_ns)
-        });
-        let mut end = match end {
-            Ok(end) => end,
-            Err(e) => {
-                drop(out);
-                let _ = writing.join();
-                return Err(e);
-            }
-        };
-        // The final maps always reach the bag, whatever the GridMap period.
-        if let Some(t) = last_update.filter(|t| last_grid_map.is_none_or(|g| g < *t)) {
-            let msg = pipeline.map().to_grid_map_msg(None)?;
-            if out
-                .send(Output::GridMap(t, GridMapMsg::from(&msg)))
-                .is_err()
-                && end.failure.is_none()
-            {
-                end.failure = Some(writer_stopped());
-            }
-        }
-        drop(out);
-        let written = writing
-            .join()
-            .map_err(|_| anyhow::anyhow!("the output bag's writer panicked"))?;
-        Ok((end, written))
-    })?;
+    let (end, written) = replay_into(
+        &reader,
+        &inputs,
+        &mut pipeline,
+        &bar,
+        writer,
+        tau,
+        (config.output.grid_map_period * 1e9) as u64,
+    )?;
     let span = end.span;
     let bag_damage = end.bag_warnings;
     let mut failure = end.failure;
@@ -376,24 +430,6 @@ fn produce(o: &Options, dir: &Path) -> Result<Option<anyhow::Error>> {
         dir.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,
     )?;
-    if o.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
-    } else {
-        let mut out = std::io::stdout().lock();
-        writeln!(
-            out,
-            "{}: {} clouds ({} skipped), {} windows learned → {} subclusters; {} of {} known cells traversable (τ = {tau}); {:.1} s for {:.1} s of recording → {}",
-            o.bag.display(),
-            summary.clouds,
-            summary.clouds_skipped,
-            summary.windows_learned,
-            summary.subclusters,
-            summary.traversable_cells,
-            summary.known_cells,
-            summary.seconds,
-            summary.recording_seconds,
-            o.out.display()
-        )?;
-    }
+    print_summary(o, &summary, tau)?;
     Ok(None)
 }
