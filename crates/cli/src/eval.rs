@@ -4,11 +4,13 @@
 
 use std::io::Write;
 use std::ops::ControlFlow;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use trav_eval::report::{adaptation_table, checkpoint_table, error_places_table, final_table};
-use trav_eval::{ground_truth_from_bag, DrivenGate, Evaluator, GroundTruth, TruthOptions};
+use trav_eval::{
+    ground_truth_from_bag, DrivenGate, Evaluator, GroundTruth, MethodResult, TruthOptions,
+};
 use trav_gridmap::convert::GridMapMsgData;
 use trav_gridmap::GridMap;
 use trav_mapping::elevation::ELEVATION;
@@ -137,11 +139,11 @@ pub fn error_reach(config: &TravConfig) -> usize {
 #[derive(serde::Serialize)]
 struct Output<'a> {
     bag: &'a PathBuf,
-    maps: PathBuf,
+    maps: &'a Path,
     scored_maps: usize,
-    results: Vec<trav_eval::MethodResult>,
+    results: &'a [MethodResult],
     /// Where each method's errors lie in the last map.
-    error_places: Vec<MethodErrors>,
+    error_places: &'a [MethodErrors],
 }
 
 #[derive(serde::Serialize)]
@@ -149,6 +151,33 @@ struct MethodErrors {
     method: &'static str,
     #[serde(flatten)]
     places: trav_eval::ErrorPlaces,
+}
+
+/// The cell size of the first readable map of the maps bag, or an error that names the
+/// damage first when there is damage (it is why there is no map).
+fn first_resolution(reader: &BagReader, maps: &Path) -> Result<f64> {
+    let mut resolution = None;
+    let first = reader.try_for_each::<trav_rosbag::BagError>(Some(&[TOPIC_GRID_MAP]), None, |m| {
+        resolution = m.decode::<GridMapMsg>().ok().map(|msg| msg.info.resolution);
+        Ok(ControlFlow::Break(()))
+    });
+    if let Some(resolution) = resolution {
+        return Ok(resolution);
+    }
+    let damage = match &first {
+        Ok(report) => report.warnings.join("; "),
+        Err(e) => e.to_string(),
+    };
+    if !damage.is_empty() {
+        bail!(
+            "{}: the maps bag is damaged before its first readable {TOPIC_GRID_MAP} message: {damage}",
+            maps.display()
+        );
+    }
+    bail!(
+        "{}: no readable {TOPIC_GRID_MAP} message to score (is it the output of `trav run`?)",
+        maps.display()
+    );
 }
 
 pub fn run(o: Options) -> Result<()> {
@@ -167,28 +196,7 @@ pub fn run(o: Options) -> Result<()> {
         .strict(o.strict);
     // The truth is built at the maps' cell size, known from the first map; then the
     // maps are scored one by one as they are read.
-    let mut resolution = None;
-    let first = reader.try_for_each::<trav_rosbag::BagError>(Some(&[TOPIC_GRID_MAP]), None, |m| {
-        resolution = m.decode::<GridMapMsg>().ok().map(|msg| msg.info.resolution);
-        Ok(ControlFlow::Break(()))
-    });
-    let Some(resolution) = resolution else {
-        // Damage first: it is why there is no map, when there is damage.
-        let damage = match &first {
-            Ok(report) => report.warnings.join("; "),
-            Err(e) => e.to_string(),
-        };
-        if !damage.is_empty() {
-            bail!(
-                "{}: the maps bag is damaged before its first readable {TOPIC_GRID_MAP} message: {damage}",
-                maps.display()
-            );
-        }
-        bail!(
-            "{}: no readable {TOPIC_GRID_MAP} message to score (is it the output of `trav run`?)",
-            maps.display()
-        );
-    };
+    let resolution = first_resolution(&reader, &maps)?;
     let mut options = truth_options(&config, resolution);
     options.strict = o.strict;
     let truth = ground_truth_from_bag(&o.bag, &options)?;
@@ -240,6 +248,19 @@ pub fn run(o: Options) -> Result<()> {
             error_places.push(MethodErrors { method, places });
         }
     }
+    print_results(&o, &config, &maps, scored, &results, &error_places)?;
+    Ok(())
+}
+
+/// The scores on stdout: JSON with `--json`, else the tables.
+fn print_results(
+    o: &Options,
+    config: &TravConfig,
+    maps: &Path,
+    scored: usize,
+    results: &[MethodResult],
+    error_places: &[MethodErrors],
+) -> Result<()> {
     if o.json {
         let out = Output {
             bag: &o.bag,
@@ -260,10 +281,10 @@ pub fn run(o: Options) -> Result<()> {
             maps.display(),
             o.bag.display(),
             config.traversability.tau,
-            checkpoint_table(&results, &[]),
-            final_table(&results),
-            adaptation_table(&results),
-            error_reach(&config),
+            checkpoint_table(results, &[]),
+            final_table(results),
+            adaptation_table(results),
+            error_reach(config),
             error_places_table(&rows)
         )?;
     }
