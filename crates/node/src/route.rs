@@ -99,142 +99,162 @@ impl Routes {
 
     /// Feeds one message to `pipeline`; whether it led to a layer update (a cloud may
     /// wait for its image and be fused when that arrives). Messages of topics not
-    /// routed are ignored. An unreadable point cloud is a pipeline warning, not an
-    /// error.
+    /// routed are ignored. An unreadable or undecodable message is counted and
+    /// skipped, as an unusable one is: one damaged message must not end a run or stop a
+    /// robot's map.
     pub fn push(&self, m: Message<'_>, pipeline: &mut Pipeline) -> Result<bool, RouteError> {
-        // An undecodable message is counted and skipped, as an unusable one is: one
-        // damaged message must not end a run or stop a robot's map.
-        let stamp_now = m.time_ns.unwrap_or(self.last_stamp.get());
-        let mut updated = false;
         let topic = m.topic;
-        let seen = |stamp: u64| {
-            self.last_stamp.set(self.last_stamp.get().max(stamp));
-            stamp
-        };
-        let time_or = |stamp: u64| m.time_ns.unwrap_or(stamp);
         if topic == "/tf" || topic == "/tf_static" {
-            let Some(msg) = decoded::<TfMessage>(&m, pipeline, stamp_now) else {
-                return Ok(false);
-            };
-            for (parent, child, stamp_ns, transform) in transforms(&msg) {
-                let Some(transform) = usable(pipeline, topic, child, stamp_ns, transform) else {
-                    continue;
-                };
-                if topic == "/tf" {
-                    seen(stamp_ns);
-                }
-                updated |= pipeline
-                    .push(Frame::Transform {
-                        parent,
-                        child,
-                        stamp_ns,
-                        transform,
-                        is_static: topic == "/tf_static",
-                    })?
-                    .is_some();
-            }
+            self.push_tf(&m, pipeline)
         } else if self.odometry.as_deref() == Some(topic) {
-            let Some(msg) = decoded::<Odometry>(&m, pipeline, stamp_now) else {
-                return Ok(false);
-            };
-            let (parent, child, stamp_ns, transform) = odometry_transform(&msg);
-            let Some(transform) = usable(pipeline, topic, child, stamp_ns, transform) else {
-                return Ok(false);
-            };
-            updated |= pipeline
-                .push(Frame::Transform {
-                    parent,
-                    child,
-                    stamp_ns: seen(stamp_ns),
-                    transform,
-                    is_static: false,
-                })?
-                .is_some();
+            self.push_odometry(&m, pipeline)
         } else if let Some(camera) = self.cameras.iter().find(|c| c.image == topic) {
-            let (stamp, frame, decoded) = if m.type_name == "sensor_msgs/msg/CompressedImage" {
-                let Some(msg) = decoded::<CompressedImage>(&m, pipeline, stamp_now) else {
-                    return Ok(false);
-                };
-                let img = compressed_image(&msg).map_err(|e| e.to_string());
-                (msg.header.stamp.to_nanos(), msg.header.frame_id, img)
-            } else {
-                let Some(msg) = decoded::<Image>(&m, pipeline, stamp_now) else {
-                    return Ok(false);
-                };
-                let img = image(&msg).map_err(|e| e.to_string());
-                (
-                    msg.header.stamp.to_nanos(),
-                    msg.header.frame_id.clone(),
-                    img,
-                )
-            };
-            updated |= pipeline
-                .push(Frame::Image {
-                    camera: camera.index,
-                    stamp_ns: seen(stamp),
-                    frame: &frame,
-                    image: decoded,
-                })?
-                .is_some();
+            self.push_image(&m, camera.index, pipeline)
         } else if let Some(camera) = self.cameras.iter().find(|c| c.info == topic) {
-            let Some(msg) = decoded::<CameraInfo>(&m, pipeline, stamp_now) else {
+            let Some(msg) = decoded::<CameraInfo>(&m, pipeline, self.now(&m)) else {
                 return Ok(false);
             };
             let info = camera_intrinsics(&msg);
-            updated |= pipeline
-                .push(Frame::CameraInfo {
-                    camera: camera.index,
-                    stamp_ns: time_or(msg.header.stamp.to_nanos()),
-                    info: &info,
-                })?
-                .is_some();
+            let frame = Frame::CameraInfo {
+                camera: camera.index,
+                stamp_ns: m.time_ns.unwrap_or(msg.header.stamp.to_nanos()),
+                info: &info,
+            };
+            Ok(pipeline.push(frame)?.is_some())
         } else if self.joy.as_ref().is_some_and(|(t, _)| t == topic)
             && m.type_name == "sensor_msgs/msg/Joy"
         {
             let button = self.joy.as_ref().map_or(0, |j| j.1);
-            let Some(msg) = decoded::<Joy>(&m, pipeline, stamp_now) else {
+            let Some(msg) = decoded::<Joy>(&m, pipeline, self.now(&m)) else {
                 return Ok(false);
             };
-            let held = msg.button_held(button);
-            updated |= pipeline
-                .push(Frame::Teleop {
-                    stamp_ns: time_or(msg.header.stamp.to_nanos()),
-                    on: held,
-                })?
-                .is_some();
+            let frame = Frame::Teleop {
+                stamp_ns: m.time_ns.unwrap_or(msg.header.stamp.to_nanos()),
+                on: msg.button_held(button),
+            };
+            Ok(pipeline.push(frame)?.is_some())
         } else if self.teleop.as_deref() == Some(topic) && m.type_name == "std_msgs/msg/Bool" {
-            let Some(flag) = decoded::<Bool>(&m, pipeline, stamp_now) else {
+            let Some(flag) = decoded::<Bool>(&m, pipeline, self.now(&m)) else {
                 return Ok(false);
             };
-            let on = flag.data;
-            updated |= pipeline
-                .push(Frame::Teleop {
-                    stamp_ns: time_or(self.last_stamp.get()),
-                    on,
-                })?
-                .is_some();
+            let frame = Frame::Teleop {
+                stamp_ns: m.time_ns.unwrap_or(self.last_stamp.get()),
+                on: flag.data,
+            };
+            Ok(pipeline.push(frame)?.is_some())
         } else if self.is_cloud(topic) {
-            let Some(cloud) = decoded::<PointCloud2>(&m, pipeline, stamp_now) else {
-                return Ok(false);
+            self.push_cloud(&m, pipeline)
+        } else {
+            Ok(false)
+        }
+    }
+
+    /// The message's time: its log time, or live the newest stamp seen so far.
+    fn now(&self, m: &Message<'_>) -> u64 {
+        m.time_ns.unwrap_or(self.last_stamp.get())
+    }
+
+    /// Remembers `stamp` as seen (the newest one times messages without a header).
+    fn seen(&self, stamp: u64) -> u64 {
+        self.last_stamp.set(self.last_stamp.get().max(stamp));
+        stamp
+    }
+
+    fn push_tf(&self, m: &Message<'_>, pipeline: &mut Pipeline) -> Result<bool, RouteError> {
+        let Some(msg) = decoded::<TfMessage>(m, pipeline, self.now(m)) else {
+            return Ok(false);
+        };
+        let is_static = m.topic == "/tf_static";
+        let mut updated = false;
+        for (parent, child, stamp_ns, transform) in transforms(&msg) {
+            let Some(transform) = usable(pipeline, m.topic, child, stamp_ns, transform) else {
+                continue;
             };
-            let pts = match points(&cloud) {
-                Ok(p) => p,
-                Err(e) => {
-                    let stamp = time_or(cloud.header.stamp.to_nanos());
-                    pipeline.skip_unreadable_cloud(topic, stamp, e.to_string());
-                    return Ok(false);
-                }
+            if !is_static {
+                self.seen(stamp_ns);
+            }
+            let frame = Frame::Transform {
+                parent,
+                child,
+                stamp_ns,
+                transform,
+                is_static,
             };
-            updated |= pipeline
-                .push(Frame::Cloud {
-                    source: topic,
-                    stamp_ns: seen(cloud.header.stamp.to_nanos()),
-                    frame: &cloud.header.frame_id,
-                    points: pts.as_points(),
-                })?
-                .is_some();
+            updated |= pipeline.push(frame)?.is_some();
         }
         Ok(updated)
+    }
+
+    fn push_odometry(&self, m: &Message<'_>, pipeline: &mut Pipeline) -> Result<bool, RouteError> {
+        let Some(msg) = decoded::<Odometry>(m, pipeline, self.now(m)) else {
+            return Ok(false);
+        };
+        let (parent, child, stamp_ns, transform) = odometry_transform(&msg);
+        let Some(transform) = usable(pipeline, m.topic, child, stamp_ns, transform) else {
+            return Ok(false);
+        };
+        let frame = Frame::Transform {
+            parent,
+            child,
+            stamp_ns: self.seen(stamp_ns),
+            transform,
+            is_static: false,
+        };
+        Ok(pipeline.push(frame)?.is_some())
+    }
+
+    fn push_image(
+        &self,
+        m: &Message<'_>,
+        camera: usize,
+        pipeline: &mut Pipeline,
+    ) -> Result<bool, RouteError> {
+        let now = self.now(m);
+        let (stamp, frame, decoded) = if m.type_name == "sensor_msgs/msg/CompressedImage" {
+            let Some(msg) = decoded::<CompressedImage>(m, pipeline, now) else {
+                return Ok(false);
+            };
+            let img = compressed_image(&msg).map_err(|e| e.to_string());
+            (msg.header.stamp.to_nanos(), msg.header.frame_id, img)
+        } else {
+            let Some(msg) = decoded::<Image>(m, pipeline, now) else {
+                return Ok(false);
+            };
+            let img = image(&msg).map_err(|e| e.to_string());
+            (
+                msg.header.stamp.to_nanos(),
+                msg.header.frame_id.clone(),
+                img,
+            )
+        };
+        let frame = Frame::Image {
+            camera,
+            stamp_ns: self.seen(stamp),
+            frame: &frame,
+            image: decoded,
+        };
+        Ok(pipeline.push(frame)?.is_some())
+    }
+
+    fn push_cloud(&self, m: &Message<'_>, pipeline: &mut Pipeline) -> Result<bool, RouteError> {
+        let Some(cloud) = decoded::<PointCloud2>(m, pipeline, self.now(m)) else {
+            return Ok(false);
+        };
+        let pts = match points(&cloud) {
+            Ok(p) => p,
+            Err(e) => {
+                let stamp = m.time_ns.unwrap_or(cloud.header.stamp.to_nanos());
+                pipeline.skip_unreadable_cloud(m.topic, stamp, e.to_string());
+                return Ok(false);
+            }
+        };
+        let frame = Frame::Cloud {
+            source: m.topic,
+            stamp_ns: self.seen(cloud.header.stamp.to_nanos()),
+            frame: &cloud.header.frame_id,
+            points: pts.as_points(),
+        };
+        Ok(pipeline.push(frame)?.is_some())
     }
 }
 
