@@ -15,7 +15,9 @@ use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime};
 
 use rustdds::no_key::{DataReader, DataWriter};
-use rustdds::{DataWriterStatus, DomainParticipant, QosPolicies, StatusEvented, TopicKind};
+use rustdds::{
+    DataWriterStatus, DomainParticipant, Publisher, QosPolicies, StatusEvented, TopicKind,
+};
 use serde::Serialize;
 use trav_birch::Birch;
 use trav_rosbag::msg::{
@@ -281,88 +283,120 @@ fn now_stamp() -> Time {
     Time::from_nanos(ns)
 }
 
+/// One topic the node reads: its name, type, what it is for, its QoS, and how its queue
+/// is kept.
+type Wanted = (String, String, Role, QosPolicies, Keep);
+
+/// The topics the node subscribes to: the routed sensor topics (clouds and images
+/// keep only their newest message when so configured), the control topics and the
+/// fleet topic.
+fn subscriptions(config: &NodeConfig, routes: &Routes) -> Vec<Wanted> {
+    let mut wanted: Vec<Wanted> = Vec::new();
+    for (topic, type_name) in routes.subscriptions() {
+        let latest = routes.is_cloud(&topic) || routes.cameras.iter().any(|c| c.image == topic);
+        let qos = match topic.as_str() {
+            "/tf_static" => qos::latched(100),
+            "/tf" => qos::sensor(config.input_reliability, 100),
+            _ => qos::sensor(config.input_reliability, 5),
+        };
+        let keep = if latest && config.sensor_queue == SensorQueue::Newest {
+            Keep::Latest
+        } else {
+            Keep::All
+        };
+        wanted.push((topic, type_name, Role::Sensor, qos, keep));
+    }
+    let control = |what: &str, ty: String, role| {
+        (
+            config.control_topic(what),
+            ty,
+            role,
+            qos::default_profile(10),
+            Keep::All,
+        )
+    };
+    wanted.push(control("learning", Bool::type_name(), Role::Learning));
+    wanted.push(control("save", StringMsg::type_name(), Role::Save));
+    wanted.push(control("load", StringMsg::type_name(), Role::Load));
+    if !config.fleet_topic.is_empty() {
+        wanted.push((
+            config.fleet_topic.clone(),
+            Experience::type_name(),
+            Role::Fleet,
+            qos::default_profile(100),
+            Keep::All,
+        ));
+    }
+    wanted
+}
+
+/// Per wanted topic: its subscription record, its reader, its queue policy.
+type Subscribed = (Vec<Subscription>, Vec<Reader>, Vec<Keep>);
+
+/// A reader per wanted topic, with its subscription record and queue policy.
+fn subscribe(
+    participant: &DomainParticipant,
+    wanted: Vec<Wanted>,
+) -> Result<Subscribed, NodeError> {
+    let subscriber = participant
+        .create_subscriber(&qos::default_profile(10))
+        .map_err(|e| NodeError::Dds(format!("cannot create a subscriber: {e}")))?;
+    let (mut subs, mut readers, mut keeps) = (Vec::new(), Vec::new(), Vec::new());
+    for (topic, type_name, role, qos, keep) in wanted {
+        let name = dds_topic(&topic).map_err(|e| NodeError::Config(e.to_string()))?;
+        let ty = dds_type(&type_name).map_err(|e| NodeError::Config(e.to_string()))?;
+        let t = participant
+            .create_topic(name, ty, &qos, TopicKind::NoKey)
+            .map_err(|e| e.to_string())
+            .map_err(dds(&topic))?;
+        let reader = subscriber
+            .create_datareader_no_key::<RawCdr, RawCdrAdapter>(&t, Some(qos))
+            .map_err(|e| e.to_string())
+            .map_err(dds(&topic))?;
+        readers.push(reader);
+        keeps.push(keep);
+        subs.push(Subscription {
+            topic,
+            type_name,
+            role,
+            errors: 0,
+        });
+    }
+    Ok((subs, readers, keeps))
+}
+
+/// A writer of serialised messages on `topic`.
+fn raw_writer(
+    participant: &DomainParticipant,
+    publisher: &Publisher,
+    topic: &str,
+    type_name: &str,
+    qos: QosPolicies,
+) -> Result<DataWriter<RawCdr, RawCdrAdapter>, NodeError> {
+    let name = dds_topic(topic).map_err(|e| NodeError::Config(e.to_string()))?;
+    let ty = dds_type(type_name).map_err(|e| NodeError::Config(e.to_string()))?;
+    let t = participant
+        .create_topic(name, ty, &qos, TopicKind::NoKey)
+        .map_err(|e| e.to_string())
+        .map_err(dds(topic))?;
+    publisher
+        .create_datawriter_no_key::<RawCdr, RawCdrAdapter>(&t, Some(qos))
+        .map_err(|e| e.to_string())
+        .map_err(dds(topic))
+}
+
 impl<'a> Node<'a> {
     fn new(
         config: &'a NodeConfig,
         routes: &'a Routes,
         participant: &DomainParticipant,
     ) -> Result<Self, NodeError> {
-        let mut wanted: Vec<(String, String, Role, QosPolicies, Keep)> = Vec::new();
-        for (topic, type_name) in routes.subscriptions() {
-            let latest = routes.is_cloud(&topic) || routes.cameras.iter().any(|c| c.image == topic);
-            let qos = match topic.as_str() {
-                "/tf_static" => qos::latched(100),
-                "/tf" => qos::sensor(config.input_reliability, 100),
-                _ => qos::sensor(config.input_reliability, 5),
-            };
-            let keep = if latest && config.sensor_queue == SensorQueue::Newest {
-                Keep::Latest
-            } else {
-                Keep::All
-            };
-            wanted.push((topic, type_name, Role::Sensor, qos, keep));
-        }
-        let control = |what: &str, ty: String, role| {
-            (
-                config.control_topic(what),
-                ty,
-                role,
-                qos::default_profile(10),
-                Keep::All,
-            )
-        };
-        wanted.push(control("learning", Bool::type_name(), Role::Learning));
-        wanted.push(control("save", StringMsg::type_name(), Role::Save));
-        wanted.push(control("load", StringMsg::type_name(), Role::Load));
-        if !config.fleet_topic.is_empty() {
-            wanted.push((
-                config.fleet_topic.clone(),
-                Experience::type_name(),
-                Role::Fleet,
-                qos::default_profile(100),
-                Keep::All,
-            ));
-        }
-        let subscriber = participant
-            .create_subscriber(&qos::default_profile(10))
-            .map_err(|e| NodeError::Dds(format!("cannot create a subscriber: {e}")))?;
-        let mut subs = Vec::new();
-        let mut readers = Vec::new();
-        let mut keeps = Vec::new();
-        for (topic, type_name, role, qos, keep) in wanted {
-            let name = dds_topic(&topic).map_err(|e| NodeError::Config(e.to_string()))?;
-            let ty = dds_type(&type_name).map_err(|e| NodeError::Config(e.to_string()))?;
-            let t = participant
-                .create_topic(name, ty, &qos, TopicKind::NoKey)
-                .map_err(|e| e.to_string())
-                .map_err(dds(&topic))?;
-            let reader = subscriber
-                .create_datareader_no_key::<RawCdr, RawCdrAdapter>(&t, Some(qos))
-                .map_err(|e| e.to_string())
-                .map_err(dds(&topic))?;
-            readers.push(reader);
-            keeps.push(keep);
-            subs.push(Subscription {
-                topic,
-                type_name,
-                role,
-                errors: 0,
-            });
-        }
+        let (subs, readers, keeps) = subscribe(participant, subscriptions(config, routes))?;
         let publisher = participant
             .create_publisher(&qos::default_profile(10))
             .map_err(|e| NodeError::Dds(format!("cannot create a publisher: {e}")))?;
         let writer = |topic: &str, type_name: String, qos: QosPolicies| {
-            let name = dds_topic(topic).map_err(|e| NodeError::Config(e.to_string()))?;
-            let ty = dds_type(&type_name).map_err(|e| NodeError::Config(e.to_string()))?;
-            let t = participant
-                .create_topic(name, ty, &qos, TopicKind::NoKey)
-                .map_err(|e| e.to_string())
-                .map_err(dds(topic))?;
-            publisher
-                .create_datawriter_no_key::<RawCdr, RawCdrAdapter>(&t, Some(qos))
-                .map_err(|e| e.to_string())
-                .map_err(dds(topic))
+            raw_writer(participant, &publisher, topic, &type_name, qos)
         };
         let occupancy = writer(
             &config.occupancy_topic,
