@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Re-create the curated texture sets under data/textures/ from Debian's packages.
 
-Two disjoint sources, as DESIGN.md (Data) requires:
+Two disjoint sources, so that the encoder never trains on the ground it is scored on:
 
 * data/textures/train/  SuperTuxKart (package supertuxkart-data): generic textures the
   encoder's VAE trains on (ground, walls, wood, fabric, ...).
