@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use rustdds::no_key::DataWriter;
 use rustdds::{DataWriterStatus, DomainParticipant, StatusEvented, TopicKind};
 use serde::Serialize;
-use trav_rosbag::mcap_bag::BagReader;
+use trav_rosbag::mcap_bag::{BagReader, TopicInfo};
 use trav_rosbag::msg::{
     CameraInfo, CompressedImage, Header, Image, Joy, Odometry, PointCloud2, RosMessage, TfMessage,
     Time,
@@ -72,13 +72,8 @@ type Writer = DataWriter<RawCdr, RawCdrAdapter>;
 /// How often a replay waiting for a message's time checks whether it must stop.
 const STOP_POLL: Duration = Duration::from_millis(100);
 
-/// Publishes `reader`'s bag; stops early when `stop` is set.
-pub fn play(
-    reader: &BagReader,
-    options: &PlayOptions,
-    stop: &AtomicBool,
-    log: &mut dyn FnMut(String),
-) -> Result<PlaySummary, PlayError> {
+/// Refuses a rate, loop count or domain no replay can use.
+fn check_options(options: &PlayOptions) -> Result<(), PlayError> {
     if !(options.rate.is_finite() && options.rate > 0.0) || options.loops == 0 {
         return Err(PlayError::Options(
             "the rate must be positive and loops at least 1".into(),
@@ -90,15 +85,23 @@ pub fn play(
             options.domain_id
         )));
     }
-    let (topics, _) = reader.topics()?;
-    let participant = DomainParticipant::new(options.domain_id)
-        .map_err(|e| PlayError::Dds(format!("cannot join domain {}: {e}", options.domain_id)))?;
+    Ok(())
+}
+
+/// A writer per bag topic to play (`only`, or all when empty); topics whose names or
+/// types are not ROS 2's are skipped with a line in the log.
+fn writers_for(
+    participant: &DomainParticipant,
+    topics: &[TopicInfo],
+    only: &[String],
+    log: &mut dyn FnMut(String),
+) -> Result<HashMap<String, Writer>, PlayError> {
     let publisher = participant
         .create_publisher(&qos::default_profile(100))
         .map_err(|e| PlayError::Dds(e.to_string()))?;
     let mut writers: HashMap<String, Writer> = HashMap::new();
-    for t in &topics {
-        if !options.topics.is_empty() && !options.topics.contains(&t.name) {
+    for t in topics {
+        if !only.is_empty() && !only.contains(&t.name) {
             continue;
         }
         let (Ok(name), Ok(ty)) = (dds_topic(&t.name), dds_type(&t.type_name)) else {
@@ -121,7 +124,11 @@ pub fn play(
             .map_err(|e| PlayError::Dds(format!("{}: {e}", t.name)))?;
         writers.insert(t.name.clone(), writer);
     }
-    let subscribers = wait_for_subscribers(&writers, options.wait_for_subscribers, stop);
+    Ok(writers)
+}
+
+/// Which topics have subscribers, and a warning for those not yet confirmed.
+fn report_subscribers(subscribers: &Subscribers, log: &mut dyn FnMut(String)) {
     log(format!(
         "subscribers matched on {}",
         if subscribers.matched.is_empty() {
@@ -136,6 +143,22 @@ pub fn play(
             subscribers.unconfirmed.join(", ")
         ));
     }
+}
+
+/// Publishes `reader`'s bag; stops early when `stop` is set.
+pub fn play(
+    reader: &BagReader,
+    options: &PlayOptions,
+    stop: &AtomicBool,
+    log: &mut dyn FnMut(String),
+) -> Result<PlaySummary, PlayError> {
+    check_options(options)?;
+    let (topics, _) = reader.topics()?;
+    let participant = DomainParticipant::new(options.domain_id)
+        .map_err(|e| PlayError::Dds(format!("cannot join domain {}: {e}", options.domain_id)))?;
+    let writers = writers_for(&participant, &topics, &options.topics, log)?;
+    let subscribers = wait_for_subscribers(&writers, options.wait_for_subscribers, stop);
+    report_subscribers(&subscribers, log);
 
     let started = Instant::now();
     // The schedule starts with the first message, not before the bag's first chunk
