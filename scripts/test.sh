@@ -9,7 +9,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 # shellcheck source=scripts/peers-env.sh
 source scripts/peers-env.sh
-cargo test --workspace --locked "$@"
+# Libraries, binaries and integration tests, then the doc tests; examples and benches
+# are not built here (clippy --all-targets checks that they compile).
+cargo test --workspace --locked --lib --bins --tests "$@"
+cargo test --workspace --locked --doc
 live=$(mktemp -d)
 trap 'rm -rf "$live"' EXIT
 "$TRAV_PYTHON" scripts/peers/birch_fixtures.py "$live/birch" > /dev/null
