@@ -446,7 +446,15 @@ impl WorldSpec {
             .map(|i| i as u16)
     }
 
+    /// Refuses a world no part of the simulator can build, naming the field.
     fn validate(&self) -> Result<(), String> {
+        self.validate_extent_and_classes()?;
+        self.validate_ground()?;
+        self.validate_terrain()?;
+        self.validate_drive_and_sensors()
+    }
+
+    fn validate_extent_and_classes(&self) -> Result<(), String> {
         let e = &self.extent;
         if !(e.min[0] < e.max[0]
             && e.min[1] < e.max[1]
@@ -468,14 +476,22 @@ impl WorldSpec {
                 return Err(format!("classes: `{}` is listed twice", c.name));
             }
         }
-        let class = |what: &str, name: &str| {
-            self.class_id(name).map(|_| ()).ok_or_else(|| {
-                format!(
-                    "{what}: unknown class `{name}` (classes: {})",
-                    self.class_names().join(", ")
-                )
-            })
-        };
+        Ok(())
+    }
+
+    /// `what`: an unknown class `name` is an error naming the known ones.
+    fn known_class(&self, what: &str, name: &str) -> Result<(), String> {
+        self.class_id(name).map(|_| ()).ok_or_else(|| {
+            format!(
+                "{what}: unknown class `{name}` (classes: {})",
+                self.class_names().join(", ")
+            )
+        })
+    }
+
+    /// Materials, regions, water, scattered and placed obstacles.
+    fn validate_ground(&self) -> Result<(), String> {
+        let class = |what: &str, name: &str| self.known_class(what, name);
         if self.materials.is_empty() {
             return Err("materials: at least one material is needed".into());
         }
@@ -530,6 +546,10 @@ impl WorldSpec {
                 ));
             }
         }
+        Ok(())
+    }
+
+    fn validate_terrain(&self) -> Result<(), String> {
         let t = &self.terrain;
         for o in &t.noise {
             if !(o.wavelength > 0.0 && o.amplitude.is_finite()) {
@@ -560,6 +580,12 @@ impl WorldSpec {
                 .validate()
                 .map_err(|m| format!("terrain.flats: {m}"))?;
         }
+        Ok(())
+    }
+
+    /// The trajectory (its waypoints inside the extent), the robot, the sensors, the sun.
+    fn validate_drive_and_sensors(&self) -> Result<(), String> {
+        let e = &self.extent;
         if let Some(t) = &self.trajectory {
             crate::trajectory::Trajectory::new(t)?;
             // Outside the extent there is no ground: the LiDAR would record nothing.
