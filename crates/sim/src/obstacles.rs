@@ -120,72 +120,169 @@ fn quadratic(a: f64, b: f64, c: f64) -> Option<(f64, f64)> {
     Some((t0.min(t1), t0.max(t1)))
 }
 
+/// An upright cylinder's side or caps.
+#[inline]
+fn hit_cylinder(
+    ray: &Ray,
+    (t_min, t_max): (f64, f64),
+    center: [f64; 2],
+    radius: f64,
+    (z0, z1): (f64, f64),
+) -> Option<(f64, [f64; 3])> {
+    let (ox, oy) = (ray.origin[0] - center[0], ray.origin[1] - center[1]);
+    let (dx, dy) = (ray.dir[0], ray.dir[1]);
+    let mut best: Option<(f64, [f64; 3])> = None;
+    if let Some((t0, t1)) = quadratic(
+        dx * dx + dy * dy,
+        2.0 * (ox * dx + oy * dy),
+        ox * ox + oy * oy - radius * radius,
+    ) {
+        for t in [t0, t1] {
+            let z = ray.origin[2] + t * ray.dir[2];
+            if t > t_min && t < t_max && z >= z0 && z <= z1 {
+                let n = [(ox + t * dx) / radius, (oy + t * dy) / radius, 0.0];
+                best = Some((t, n));
+                break;
+            }
+        }
+    }
+    // The caps.
+    if ray.dir[2].abs() > 1e-12 {
+        for (z, nz) in [(z1, 1.0), (z0, -1.0)] {
+            let t = (z - ray.origin[2]) / ray.dir[2];
+            let (x, y) = (ox + t * dx, oy + t * dy);
+            if t > t_min
+                && t < t_max
+                && x * x + y * y <= radius * radius
+                && best.is_none_or(|b| t < b.0)
+            {
+                best = Some((t, [0.0, 0.0, nz]));
+            }
+        }
+    }
+    best
+}
+
+#[inline]
+fn hit_ellipsoid(
+    ray: &Ray,
+    (t_min, t_max): (f64, f64),
+    center: [f64; 3],
+    radii: [f64; 3],
+    yaw: f64,
+) -> Option<(f64, [f64; 3])> {
+    let pick = |t0: f64, t1: f64| [t0, t1].into_iter().find(|&t| t > t_min && t < t_max);
+    let turn = Turn::by(yaw);
+    let o = turn.to_local([
+        ray.origin[0] - center[0],
+        ray.origin[1] - center[1],
+        ray.origin[2] - center[2],
+    ]);
+    let d = turn.to_local(ray.dir);
+    let os = [o[0] / radii[0], o[1] / radii[1], o[2] / radii[2]];
+    let ds = [d[0] / radii[0], d[1] / radii[1], d[2] / radii[2]];
+    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let (t0, t1) = quadratic(dot(ds, ds), 2.0 * dot(os, ds), dot(os, os) - 1.0)?;
+    let t = pick(t0, t1)?;
+    let p = [o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]];
+    let nl = [
+        p[0] / (radii[0] * radii[0]),
+        p[1] / (radii[1] * radii[1]),
+        p[2] / (radii[2] * radii[2]),
+    ];
+    let nw = turn.to_world(nl);
+    let len = dot(nw, nw).sqrt();
+    Some((t, [nw[0] / len, nw[1] / len, nw[2] / len]))
+}
+
+/// A box turned by `yaw` about its centre, from `z0` to `z1` (slab test).
+#[inline]
+fn hit_cuboid(
+    ray: &Ray,
+    (t_min, t_max): (f64, f64),
+    (center, yaw): ([f64; 2], f64),
+    half: [f64; 2],
+    (z0, z1): (f64, f64),
+) -> Option<(f64, [f64; 3])> {
+    let turn = Turn::by(yaw);
+    let o = turn.to_local([
+        ray.origin[0] - center[0],
+        ray.origin[1] - center[1],
+        ray.origin[2],
+    ]);
+    let d = turn.to_local(ray.dir);
+    let lo = [-half[0], -half[1], z0];
+    let hi = [half[0], half[1], z1];
+    let (mut t_near, mut t_far, mut axis, mut sign) = (f64::NEG_INFINITY, f64::INFINITY, 0, 0.0);
+    for k in 0..3 {
+        if d[k].abs() < 1e-300 {
+            if o[k] < lo[k] || o[k] > hi[k] {
+                return None;
+            }
+            continue;
+        }
+        let (a, b) = ((lo[k] - o[k]) / d[k], (hi[k] - o[k]) / d[k]);
+        let (ta, tb, s) = if a < b { (a, b, -1.0) } else { (b, a, 1.0) };
+        if ta > t_near {
+            t_near = ta;
+            axis = k;
+            sign = s;
+        }
+        t_far = t_far.min(tb);
+    }
+    if t_near > t_far || !(t_near > t_min && t_near < t_max) {
+        return None;
+    }
+    let mut nl = [0.0; 3];
+    nl[axis] = sign;
+    Some((t_near, turn.to_world(nl)))
+}
+
+/// A lying cylinder along its local x, its axis at height `z`.
+#[inline]
+fn hit_log(
+    ray: &Ray,
+    (t_min, t_max): (f64, f64),
+    (center, yaw, z): ([f64; 2], f64, f64),
+    half_length: f64,
+    radius: f64,
+) -> Option<(f64, [f64; 3])> {
+    // Local frame: x along the log.
+    let turn = Turn::by(yaw);
+    let o = turn.to_local([
+        ray.origin[0] - center[0],
+        ray.origin[1] - center[1],
+        ray.origin[2] - z,
+    ]);
+    let d = turn.to_local(ray.dir);
+    let (t0, t1) = quadratic(
+        d[1] * d[1] + d[2] * d[2],
+        2.0 * (o[1] * d[1] + o[2] * d[2]),
+        o[1] * o[1] + o[2] * o[2] - radius * radius,
+    )?;
+    for t in [t0, t1] {
+        let x = o[0] + t * d[0];
+        if t > t_min && t < t_max && x.abs() <= half_length {
+            let nl = [0.0, (o[1] + t * d[1]) / radius, (o[2] + t * d[2]) / radius];
+            return Some((t, turn.to_world(nl)));
+        }
+    }
+    None
+}
+
 impl Primitive {
     /// First hit at distance in (`t_min`, `t_max`): distance and outward normal.
     pub fn intersect(&self, ray: &Ray, t_min: f64, t_max: f64) -> Option<(f64, [f64; 3])> {
-        let pick = |t0: f64, t1: f64| [t0, t1].into_iter().find(|&t| t > t_min && t < t_max);
+        let span = (t_min, t_max);
         match *self {
             Primitive::Cylinder {
                 center,
                 radius,
                 z0,
                 z1,
-            } => {
-                let (ox, oy) = (ray.origin[0] - center[0], ray.origin[1] - center[1]);
-                let (dx, dy) = (ray.dir[0], ray.dir[1]);
-                let mut best: Option<(f64, [f64; 3])> = None;
-                if let Some((t0, t1)) = quadratic(
-                    dx * dx + dy * dy,
-                    2.0 * (ox * dx + oy * dy),
-                    ox * ox + oy * oy - radius * radius,
-                ) {
-                    for t in [t0, t1] {
-                        let z = ray.origin[2] + t * ray.dir[2];
-                        if t > t_min && t < t_max && z >= z0 && z <= z1 {
-                            let n = [(ox + t * dx) / radius, (oy + t * dy) / radius, 0.0];
-                            best = Some((t, n));
-                            break;
-                        }
-                    }
-                }
-                // The caps.
-                if ray.dir[2].abs() > 1e-12 {
-                    for (z, nz) in [(z1, 1.0), (z0, -1.0)] {
-                        let t = (z - ray.origin[2]) / ray.dir[2];
-                        let (x, y) = (ox + t * dx, oy + t * dy);
-                        if t > t_min
-                            && t < t_max
-                            && x * x + y * y <= radius * radius
-                            && best.is_none_or(|b| t < b.0)
-                        {
-                            best = Some((t, [0.0, 0.0, nz]));
-                        }
-                    }
-                }
-                best
-            }
+            } => hit_cylinder(ray, span, center, radius, (z0, z1)),
             Primitive::Ellipsoid { center, radii, yaw } => {
-                let turn = Turn::by(yaw);
-                let o = turn.to_local([
-                    ray.origin[0] - center[0],
-                    ray.origin[1] - center[1],
-                    ray.origin[2] - center[2],
-                ]);
-                let d = turn.to_local(ray.dir);
-                let os = [o[0] / radii[0], o[1] / radii[1], o[2] / radii[2]];
-                let ds = [d[0] / radii[0], d[1] / radii[1], d[2] / radii[2]];
-                let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-                let (t0, t1) = quadratic(dot(ds, ds), 2.0 * dot(os, ds), dot(os, os) - 1.0)?;
-                let t = pick(t0, t1)?;
-                let p = [o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]];
-                let nl = [
-                    p[0] / (radii[0] * radii[0]),
-                    p[1] / (radii[1] * radii[1]),
-                    p[2] / (radii[2] * radii[2]),
-                ];
-                let nw = turn.to_world(nl);
-                let len = dot(nw, nw).sqrt();
-                Some((t, [nw[0] / len, nw[1] / len, nw[2] / len]))
+                hit_ellipsoid(ray, span, center, radii, yaw)
             }
             Primitive::Cuboid {
                 center,
@@ -193,70 +290,14 @@ impl Primitive {
                 yaw,
                 z0,
                 z1,
-            } => {
-                let turn = Turn::by(yaw);
-                let o = turn.to_local([
-                    ray.origin[0] - center[0],
-                    ray.origin[1] - center[1],
-                    ray.origin[2],
-                ]);
-                let d = turn.to_local(ray.dir);
-                let lo = [-half[0], -half[1], z0];
-                let hi = [half[0], half[1], z1];
-                let (mut t_near, mut t_far, mut axis, mut sign) =
-                    (f64::NEG_INFINITY, f64::INFINITY, 0, 0.0);
-                for k in 0..3 {
-                    if d[k].abs() < 1e-300 {
-                        if o[k] < lo[k] || o[k] > hi[k] {
-                            return None;
-                        }
-                        continue;
-                    }
-                    let (a, b) = ((lo[k] - o[k]) / d[k], (hi[k] - o[k]) / d[k]);
-                    let (ta, tb, s) = if a < b { (a, b, -1.0) } else { (b, a, 1.0) };
-                    if ta > t_near {
-                        t_near = ta;
-                        axis = k;
-                        sign = s;
-                    }
-                    t_far = t_far.min(tb);
-                }
-                if t_near > t_far || !(t_near > t_min && t_near < t_max) {
-                    return None;
-                }
-                let mut nl = [0.0; 3];
-                nl[axis] = sign;
-                Some((t_near, turn.to_world(nl)))
-            }
+            } => hit_cuboid(ray, span, (center, yaw), half, (z0, z1)),
             Primitive::Log {
                 center,
                 half_length,
                 radius,
                 yaw,
                 z,
-            } => {
-                // Local frame: x along the log.
-                let turn = Turn::by(yaw);
-                let o = turn.to_local([
-                    ray.origin[0] - center[0],
-                    ray.origin[1] - center[1],
-                    ray.origin[2] - z,
-                ]);
-                let d = turn.to_local(ray.dir);
-                let (t0, t1) = quadratic(
-                    d[1] * d[1] + d[2] * d[2],
-                    2.0 * (o[1] * d[1] + o[2] * d[2]),
-                    o[1] * o[1] + o[2] * o[2] - radius * radius,
-                )?;
-                for t in [t0, t1] {
-                    let x = o[0] + t * d[0];
-                    if t > t_min && t < t_max && x.abs() <= half_length {
-                        let nl = [0.0, (o[1] + t * d[1]) / radius, (o[2] + t * d[2]) / radius];
-                        return Some((t, turn.to_world(nl)));
-                    }
-                }
-                None
-            }
+            } => hit_log(ray, span, (center, yaw, z), half_length, radius),
         }
     }
 
