@@ -200,6 +200,97 @@ pub struct CameraModel {
     max_tan: [f64; 2],
 }
 
+/// The lens distortion CameraInfo describes, its coefficient count checked.
+fn distortion_of(info: &CameraIntrinsics) -> Result<Distortion, CameraError> {
+    let bad = |m: String| CameraError::Invalid(m);
+    let coeff = |n: usize| -> Result<Vec<f64>, CameraError> {
+        if info.d.len() > n || (info.d.len() < n && info.d.len() != 4) {
+            return Err(bad(format!(
+                "{} needs {n} distortion coefficients, D has {}",
+                info.distortion_model,
+                info.d.len()
+            )));
+        }
+        let mut d = info.d.clone();
+        d.resize(n, 0.0);
+        Ok(d)
+    };
+    let distortion = match info.distortion_model.as_str() {
+        // (Not for the fisheye: with D = 0 it is still r = θ, not the pinhole's tan θ.)
+        m if m != "equidistant" && info.d.iter().all(|&v| v == 0.0) => Distortion::None,
+        "plumb_bob" => {
+            let d = coeff(5)?;
+            Distortion::PlumbBob([d[0], d[1], d[2], d[3], d[4]])
+        }
+        "rational_polynomial" => {
+            let d = coeff(8)?;
+            Distortion::RationalPolynomial([d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7]])
+        }
+        "equidistant" => {
+            // Four coefficients; drivers that pad D to five or eight with zeros are
+            // read too.
+            if info.d.len() < 4 || info.d[4..].iter().any(|&v| v != 0.0) {
+                return Err(bad(format!(
+                    "equidistant needs 4 distortion coefficients (k1..k4), D has {}",
+                    info.d.len()
+                )));
+            }
+            Distortion::Equidistant([info.d[0], info.d[1], info.d[2], info.d[3]])
+        }
+        "" | "none" => Distortion::None,
+        other => return Err(CameraError::UnsupportedModel(other.into())),
+    };
+    Ok(distortion)
+}
+
+/// Bound on |x/z| and |y/z| of points that can be in view: the corners and edge
+/// midpoints of the image, undistorted, with a margin (and within a fisheye's fold).
+fn view_bound(model: &CameraModel, info: &CameraIntrinsics) -> Result<[f64; 2], CameraError> {
+    let bad = |m: String| CameraError::Invalid(m);
+    let (binning, offset) = (model.binning, model.offset);
+    let (fx, fy, cx, cy, skew) = (model.fx, model.fy, model.cx, model.cy, model.skew);
+    // The view's extent: undistort the corners and edge midpoints of the image.
+    let (w, h) = (
+        info.width as f64 * binning[0],
+        info.height as f64 * binning[1],
+    );
+    let fold = match model.distortion {
+        Distortion::Equidistant(k) => Some(equidistant_view_bound(&k)),
+        _ => None,
+    };
+    let mut max_tan = [0.0f64; 2];
+    for (u, v) in [
+        (0.0, 0.0),
+        (w, 0.0),
+        (0.0, h),
+        (w, h),
+        (w / 2.0, 0.0),
+        (w / 2.0, h),
+        (0.0, h / 2.0),
+        (w, h / 2.0),
+    ] {
+        let (u, v) = (u + offset[0], v + offset[1]);
+        let yd = (v - cy) / fy;
+        let xd = (u - cx - skew * yd) / fx;
+        let (x, y) = match (model.distortion.remove(xd, yd), fold) {
+            (Some(p), _) => p,
+            // A fisheye's corners may lie beyond 90° (or outside its image circle).
+            (None, Some(bound)) => (bound, bound),
+            (None, None) => {
+                return Err(bad(
+                    "the distortion cannot be inverted at the image corners".into(),
+                ))
+            }
+        };
+        max_tan = [max_tan[0].max(x.abs()), max_tan[1].max(y.abs())];
+    }
+    let mut bound_tan = [max_tan[0] * 1.1 + 1e-3, max_tan[1] * 1.1 + 1e-3];
+    if let Some(bound) = fold {
+        bound_tan = bound_tan.map(|t| t.min(bound));
+    }
+    Ok(bound_tan)
+}
+
 impl CameraModel {
     pub fn new(info: &CameraIntrinsics) -> Result<Self, CameraError> {
         let bad = |m: String| CameraError::Invalid(m);
@@ -223,43 +314,7 @@ impl CameraModel {
         if !info.d.iter().all(|v| v.is_finite()) {
             return Err(bad("D has a non-finite coefficient".into()));
         }
-        let coeff = |n: usize| -> Result<Vec<f64>, CameraError> {
-            if info.d.len() > n || (info.d.len() < n && info.d.len() != 4) {
-                return Err(bad(format!(
-                    "{} needs {n} distortion coefficients, D has {}",
-                    info.distortion_model,
-                    info.d.len()
-                )));
-            }
-            let mut d = info.d.clone();
-            d.resize(n, 0.0);
-            Ok(d)
-        };
-        let distortion = match info.distortion_model.as_str() {
-            // (Not for the fisheye: with D = 0 it is still r = θ, not the pinhole's tan θ.)
-            m if m != "equidistant" && info.d.iter().all(|&v| v == 0.0) => Distortion::None,
-            "plumb_bob" => {
-                let d = coeff(5)?;
-                Distortion::PlumbBob([d[0], d[1], d[2], d[3], d[4]])
-            }
-            "rational_polynomial" => {
-                let d = coeff(8)?;
-                Distortion::RationalPolynomial([d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7]])
-            }
-            "equidistant" => {
-                // Four coefficients; drivers that pad D to five or eight with zeros are
-                // read too.
-                if info.d.len() < 4 || info.d[4..].iter().any(|&v| v != 0.0) {
-                    return Err(bad(format!(
-                        "equidistant needs 4 distortion coefficients (k1..k4), D has {}",
-                        info.d.len()
-                    )));
-                }
-                Distortion::Equidistant([info.d[0], info.d[1], info.d[2], info.d[3]])
-            }
-            "" | "none" => Distortion::None,
-            other => return Err(CameraError::UnsupportedModel(other.into())),
-        };
+        let distortion = distortion_of(info)?;
         let binning = [info.binning_x.max(1) as f64, info.binning_y.max(1) as f64];
         let roi = info.roi;
         let offset = [roi.x_offset as f64, roi.y_offset as f64];
@@ -276,45 +331,7 @@ impl CameraModel {
             offset,
             max_tan: [f64::INFINITY; 2],
         };
-        // The view's extent: undistort the corners and edge midpoints of the image.
-        let (w, h) = (
-            info.width as f64 * binning[0],
-            info.height as f64 * binning[1],
-        );
-        let fold = match distortion {
-            Distortion::Equidistant(k) => Some(equidistant_view_bound(&k)),
-            _ => None,
-        };
-        let mut max_tan = [0.0f64; 2];
-        for (u, v) in [
-            (0.0, 0.0),
-            (w, 0.0),
-            (0.0, h),
-            (w, h),
-            (w / 2.0, 0.0),
-            (w / 2.0, h),
-            (0.0, h / 2.0),
-            (w, h / 2.0),
-        ] {
-            let (u, v) = (u + offset[0], v + offset[1]);
-            let yd = (v - cy) / fy;
-            let xd = (u - cx - skew * yd) / fx;
-            let (x, y) = match (model.distortion.remove(xd, yd), fold) {
-                (Some(p), _) => p,
-                // A fisheye's corners may lie beyond 90° (or outside its image circle).
-                (None, Some(bound)) => (bound, bound),
-                (None, None) => {
-                    return Err(bad(
-                        "the distortion cannot be inverted at the image corners".into(),
-                    ))
-                }
-            };
-            max_tan = [max_tan[0].max(x.abs()), max_tan[1].max(y.abs())];
-        }
-        model.max_tan = [max_tan[0] * 1.1 + 1e-3, max_tan[1] * 1.1 + 1e-3];
-        if let Some(bound) = fold {
-            model.max_tan = model.max_tan.map(|t| t.min(bound));
-        }
+        model.max_tan = view_bound(&model, info)?;
         Ok(model)
     }
 
