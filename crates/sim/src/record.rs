@@ -321,6 +321,80 @@ fn legend(spec: &WorldSpec) -> StringMsg {
     }
 }
 
+/// Every sensor frame of the drive in time order: odometry, teleop flag, LiDAR scans
+/// and (unless left out) camera images, each at its own rate.
+fn schedule(
+    spec: &WorldSpec,
+    lidar: &LidarSpec,
+    no_camera: bool,
+    duration: f64,
+) -> Vec<(u64, Stream)> {
+    let duration_ns = (duration * 1e9).round() as u64;
+    let mut events = Vec::new();
+    ticks(
+        spec.sensors.odometry.rate_hz,
+        duration_ns,
+        Stream::Odometry,
+        &mut events,
+    );
+    ticks(
+        spec.sensors.teleop_rate_hz,
+        duration_ns,
+        Stream::Teleop,
+        &mut events,
+    );
+    ticks(lidar.rate_hz, duration_ns, Stream::Lidar, &mut events);
+    if !no_camera {
+        ticks(
+            spec.sensors.camera.rate_hz,
+            duration_ns,
+            Stream::Camera,
+            &mut events,
+        );
+    }
+    events.sort();
+    events
+}
+
+/// The bag, with what is known before the drive: the ground truth, the class legend
+/// and the sensors' static transforms.
+fn start_bag(
+    out: &Path,
+    spec: &WorldSpec,
+    truth_map: &trav_gridmap::GridMap,
+    t0: u64,
+    (lidar_in_base, camera_in_base): (&Pose, &Pose),
+) -> Result<BagWriter, RecordError> {
+    let invalid = |message: String| RecordError::Invalid {
+        world: spec.name.clone(),
+        message,
+    };
+    // zstd's fastest level: at the default level compression was ≈ 6 % of the
+    // recording's CPU time (measured: 30 s of park 15.6 → 13.8 s together with the
+    // raster changes; the bag 1 % larger).
+    let mut bag = BagWriter::create_with_level(out, 1)?;
+    bag.add_topic::<GridMapMsg>(TOPIC_GROUND_TRUTH, Durability::TransientLocal)?;
+    bag.add_topic::<StringMsg>(TOPIC_LEGEND, Durability::TransientLocal)?;
+    let mut truth = truth_map
+        .to_grid_map_msg(None)
+        .map_err(|e| invalid(e.to_string()))?;
+    truth.stamp_ns = t0;
+    truth.frame_id = MAP_FRAME.into();
+    bag.write(TOPIC_GROUND_TRUTH, t0, &GridMapMsg::from(&truth))?;
+    bag.write(TOPIC_LEGEND, t0, &legend(spec))?;
+    bag.write(
+        "/tf_static",
+        t0,
+        &TfMessage {
+            transforms: vec![
+                transform(BASE_FRAME, LIDAR_FRAME, t0, lidar_in_base),
+                transform(BASE_FRAME, CAMERA_FRAME, t0, camera_in_base),
+            ],
+        },
+    )?;
+    Ok(bag)
+}
+
 /// Records `spec`'s drive into a new bag folder `out`; `progress(t, duration)` is
 /// called after each sensor frame.
 pub fn record(
@@ -358,51 +432,11 @@ pub fn record(
     let renderer = Renderer::new(&scene, &surface)?;
     let truth_map = scene.class_map(options.ground_truth_resolution)?;
 
-    let duration_ns = (duration * 1e9).round() as u64;
-    let mut events = Vec::new();
-    ticks(
-        spec.sensors.odometry.rate_hz,
-        duration_ns,
-        Stream::Odometry,
-        &mut events,
-    );
-    ticks(
-        spec.sensors.teleop_rate_hz,
-        duration_ns,
-        Stream::Teleop,
-        &mut events,
-    );
-    ticks(lidar.rate_hz, duration_ns, Stream::Lidar, &mut events);
-    if !options.no_camera {
-        ticks(camera.rate_hz, duration_ns, Stream::Camera, &mut events);
-    }
-    events.sort();
+    let events = schedule(spec, &lidar, options.no_camera, duration);
 
     let t0 = options.start_ns;
-    // zstd's fastest level: at the default level compression was ≈ 6 % of the
-    // recording's CPU time (measured: 30 s of park 15.6 → 13.8 s together with the
-    // raster changes; the bag 1 % larger).
-    let mut bag = BagWriter::create_with_level(out, 1)?;
-    bag.add_topic::<GridMapMsg>(TOPIC_GROUND_TRUTH, Durability::TransientLocal)?;
-    bag.add_topic::<StringMsg>(TOPIC_LEGEND, Durability::TransientLocal)?;
-    let mut truth = truth_map
-        .to_grid_map_msg(None)
-        .map_err(|e| invalid(e.to_string()))?;
-    truth.stamp_ns = t0;
-    truth.frame_id = MAP_FRAME.into();
-    bag.write(TOPIC_GROUND_TRUTH, t0, &GridMapMsg::from(&truth))?;
-    bag.write(TOPIC_LEGEND, t0, &legend(spec))?;
     let (lidar_in_base, camera_in_base) = (lidar_mount(&spec.robot), camera_mount(&spec.robot));
-    bag.write(
-        "/tf_static",
-        t0,
-        &TfMessage {
-            transforms: vec![
-                transform(BASE_FRAME, LIDAR_FRAME, t0, &lidar_in_base),
-                transform(BASE_FRAME, CAMERA_FRAME, t0, &camera_in_base),
-            ],
-        },
-    )?;
+    let mut bag = start_bag(out, spec, &truth_map, t0, (&lidar_in_base, &camera_in_base))?;
 
     let mut odometry = OdometryIntegrator {
         rng: Pcg64Mcg::seed_from_u64(spec.seed ^ 0x0D0_3E7A),
