@@ -561,35 +561,7 @@ fn sense_and_queue<'a>(
         let base = trajectory.base_pose(t, &rig.scene.ground, &spec.robot);
         match stream {
             Stream::Odometry => {
-                let truth = [base.position[0], base.position[1], yaw_of(&base.rotation)];
-                let est = odometry.step(truth);
-                let in_odom = with_yaw(&base, [est[0], est[1], base.position[2]], est[2]);
-                let map_to_odom = base.compose(&in_odom.inverse());
-                let (v, w) = match last_odom {
-                    Some((tp, p)) if t_ns > tp => {
-                        let dt = (t_ns - tp) as f64 * 1e-9;
-                        (
-                            (est[0] - p[0]).hypot(est[1] - p[1]) / dt,
-                            wrap(est[2] - p[2]) / dt,
-                        )
-                    }
-                    _ => (0.0, 0.0),
-                };
-                last_odom = Some((t_ns, est));
-                send(Box::new(move |bag| {
-                    bag.write(
-                        "/tf",
-                        stamp,
-                        &TfMessage {
-                            transforms: vec![
-                                transform(MAP_FRAME, ODOM_FRAME, stamp, &map_to_odom),
-                                transform(ODOM_FRAME, BASE_FRAME, stamp, &in_odom),
-                            ],
-                        },
-                    )?;
-                    bag.write(TOPIC_ODOM, stamp, &odometry_message(stamp, &in_odom, v, w))?;
-                    Ok(())
-                }))?;
+                send(odometry_job(&base, t_ns, stamp, odometry, &mut last_odom))?;
                 summary.odometry += 1;
             }
             Stream::Teleop => {
@@ -639,6 +611,47 @@ fn sense_and_queue<'a>(
         }
     }
     Ok(())
+}
+
+/// The `/tf` (`map → odom → base_link`) and `/odom` messages of one odometry tick:
+/// the integrator's drifting estimate, the correction a perfect localiser would
+/// publish, and the speeds since the last tick.
+fn odometry_job<'a>(
+    base: &Pose,
+    t_ns: u64,
+    stamp: u64,
+    odometry: &mut OdometryIntegrator,
+    last_odom: &mut Option<(u64, [f64; 3])>,
+) -> Job<'a> {
+    let truth = [base.position[0], base.position[1], yaw_of(&base.rotation)];
+    let est = odometry.step(truth);
+    let in_odom = with_yaw(base, [est[0], est[1], base.position[2]], est[2]);
+    let map_to_odom = base.compose(&in_odom.inverse());
+    let (v, w) = match *last_odom {
+        Some((tp, p)) if t_ns > tp => {
+            let dt = (t_ns - tp) as f64 * 1e-9;
+            (
+                (est[0] - p[0]).hypot(est[1] - p[1]) / dt,
+                wrap(est[2] - p[2]) / dt,
+            )
+        }
+        _ => (0.0, 0.0),
+    };
+    *last_odom = Some((t_ns, est));
+    Box::new(move |bag| {
+        bag.write(
+            "/tf",
+            stamp,
+            &TfMessage {
+                transforms: vec![
+                    transform(MAP_FRAME, ODOM_FRAME, stamp, &map_to_odom),
+                    transform(ODOM_FRAME, BASE_FRAME, stamp, &in_odom),
+                ],
+            },
+        )?;
+        bag.write(TOPIC_ODOM, stamp, &odometry_message(stamp, &in_odom, v, w))?;
+        Ok(())
+    })
 }
 
 fn odometry_message(stamp: u64, in_odom: &Pose, v: f64, w: f64) -> Odometry {
