@@ -297,10 +297,12 @@ impl Birch {
     /// an f64 search gives it, rounded to f32). `Ok(None)` when the model is empty.
     pub fn nearest(&self, query: &[f32]) -> Result<Option<(usize, f32)>, BirchError> {
         check_vector(query, self.dim())?;
-        Ok(self
-            .centres()
-            .nearest_exact(query, &mut Vec::new())
-            .map(|(d2, i)| (i, d2.sqrt() as f32)))
+        if self.is_empty() {
+            return Ok(None);
+        }
+        let mut found = [(0.0, 0)];
+        self.centres().nearest_exact_batch(query, &mut found);
+        Ok(found.first().map(|&(d2, i)| (i, d2.sqrt() as f32)))
     }
 
     /// [`nearest`](Self::nearest) for many queries stored row-major, on all cores.

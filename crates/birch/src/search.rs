@@ -22,9 +22,6 @@ const LANES: usize = 64;
 /// Queries per pass of the batched exact search.
 pub const TILE: usize = 4;
 
-/// Dimensions up to which a short tile is padded into a whole one on the stack.
-const MAX_TILE_DIM: usize = 256;
-
 /// Squared Euclidean distance, summed in dimension order.
 #[inline]
 pub fn dist2(a: &[f32], b: &[f32]) -> f32 {
@@ -59,8 +56,8 @@ pub struct Centres {
     /// the last centre hold 0 and are never read back.
     by_dim: Vec<f32>,
     exact: Vec<f64>,
-    /// ‖centre‖ per centre (f64), for the rounding bound.
-    norms: Vec<f64>,
+    /// The largest ‖centre‖ (f64), for the rounding bound.
+    max_norm: f64,
 }
 
 impl Centres {
@@ -75,16 +72,16 @@ impl Centres {
                 by_dim[(g * dim + d) * LANES + lane] = data[i * dim + d];
             }
         }
-        let norms = centres
+        let max_norm = centres
             .chunks_exact(dim.max(1))
             .map(|c| c.iter().map(|v| v * v).sum::<f64>().sqrt())
-            .collect();
+            .fold(0.0, f64::max);
         Centres {
             dim,
             data,
             by_dim,
             exact: centres.to_vec(),
-            norms,
+            max_norm,
         }
     }
 
@@ -129,42 +126,21 @@ impl Centres {
         best
     }
 
-    /// The nearest centre as an exhaustive f64 search finds it: (squared distance in
-    /// f64, index), the lowest index on ties. `scratch` holds the f32 distances between
-    /// calls (one per centre).
-    pub fn nearest_exact(&self, v: &[f32], scratch: &mut Vec<f32>) -> Option<(f64, usize)> {
-        scratch.clear();
-        scratch.resize(self.len(), 0.0);
-        self.scan(v, &mut |d, i| scratch[i] = d);
-        let q_norm = v.iter().map(|&x| (x as f64).powi(2)).sum::<f64>().sqrt();
-        let error = |i: usize, d: f32| f32_error(self.dim, d as f64, self.norms[i], q_norm);
-        // No centre whose distance could be below the smallest upper bound is left out.
-        let limit = scratch
-            .iter()
-            .enumerate()
-            .map(|(i, &d)| d as f64 + error(i, d))
-            .fold(f64::INFINITY, f64::min);
-        let mut best: Option<(f64, usize)> = None;
-        for (i, &d) in scratch.iter().enumerate() {
-            if d as f64 - error(i, d) > limit {
-                continue;
-            }
-            let exact = dist2_exact(v, &self.exact[i * self.dim..(i + 1) * self.dim]);
-            if best.is_none_or(|(b, _)| exact < b) {
-                best = Some((exact, i));
-            }
-        }
-        best
-    }
-
-    /// [`nearest_exact`](Self::nearest_exact) of each query of `queries` (row-major,
-    /// [`TILE`] of them at a time: each pass over the centres scores them all, so the
-    /// centres are read from memory once per tile rather than once per query).
+    /// The nearest centre to each query of `queries` (row-major) as an exhaustive f64
+    /// search finds it: (squared distance in f64, index), the lowest index on ties;
+    /// `out` holds one entry per query (left as it is when there are no centres).
+    /// [`TILE`] queries at a time: each pass over the centres scores them all, so the
+    /// centres are read from memory once per tile rather than once per query.
     pub fn nearest_exact_batch(&self, queries: &[f32], out: &mut [(f64, usize)]) {
         let dim = self.dim;
         let mut candidates: Vec<Vec<(f32, usize)>> = vec![Vec::new(); TILE];
+        // A whole tile, missing queries as zeros (scored, never reported), so that the
+        // scan's loops have constant counts and its sums stay in registers.
+        let mut tile = vec![0.0f32; TILE * dim];
         for (qs, out) in queries.chunks(TILE * dim).zip(out.chunks_mut(TILE)) {
-            self.tile_exact(qs, out, &mut candidates);
+            tile[..qs.len()].copy_from_slice(qs);
+            tile[qs.len()..].fill(0.0);
+            self.tile_exact(&tile, out, &mut candidates);
         }
     }
 
@@ -174,8 +150,7 @@ impl Centres {
         out: &mut [(f64, usize)],
         candidates: &mut [Vec<(f32, usize)>],
     ) {
-        let (dim, t) = (self.dim, out.len());
-        let c_max = self.norms.iter().copied().fold(0.0f64, f64::max);
+        let (dim, t, c_max) = (self.dim, out.len(), self.max_norm);
         let q_norms: Vec<f64> = qs
             .chunks_exact(dim)
             .map(|q| q.iter().map(|&x| (x as f64).powi(2)).sum::<f64>().sqrt())
@@ -210,7 +185,8 @@ impl Centres {
                     continue;
                 }
                 let exact = dist2_exact(v, &self.exact[i * dim..(i + 1) * dim]);
-                if found.is_none_or(|(b, bi)| exact < b || (exact == b && i < bi)) {
+                // Candidates come in index order: the first of equals stays.
+                if found.is_none_or(|(b, _)| exact < b) {
                     found = Some((exact, i));
                 }
             }
@@ -251,8 +227,8 @@ impl Centres {
         self.scan_tile_body(qs, skip_above, found)
     }
 
-    /// [`scan_body`](Self::scan_body) for up to [`TILE`] queries at once, the same
-    /// operations per lane (so the same bits).
+    /// [`scan_body`](Self::scan_body) for a whole tile of [`TILE`] queries at once,
+    /// the same operations per lane (so the same bits).
     #[inline(always)]
     fn scan_tile_body<F: FnMut(usize, f32, usize)>(
         &self,
@@ -261,45 +237,23 @@ impl Centres {
         found: &mut F,
     ) {
         let (n, dim) = (self.len(), self.dim);
-        let t = qs.len() / dim.max(1);
-        if n == 0 || t == 0 {
+        if n == 0 || qs.len() != TILE * dim {
             return;
         }
-        // A whole tile, the missing queries as zeros (scored, never reported), so
-        // that every loop below has a constant count and the sums stay in registers.
-        let mut tile = [0.0f32; TILE * MAX_TILE_DIM];
-        let padded: &[f32] = if dim <= MAX_TILE_DIM {
-            tile[..qs.len()].copy_from_slice(qs);
-            &tile[..TILE * dim]
-        } else {
-            qs
-        };
         for (g, group) in self.by_dim.chunks_exact(dim * LANES).enumerate() {
             let mut acc = [[0.0f32; LANES]; TILE];
-            if padded.len() == TILE * dim {
-                for (d, centre_d) in group.chunks_exact(LANES).enumerate() {
-                    let centre_d: &[f32; LANES] = centre_d.try_into().unwrap_or(&[0.0; LANES]);
-                    for (q, acc) in acc.iter_mut().enumerate() {
-                        let x = padded[q * dim + d];
-                        for (a, &c) in acc.iter_mut().zip(centre_d) {
-                            let diff = x - c;
-                            *a += diff * diff;
-                        }
-                    }
-                }
-            } else {
-                for (d, centre_d) in group.chunks_exact(LANES).enumerate() {
-                    for (q, acc) in acc.iter_mut().enumerate().take(t) {
-                        let x = qs[q * dim + d];
-                        for (a, &c) in acc.iter_mut().zip(centre_d) {
-                            let diff = x - c;
-                            *a += diff * diff;
-                        }
+            for (d, centre_d) in group.chunks_exact(LANES).enumerate() {
+                let centre_d: &[f32; LANES] = centre_d.try_into().unwrap_or(&[0.0; LANES]);
+                for (q, acc) in acc.iter_mut().enumerate() {
+                    let x = qs[q * dim + d];
+                    for (a, &c) in acc.iter_mut().zip(centre_d) {
+                        let diff = x - c;
+                        *a += diff * diff;
                     }
                 }
             }
             let valid = (n - g * LANES).min(LANES);
-            for (q, acc) in acc.iter().enumerate().take(t) {
+            for (q, acc) in acc.iter().enumerate() {
                 // Most groups hold no centre near enough: one vector minimum says so.
                 if lane_min(acc, valid) > skip_above[q].get() {
                     continue;
@@ -430,7 +384,6 @@ mod tests {
     fn exact_search_equals_the_exhaustive_f64_search() {
         let mut seed = 7u64;
         let dim = 16;
-        let mut scratch = Vec::new();
         let (mut batch, mut wanted) = (Vec::new(), Vec::new());
         for n in [1usize, 3, 64, 100] {
             let mut raw: Vec<f64> = (0..n * dim).map(|_| 100.0 + random(&mut seed)).collect();
@@ -459,7 +412,10 @@ mod tests {
                             b
                         }
                     });
-                assert_eq!(c.nearest_exact(&v, &mut scratch), want, "n {n}, query {k}");
+                // One query alone (a tile of one and three zeros).
+                let mut one = [(f64::NAN, usize::MAX)];
+                c.nearest_exact_batch(&v, &mut one);
+                assert_eq!(Some(one[0]), want, "n {n}, query {k}");
                 batch.extend_from_slice(&v);
                 wanted.push(want.unwrap_or((0.0, 0)));
             }
