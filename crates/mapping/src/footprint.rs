@@ -2,7 +2,7 @@
 //! sub-map windows under the robot that the learner takes every so many metres.
 
 use serde::{Deserialize, Serialize};
-use trav_gridmap::iter::PolygonIter;
+use trav_gridmap::iter::{polygon_area, PolygonIter};
 use trav_gridmap::{GridMap, Region};
 
 use crate::elevation::TRAVERSED;
@@ -63,18 +63,6 @@ impl FootprintConfig {
         }
         Ok(())
     }
-}
-
-/// Shoelace area (positive counter-clockwise).
-fn polygon_area(p: &[[f64; 2]]) -> f64 {
-    let n = p.len();
-    (0..n)
-        .map(|i| {
-            let (a, b) = (p[i], p[(i + 1) % n]);
-            a[0] * b[1] - b[0] * a[1]
-        })
-        .sum::<f64>()
-        / 2.0
 }
 
 /// Two edges of the closed polygon that are not neighbours and cross or touch: a

@@ -88,17 +88,7 @@ impl Area {
     /// on a 0.25 m grid when shapes overlap themselves).
     pub fn area(&self, world_min: P2, world_max: P2) -> f64 {
         match self {
-            Area::Polygon { polygon } => {
-                let n = polygon.len();
-                (0..n)
-                    .map(|i| {
-                        let (a, b) = (polygon[i], polygon[(i + 1) % n]);
-                        a[0] * b[1] - b[0] * a[1]
-                    })
-                    .sum::<f64>()
-                    .abs()
-                    / 2.0
-            }
+            Area::Polygon { polygon } => trav_gridmap::iter::polygon_area(polygon).abs(),
             Area::Band { polyline, width } => {
                 polyline
                     .windows(2)

@@ -10,6 +10,6 @@ mod window;
 
 pub use circle::CircleIter;
 pub use line::LineIter;
-pub use polygon::PolygonIter;
+pub use polygon::{polygon_area, PolygonIter};
 pub use region::RegionIter;
 pub use window::{EdgePolicy, SlidingWindows, Window, WindowSpec};

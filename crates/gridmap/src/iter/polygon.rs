@@ -2,6 +2,19 @@ use crate::geometry::{GridGeometry, Index};
 
 use super::RegionIter;
 
+/// The signed area of a polygon (shoelace; positive counter-clockwise, the last edge
+/// closing back to the first vertex).
+pub fn polygon_area(vertices: &[[f64; 2]]) -> f64 {
+    let n = vertices.len();
+    (0..n)
+        .map(|i| {
+            let (a, b) = (vertices[i], vertices[(i + 1) % n]);
+            a[0] * b[1] - b[0] * a[1]
+        })
+        .sum::<f64>()
+        / 2.0
+}
+
 /// Cells whose centre lies inside a polygon (even-odd rule; vertices in the map frame,
 /// in either winding order, the last edge closing back to the first vertex).
 #[derive(Debug, Clone)]
