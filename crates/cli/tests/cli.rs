@@ -13,6 +13,20 @@ fn trav(args: &[&str]) -> std::process::Output {
         .expect("run trav")
 }
 
+/// `seconds` of a built-in scenario recorded into the bag folder `bag` (the test fails
+/// unless the recording succeeds).
+fn record(scenario: &str, seconds: &str, bag: &std::path::Path) {
+    trav_ok(&[
+        "sim",
+        "--scenario",
+        scenario,
+        "--duration",
+        seconds,
+        "--out",
+        bag.to_str().unwrap(),
+    ]);
+}
+
 /// Runs trav and fails the test, with its stderr, unless it succeeds.
 fn trav_ok(args: &[&str]) -> std::process::Output {
     let out = trav(args);
@@ -468,15 +482,7 @@ fn run_turns_a_recording_into_maps_and_experience() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let bag = dir.join("bag");
-    trav_ok(&[
-        "sim",
-        "--scenario",
-        "campus-grass",
-        "--duration",
-        "8",
-        "--out",
-        bag.to_str().unwrap(),
-    ]);
+    record("campus-grass", "8", &bag);
     let out = dir.join("out");
     let run = trav_ok(&[
         "run",
@@ -650,15 +656,7 @@ fn run_turns_a_recording_into_maps_and_experience() {
     );
     // Maps of another drive are refused, not scored as if every answer were wrong.
     let other = dir.join("other-bag");
-    trav_ok(&[
-        "sim",
-        "--scenario",
-        "park",
-        "--duration",
-        "3",
-        "--out",
-        other.to_str().unwrap(),
-    ]);
+    record("park", "3", &other);
     let e = trav(&[
         "eval",
         other.to_str().unwrap(),
@@ -1056,15 +1054,7 @@ fn an_interrupted_run_ends_at_once_and_keeps_what_it_learned() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let bag = dir.join("bag");
-    trav_ok(&[
-        "sim",
-        "--scenario",
-        "park",
-        "--duration",
-        "20",
-        "--out",
-        bag.to_str().unwrap(),
-    ]);
+    record("park", "20", &bag);
     let out = dir.join("out");
     let mut child = Command::new(env!("CARGO_BIN_EXE_trav"))
         .args(["run", bag.to_str().unwrap(), "--out", out.to_str().unwrap()])

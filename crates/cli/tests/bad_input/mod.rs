@@ -28,16 +28,7 @@ fn text(out: &Output) -> String {
 /// A short simulated recording (every topic `trav run` reads), recorded once per test.
 fn recording(dir: &Path, seconds: &str) -> PathBuf {
     let bag = dir.join("bag");
-    let out = trav(&[
-        "sim",
-        "--scenario",
-        "campus-grass",
-        "--duration",
-        seconds,
-        "--out",
-        bag.to_str().unwrap(),
-    ]);
-    assert!(out.status.success(), "{}", text(&out));
+    super::record("campus-grass", seconds, &bag);
     bag
 }
 
@@ -255,24 +246,32 @@ fn damaged_bags_are_read_past_and_said() {
 /// Each way a message can be malformed, applied to some messages of its topic.
 type Edit = Box<dyn Fn(&BagMessage, usize) -> Option<Vec<u8>>>;
 
-fn tf_edit(f: fn(&mut trav_rosbag::msg::TransformStamped)) -> Edit {
+/// Message `k` of the topics `wanted` selects, for `k % every == at`, decoded as `M`,
+/// edited by `f` and encoded again.
+fn edit<M: RosMessage + 'static>(
+    wanted: fn(&BagMessage) -> bool,
+    (every, at): (usize, usize),
+    f: impl Fn(&mut M) + 'static,
+) -> Edit {
     Box::new(move |m, k| {
-        (m.topic == "/tf" && k % 3 == 1).then(|| {
-            let mut tf = TfMessage::decode(&m.data).unwrap();
-            tf.transforms.iter_mut().for_each(f);
-            tf.encode()
+        (wanted(m) && k % every == at).then(|| {
+            let mut msg = M::decode(&m.data).unwrap();
+            f(&mut msg);
+            msg.encode()
         })
     })
 }
 
+fn tf_edit(f: fn(&mut trav_rosbag::msg::TransformStamped)) -> Edit {
+    edit::<TfMessage>(
+        |m| m.topic == "/tf",
+        (3, 1),
+        move |tf| tf.transforms.iter_mut().for_each(f),
+    )
+}
+
 fn cloud_edit(f: fn(&mut PointCloud2)) -> Edit {
-    Box::new(move |m, k| {
-        (m.type_name.ends_with("PointCloud2") && k % 4 == 2).then(|| {
-            let mut c = PointCloud2::decode(&m.data).unwrap();
-            f(&mut c);
-            c.encode()
-        })
-    })
+    edit(|m| m.type_name.ends_with("PointCloud2"), (4, 2), f)
 }
 
 fn field_mut<'a>(c: &'a mut PointCloud2, name: &str) -> &'a mut trav_rosbag::msg::PointField {
@@ -280,33 +279,9 @@ fn field_mut<'a>(c: &'a mut PointCloud2, name: &str) -> &'a mut trav_rosbag::msg
 }
 
 fn malformed_messages() -> Vec<(&'static str, Edit)> {
-    let odom = |f: fn(&mut Odometry)| -> Edit {
-        Box::new(move |m, k| {
-            (m.topic == "/odom" && k % 3 == 1).then(|| {
-                let mut o = Odometry::decode(&m.data).unwrap();
-                f(&mut o);
-                o.encode()
-            })
-        })
-    };
-    let info = |f: fn(&mut CameraInfo)| -> Edit {
-        Box::new(move |m, k| {
-            (m.topic.ends_with("camera_info") && k % 3 == 1).then(|| {
-                let mut c = CameraInfo::decode(&m.data).unwrap();
-                f(&mut c);
-                c.encode()
-            })
-        })
-    };
-    let image = |f: fn(&mut Image)| -> Edit {
-        Box::new(move |m, k| {
-            (m.topic.ends_with("image_raw") && k % 3 == 1).then(|| {
-                let mut i = Image::decode(&m.data).unwrap();
-                f(&mut i);
-                i.encode()
-            })
-        })
-    };
+    let odom = |f: fn(&mut Odometry)| edit(|m| m.topic == "/odom", (3, 1), f);
+    let info = |f: fn(&mut CameraInfo)| edit(|m| m.topic.ends_with("camera_info"), (3, 1), f);
+    let image = |f: fn(&mut Image)| edit(|m| m.topic.ends_with("image_raw"), (3, 1), f);
     let garbage = |topic: &'static str| -> Edit {
         Box::new(move |m, k| {
             (m.topic == topic && k % 3 == 1).then(|| vec![0, 1, 0, 0, 0xFF, 0xFF, 0xFF, 0x7F, 1])
