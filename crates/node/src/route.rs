@@ -138,7 +138,7 @@ impl Routes {
                 return Ok(false);
             };
             let frame = Frame::Teleop {
-                stamp_ns: m.time_ns.unwrap_or(self.last_stamp.get()),
+                stamp_ns: self.now(&m),
                 on: flag.data,
             };
             Ok(pipeline.push(frame)?.is_some())
