@@ -376,37 +376,41 @@ pub fn mapping(repeats: usize) -> Result<Vec<BenchResult>> {
     Ok(results)
 }
 
+/// The benchmark's map: three grounds in diagonal bands with a fine wobble, painted
+/// whole or only its newest column (after a shift by one cell, `offset` columns in).
+fn paint(map: &mut GridMap, offset: i64, only_new_column: bool) -> Result<()> {
+    use trav_mapping::elevation::{BLUE, ELEVATION, GREEN, RED};
+    let size = map.size();
+    let mut l = map.layers_data_mut(&[RED, GREEN, BLUE, ELEVATION])?;
+    for iy in 0..size.ny {
+        let cols = if only_new_column {
+            size.nx - 1..size.nx
+        } else {
+            0..size.nx
+        };
+        for ix in cols {
+            let (gx, gy) = (ix as i64 + offset, iy as i64);
+            let t = ((gx / 37 + gy / 23) % 3) as f32;
+            let wobble = ((gx * 13 + gy * 7) % 11) as f32 / 11.0;
+            let c = iy * size.nx + ix;
+            l[0][c] = 0.2 + 0.2 * t + 0.05 * wobble;
+            l[1][c] = 0.5 - 0.1 * t + 0.04 * wobble;
+            l[2][c] = 0.2 + 0.05 * t;
+            l[3][c] = 0.03 * wobble + 0.2 * t;
+        }
+    }
+    Ok(())
+}
+
 /// Algorithm 1 on a 500 × 500 map (n = 16, s = 2: 58 081 windows) against a model of
 /// a few hundred subclusters: a full update (fresh caches), and an incremental update
 /// after what one scan does while driving (the map follows the robot by one cell, a
 /// new column of cells appears, a 2 m disc around the robot changes).
 pub fn traversability(repeats: usize) -> Result<Vec<BenchResult>> {
     use trav_encoder::{Encoder, HandcraftedEncoder, QuantisedVae, VaeEncoder};
-    use trav_mapping::elevation::{new_map, BLUE, ELEVATION, GREEN, RED};
+    use trav_mapping::elevation::{new_map, ELEVATION};
     use trav_traversability::{LayerConfig, Learner, TraversabilityLayer};
     let cells = 500usize;
-    let paint = |map: &mut GridMap, offset: i64, only_new_column: bool| -> Result<()> {
-        let size = map.size();
-        let mut l = map.layers_data_mut(&[RED, GREEN, BLUE, ELEVATION])?;
-        for iy in 0..size.ny {
-            let cols = if only_new_column {
-                size.nx - 1..size.nx
-            } else {
-                0..size.nx
-            };
-            for ix in cols {
-                let (gx, gy) = (ix as i64 + offset, iy as i64);
-                let t = ((gx / 37 + gy / 23) % 3) as f32;
-                let wobble = ((gx * 13 + gy * 7) % 11) as f32 / 11.0;
-                let c = iy * size.nx + ix;
-                l[0][c] = 0.2 + 0.2 * t + 0.05 * wobble;
-                l[1][c] = 0.5 - 0.1 * t + 0.04 * wobble;
-                l[2][c] = 0.2 + 0.05 * t;
-                l[3][c] = 0.03 * wobble + 0.2 * t;
-            }
-        }
-        Ok(())
-    };
     let geometry = GridGeometry::new(0.1, Size::new(cells, cells), [0.0, 0.0])?;
     let mut base = new_map(geometry, "map");
     paint(&mut base, 0, false)?;

@@ -8,7 +8,6 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use indicatif::ProgressBar;
 use plotters::style::RGBColor;
 use serde::Serialize;
 use trav_eval::report::{
@@ -24,15 +23,15 @@ use trav_rosbag::mcap_bag::BagReader;
 use trav_sim::{record, scenario, RecordOptions, WorldSpec, SCENARIOS};
 use trav_traversability::{apply_veto, geometric_verdict, TRAVERSABILITY};
 
-use crate::config::{EncoderKind, TravConfig};
 use crate::eval::{error_reach, observed, truth_options, GEOMETRIC};
 use crate::figures::scenario_figure;
 use crate::plot::{line_plot, Series};
-use crate::replay::{build_pipeline, replay, resolve_topics};
 use crate::seeds::{
     adaptation_summary_table, summarise, summarise_adaptation, summary_table, AdaptationSummary,
     CheckpointSummary,
 };
+use trav_runtime::config::{EncoderKind, TravConfig};
+use trav_runtime::{build_pipeline, replay, resolve_topics, ReplayHooks};
 
 #[derive(clap::Args)]
 pub struct Options {
@@ -332,11 +331,15 @@ fn run_method(
         }
         Ok(())
     };
+    let hooks = ReplayHooks {
+        stop: &crate::interrupt::requested,
+        ..ReplayHooks::default()
+    };
     let end = replay(
         &reader,
         &inputs,
         &mut pipeline,
-        &ProgressBar::hidden(),
+        &hooks,
         &mut |pipeline, t| {
             if evaluator.due(method, t) {
                 score(pipeline.map(), t, evaluator)?;
@@ -540,33 +543,14 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
         .context("the default method's map")?
         .1;
 
-    // Figure and curves.
-    let geo = geometric_verdict(default_map, &default_config.geometric)?;
-    let cover = observed(default_map)?;
-    let mut vetoed = default_map.layer(TRAVERSABILITY)?.data().to_vec();
-    apply_veto(&mut vetoed, &geo);
-    let mut verdicts: Vec<(&str, &[f32])> = vec![(GEOMETRIC, &geo)];
-    for (method, map) in &maps {
-        verdicts.push((method, map.layer(TRAVERSABILITY)?.data()));
-    }
-    let mut named: Vec<(String, &[f32])> =
-        verdicts.iter().map(|&(n, v)| (n.to_string(), v)).collect();
-    named.push((veto_name(default), &vetoed));
-    let error_places = errors_by_place(
-        results[0].last.as_ref().map(|s| s.stamp_ns),
-        &truth,
+    let error_places = figure_and_error_places(
+        &dir,
         &default_config,
         default_map,
-        &named,
-        cover,
-    )?;
-    scenario_figure(
-        &dir.join("maps.png"),
-        default_map,
         &truth,
-        cover,
-        &verdicts,
-        tau,
+        &maps,
+        &results,
+        veto_name(default),
     )?;
     f05_plot(&dir.join("f05.png"), &name, &results)?;
 
@@ -610,6 +594,48 @@ fn run_scenario(sim: Simulated, o: &Options) -> Result<ScenarioResult> {
             recording,
         },
     })
+}
+
+/// The scenario's figure (`maps.png`), and where each method's errors lie in the last
+/// scored map (the default method's map carries the geometric verdict and the veto).
+fn figure_and_error_places(
+    dir: &Path,
+    default_config: &TravConfig,
+    default_map: &GridMap,
+    truth: &GroundTruth,
+    maps: &[(&str, GridMap)],
+    results: &[MethodResult],
+    veto: String,
+) -> Result<Vec<(String, ErrorPlaces)>> {
+    let tau = default_config.traversability.tau;
+    let geo = geometric_verdict(default_map, &default_config.geometric)?;
+    let cover = observed(default_map)?;
+    let mut vetoed = default_map.layer(TRAVERSABILITY)?.data().to_vec();
+    apply_veto(&mut vetoed, &geo);
+    let mut verdicts: Vec<(&str, &[f32])> = vec![(GEOMETRIC, &geo)];
+    for (method, map) in maps {
+        verdicts.push((method, map.layer(TRAVERSABILITY)?.data()));
+    }
+    let mut named: Vec<(String, &[f32])> =
+        verdicts.iter().map(|&(n, v)| (n.to_string(), v)).collect();
+    named.push((veto, &vetoed));
+    let error_places = errors_by_place(
+        results[0].last.as_ref().map(|s| s.stamp_ns),
+        truth,
+        default_config,
+        default_map,
+        &named,
+        cover,
+    )?;
+    scenario_figure(
+        &dir.join("maps.png"),
+        default_map,
+        truth,
+        cover,
+        &verdicts,
+        tau,
+    )?;
+    Ok(error_places)
 }
 
 /// Where each method's errors lie in the last scored map (at `stamp`), on the cells

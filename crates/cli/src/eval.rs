@@ -18,8 +18,8 @@ use trav_rosbag::mcap_bag::{BagReader, ReadOrder};
 use trav_rosbag::msg::GridMapMsg;
 use trav_traversability::{geometric_verdict, LearningGate, TRAVERSABILITY};
 
-use crate::config::TravConfig;
 use crate::run::TOPIC_GRID_MAP;
+use trav_runtime::config::TravConfig;
 
 #[derive(clap::Args)]
 pub struct Options {

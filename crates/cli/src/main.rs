@@ -3,14 +3,12 @@
 
 mod bag_info;
 mod bench;
-mod config;
 mod demo;
 mod eval;
 mod figures;
 mod interrupt;
 mod node;
 mod plot;
-mod replay;
 mod run;
 mod seeds;
 mod sim;
@@ -22,7 +20,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-use config::TravConfig;
+use trav_runtime::TravConfig;
 
 #[derive(Parser)]
 #[command(name = "trav", version, about = "Experience-based traversability for outdoor robots", long_about = None)]

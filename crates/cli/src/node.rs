@@ -8,8 +8,8 @@ use anyhow::{bail, Context, Result};
 use trav_node::player::{play, PlayOptions};
 use trav_rosbag::mcap_bag::BagReader;
 
-use crate::config::TravConfig;
-use crate::replay::{build_pipeline, fill_open_inputs, Inputs};
+use trav_runtime::config::TravConfig;
+use trav_runtime::{build_pipeline, fill_open_inputs, Inputs};
 
 #[derive(clap::Args)]
 pub struct Options {

@@ -13,8 +13,8 @@ use trav_rosbag::msg::{GridMapMsg, OccupancyGrid};
 use trav_traversability::nav2::{cost_grid, decision_grid};
 use trav_traversability::TRAVERSABILITY;
 
-use crate::config::TravConfig;
-use crate::replay::{build_pipeline, replay, resolve_topics};
+use trav_runtime::config::TravConfig;
+use trav_runtime::{build_pipeline, replay, resolve_topics, ReplayHooks};
 
 #[derive(clap::Args)]
 pub struct Options {
@@ -257,19 +257,26 @@ fn progress_bar(o: &Options) -> ProgressBar {
 /// GridMap period. Returns how the replay ended and the writer (or its error).
 fn replay_into(
     reader: &BagReader,
-    inputs: &crate::replay::Inputs,
+    inputs: &trav_runtime::Inputs,
     pipeline: &mut trav_traversability::Pipeline,
     bar: &ProgressBar,
     writer: BagWriter,
     tau: f32,
     period_ns: u64,
-) -> Result<(crate::replay::ReplayEnd, Result<BagWriter>)> {
+) -> Result<(trav_runtime::ReplayEnd, Result<BagWriter>)> {
     let mut last_grid_map: Option<u64> = None;
     let mut last_update: Option<u64> = None;
     std::thread::scope(|scope| -> Result<_> {
         let (out, messages) = std::sync::mpsc::sync_channel(WRITE_AHEAD);
         let writing = scope.spawn(move || write_outputs(writer, messages));
-        let end = replay(reader, inputs, pipeline, bar, &mut |pipeline, t| {
+        let progress = |permille| bar.set_position(permille);
+        let warn = |line: &str| bar.suspend(|| eprintln!("warning: {line}"));
+        let hooks = ReplayHooks {
+            progress: &progress,
+            warn: &warn,
+            stop: &crate::interrupt::requested,
+        };
+        let end = replay(reader, inputs, pipeline, &hooks, &mut |pipeline, t| {
             last_update = Some(t);
             publish(&out, pipeline.map(), t, tau, &mut last_grid_map, period_ns)
         });

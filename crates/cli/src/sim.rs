@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use trav_sim::{record, scenario, worlds_dir, RecordOptions, WorldSpec, SCENARIOS};
 
-use crate::config::LimitsConfig;
+use trav_runtime::config::LimitsConfig;
 
 #[derive(clap::Args)]
 pub struct Options {

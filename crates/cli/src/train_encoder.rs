@@ -8,8 +8,8 @@ use plotters::style::RGBColor;
 use trav_encoder::train::{TextureSet, TrainConfig, Trainer};
 use trav_encoder::VaeArch;
 
-use crate::config::LimitsConfig;
 use crate::plot::{line_plot, Series};
+use trav_runtime::config::LimitsConfig;
 
 /// The command line of `trav train-encoder`.
 #[derive(clap::Args)]

@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 
 use rustdds::DomainParticipant;
 
-use crate::names::{ros_topic, ros_type};
+use trav_runtime::names::{ros_topic, ros_type};
 
 /// ROS topics and types seen on `participant`'s domain within `wait`: returns early,
 /// once a PointCloud2 topic is known and nothing new has appeared for a second.

@@ -27,14 +27,14 @@ use trav_rosbag::msg::{
 use trav_traversability::nav2::{cost_grid, decision_grid};
 use trav_traversability::Pipeline;
 
-use crate::config::{NodeConfig, SensorQueue};
 use crate::grid_map_sender::GridMapSender;
 use crate::inbox::{Bounds, Inbox, Incoming, Keep};
 use crate::latency::{Latency, LatencySummary};
-use crate::names::{dds_topic, dds_type};
 use crate::qos;
 use crate::raw::{RawCdr, RawCdrAdapter};
-use crate::route::{Message, RouteError, Routes};
+use trav_runtime::names::{dds_topic, dds_type};
+use trav_runtime::route::{Message, RouteError, Routes};
+use trav_runtime::{NodeConfig, SensorQueue};
 
 type Reader = DataReader<RawCdr, RawCdrAdapter>;
 type Writer = DataWriter<RawCdr, RawCdrAdapter>;

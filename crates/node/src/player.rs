@@ -19,9 +19,9 @@ use trav_rosbag::msg::{
 };
 use trav_rosbag::{BagError, CdrError};
 
-use crate::names::{dds_topic, dds_type};
 use crate::qos;
 use crate::raw::{RawCdr, RawCdrAdapter};
+use trav_runtime::names::{dds_topic, dds_type};
 
 #[derive(Debug, Clone)]
 pub struct PlayOptions {
@@ -193,13 +193,7 @@ pub fn play(
             let due = start + Duration::from_secs_f64((t - t0) as f64 * 1e-9 / options.rate);
             let now = Instant::now();
             if due > now {
-                // In slices: SIGINT or SIGTERM must end even a very slow replay at once.
-                while Instant::now() < due && !stop.load(Ordering::Relaxed) {
-                    std::thread::sleep(
-                        due.saturating_duration_since(Instant::now()).min(STOP_POLL),
-                    );
-                }
-                if stop.load(Ordering::Relaxed) {
+                if !sleep_until(due, stop) {
                     return Ok(ControlFlow::Break(()));
                 }
             } else {
@@ -248,6 +242,15 @@ pub fn play(
     summary.recording_seconds = first_log.map_or(0.0, |f| (last_log - f) as f64 * 1e-9);
     summary.seconds = started.elapsed().as_secs_f64();
     Ok(summary)
+}
+
+/// Sleeps until `due`, in slices so that SIGINT or SIGTERM ends even a very slow replay
+/// at once; false when `stop` was set.
+fn sleep_until(due: Instant, stop: &AtomicBool) -> bool {
+    while Instant::now() < due && !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(due.saturating_duration_since(Instant::now()).min(STOP_POLL));
+    }
+    !stop.load(Ordering::Relaxed)
 }
 
 /// Waits until discovery has settled — every writer has a matched subscriber, or the

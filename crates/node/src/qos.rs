@@ -2,20 +2,7 @@
 
 use rustdds::policy::{Durability, History, Reliability, ResourceLimits};
 use rustdds::{QosPolicies, QosPolicyBuilder};
-use serde::{Deserialize, Serialize};
-
-/// How the node's sensor subscriptions ask for data.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum InputReliability {
-    /// ROS 2's sensor-data profile: best effort. Matches every
-    /// publisher; a lost fragment loses the message, as a late one would be useless.
-    #[default]
-    BestEffort,
-    /// Reliable: only reliable publishers match (`ros2 bag play`'s
-    /// default); nothing is lost on the wire.
-    Reliable,
-}
+use trav_runtime::InputReliability;
 
 fn reliable() -> Reliability {
     Reliability::Reliable {

@@ -395,6 +395,22 @@ fn start_bag(
     Ok(bag)
 }
 
+/// The world's drive and how long to record it, checked with the options.
+fn drive_of(spec: &WorldSpec, options: &RecordOptions) -> Result<(Trajectory, f64), String> {
+    let Some(drive) = &spec.trajectory else {
+        return Err("no [trajectory]: a recording needs waypoints to drive".into());
+    };
+    let trajectory = Trajectory::new(drive)?;
+    let duration = options.duration.unwrap_or_else(|| trajectory.duration());
+    if !(0.0..=24.0 * 3600.0).contains(&duration) {
+        return Err(format!("duration {duration} s: must be within 0 s to 24 h"));
+    }
+    if !(options.ground_truth_resolution >= 0.01 && options.surface_resolution >= 0.005) {
+        return Err("resolutions: ground truth ≥ 0.01 m, surface ≥ 0.005 m".into());
+    }
+    Ok((trajectory, duration))
+}
+
 /// Records `spec`'s drive into a new bag folder `out`; `progress(t, duration)` is
 /// called after each sensor frame.
 pub fn record(
@@ -408,23 +424,7 @@ pub fn record(
         message,
     };
     let setup = Instant::now();
-    let Some(drive) = &spec.trajectory else {
-        return Err(invalid(
-            "no [trajectory]: a recording needs waypoints to drive".into(),
-        ));
-    };
-    let trajectory = Trajectory::new(drive).map_err(&invalid)?;
-    let duration = options.duration.unwrap_or_else(|| trajectory.duration());
-    if !(0.0..=24.0 * 3600.0).contains(&duration) {
-        return Err(invalid(format!(
-            "duration {duration} s: must be within 0 s to 24 h"
-        )));
-    }
-    if !(options.ground_truth_resolution >= 0.01 && options.surface_resolution >= 0.005) {
-        return Err(invalid(
-            "resolutions: ground truth ≥ 0.01 m, surface ≥ 0.005 m".into(),
-        ));
-    }
+    let (trajectory, duration) = drive_of(spec, options).map_err(&invalid)?;
     let lidar: LidarSpec = spec.sensors.lidar.resolve().map_err(&invalid)?;
     let camera = &spec.sensors.camera;
     let scene = Scene::build(spec)?;

@@ -1,22 +1,19 @@
-//! A recording through a [`Pipeline`]: the topics it reads (as configured, or found by
-//! type), the pipeline built from the configuration, and the message loop that
-//! decodes each message into frames. `trav run` writes maps from it, `trav demo` scores
-//! them as they come.
+//! A [`Pipeline`] from the configuration: the encoder it names, the experience it
+//! starts from, and the topics it reads — as configured, or found by type among those
+//! a bag or the network offers.
 
-use std::ops::ControlFlow;
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
-use indicatif::ProgressBar;
 use trav_birch::Birch;
 use trav_encoder::{Encoder, HandcraftedEncoder, QuantisedVae, VaeEncoder, VaeWeights};
 use trav_mapping::CameraConfig;
-use trav_node::{CameraTopics, Message, Routes};
-use trav_rosbag::mcap_bag::{BagMessage, BagReader};
+use trav_rosbag::mcap_bag::BagReader;
 use trav_rosbag::msg::{Image, RosMessage};
 use trav_traversability::{LearningGate, Pipeline, PipelineConfig};
 
 use crate::config::{Precision, TravConfig};
+use crate::route::{CameraTopics, Routes};
 
 /// The sibling `camera_info` topic of an image topic (`/ns/image_raw` → `/ns/camera_info`).
 pub fn info_topic(image: &str) -> String {
@@ -126,17 +123,20 @@ pub fn resolve_topics(bag: &Path, reader: &BagReader, config: &mut TravConfig) -
         .map(|t| (t.name.clone(), t.type_name.clone()))
         .collect();
     fill_open_inputs(config, &pairs);
+    let listing = || {
+        topics
+            .iter()
+            .map(|t| format!("{} [{}]", t.name, t.type_name))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     let clouds = config.topics.clouds.clone();
     for c in &clouds {
         if !has(c, "sensor_msgs/msg/PointCloud2") {
             bail!(
                 "{}: {damage}no PointCloud2 topic `{c}` (the bag has: {})",
                 bag.display(),
-                topics
-                    .iter()
-                    .map(|t| format!("{} [{}]", t.name, t.type_name))
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                listing()
             );
         }
     }
@@ -146,49 +146,10 @@ pub fn resolve_topics(bag: &Path, reader: &BagReader, config: &mut TravConfig) -
             bag.display()
         );
     }
-    // A configured camera the bag lacks would leave every cell colourless: nothing
-    // could be judged, and the run would end "successfully" with an empty layer.
-    for camera in &config.fusion.cameras {
-        let image = has(&camera.name, "sensor_msgs/msg/Image")
-            || has(&camera.name, "sensor_msgs/msg/CompressedImage");
-        let info = info_topic(&camera.name);
-        let missing = match (image, has(&info, "sensor_msgs/msg/CameraInfo")) {
-            (true, true) => continue,
-            (false, _) => format!(
-                "no sensor_msgs/Image or CompressedImage topic `{}`",
-                camera.name
-            ),
-            (true, false) => format!("no sensor_msgs/CameraInfo topic `{info}`"),
-        };
-        bail!(
-            "{}: [fusion] cameras names `{}`, but the bag has {missing} (the bag has: {})",
-            bag.display(),
-            camera.name,
-            topics
-                .iter()
-                .map(|t| format!("{} [{}]", t.name, t.type_name))
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
+    if let Err(e) = check_cameras(config, &has) {
+        bail!("{}: {e} (the bag has: {})", bag.display(), listing());
     }
-    if config.topics.learning == LearningGate::Teleop
-        && !has(&config.topics.teleop, "std_msgs/msg/Bool")
-    {
-        bail!(
-            "{}: learning follows `{}`, but the bag has no std_msgs/Bool topic of that name",
-            bag.display(),
-            config.topics.teleop
-        );
-    }
-    if config.topics.learning == LearningGate::Joy
-        && !has(&config.topics.joy, "sensor_msgs/msg/Joy")
-    {
-        bail!(
-            "{}: learning follows the dead-man button of `{}`, but the bag has no sensor_msgs/Joy topic of that name",
-            bag.display(),
-            config.topics.joy
-        );
-    }
+    check_learning_topics(config, &has).map_err(|e| anyhow::anyhow!("{}: {e}", bag.display()))?;
     let mut routes = Routes::for_learning(
         config.topics.learning,
         &config.topics.teleop,
@@ -211,6 +172,50 @@ pub fn resolve_topics(bag: &Path, reader: &BagReader, config: &mut TravConfig) -
         image_types: pairs,
         messages: topics.iter().map(|t| t.message_count).sum(),
     })
+}
+
+/// A configured camera the bag lacks would leave every cell colourless: nothing could
+/// be judged, and the run would end "successfully" with an empty layer.
+fn check_cameras(config: &TravConfig, has: &dyn Fn(&str, &str) -> bool) -> Result<(), String> {
+    for camera in &config.fusion.cameras {
+        let image = has(&camera.name, "sensor_msgs/msg/Image")
+            || has(&camera.name, "sensor_msgs/msg/CompressedImage");
+        let info = info_topic(&camera.name);
+        let missing = match (image, has(&info, "sensor_msgs/msg/CameraInfo")) {
+            (true, true) => continue,
+            (false, _) => format!(
+                "no sensor_msgs/Image or CompressedImage topic `{}`",
+                camera.name
+            ),
+            (true, false) => format!("no sensor_msgs/CameraInfo topic `{info}`"),
+        };
+        return Err(format!(
+            "[fusion] cameras names `{}`, but the bag has {missing}",
+            camera.name
+        ));
+    }
+    Ok(())
+}
+
+/// The topic learning follows, when it follows one.
+fn check_learning_topics(
+    config: &TravConfig,
+    has: &dyn Fn(&str, &str) -> bool,
+) -> Result<(), String> {
+    let t = &config.topics;
+    if t.learning == LearningGate::Teleop && !has(&t.teleop, "std_msgs/msg/Bool") {
+        return Err(format!(
+            "learning follows `{}`, but the bag has no std_msgs/Bool topic of that name",
+            t.teleop
+        ));
+    }
+    if t.learning == LearningGate::Joy && !has(&t.joy, "sensor_msgs/msg/Joy") {
+        return Err(format!(
+            "learning follows the dead-man button of `{}`, but the bag has no sensor_msgs/Joy topic of that name",
+            t.joy
+        ));
+    }
+    Ok(())
 }
 
 /// The pipeline of `config`, starting from a saved experience or an empty model;
@@ -256,111 +261,4 @@ pub fn build_pipeline(
         })
         .collect();
     Ok(pipeline)
-}
-
-/// How a replay ended.
-pub struct ReplayEnd {
-    /// Log time of the first and last message.
-    pub span: Option<(u64, u64)>,
-    /// Why it stopped early, if it did: what was learned is still in the pipeline.
-    pub failure: Option<anyhow::Error>,
-    /// What the bag reader found wrong with the recording (a damaged chunk, a file cut
-    /// short): the messages after it may be missing, so the maps may be incomplete.
-    pub bag_warnings: Vec<String>,
-}
-
-/// Plays the bag through `pipeline`, calling `on_update(pipeline, log_time)` after every
-/// message that led to a layer update, and once more if the end of the recording
-/// (clouds still waiting for images, the last clouds) did.
-/// Messages read ahead of processing (a cloud or an image is ≈ 1 MB).
-const READ_AHEAD: usize = 16;
-
-pub fn replay(
-    reader: &BagReader,
-    inputs: &Inputs,
-    pipeline: &mut Pipeline,
-    bar: &ProgressBar,
-    on_update: &mut dyn FnMut(&Pipeline, u64) -> Result<()>,
-) -> Result<ReplayEnd> {
-    let mut seen = 0u64;
-    let mut span: Option<(u64, u64)> = None;
-    let mut failure: Option<anyhow::Error> = None;
-    // A thread of its own reads and decompresses the bag a few messages ahead, while
-    // this one fuses and updates: the same messages in the same order, on both cores.
-    let (tx, rx) = std::sync::mpsc::sync_channel::<BagMessage>(READ_AHEAD);
-    let read = std::thread::scope(|scope| {
-        let reading = scope.spawn(move || {
-            reader.try_for_each::<trav_rosbag::BagError>(None, None, |m| {
-                // A closed channel: processing stopped (an error); stop reading too.
-                Ok(match tx.send(m) {
-                    Ok(()) => ControlFlow::Continue(()),
-                    Err(_) => ControlFlow::Break(()),
-                })
-            })
-        });
-        for m in rx.iter() {
-            if crate::interrupt::requested() {
-                failure = Some(anyhow::anyhow!(
-                    "interrupted (SIGINT or SIGTERM) at {} ns",
-                    m.log_time_ns
-                ));
-                break;
-            }
-            seen += 1;
-            if seen.is_multiple_of(64) {
-                bar.set_position(seen * 1000 / inputs.messages.max(1));
-            }
-            span = Some(span.map_or((m.log_time_ns, m.log_time_ns), |(a, _)| (a, m.log_time_ns)));
-            let step = (|| -> Result<()> {
-                let updated = inputs.routes.push(
-                    Message {
-                        topic: &m.topic,
-                        type_name: &m.type_name,
-                        bytes: &m.data,
-                        time_ns: Some(m.log_time_ns),
-                    },
-                    pipeline,
-                )?;
-                if updated {
-                    on_update(pipeline, m.log_time_ns)?;
-                }
-                for line in pipeline.diagnostics_mut().drain_messages() {
-                    bar.suspend(|| eprintln!("warning: {line}"));
-                }
-                Ok(())
-            })();
-            if let Err(e) = step {
-                // Keep what was learned: stop reading and let the caller save it.
-                failure = Some(e.context(format!("at {} on {}", m.log_time_ns, m.topic)));
-                break;
-            }
-        }
-        drop(rx);
-        reading.join()
-    });
-    let bag_warnings = match read {
-        Ok(result) => result?.warnings,
-        Err(_) => bail!("the bag reader thread panicked"),
-    };
-    for w in &bag_warnings {
-        bar.suspend(|| eprintln!("warning: the recording is damaged: {w}"));
-    }
-    if failure.is_none() {
-        // The recording has ended: clouds still waiting for images are fused, and the
-        // layer catches up with the last clouds.
-        match pipeline.finish() {
-            Ok(Some(_)) => {
-                if let Err(e) = on_update(pipeline, span.map_or(0, |s| s.1)) {
-                    failure = Some(e.context("at the end of the recording"));
-                }
-            }
-            Ok(None) => {}
-            Err(e) => failure = Some(anyhow::Error::from(e).context("at the end of the recording")),
-        }
-    }
-    Ok(ReplayEnd {
-        span,
-        failure,
-        bag_warnings,
-    })
 }

@@ -5,12 +5,13 @@ use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
+
+use crate::node_config::NodeConfig;
 use trav_mapping::{FootprintConfig, FusionConfig, MapSpec};
-use trav_node::NodeConfig;
 use trav_traversability::{check_learning_spans, GeometricLimits, LayerConfig, LearningGate};
 
-/// Everything `trav` can be configured with. Sections are added by the issues that
-/// build their parts.
+/// Everything `trav` can be configured with: one section per part of the pipeline, and
+/// the node's, the evaluation's and the limits'.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct TravConfig {

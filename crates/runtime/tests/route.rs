@@ -3,8 +3,8 @@
 
 use trav_birch::{Birch, BirchParams};
 use trav_encoder::{Encoder, HandcraftedEncoder};
-use trav_node::{Message, Routes};
 use trav_rosbag::msg::{RosMessage, StringMsg};
+use trav_runtime::route::{Message, Routes};
 use trav_traversability::{LearningGate, Pipeline, PipelineConfig};
 
 fn pipeline() -> Pipeline {

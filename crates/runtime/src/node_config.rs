@@ -4,7 +4,19 @@
 use serde::{Deserialize, Serialize};
 
 use crate::names::dds_topic;
-use crate::qos::InputReliability;
+
+/// How the node's sensor subscriptions ask for data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum InputReliability {
+    /// ROS 2's sensor-data profile: best effort. Matches every
+    /// publisher; a lost fragment loses the message, as a late one would be useless.
+    #[default]
+    BestEffort,
+    /// Reliable: only reliable publishers match (`ros2 bag play`'s
+    /// default); nothing is lost on the wire.
+    Reliable,
+}
 
 /// What waits when clouds and images come faster than they are processed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
