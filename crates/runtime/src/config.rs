@@ -472,6 +472,11 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "learn_symmetries",
         "the learner also inserts each window's rotations and mirror images",
     ),
+    (
+        "traversability",
+        "learn_sparse_views",
+        "the learner also inserts this many views of each window thinned to LiDAR-ring bands and filled, as the ground looks a few metres away",
+    ),
 
     (
         "traversability",

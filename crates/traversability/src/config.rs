@@ -50,6 +50,11 @@ pub struct LayerConfig {
     /// (the square's eight symmetries): ground is the same ground whatever the
     /// heading it was driven at.
     pub learn_symmetries: bool,
+    /// The learner also inserts this many sparse views of each window: the same ground
+    /// thinned to bands as a LiDAR's rings leave it a few metres away, then filled by
+    /// the layer's rule ([`crate::sparse_views`]), so that the driven ground is
+    /// recognised where the map is sparse too (0: the windows alone).
+    pub learn_sparse_views: usize,
     /// τ: cells scoring at least this are traversable in the binary map.
     pub tau: f32,
 }
@@ -65,6 +70,7 @@ impl Default for LayerConfig {
             fill_reach: 16,
             min_observed: 0.1,
             learn_symmetries: false,
+            learn_sparse_views: 4,
             tau: 0.5,
         }
     }
@@ -116,6 +122,12 @@ impl LayerConfig {
             return Err(format!(
                 "[traversability] min_observed must be in [0, 1], got {}",
                 self.min_observed
+            ));
+        }
+        if self.learn_sparse_views > 64 {
+            return Err(format!(
+                "[traversability] learn_sparse_views must be at most 64, got {}",
+                self.learn_sparse_views
             ));
         }
         if !(0.0..=1.0).contains(&self.tau) {

@@ -7,6 +7,7 @@ use trav_gridmap::{GridMap, Region};
 use crate::config::LayerConfig;
 use crate::layer::LayerError;
 use crate::patches::InputLayers;
+use crate::sparse_views::SparseViews;
 
 /// What a learning step did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
@@ -16,6 +17,9 @@ pub struct LearnStats {
     pub inserted: usize,
     /// Windows with too many unknown cells, or not 16 × 16 inside the map.
     pub skipped: usize,
+    /// Sparse views of the inserted windows inserted beside them
+    /// ([`LayerConfig::learn_sparse_views`]).
+    pub sparse_views: usize,
 }
 
 /// Reads, fills (the same rule as the traversability layer), encodes and inserts the
@@ -23,6 +27,7 @@ pub struct LearnStats {
 pub struct Learner {
     max_unknown_cells: usize,
     symmetries: bool,
+    sparse: SparseViews,
 }
 
 impl Learner {
@@ -31,6 +36,12 @@ impl Learner {
         Ok(Learner {
             max_unknown_cells: config.max_unknown_cells(),
             symmetries: config.learn_symmetries,
+            sparse: SparseViews {
+                count: config.learn_sparse_views,
+                fill_reach: config.fill_reach,
+                min_kept: PATCH_SIZE * PATCH_SIZE - config.max_unobserved_cells(),
+                max_unknown: config.max_unknown_cells(),
+            },
         })
     }
 
@@ -82,6 +93,7 @@ impl Learner {
                 } else {
                     batch.extend_from_slice(&patch);
                 }
+                stats.sparse_views += self.sparse.append(&patch, &mut batch);
                 stats.inserted += 1;
             } else {
                 stats.skipped += 1;

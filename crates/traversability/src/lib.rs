@@ -15,6 +15,7 @@ pub mod nav2;
 pub mod patches;
 pub mod pipeline;
 pub mod reuse;
+pub mod sparse_views;
 
 pub use config::LayerConfig;
 pub use geometry::{

@@ -517,9 +517,14 @@ impl Pipeline {
         if let Ok(base) = base {
             let windows = self.tracker.update(self.fuser.map_mut(), &base);
             if self.is_learning() && !windows.is_empty() {
-                let (LearnStats { inserted, skipped }, latents) =
-                    self.learner
-                        .encode(self.fuser.map(), &windows, self.encoder.as_ref())?;
+                let (
+                    LearnStats {
+                        inserted, skipped, ..
+                    },
+                    latents,
+                ) = self
+                    .learner
+                    .encode(self.fuser.map(), &windows, self.encoder.as_ref())?;
                 for model in std::iter::once(&mut self.model).chain(self.learned.as_mut()) {
                     model
                         .insert_batch(&latents)
