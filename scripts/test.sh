@@ -17,8 +17,8 @@ live=$(mktemp -d)
 trap 'rm -rf "$live"' EXIT
 "$TRAV_PYTHON" scripts/peers/birch_fixtures.py "$live/birch" > /dev/null
 "$TRAV_PYTHON" scripts/peers/ros_cdr_fixtures.py "$live/cdr" > /dev/null
-TRAV_BIRCH_FIXTURES="$live/birch" cargo test --workspace --locked --test sklearn_equivalence
-TRAV_CDR_FIXTURES="$live/cdr" cargo test --workspace --locked --test cdr_interop --test bag_interop
+TRAV_BIRCH_FIXTURES="$live/birch" cargo test -p trav-birch --locked --test integration -- sklearn_equivalence
+TRAV_CDR_FIXTURES="$live/cdr" cargo test -p trav-rosbag --locked --test integration -- cdr_interop bag_interop
 # The live node over DDS (ignored by plain `cargo test`): RustDDS asks for 8 MiB socket
 # receive buffers, which Linux caps at net.core.rmem_max; a stock kernel's 208 KB loses
 # most 1 MB clouds (seen: 15 of 121 arrived), 4 MiB lost none.
@@ -28,7 +28,7 @@ if [ "$(cat /proc/sys/net/core/rmem_max)" -lt "$need" ] && [ "$(id -u)" = 0 ]; t
   [ "$(cat /proc/sys/net/core/rmem_default)" -ge $((32 << 20)) ] || sysctl -q -w net.core.rmem_default=$((32 << 20)) || true
 fi
 if [ "$(cat /proc/sys/net/core/rmem_max)" -ge "$need" ]; then
-  cargo test -p trav-cli --locked --test node_e2e -- --ignored --test-threads 1
+  cargo test -p trav-cli --locked --test cli -- --ignored --test-threads 1 node_e2e
 else
   echo "NOT RUN: the trav node tests over DDS need net.core.rmem_max >= $need (run as root, or: sudo sysctl -w net.core.rmem_max=$((64 << 20)))" >&2
 fi

@@ -1,7 +1,7 @@
 //! Every instruction-set path gives the same trees and exact nearest subclusters.
 //! (One test in its own binary: forcing a kernel is process-wide.)
 
-mod common;
+use crate::common;
 
 use trav_birch::simd::{self, Kernel};
 use trav_birch::synthetic::{blob_centers, blob_samples, Rng};

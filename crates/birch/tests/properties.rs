@@ -1,4 +1,4 @@
-mod common;
+use crate::common;
 #[path = "../../../fuzz/mutate.rs"]
 mod mutate;
 

@@ -257,10 +257,9 @@ fn encoder_patches(data: Option<&Path>, count: usize) -> Result<Vec<f32>> {
             .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
             .collect());
     }
-    let set = trav_encoder::train::TextureSet::default();
     let mut out = vec![0.0f32; count * PATCH_LEN];
     for (i, p) in out.chunks_exact_mut(PATCH_LEN).enumerate() {
-        trav_encoder::train::draw_patch(&set, &Default::default(), i as u64, p);
+        trav_encoder::synthetic::draw_procedural_patch(&Default::default(), i as u64, p);
     }
     Ok(out)
 }

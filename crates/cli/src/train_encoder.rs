@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use plotters::style::RGBColor;
-use trav_encoder::train::{TextureSet, TrainConfig, Trainer};
 use trav_encoder::VaeArch;
+use trav_encoder_train::{TextureSet, TrainConfig, Trainer};
 
 use crate::plot::{line_plot, Series};
 use trav_runtime::config::LimitsConfig;
@@ -238,7 +238,7 @@ fn train(o: &Options, trainer: &mut Trainer, checkpoint: &Path, steps: u64) -> R
 
 /// The loss curves (train total, reconstruction, KL, invariance; validation total)
 /// as a PNG, when there are at least two steps to draw.
-fn plot_loss(history: &trav_encoder::train::History, png: &Path) -> Result<()> {
+fn plot_loss(history: &trav_encoder_train::History, png: &Path) -> Result<()> {
     let smooth = |pts: Vec<(f64, f64)>| -> Vec<(f64, f64)> {
         let w = (pts.len() / 100).max(1);
         pts.chunks(w)
@@ -320,7 +320,7 @@ fn plot_loss(history: &trav_encoder::train::History, png: &Path) -> Result<()> {
     Ok(())
 }
 
-fn write_loss_csv(path: &Path, h: &trav_encoder::train::History) -> Result<()> {
+fn write_loss_csv(path: &Path, h: &trav_encoder_train::History) -> Result<()> {
     let mut s = String::from("split,step,total,recon,kl,invariance\n");
     for (split, pts) in [("train", &h.train), ("validation", &h.validation)] {
         for p in pts.iter() {

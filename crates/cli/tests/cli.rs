@@ -3,6 +3,7 @@ use std::process::Command;
 mod bad_input;
 #[path = "nav2/rules.rs"]
 mod nav2_rules;
+mod node_e2e;
 
 use nav2_rules::{MapYaml, StaticLayer, INSCRIBED, LETHAL_OBSTACLE, NO_INFORMATION};
 

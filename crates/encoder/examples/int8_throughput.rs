@@ -4,14 +4,14 @@
 //! `cargo run --release -p trav-encoder --example int8_throughput`; cap the kernel with
 //! `TRAV_INT8_KERNEL=vnni|portable`, the threads with `RAYON_NUM_THREADS`.
 
-use trav_encoder::train::{draw_patch, Augment, TextureSet};
+use trav_encoder::synthetic::{draw_procedural_patch, Augment};
 use trav_encoder::{Encoder, QuantisedVae, PATCH_LEN};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let n = 8192;
     let mut raw = vec![0.0; n * PATCH_LEN];
     for (i, p) in raw.chunks_exact_mut(PATCH_LEN).enumerate() {
-        draw_patch(&TextureSet::default(), &Augment::default(), i as u64, p);
+        draw_procedural_patch(&Augment::default(), i as u64, p);
     }
     let q = QuantisedVae::default_model()?;
     let mut out = vec![0.0; n * q.dim()];

@@ -21,15 +21,16 @@
 //!   the shipped weights.
 //! - [`HandcraftedEncoder`]: colour, gradient and height statistics — fast, explainable.
 //!
-//! Training lives in [`train`] (candle, with autodiff), and writes the same
-//! safetensors file [`VaeWeights`] reads.
+//! Inference only: training lives in `trav-encoder-train` (candle, with autodiff), which
+//! writes the same safetensors file [`VaeWeights`] reads. [`synthetic`] draws the
+//! procedural patches the int8 engine calibrates on.
 
 mod arch;
 mod error;
 mod handcrafted;
 mod int8;
 mod patch;
-pub mod train;
+pub mod synthetic;
 mod vae;
 mod weights;
 
@@ -42,7 +43,7 @@ pub use patch::{
     PATCH_SIZE,
 };
 pub use vae::{BuiltinVae, VaeEncoder, CHUNK_PATCHES, VAE_EPSILON};
-pub use weights::{VaeWeights, WEIGHTS_FORMAT, WEIGHTS_VERSION};
+pub use weights::{write_weights, NamedTensor, VaeWeights, WEIGHTS_FORMAT, WEIGHTS_VERSION};
 
 /// Something that turns patches into fixed-length feature vectors.
 ///

@@ -7,9 +7,9 @@ use std::path::{Path, PathBuf};
 use trav_gridmap::convert::GridMapMsgData;
 use trav_gridmap::GridMap;
 use trav_mapping::transform::TfBuffer;
-use trav_rosbag::frames::insert_tf;
 use trav_rosbag::mcap_bag::BagReader;
 use trav_rosbag::msg::{Bool, GridMapMsg, Joy, PointCloud2, StringMsg, TfMessage};
+use trav_runtime::frames::insert_tf;
 
 use crate::truth::{
     geometry_like, DrivenTracker, GroundTruth, Legend, PillarMap, CLASS_LAYER, ELEVATION_LAYER,

@@ -5,9 +5,9 @@ use trav_gridmap::convert::GridMapMsgData;
 use trav_gridmap::GridMap;
 use trav_mapping::elevation::{BLUE, ELEVATION, GREEN, RED};
 use trav_mapping::{CameraConfig, Fuser, FusionConfig, MapSpec};
-use trav_rosbag::frames::{camera_intrinsics, image, insert_tf, points};
 use trav_rosbag::mcap_bag::BagReader;
 use trav_rosbag::msg::{CameraInfo, GridMapMsg, Image, PointCloud2, TfMessage};
+use trav_runtime::frames::{camera_intrinsics, image, insert_tf, points};
 use trav_sim::{record, RecordOptions, WorldSpec};
 
 fn world() -> WorldSpec {

@@ -5,12 +5,12 @@
 //! * [`msg`]: the message types trav uses, with codecs and `ros2msg` definitions.
 //! * [`mcap_bag`]: rosbag2 bags in MCAP storage, written and read.
 //! * [`pointcloud`]: PointCloud2 fields by name, zero-copy.
-//! * [`frames`]: messages into `trav-mapping`'s sensor types (TF, camera info,
-//!   images, clouds).
+//!
+//! The messages become the fusion's sensor types in `trav-runtime::frames`: this
+//! crate knows nothing of the pipeline.
 
 pub mod cdr;
 mod error;
-pub mod frames;
 pub mod mcap_bag;
 mod mcap_read;
 mod metadata;

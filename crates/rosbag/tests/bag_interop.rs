@@ -2,7 +2,7 @@
 //! that we read, and the bag we write is read back by `rosbags` and by Foxglove's
 //! `mcap` + `mcap-ros2-support` (scripts/peers/ros_bag_peer.py).
 
-mod common;
+use crate::common;
 
 use std::process::Command;
 

@@ -4,7 +4,7 @@
 //! rosbags' little- and big-endian bytes gives exactly its values, and encoding gives
 //! exactly its little-endian bytes.
 
-mod common;
+use crate::common;
 
 use common::{fixtures_dir, hex, same};
 use serde_json::Value;

@@ -1,4 +1,4 @@
-mod common;
+use crate::common;
 
 use common::{fixtures, hex};
 use trav_rosbag::msg::{Header, PointCloud2, PointField};

@@ -7,9 +7,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use trav_mapping::transform::TfBuffer;
-use trav_rosbag::frames::insert_tf;
 use trav_rosbag::mcap_bag::BagReader;
 use trav_rosbag::msg::{Odometry, PoseWithCovarianceStamped, TfMessage};
+use trav_runtime::frames::insert_tf;
 
 fn evo_data() -> PathBuf {
     let dir = std::env::temp_dir().join(format!("trav-evo-{}", std::process::id()));

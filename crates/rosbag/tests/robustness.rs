@@ -2,7 +2,7 @@
 //! length fields, random bytes as bag files, and the fuzz targets' checks on damaged
 //! copies of whole bags for a bounded time.
 
-mod common;
+use crate::common;
 #[path = "../../../fuzz/mutate.rs"]
 mod mutate;
 

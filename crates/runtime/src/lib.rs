@@ -3,6 +3,7 @@
 
 pub mod build;
 pub mod config;
+pub mod frames;
 pub mod names;
 pub mod node_config;
 pub mod replay;

@@ -1,10 +1,10 @@
 //! Serialized ROS messages into pipeline frames: the one decoder of every input topic,
 //! shared by `trav run` (messages from a bag) and `trav node` (messages from DDS).
 
-use trav_mapping::transform::{BadTransform, Isometry};
-use trav_rosbag::frames::{
+use crate::frames::{
     camera_intrinsics, compressed_image, image, odometry_transform, points, transforms,
 };
+use trav_mapping::transform::{BadTransform, Isometry};
 use trav_rosbag::msg::{
     Bool, CameraInfo, CompressedImage, Image, Joy, Odometry, PointCloud2, RosMessage, TfMessage,
 };

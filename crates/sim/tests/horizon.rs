@@ -1,7 +1,7 @@
 //! The bounds that spare rays their ground march never change an answer: a ray the
 //! horizon or the sun bound clears is one the march finds no ground for.
 
-mod common;
+use crate::common;
 
 use common::uniform_from;
 use trav_sim::horizon::{Horizon, ShadowMarch, SunClearance};

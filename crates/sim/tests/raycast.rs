@@ -1,6 +1,6 @@
 //! The interleaved ray casts give exactly what one ray at a time gives.
 
-mod common;
+use crate::common;
 
 use common::uniform_from;
 use trav_sim::raycast::{cast, cast_lanes, NearbyParts, LANES};

@@ -7,11 +7,11 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use trav_gridmap::convert::GridMapMsgData;
 use trav_gridmap::GridMap;
 use trav_mapping::transform::TfBuffer;
-use trav_rosbag::frames::insert_tf;
 use trav_rosbag::mcap_bag::{BagMessage, BagReader};
 use trav_rosbag::msg::{
     CameraInfo, GridMapMsg, Image, Odometry, PointCloud2, StringMsg, TfMessage,
 };
+use trav_runtime::frames::insert_tf;
 use trav_sim::lidar::Pose;
 use trav_sim::trajectory::Trajectory;
 use trav_sim::{record, RecordError, RecordOptions, Scene, WorldSpec};

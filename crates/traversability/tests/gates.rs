@@ -4,7 +4,7 @@ use trav_birch::{Birch, BirchParams};
 use trav_encoder::{Encoder, HandcraftedEncoder};
 use trav_mapping::{FusionConfig, Isometry, MapSpec, Points};
 use trav_traversability::{
-    Frame, GeometricLimits, LearningGate, Pipeline, PipelineConfig, TRAVERSABILITY,
+    Frame, GeometricLimits, LayerConfig, LearningGate, Pipeline, PipelineConfig, TRAVERSABILITY,
 };
 
 const S: u64 = 1_000_000_000;
@@ -43,6 +43,13 @@ fn pipeline(learning: LearningGate, spans: Vec<[f64; 2]>, veto: bool) -> Pipelin
             body_box: [[0.0, 0.0, 9.0], [0.0, 0.0, 9.0]],
             min_range: 0.0,
             ..FusionConfig::default()
+        },
+        // The windows alone: these tests are about the gates and the veto on a ground
+        // seen densely everywhere, where the sparse views only pull the few subclusters'
+        // centres away from it (the cell beside the step scores 0.35 with them).
+        layer: LayerConfig {
+            learn_sparse_views: 0,
+            ..LayerConfig::default()
         },
         learning,
         learning_spans: spans,

@@ -7,9 +7,9 @@ use trav_encoder::{Encoder, VaeEncoder};
 use trav_gridmap::convert::GridMapMsgData;
 use trav_gridmap::GridMap;
 use trav_mapping::{CameraConfig, FusionConfig, MapSpec};
-use trav_rosbag::frames::{camera_intrinsics, image, points, transforms};
 use trav_rosbag::mcap_bag::BagReader;
 use trav_rosbag::msg::{CameraInfo, GridMapMsg, Image, PointCloud2, TfMessage};
+use trav_runtime::frames::{camera_intrinsics, image, points, transforms};
 use trav_sim::{record, RecordOptions, WorldSpec};
 use trav_traversability::{
     Frame, LayerConfig, Pipeline, PipelineConfig, TraversabilityLayer, TRAVERSABILITY,

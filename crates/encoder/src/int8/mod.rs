@@ -39,7 +39,7 @@ pub use gemm::Kernel;
 use gemm::{PackedB, Session, M_BLOCK};
 
 use crate::patch::PLANE;
-use crate::train::{draw_patch, Augment, TextureSet};
+use crate::synthetic::{draw_procedural_patch, Augment};
 use crate::vae::FoldedConv;
 use crate::{
     check_batch, patch_is_finite, BuiltinVae, EncodeError, Encoder, VaeArch, VaeEncoder,
@@ -670,16 +670,12 @@ fn parse_calibration(text: &str, arch: VaeArch) -> Result<[Vec<f32>; 3], String>
 
 /// The calibration set: procedural patches with relief, seeded, machine-independent.
 fn calibration_patches() -> Vec<f32> {
-    let none = TextureSet::default();
-    let aug = Augment {
-        procedural_fraction: 1.0,
-        ..Augment::default()
-    };
+    let aug = Augment::default();
     let mut patches = vec![0.0; CALIBRATION_PATCHES * PATCH_LEN];
     patches
         .par_chunks_mut(PATCH_LEN)
         .enumerate()
-        .for_each(|(i, p)| draw_patch(&none, &aug, 0x7ca1_1b7a_7e00 + i as u64, p));
+        .for_each(|(i, p)| draw_procedural_patch(&aug, 0x7ca1_1b7a_7e00 + i as u64, p));
     patches
 }
 
@@ -789,7 +785,7 @@ mod tests {
         let shipped = QuantisedVae::builtin(which).unwrap();
         let mut batch = vec![0.0; 40 * PATCH_LEN];
         for (i, p) in batch.chunks_exact_mut(PATCH_LEN).enumerate() {
-            draw_patch(&TextureSet::default(), &Augment::default(), i as u64, p);
+            draw_procedural_patch(&Augment::default(), i as u64, p);
         }
         let bits = |q: &QuantisedVae| -> Vec<u32> {
             q.encode(&batch)
@@ -827,12 +823,7 @@ mod tests {
     fn patches_with_equal_input_codes_encode_to_the_same_bits() {
         let q = QuantisedVae::default_model().unwrap();
         let mut batch = vec![0.0; 3 * PATCH_LEN];
-        draw_patch(
-            &TextureSet::default(),
-            &Augment::default(),
-            5,
-            &mut batch[..PATCH_LEN],
-        );
+        draw_procedural_patch(&Augment::default(), 5, &mut batch[..PATCH_LEN]);
         let (first, rest) = batch.split_at_mut(PATCH_LEN);
         rest[..PATCH_LEN].copy_from_slice(first);
         rest[PATCH_LEN..].copy_from_slice(first);
@@ -871,12 +862,7 @@ mod tests {
     fn a_patch_encodes_to_the_same_bits_in_any_batch_size() {
         let mut batch = vec![0.0; 150 * PATCH_LEN];
         for (i, p) in batch.chunks_exact_mut(PATCH_LEN).enumerate() {
-            draw_patch(
-                &TextureSet::default(),
-                &Augment::default(),
-                40 + i as u64,
-                p,
-            );
+            draw_procedural_patch(&Augment::default(), 40 + i as u64, p);
         }
         for kernel in Kernel::available() {
             let q = QuantisedVae::default_model()
@@ -897,62 +883,6 @@ mod tests {
                 );
             }
         }
-    }
-
-    #[test]
-    fn int8_latents_are_close_to_f32_and_identical_on_both_kernels() {
-        let f = VaeEncoder::default_model().unwrap();
-        let q = QuantisedVae::new(&f);
-        let set = TextureSet::load_dir(std::path::Path::new(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../../data/textures/sim"
-        )))
-        .unwrap();
-        let aug = Augment {
-            procedural_fraction: 0.0,
-            ..Augment::default()
-        };
-        let mut patches = vec![0.0; 1000 * PATCH_LEN];
-        for (i, p) in patches.chunks_exact_mut(PATCH_LEN).enumerate() {
-            draw_patch(&set, &aug, 99 + i as u64, p);
-            for v in &mut p[..3 * PLANE] {
-                *v = (*v * 255.0).round() / 255.0;
-            }
-        }
-        let want = f.encode(&patches).unwrap();
-        let on = |kernel| {
-            q.clone()
-                .with_kernel(kernel)
-                .unwrap()
-                .encode(&patches)
-                .unwrap()
-        };
-        let got = on(Kernel::Portable);
-        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        for kernel in Kernel::available() {
-            assert_eq!(
-                bits(&on(kernel)),
-                bits(&got),
-                "{kernel:?} = portable, bit for bit"
-            );
-        }
-        let (mut err, mut norm) = (0.0f64, 0.0f64);
-        for (w, g) in want.chunks_exact(32).zip(got.chunks_exact(32)) {
-            err += w
-                .iter()
-                .zip(g)
-                .map(|(a, b)| ((a - b) as f64).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            norm += w.iter().map(|a| (*a as f64).powi(2)).sum::<f64>().sqrt();
-        }
-        eprintln!(
-            "mean |Δ| / mean |z| = {:.4} ({:.4} / {:.4})",
-            err / norm,
-            err / 1000.0,
-            norm / 1000.0
-        );
-        assert!(err / norm < 0.05);
     }
 
     /// The chunk code compiled for AVX-512, AVX2 and the baseline gives the same bits

@@ -2,11 +2,11 @@
 //!
 //! A change to the weights, the normalisation or the kernel shows up here. After
 //! deliberately retraining, regenerate with
-//! `TRAV_REGENERATE_GOLDEN=1 cargo test -p trav-encoder --test golden` and say why in
+//! `TRAV_REGENERATE_GOLDEN=1 cargo test -p trav-encoder-train --test integration golden` and say why in
 //! the commit.
 
-use trav_encoder::train::{draw_patch, Augment, TextureSet};
 use trav_encoder::{Encoder, HandcraftedEncoder, Kernel, QuantisedVae, VaeEncoder, PATCH_LEN};
+use trav_encoder_train::{draw_patch, Augment, TextureSet};
 
 const FIXTURE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/golden.json");
 

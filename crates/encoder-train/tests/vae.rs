@@ -3,10 +3,10 @@
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
-use trav_encoder::train::{draw_patch, Augment, TextureSet, TrainConfig, Trainer, VaeModel};
 use trav_encoder::{
     normalise_patch, EncodeError, Encoder, VaeArch, VaeEncoder, VaeWeights, PATCH_LEN,
 };
+use trav_encoder_train::{draw_patch, Augment, TextureSet, TrainConfig, Trainer, VaeModel};
 
 fn patches(n: usize, seed: u64) -> Vec<f32> {
     let set = TextureSet::default(); // empty set: procedural patches only

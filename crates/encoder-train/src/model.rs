@@ -10,7 +10,7 @@ use candle_nn::{
     Linear, VarBuilder,
 };
 
-use crate::VaeArch;
+use trav_encoder::VaeArch;
 
 /// Batch-norm epsilon used in training and recorded in the weights file.
 pub const BN_EPS: f64 = 1e-5;
@@ -236,6 +236,6 @@ impl VaeModel {
 
 /// Builds a `[B, 4, 16, 16]` f32 tensor from normalised channel-major patches.
 pub fn batch_tensor(data: Vec<f32>, device: &Device) -> Result<Tensor> {
-    let b = data.len() / crate::PATCH_LEN;
+    let b = data.len() / trav_encoder::PATCH_LEN;
     Tensor::from_vec(data, (b, 4, 16, 16), device)?.to_dtype(DType::F32)
 }

@@ -6,8 +6,8 @@ use trav_mapping::camera::{CameraIntrinsics, Roi};
 use trav_mapping::image::{Image as MapImage, ImageError};
 use trav_mapping::transform::{BadTransform, Isometry, TfBuffer};
 
-use crate::msg::{CameraInfo, CompressedImage, Image, Odometry, PointCloud2, TfMessage};
-use crate::pointcloud::CloudError;
+use trav_rosbag::msg::{CameraInfo, CompressedImage, Image, Odometry, PointCloud2, TfMessage};
+use trav_rosbag::pointcloud::CloudError;
 
 /// One transform of a TF message in plain types: parent, child, stamp (ns) and the
 /// transform taking child-frame points to the parent frame, or why it cannot be used

@@ -1,7 +1,7 @@
 //! Bad weight files are clear errors, never panics.
 
-use trav_encoder::train::{TextureSet, TrainConfig, Trainer};
 use trav_encoder::{VaeArch, VaeWeights, WeightsError};
+use trav_encoder_train::{TextureSet, TrainConfig, Trainer};
 
 /// A tiny untrained model.
 fn small_trainer() -> Trainer {

@@ -1,9 +1,9 @@
 //! Writes a contact sheet of training patches (colour above, relative height below) so
 //! the augmentation can be checked by eye:
-//! `cargo run --release -p trav-encoder --example sample_patches -- data/textures/train out.png`
+//! `cargo run --release -p trav-encoder-train --example sample_patches -- data/textures/train out.png`
 
-use trav_encoder::train::{draw_patch, Augment, TextureSet};
 use trav_encoder::{relative_height, PATCH_LEN};
+use trav_encoder_train::{draw_patch, Augment, TextureSet};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();

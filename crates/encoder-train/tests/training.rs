@@ -2,10 +2,10 @@
 
 use std::path::PathBuf;
 
-use trav_encoder::train::{
+use trav_encoder::{Encoder, VaeArch, VaeEncoder, VaeWeights, PATCH_LEN};
+use trav_encoder_train::{
     draw_patch, draw_views, Augment, DataError, TextureSet, TrainConfig, Trainer, ViewAugment,
 };
-use trav_encoder::{Encoder, VaeArch, VaeEncoder, VaeWeights, PATCH_LEN};
 
 fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("trav-train-{}-{name}", std::process::id()));

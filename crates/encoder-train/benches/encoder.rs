@@ -6,15 +6,15 @@
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use trav_encoder::train::{draw_patch, Augment, TextureSet, VaeModel};
 use trav_encoder::{
     normalise_patch, Encoder, HandcraftedEncoder, Kernel, QuantisedVae, VaeEncoder, PATCH_LEN,
 };
+use trav_encoder_train::{draw_patch, Augment, TextureSet, VaeModel};
 
 const N: usize = 8192;
 const WEIGHTS: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/weights/vae-default.safetensors"
+    "/../encoder/weights/vae-default.safetensors"
 );
 
 fn patches() -> Vec<f32> {

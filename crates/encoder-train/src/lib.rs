@@ -1,4 +1,6 @@
-//! VAE training (`trav train-encoder`): seeded, resumable, on any folder of textures.
+//! Training trav's patch VAEs (`trav train-encoder`) with candle: seeded, resumable, on
+//! any folder of textures, writing the weights file `trav-encoder` reads. Inference
+//! lives in `trav-encoder`, which does not depend on this crate.
 //!
 //! Every batch is a pure function of (seed, step): patch `i` of step `t` is drawn by a
 //! generator seeded from both, so a run resumed from a checkpoint continues exactly as
@@ -11,7 +13,6 @@
 mod data;
 mod model;
 mod optim;
-mod procedural;
 
 use std::path::Path;
 
@@ -23,13 +24,14 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 pub use data::{
-    draw_patch, draw_views, Augment, DataError, Texture, TextureSet, ViewAugment, MAX_TEXTURE_SIDE,
+    draw_patch, draw_views, DataError, Texture, TextureSet, ViewAugment, MAX_TEXTURE_SIDE,
 };
 pub use model::{VaeModel, BN_EPS};
 pub use optim::AdamW;
+pub use trav_encoder::synthetic::Augment;
 
-use crate::weights::{write_weights, NamedTensor};
-use crate::{normalise_patch, VaeArch, VaeWeights, WeightsError, PATCH_LEN};
+use trav_encoder::{normalise_patch, VaeArch, VaeWeights, WeightsError, PATCH_LEN};
+use trav_encoder::{write_weights, NamedTensor};
 
 /// Everything that defines a training run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -495,7 +497,7 @@ impl Trainer {
 
     /// [`Trainer::export_weights`], recording the ε the traversability layer should
     /// use with these weights (metadata `epsilon`, read by
-    /// [`crate::Encoder::epsilon`]): a model trained with an invariance term spreads
+    /// [`trav_encoder::Encoder::epsilon`]): a model trained with an invariance term spreads
     /// its latents on another scale than the plain VAE's.
     pub fn export_weights_with_epsilon(
         &self,
