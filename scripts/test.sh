@@ -17,8 +17,10 @@ live=$(mktemp -d)
 trap 'rm -rf "$live"' EXIT
 "$TRAV_PYTHON" scripts/peers/birch_fixtures.py "$live/birch" > /dev/null
 "$TRAV_PYTHON" scripts/peers/ros_cdr_fixtures.py "$live/cdr" > /dev/null
-TRAV_BIRCH_FIXTURES="$live/birch" cargo test -p trav-birch --locked --test integration -- sklearn_equivalence
-TRAV_CDR_FIXTURES="$live/cdr" cargo test -p trav-rosbag --locked --test integration -- cdr_interop bag_interop
+# `--workspace` keeps the features the suite was built with (one package alone would
+# rebuild dependencies with its own); the name filters pick the peer tests.
+TRAV_BIRCH_FIXTURES="$live/birch" cargo test --workspace --locked --test integration -- sklearn_equivalence
+TRAV_CDR_FIXTURES="$live/cdr" cargo test --workspace --locked --test integration -- cdr_interop bag_interop
 # The live node over DDS (ignored by plain `cargo test`): RustDDS asks for 8 MiB socket
 # receive buffers, which Linux caps at net.core.rmem_max; a stock kernel's 208 KB loses
 # most 1 MB clouds (seen: 15 of 121 arrived), 4 MiB lost none.

@@ -9,6 +9,7 @@
 //! | `/lidar/points` | `sensor_msgs/PointCloud2` in `lidar_link`: `x y z intensity` (f32), `ring` (u16), `label` (u16, class id), `instance` (u32), `time` (f32, s after the stamp) | LiDAR rate |
 //! | `/camera/image_raw` | `sensor_msgs/Image` `rgb8` | camera rate |
 //! | `/camera/camera_info` | `sensor_msgs/CameraInfo` (`plumb_bob`, no distortion) | camera rate |
+//! | `/camera_k/…` | the same, for the k-th of `robot.camera_headings` (frame `camera_k_optical_frame`) | camera rate |
 //! | `/teleop` | `std_msgs/Bool`: learning on | teleop rate |
 //! | `/sim/ground_truth` | `grid_map_msgs/GridMap` in `map`: `class`, `instance`, `elevation` | once, transient-local |
 //! | `/sim/class_legend` | `std_msgs/String`: JSON `{world, seed, classes: [{id, name, obstacle, colour}]}` | once, transient-local |
@@ -38,7 +39,7 @@ use crate::camera::{CameraSpec, Renderer};
 use crate::lidar::{gaussian, scan, LidarPoint, LidarSpec, Pose};
 use crate::raycast::SurfaceRaster;
 use crate::rig::{
-    camera_mount, lidar_mount, quaternion, BASE_FRAME, CAMERA_FRAME, LIDAR_FRAME, MAP_FRAME,
+    camera_places, lidar_mount, quaternion, CameraPlace, BASE_FRAME, LIDAR_FRAME, MAP_FRAME,
     ODOM_FRAME,
 };
 use crate::scene::Scene;
@@ -46,8 +47,6 @@ use crate::trajectory::Trajectory;
 use crate::world::{WorldError, WorldSpec};
 
 pub const TOPIC_POINTS: &str = "/lidar/points";
-pub const TOPIC_IMAGE: &str = "/camera/image_raw";
-pub const TOPIC_CAMERA_INFO: &str = "/camera/camera_info";
 pub const TOPIC_ODOM: &str = "/odom";
 pub const TOPIC_TELEOP: &str = "/teleop";
 pub const TOPIC_GROUND_TRUTH: &str = "/sim/ground_truth";
@@ -130,14 +129,23 @@ enum Stream {
 }
 
 /// The two messages of a camera frame.
-fn camera_job<'a>(camera: &'a CameraSpec, stamp: u64, rgb: Vec<u8>) -> Job<'a> {
+fn camera_job<'a>(
+    camera: &'a CameraSpec,
+    place: &'a CameraPlace,
+    stamp: u64,
+    rgb: Vec<u8>,
+) -> Job<'a> {
     Box::new(move |bag| {
-        bag.write(TOPIC_CAMERA_INFO, stamp, &camera_info(camera, stamp))?;
         bag.write(
-            TOPIC_IMAGE,
+            &place.info_topic,
+            stamp,
+            &camera_info(camera, &place.frame, stamp),
+        )?;
+        bag.write(
+            &place.image_topic,
             stamp,
             &Image {
-                header: header(CAMERA_FRAME, stamp),
+                header: header(&place.frame, stamp),
                 height: camera.height,
                 width: camera.width,
                 encoding: "rgb8".into(),
@@ -283,10 +291,10 @@ fn cloud_message(
     })
 }
 
-fn camera_info(spec: &CameraSpec, stamp_ns: u64) -> CameraInfo {
+fn camera_info(spec: &CameraSpec, frame: &str, stamp_ns: u64) -> CameraInfo {
     let k = spec.k();
     CameraInfo {
-        header: header(CAMERA_FRAME, stamp_ns),
+        header: header(frame, stamp_ns),
         height: spec.height,
         width: spec.width,
         distortion_model: "plumb_bob".into(),
@@ -363,7 +371,7 @@ fn start_bag(
     spec: &WorldSpec,
     truth_map: &trav_gridmap::GridMap,
     t0: u64,
-    (lidar_in_base, camera_in_base): (&Pose, &Pose),
+    (lidar_in_base, cameras): (&Pose, &[CameraPlace]),
 ) -> Result<BagWriter, RecordError> {
     let invalid = |message: String| RecordError::Invalid {
         world: spec.name.clone(),
@@ -386,10 +394,13 @@ fn start_bag(
         "/tf_static",
         t0,
         &TfMessage {
-            transforms: vec![
-                transform(BASE_FRAME, LIDAR_FRAME, t0, lidar_in_base),
-                transform(BASE_FRAME, CAMERA_FRAME, t0, camera_in_base),
-            ],
+            transforms: std::iter::once(transform(BASE_FRAME, LIDAR_FRAME, t0, lidar_in_base))
+                .chain(
+                    cameras
+                        .iter()
+                        .map(|c| transform(BASE_FRAME, &c.frame, t0, &c.in_base)),
+                )
+                .collect(),
         },
     )?;
     Ok(bag)
@@ -435,8 +446,8 @@ pub fn record(
     let events = schedule(spec, &lidar, options.no_camera, duration);
 
     let t0 = options.start_ns;
-    let (lidar_in_base, camera_in_base) = (lidar_mount(&spec.robot), camera_mount(&spec.robot));
-    let mut bag = start_bag(out, spec, &truth_map, t0, (&lidar_in_base, &camera_in_base))?;
+    let (lidar_in_base, cameras) = (lidar_mount(&spec.robot), camera_places(&spec.robot));
+    let mut bag = start_bag(out, spec, &truth_map, t0, (&lidar_in_base, &cameras))?;
 
     let mut odometry = OdometryIntegrator {
         rng: Pcg64Mcg::seed_from_u64(spec.seed ^ 0x0D0_3E7A),
@@ -469,7 +480,7 @@ pub fn record(
         lidar: &lidar,
         camera,
         lidar_in_base,
-        camera_in_base,
+        cameras: &cameras,
     };
     std::thread::scope(|threads| {
         let writer = threads.spawn(move || -> Result<f64, RecordError> {
@@ -520,7 +531,18 @@ struct Rig<'a> {
     lidar: &'a LidarSpec,
     camera: &'a CameraSpec,
     lidar_in_base: Pose,
-    camera_in_base: Pose,
+    cameras: &'a [CameraPlace],
+}
+
+/// Every camera's image from the robot at `base`, in the rig's order.
+fn render_all(rig: &Rig<'_>, base: &Pose) -> Vec<Vec<u8>> {
+    rig.cameras
+        .iter()
+        .map(|place| {
+            rig.renderer
+                .render(rig.camera, &base.compose(&place.in_base))
+        })
+        .collect()
 }
 
 /// Walks the events in order, sensing and queueing messages. A LiDAR scan and a
@@ -577,12 +599,12 @@ fn sense_and_queue<'a>(
                 let lidar_pose = base.compose(&rig.lidar_in_base);
                 let scan_now = || scan(rig.scene, rig.surface, rig.lidar, &lidar_pose, seed);
                 let points = if events.get(i + 1) == Some(&(t_ns, Stream::Camera)) {
-                    let camera_pose = base.compose(&rig.camera_in_base);
-                    let (points, rgb) =
-                        rayon::join(scan_now, || rig.renderer.render(camera, &camera_pose));
-                    send(camera_job(camera, stamp, rgb))?;
+                    let (points, images) = rayon::join(scan_now, || render_all(rig, &base));
+                    for (place, rgb) in rig.cameras.iter().zip(images) {
+                        send(camera_job(camera, place, stamp, rgb))?;
+                        summary.images += 1;
+                    }
                     image_written_at = Some(t_ns);
-                    summary.images += 1;
                     points
                 } else {
                     scan_now()
@@ -600,12 +622,12 @@ fn sense_and_queue<'a>(
                     continue; // sensed and written with the scan of this stamp
                 }
                 let sense = Instant::now();
-                let rgb = rig
-                    .renderer
-                    .render(camera, &base.compose(&rig.camera_in_base));
+                let images = render_all(rig, &base);
                 summary.seconds_sensing += sense.elapsed().as_secs_f64();
-                summary.images += 1;
-                send(camera_job(camera, stamp, rgb))?;
+                for (place, rgb) in rig.cameras.iter().zip(images) {
+                    send(camera_job(camera, place, stamp, rgb))?;
+                    summary.images += 1;
+                }
                 progress(t, duration);
             }
         }

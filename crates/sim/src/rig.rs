@@ -9,12 +9,11 @@ use crate::lidar::{LidarSpec, Pose};
 use crate::trajectory::RobotSpec;
 
 /// Frame names of the recorded TF tree (REP 105): `map → odom → base_link →
-/// {lidar_link, camera_optical_frame}`.
+/// {lidar_link, camera_optical_frame, camera_k_optical_frame…}`.
 pub const MAP_FRAME: &str = "map";
 pub const ODOM_FRAME: &str = "odom";
 pub const BASE_FRAME: &str = "base_link";
 pub const LIDAR_FRAME: &str = "lidar_link";
-pub const CAMERA_FRAME: &str = "camera_optical_frame";
 
 /// A LiDAR preset by name (`"os1_64"`, `"vlp_16"`) or a full description (fields not
 /// given take the OS1-64's values).
@@ -118,7 +117,64 @@ pub fn lidar_mount(robot: &RobotSpec) -> Pose {
 /// `camera_optical_frame` in `base_link`: at its mount, looking forward tilted down by
 /// `camera_tilt`, with the optical axes (z forward, x right, y down).
 pub fn camera_mount(robot: &RobotSpec) -> Pose {
-    let tilt = Pose::from_ypr(robot.camera_mount, 0.0, robot.camera_tilt.to_radians(), 0.0);
+    camera_mount_at(robot, 0.0)
+}
+
+/// One camera of the rig: where it records and where it sits.
+#[derive(Clone, Debug)]
+pub struct CameraPlace {
+    pub image_topic: String,
+    pub info_topic: String,
+    pub frame: String,
+    /// The optical frame in `base_link`.
+    pub in_base: Pose,
+}
+
+/// Every camera of `robot.camera_headings`: the first on `/camera/…` in
+/// `camera_optical_frame`, the k-th on `/camera_k/…` in `camera_k_optical_frame`.
+pub fn camera_places(robot: &RobotSpec) -> Vec<CameraPlace> {
+    robot
+        .camera_headings
+        .iter()
+        .enumerate()
+        .map(|(k, &heading)| {
+            let name = if k == 0 {
+                "camera".to_owned()
+            } else {
+                format!("camera_{k}")
+            };
+            CameraPlace {
+                image_topic: format!("/{name}/image_raw"),
+                info_topic: format!("/{name}/camera_info"),
+                frame: format!("{name}_optical_frame"),
+                in_base: camera_mount_at(robot, heading),
+            }
+        })
+        .collect()
+}
+
+/// Refuses headings that are not finite, repeat one another, or are more than eight.
+pub fn check_camera_headings(robot: &RobotSpec) -> Result<(), String> {
+    let h = &robot.camera_headings;
+    if h.is_empty() || h.len() > 8 || h.iter().any(|v| !v.is_finite()) {
+        return Err("robot.camera_headings: 1 to 8 finite headings (degrees)".into());
+    }
+    for (i, a) in h.iter().enumerate() {
+        if h[i + 1..].iter().any(|b| (a - b).rem_euclid(360.0) < 1e-6) {
+            return Err(format!("robot.camera_headings: {a}° is there twice"));
+        }
+    }
+    Ok(())
+}
+
+/// The camera at `heading` degrees from forward, tilted down by `camera_tilt`.
+fn camera_mount_at(robot: &RobotSpec, heading: f64) -> Pose {
+    let tilt = Pose::from_ypr(
+        robot.camera_mount,
+        heading.to_radians(),
+        robot.camera_tilt.to_radians(),
+        0.0,
+    );
     // Columns: optical x = −y_link, optical y = −z_link, optical z = x_link.
     let optical = Pose {
         position: [0.0; 3],

@@ -7,9 +7,10 @@ use crate::ground::Ground;
 use crate::lidar::Pose;
 use crate::shapes::P2;
 
-/// The platform: a Husky-size footprint and its sensor mounts (in `base_link`).
+/// The platform: a Husky-size footprint and its sensor mounts (in `base_link`); a
+/// `[robot]` table sets what differs from the Husky.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct RobotSpec {
     /// Footprint rectangle: length (x) and width (y), metres, centred on `base_link`.
     pub length: f64,
@@ -21,6 +22,10 @@ pub struct RobotSpec {
     /// Camera optical centre in `base_link` and its downward tilt (degrees).
     pub camera_mount: [f64; 3],
     pub camera_tilt: f64,
+    /// One camera per heading (degrees, counter-clockwise from forward), all at the
+    /// mount with the same intrinsics: `[0]` is the one forward camera; `[0, 90, 180,
+    /// 270]` a surround rig. The first records on `/camera/…`, the k-th on `/camera_k/…`.
+    pub camera_headings: Vec<f64>,
 }
 
 impl Default for RobotSpec {
@@ -33,6 +38,7 @@ impl Default for RobotSpec {
             lidar_mount: [0.1, 0.0, 0.7],
             camera_mount: [0.35, 0.0, 0.6],
             camera_tilt: 15.0,
+            camera_headings: vec![0.0],
         }
     }
 }

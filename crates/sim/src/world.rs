@@ -585,6 +585,7 @@ impl WorldSpec {
 
     /// The trajectory (its waypoints inside the extent), the robot, the sensors, the sun.
     fn validate_drive_and_sensors(&self) -> Result<(), String> {
+        crate::rig::check_camera_headings(&self.robot)?;
         let e = &self.extent;
         if let Some(t) = &self.trajectory {
             crate::trajectory::Trajectory::new(t)?;

@@ -17,6 +17,10 @@ use trav_sim::trajectory::Trajectory;
 use trav_sim::{record, RecordError, RecordOptions, Scene, WorldSpec};
 
 fn world(extra: &str) -> WorldSpec {
+    parse_world(extra).unwrap()
+}
+
+fn parse_world(extra: &str) -> Result<WorldSpec, trav_sim::WorldError> {
     let tex = concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/textures/sim");
     let text = format!(
         r#"
@@ -60,7 +64,7 @@ camera = {{ width = 160, height = 120 }}
 {extra}
 "#
     );
-    WorldSpec::from_toml(&text, "strip").unwrap()
+    WorldSpec::from_toml(&text, "strip")
 }
 
 fn fresh_dir(tag: &str) -> PathBuf {
@@ -227,9 +231,34 @@ fn the_camera_frame_in_tf_sees_a_known_point_where_camera_info_says() {
     let spec = world("");
     let dir = fresh_dir("camera");
     record(&spec, &dir, &options(0.0), &mut |_, _| {}).unwrap();
+    assert_post_is_grey(&spec, &messages(&dir), "/camera");
+}
+
+#[test]
+fn every_camera_of_the_rig_records_its_own_topics_and_frame() {
+    // A second camera turned 20° left: the post (16° left of the drive at the start)
+    // is in both views, at each camera's own pixel.
+    let spec = world("[robot]\ncamera_headings = [0.0, 20.0]");
+    let dir = fresh_dir("rig");
+    record(&spec, &dir, &options(0.0), &mut |_, _| {}).unwrap();
     let all = messages(&dir);
+    assert_post_is_grey(&spec, &all, "/camera");
+    assert_post_is_grey(&spec, &all, "/camera_1");
+    let frames: Vec<String> = all
+        .iter()
+        .filter(|m| m.topic == "/camera_1/camera_info")
+        .map(|m| m.decode::<CameraInfo>().unwrap().header.frame_id)
+        .collect();
+    assert!(!frames.is_empty() && frames.iter().all(|f| f == "camera_1_optical_frame"));
+    let twice = parse_world("[robot]\ncamera_headings = [0.0, 360.0]").unwrap_err();
+    assert!(twice.to_string().contains("camera_headings"), "{twice}");
+}
+
+/// Projects the post's mid-height point through the recorded TF and the camera's
+/// CameraInfo into its first image: the pixel must be the post's flat grey.
+fn assert_post_is_grey(spec: &WorldSpec, all: &[BagMessage], camera: &str) {
     let mut tf = TfBuffer::new(u64::MAX / 4);
-    for m in &all {
+    for m in all {
         match m.topic.as_str() {
             "/tf" => assert_eq!(
                 insert_tf(&mut tf, &m.decode::<TfMessage>().unwrap(), false),
@@ -242,25 +271,30 @@ fn the_camera_frame_in_tf_sees_a_known_point_where_camera_info_says() {
             _ => {}
         }
     }
-    let decode = |topic: &str| all.iter().find(|m| m.topic == topic).unwrap();
-    let info = decode("/camera/camera_info")
+    let decode = |topic: String| all.iter().find(|m| m.topic == topic).unwrap();
+    let info = decode(format!("{camera}/camera_info"))
         .decode::<CameraInfo>()
         .unwrap();
-    let image = decode("/camera/image_raw").decode::<Image>().unwrap();
+    let image = decode(format!("{camera}/image_raw"))
+        .decode::<Image>()
+        .unwrap();
     let stamp = info.header.stamp.to_nanos();
     let from_map = tf.lookup(&info.header.frame_id, "map", stamp).unwrap();
-    let scene = Scene::build(&spec).unwrap();
+    let scene = Scene::build(spec).unwrap();
     let ground = scene.ground.ground_height([12.0, 17.0]);
     let p = from_map.apply([12.0, 17.0, ground + 1.2]);
-    assert!(p[2] > 0.0, "the post is in front of the camera");
+    assert!(p[2] > 0.0, "{camera}: the post is in front of the camera");
     let u = info.k[0] * p[0] / p[2] + info.k[2];
     let v = info.k[4] * p[1] / p[2] + info.k[5];
-    assert!(u > 0.0 && v > 0.0 && u < 160.0 && v < 120.0, "({u}, {v})");
+    assert!(
+        u > 0.0 && v > 0.0 && u < 160.0 && v < 120.0,
+        "{camera}: ({u}, {v})"
+    );
     let px = &image.data[(v as usize * 160 + u as usize) * 3..][..3];
     let grey = px[0].abs_diff(px[2]) < 20 && px[1].abs_diff(px[2]) < 20;
     assert!(
         grey,
-        "pixel ({u:.1}, {v:.1}) = {px:?} is not the post's grey"
+        "{camera}: pixel ({u:.1}, {v:.1}) = {px:?} is not the post's grey"
     );
 }
 
