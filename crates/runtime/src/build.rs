@@ -58,21 +58,22 @@ impl Inputs {
     /// The inputs of a live node: the configured clouds and learning topics, and the
     /// types of the topics seen on the network.
     pub fn live(config: &TravConfig, topics: &[(String, String)]) -> Self {
-        let mut routes = Routes::for_learning(
-            config.topics.learning,
-            &config.topics.teleop,
-            &config.topics.joy,
-            config.topics.joy_button,
-        );
-        routes.clouds = config.topics.clouds.clone();
-        routes.odometry =
-            (!config.topics.odometry.is_empty()).then(|| config.topics.odometry.clone());
         Inputs {
-            routes,
+            routes: configured_routes(config),
             image_types: topics.to_vec(),
             messages: 0,
         }
     }
+}
+
+/// The routes `[topics]` names: the learning gate's topic, the clouds, the odometry
+/// (cameras come with the pipeline, [`build_pipeline`]).
+fn configured_routes(config: &TravConfig) -> Routes {
+    let t = &config.topics;
+    let mut routes = Routes::for_learning(t.learning, &t.teleop, &t.joy, t.joy_button);
+    routes.clouds = t.clouds.clone();
+    routes.odometry = (!t.odometry.is_empty()).then(|| t.odometry.clone());
+    routes
 }
 
 /// Fills what the configuration leaves open from the topics on offer (a bag's, or the
@@ -130,8 +131,8 @@ pub fn resolve_topics(bag: &Path, reader: &BagReader, config: &mut TravConfig) -
             .collect::<Vec<_>>()
             .join(", ")
     };
-    let clouds = config.topics.clouds.clone();
-    for c in &clouds {
+    let clouds = &config.topics.clouds;
+    for c in clouds {
         if !has(c, "sensor_msgs/msg/PointCloud2") {
             bail!(
                 "{}: {damage}no PointCloud2 topic `{c}` (the bag has: {})",
@@ -150,25 +151,15 @@ pub fn resolve_topics(bag: &Path, reader: &BagReader, config: &mut TravConfig) -
         bail!("{}: {e} (the bag has: {})", bag.display(), listing());
     }
     check_learning_topics(config, &has).map_err(|e| anyhow::anyhow!("{}: {e}", bag.display()))?;
-    let mut routes = Routes::for_learning(
-        config.topics.learning,
-        &config.topics.teleop,
-        &config.topics.joy,
-        config.topics.joy_button,
-    );
-    routes.clouds = clouds;
-    if !config.topics.odometry.is_empty() {
-        if !has(&config.topics.odometry, "nav_msgs/msg/Odometry") {
-            bail!(
-                "{}: [topics] odometry is `{}`, but the bag has no nav_msgs/Odometry topic of that name",
-                bag.display(),
-                config.topics.odometry
-            );
-        }
-        routes.odometry = Some(config.topics.odometry.clone());
+    let odometry = &config.topics.odometry;
+    if !odometry.is_empty() && !has(odometry, "nav_msgs/msg/Odometry") {
+        bail!(
+            "{}: [topics] odometry is `{odometry}`, but the bag has no nav_msgs/Odometry topic of that name",
+            bag.display(),
+        );
     }
     Ok(Inputs {
-        routes,
+        routes: configured_routes(config),
         image_types: pairs,
         messages: topics.iter().map(|t| t.message_count).sum(),
     })

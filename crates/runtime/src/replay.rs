@@ -43,12 +43,12 @@ pub struct ReplayEnd {
     pub bag_warnings: Vec<String>,
 }
 
-/// Plays the bag through `pipeline`, calling `on_update(pipeline, log_time)` after every
-/// message that led to a layer update, and once more if the end of the recording
-/// (clouds still waiting for images, the last clouds) did.
 /// Messages read ahead of processing (a cloud or an image is ≈ 1 MB).
 const READ_AHEAD: usize = 16;
 
+/// Plays the bag through `pipeline`, calling `on_update(pipeline, log_time)` after every
+/// message that led to a layer update, and once more if the end of the recording
+/// (clouds still waiting for images, the last clouds) did.
 pub fn replay(
     reader: &BagReader,
     inputs: &Inputs,

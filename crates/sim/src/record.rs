@@ -570,6 +570,14 @@ fn sense_and_queue<'a>(
         })
     };
     let camera = rig.camera;
+    // One frame's images, one per camera of the rig, in its order.
+    let send_images = |stamp: u64, images: Vec<Vec<u8>>, summary: &mut RecordSummary| {
+        for (place, rgb) in rig.cameras.iter().zip(images) {
+            send(camera_job(camera, place, stamp, rgb))?;
+            summary.images += 1;
+        }
+        Ok::<(), RecordError>(())
+    };
     let mut last_odom: Option<(u64, [f64; 3])> = None;
     let mut image_written_at: Option<u64> = None;
     for (i, &(t_ns, stream)) in events.iter().enumerate() {
@@ -600,10 +608,7 @@ fn sense_and_queue<'a>(
                 let scan_now = || scan(rig.scene, rig.surface, rig.lidar, &lidar_pose, seed);
                 let points = if events.get(i + 1) == Some(&(t_ns, Stream::Camera)) {
                     let (points, images) = rayon::join(scan_now, || render_all(rig, &base));
-                    for (place, rgb) in rig.cameras.iter().zip(images) {
-                        send(camera_job(camera, place, stamp, rgb))?;
-                        summary.images += 1;
-                    }
+                    send_images(stamp, images, summary)?;
                     image_written_at = Some(t_ns);
                     points
                 } else {
@@ -624,10 +629,7 @@ fn sense_and_queue<'a>(
                 let sense = Instant::now();
                 let images = render_all(rig, &base);
                 summary.seconds_sensing += sense.elapsed().as_secs_f64();
-                for (place, rgb) in rig.cameras.iter().zip(images) {
-                    send(camera_job(camera, place, stamp, rgb))?;
-                    summary.images += 1;
-                }
+                send_images(stamp, images, summary)?;
                 progress(t, duration);
             }
         }

@@ -160,7 +160,12 @@ pub fn check_camera_headings(robot: &RobotSpec) -> Result<(), String> {
         return Err("robot.camera_headings: 1 to 8 finite headings (degrees)".into());
     }
     for (i, a) in h.iter().enumerate() {
-        if h[i + 1..].iter().any(|b| (a - b).rem_euclid(360.0) < 1e-6) {
+        // Apart by a multiple of 360° (either side of it: 0 and 359.9999999 repeat).
+        let same = |b: &f64| {
+            let d = (a - b).rem_euclid(360.0);
+            d.min(360.0 - d) < 1e-6
+        };
+        if h[i + 1..].iter().any(same) {
             return Err(format!("robot.camera_headings: {a}° is there twice"));
         }
     }

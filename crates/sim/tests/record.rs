@@ -252,6 +252,8 @@ fn every_camera_of_the_rig_records_its_own_topics_and_frame() {
     assert!(!frames.is_empty() && frames.iter().all(|f| f == "camera_1_optical_frame"));
     let twice = parse_world("[robot]\ncamera_headings = [0.0, 360.0]").unwrap_err();
     assert!(twice.to_string().contains("camera_headings"), "{twice}");
+    let just_below = parse_world("[robot]\ncamera_headings = [359.9999999, 0.0]").unwrap_err();
+    assert!(just_below.to_string().contains("twice"), "{just_below}");
 }
 
 /// Projects the post's mid-height point through the recorded TF and the camera's
