@@ -51,7 +51,11 @@ pub fn line_plot(
     if y1 == y0 {
         y1 = y0 + 1.0;
     }
-    let root = BitMapBackend::new(path, (900, 540)).into_drawing_area();
+    // Drawn into memory and encoded by the `image` crate the workspace already uses:
+    // plotters' own encoder would build a second, older `image`.
+    let (width, height) = (900u32, 540u32);
+    let mut pixels = vec![0u8; width as usize * height as usize * 3];
+    let root = BitMapBackend::with_buffer(&mut pixels, (width, height)).into_drawing_area();
     let draw = || -> Result<(), Box<dyn std::error::Error + '_>> {
         root.fill(&WHITE)?;
         let mut builder = ChartBuilder::on(&root);
@@ -73,7 +77,10 @@ pub fn line_plot(
     };
     draw()
         .map_err(|e| anyhow::anyhow!("{e}"))
-        .with_context(|| format!("drawing {}", path.display()))
+        .with_context(|| format!("drawing {}", path.display()))?;
+    drop(root);
+    image::save_buffer(path, &pixels, width, height, image::ExtendedColorType::Rgb8)
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 /// Axes, one line per series (points failing `keep` left out: a log axis cannot show
