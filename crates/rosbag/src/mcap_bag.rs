@@ -10,6 +10,7 @@ use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
 use crate::error::BagError;
+use crate::mcap_read::ChunkOrder;
 use crate::msg::RosMessage;
 
 fn io(action: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> BagError {
@@ -310,14 +311,27 @@ impl BagMessage {
 /// In which order [`BagReader::for_each`] delivers messages.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ReadOrder {
-    /// By log time across all files and topics (ties keep file order). A bag already
-    /// in order — as rosbag2 records them — streams in constant memory (a first pass
-    /// checks the order, once per reader); one that is not is held in memory (its
-    /// selected messages) to be sorted.
+    /// By log time across all files and topics (ties keep file order). A bag whose
+    /// chunks follow each other in time — as rosbag2 records them — streams in constant
+    /// memory, each chunk sorted as it is read (its header says when its messages lie,
+    /// so the check costs no decompression); one whose chunks overlap is held in memory
+    /// (its selected messages) to be sorted.
     #[default]
     LogTime,
     /// As stored, streaming: constant memory, for very large bags.
     File,
+}
+
+/// How a log-time read goes, for one bag.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum LogOrder {
+    /// Every chunk's log times (by its header) come at or after the one before: stream,
+    /// each chunk sorted on its own.
+    ChunksInTurn,
+    /// Read message by message (a `.db3` file, or damage), already in order: stream.
+    Sorted,
+    /// Hold the messages and sort them.
+    Unsorted,
 }
 
 /// Reads a bag: a rosbag2 folder or a single `.mcap` / `.db3` file.
@@ -328,8 +342,8 @@ pub struct BagReader {
     /// read, and named in every read's warnings.
     unlisted: Vec<PathBuf>,
     order: ReadOrder,
-    /// Whether the whole bag is in log-time order (found by the first log-time read).
-    in_log_order: std::sync::OnceLock<bool>,
+    /// Whether a log-time read can stream (found by the first one).
+    log_order: std::sync::OnceLock<LogOrder>,
     strict: bool,
 }
 
@@ -370,7 +384,7 @@ impl BagReader {
             files,
             unlisted,
             order: ReadOrder::default(),
-            in_log_order: std::sync::OnceLock::new(),
+            log_order: std::sync::OnceLock::new(),
             strict: false,
         })
     }
@@ -404,11 +418,19 @@ impl BagReader {
         time_range_ns: Option<(u64, u64)>,
         visit: impl FnMut(BagMessage) -> Result<(), BagError>,
     ) -> Result<ReadReport, BagError> {
-        if self.order == ReadOrder::File || self.is_in_log_order()? {
-            return self.for_each_in_file_order(topics, time_range_ns, visit);
+        let chunks = match self.order {
+            ReadOrder::File => Some(ChunkOrder::File),
+            ReadOrder::LogTime => match self.log_order()? {
+                LogOrder::ChunksInTurn => Some(ChunkOrder::LogTime),
+                LogOrder::Sorted => Some(ChunkOrder::File),
+                LogOrder::Unsorted => None,
+            },
+        };
+        if let Some(chunks) = chunks {
+            return self.for_each_in_file_order(topics, time_range_ns, chunks, visit);
         }
         let mut all = Vec::new();
-        let report = self.for_each_in_file_order(topics, time_range_ns, |m| {
+        let report = self.for_each_in_file_order(topics, time_range_ns, ChunkOrder::File, |m| {
             all.push(m);
             Ok(())
         })?;
@@ -419,20 +441,54 @@ impl BagReader {
         Ok(report)
     }
 
-    /// Whether every message of the bag comes at or after the one before it, in file
-    /// order: then a log-time read can stream. Read once (it decompresses the bag) and
-    /// remembered.
-    fn is_in_log_order(&self) -> Result<bool, BagError> {
-        if let Some(&known) = self.in_log_order.get() {
+    /// Whether a log-time read can stream, found once and remembered. From the MCAP
+    /// files' chunk headers when every file is MCAP and framed whole (no decompression:
+    /// reading every message to find out took a tenth of `trav run`); otherwise by
+    /// reading every message in file order.
+    fn log_order(&self) -> Result<LogOrder, BagError> {
+        if let Some(&known) = self.log_order.get() {
             return Ok(known);
         }
-        let (mut last, mut sorted) = (0u64, true);
-        self.for_each_in_file_order(None, None, |m| {
-            sorted &= m.log_time_ns >= last;
-            last = m.log_time_ns;
-            Ok(())
-        })?;
-        Ok(*self.in_log_order.get_or_init(|| sorted))
+        let order = match self.spans_in_file_order() {
+            Some(spans) if spans.windows(2).all(|w| w[0].1 <= w[1].0) => LogOrder::ChunksInTurn,
+            // A chunk overlapping the next one holds a message later than one after it.
+            Some(_) => LogOrder::Unsorted,
+            None => {
+                let (mut last, mut sorted) = (0u64, true);
+                self.for_each_in_file_order(None, None, ChunkOrder::File, |m| {
+                    sorted &= m.log_time_ns >= last;
+                    last = m.log_time_ns;
+                    Ok(())
+                })?;
+                if sorted {
+                    LogOrder::Sorted
+                } else {
+                    LogOrder::Unsorted
+                }
+            }
+        };
+        Ok(*self.log_order.get_or_init(|| order))
+    }
+
+    /// [`crate::mcap_read::time_spans`] of every file in turn, or `None` if a file is
+    /// not MCAP, cannot be mapped or is damaged.
+    fn spans_in_file_order(&self) -> Option<Vec<(u64, u64)>> {
+        let mut spans = Vec::new();
+        for path in &self.files {
+            if path.extension().is_some_and(|x| x == "db3") {
+                return None;
+            }
+            let file = File::open(path).ok()?;
+            // SAFETY: as in `mcap_for_each`: only read, alive until the end of the loop
+            // body.
+            let map = unsafe { memmap2::Mmap::map(&file) }.ok()?;
+            let bytes: &[u8] = &map;
+            if !bytes.starts_with(mcap::MAGIC) {
+                return None;
+            }
+            spans.extend(crate::mcap_read::time_spans(bytes)?);
+        }
+        Some(spans)
     }
 
     /// [`for_each`](Self::for_each) for visitors with errors of their own that may also
@@ -485,6 +541,7 @@ impl BagReader {
         &self,
         topics: Option<&[&str]>,
         time_range_ns: Option<(u64, u64)>,
+        chunks: ChunkOrder,
         mut visit: impl FnMut(BagMessage) -> Result<(), BagError>,
     ) -> Result<ReadReport, BagError> {
         let mut report = self.new_report()?;
@@ -492,7 +549,7 @@ impl BagReader {
             if path.extension().is_some_and(|x| x == "db3") {
                 crate::sqlite_bag::for_each(path, topics, time_range_ns, &mut report, &mut visit)?;
             } else {
-                mcap_for_each(path, topics, time_range_ns, &mut report, &mut visit)?;
+                mcap_for_each(path, topics, time_range_ns, chunks, &mut report, &mut visit)?;
             }
         }
         Ok(report)
@@ -508,7 +565,7 @@ impl BagReader {
             return Ok(found);
         }
         let mut topics: Vec<TopicInfo> = Vec::new();
-        let report = self.for_each_in_file_order(None, None, |m| {
+        let report = self.for_each_in_file_order(None, None, ChunkOrder::File, |m| {
             count_messages(&mut topics, &m.topic, || m.type_name, 1);
             Ok(())
         })?;
@@ -609,6 +666,7 @@ fn mcap_for_each(
     path: &Path,
     topics: Option<&[&str]>,
     time_range_ns: Option<(u64, u64)>,
+    chunks: ChunkOrder,
     report: &mut ReadReport,
     visit: &mut impl FnMut(BagMessage) -> Result<(), BagError>,
 ) -> Result<(), BagError> {
@@ -627,23 +685,29 @@ fn mcap_for_each(
     }
     let mut skipped: Vec<String> = Vec::new();
     let mut cdr_report = ReadReport::default();
-    crate::mcap_read::for_each_message(path, bytes, report, &mut |channel, log_time, data| {
-        if topics.is_some_and(|t| !t.contains(&channel.topic.as_str())) {
-            return Ok(());
-        }
-        if time_range_ns.is_some_and(|(a, b)| log_time < a || log_time > b) {
-            return Ok(());
-        }
-        if !is_cdr(path, channel, &mut skipped, &mut cdr_report) {
-            return Ok(());
-        }
-        visit(BagMessage {
-            topic: channel.topic.clone(),
-            type_name: type_name(channel),
-            log_time_ns: log_time,
-            data: data.to_vec(),
-        })
-    })?;
+    crate::mcap_read::for_each_message(
+        path,
+        bytes,
+        chunks,
+        report,
+        &mut |channel, log_time, data| {
+            if topics.is_some_and(|t| !t.contains(&channel.topic.as_str())) {
+                return Ok(());
+            }
+            if time_range_ns.is_some_and(|(a, b)| log_time < a || log_time > b) {
+                return Ok(());
+            }
+            if !is_cdr(path, channel, &mut skipped, &mut cdr_report) {
+                return Ok(());
+            }
+            visit(BagMessage {
+                topic: channel.topic.clone(),
+                type_name: type_name(channel),
+                log_time_ns: log_time,
+                data: data.to_vec(),
+            })
+        },
+    )?;
     report.warnings.append(&mut cdr_report.warnings);
     Ok(())
 }

@@ -34,12 +34,23 @@ const OP_DATA_END: u8 = 0x0F;
 /// What receives each message: its channel, log time and data.
 pub(crate) type Visitor<'v> = dyn FnMut(&Channel<'_>, u64, &[u8]) -> Result<(), BagError> + 'v;
 
+/// How the messages of a chunk are handed over.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum ChunkOrder {
+    /// As stored.
+    File,
+    /// By log time, ties in stored order: with chunks whose [`time_spans`] follow each
+    /// other, that is the whole file in log-time order, streamed.
+    LogTime,
+}
+
 /// Visits every readable message of the MCAP file `bytes` (magic included) in file
-/// order: its channel, log time and data. Damage becomes warnings in `report`; only
-/// the visitor's errors end the read.
+/// order, each chunk's messages in `order`: its channel, log time and data. Damage
+/// becomes warnings in `report`; only the visitor's errors end the read.
 pub(crate) fn for_each_message(
     path: &Path,
     bytes: &[u8],
+    order: ChunkOrder,
     report: &mut ReadReport,
     visit: &mut Visitor<'_>,
 ) -> Result<(), BagError> {
@@ -85,14 +96,26 @@ pub(crate) fn for_each_message(
             OP_FOOTER => break,
             OP_CHUNK => match chunk_contents(body) {
                 Ok(plain) => {
+                    let mut held = Vec::new();
                     for (opcode, record) in records(&plain) {
                         match parse(opcode, record) {
+                            Ok(Record::Message { header, data }) if order == ChunkOrder::LogTime => {
+                                match channels.get(header.channel_id) {
+                                    Some(channel) => held.push((header.log_time, channel, data)),
+                                    None => {
+                                        unknown.insert(header.channel_id);
+                                    }
+                                }
+                            }
                             Ok(record) => deliver(record, &mut channels, &mut unknown, visit)?,
                             Err(reason) => report.damage(format!(
                                 "{}: a record in the chunk at byte {pos} is damaged ({reason}): skipped",
                                 path.display()
                             ))?,
                         }
+                    }
+                    if !held.is_empty() {
+                        deliver_by_log_time(path, pos, body, held, report, visit)?;
                     }
                 }
                 Err(reason) => report.damage(format!(
@@ -177,6 +200,69 @@ fn deliver(
         _ => {}
     }
     Ok(())
+}
+
+/// A chunk's messages in log-time order (stable: ties keep their stored order). A
+/// message outside the log times the chunk's header states is damage to say: the read
+/// streamed on the headers' word that no later chunk holds an earlier message.
+fn deliver_by_log_time(
+    path: &Path,
+    pos: usize,
+    body: &[u8],
+    mut held: Vec<(u64, std::sync::Arc<Channel<'static>>, Cow<'_, [u8]>)>,
+    report: &mut ReadReport,
+    visit: &mut Visitor<'_>,
+) -> Result<(), BagError> {
+    if !held.is_sorted_by_key(|m| m.0) {
+        held.sort_by_key(|m| m.0);
+    }
+    let (first, last) = (held[0].0, held[held.len() - 1].0);
+    if span(body).is_some_and(|(start, end)| first < start || last > end) {
+        report.damage(format!(
+            "{}: the chunk at byte {pos} holds messages of log times {:.3}–{:.3} s, outside those its header states{}: they may come out of log-time order",
+            path.display(),
+            first as f64 * 1e-9,
+            last as f64 * 1e-9,
+            chunk_times(body)
+        ))?;
+    }
+    for (log_time, channel, data) in held {
+        visit(&channel, log_time, &data)?;
+    }
+    Ok(())
+}
+
+/// The log-time span of each record that holds messages (a chunk, by its header; a
+/// message outside chunks, by its own time), in file order, read without decompressing
+/// anything; `None` where a record cannot be framed or a chunk's span is inverted
+/// (damage: only a full read can tell the order then).
+pub(crate) fn time_spans(bytes: &[u8]) -> Option<Vec<(u64, u64)>> {
+    let mut spans = Vec::new();
+    let mut pos = mcap::MAGIC.len();
+    while pos < bytes.len() {
+        if bytes[pos..].starts_with(mcap::MAGIC) && pos + mcap::MAGIC.len() == bytes.len() {
+            break;
+        }
+        let (opcode, body) = record_at(bytes, pos)?;
+        match opcode {
+            OP_DATA_END | OP_FOOTER => break,
+            OP_CHUNK => spans.push(span(body).filter(|(a, b)| a <= b)?),
+            OP_MESSAGE => {
+                // Channel id (2), sequence (4), log time (8).
+                let t = u64::from_le_bytes(body.get(6..14)?.try_into().ok()?);
+                spans.push((t, t));
+            }
+            _ => {}
+        }
+        pos += 9 + body.len();
+    }
+    Some(spans)
+}
+
+/// A chunk header's first and last log time.
+fn span(body: &[u8]) -> Option<(u64, u64)> {
+    let time = |at: usize| Some(u64::from_le_bytes(body.get(at..at + 8)?.try_into().ok()?));
+    Some((time(0)?, time(8)?))
 }
 
 /// A top-level record parsed by mcap, its panics (on damaged fields) caught.

@@ -297,6 +297,117 @@ fn messages_come_in_log_time_order_across_topics() {
     std::fs::remove_dir_all(&bag).ok();
 }
 
+/// An MCAP file with one chunk per group of log times (in the order given), written by
+/// the mcap crate; each message says where it was stored.
+fn chunked_mcap(path: &std::path::Path, chunks: &[&[u64]]) {
+    let mut w = mcap::WriteOptions::new()
+        .chunk_size(None)
+        .create(std::io::BufWriter::new(
+            std::fs::File::create(path).unwrap(),
+        ))
+        .unwrap();
+    let schema = w
+        .add_schema(
+            &StringMsg::type_name(),
+            "ros2msg",
+            StringMsg::definition().as_bytes(),
+        )
+        .unwrap();
+    let channel = w
+        .add_channel(schema, "/stored", "cdr", &Default::default())
+        .unwrap();
+    let mut sequence = 0;
+    for (c, times) in chunks.iter().enumerate() {
+        for (i, &t) in times.iter().enumerate() {
+            let header = mcap::records::MessageHeader {
+                channel_id: channel,
+                sequence,
+                log_time: t,
+                publish_time: t,
+            };
+            let text = StringMsg {
+                data: format!("{c}.{i}"),
+            };
+            w.write_to_known_channel(&header, &text.encode()).unwrap();
+            sequence += 1;
+        }
+        w.flush().unwrap();
+    }
+    w.finish().unwrap();
+}
+
+/// (log time, where stored) of every message, in the log-time read's order.
+fn read_in_log_order(path: &std::path::Path) -> (Vec<(u64, String)>, Vec<String>) {
+    let mut got = Vec::new();
+    let report = BagReader::open(path)
+        .unwrap()
+        .for_each(None, None, |m| {
+            got.push((m.log_time_ns, m.decode::<StringMsg>()?.data));
+            Ok(())
+        })
+        .unwrap();
+    (got, report.warnings)
+}
+
+/// A log-time read equals a stable sort of the stored order, whether the chunks follow
+/// each other in time (streamed, each chunk sorted) or overlap (held and sorted).
+#[test]
+fn log_time_reads_sort_within_and_across_chunks() {
+    let dir = temp("chunk-order");
+    std::fs::create_dir_all(&dir).unwrap();
+    let cases: [&[&[u64]]; 3] = [
+        &[&[1, 2, 2], &[2, 5, 7], &[7, 9]],
+        &[&[3, 1, 2], &[6, 4, 4, 5], &[9, 8]],
+        &[&[1, 6, 2], &[3, 5], &[4, 9, 0]],
+    ];
+    for (k, chunks) in cases.iter().enumerate() {
+        let path = dir.join(format!("case{k}.mcap"));
+        chunked_mcap(&path, chunks);
+        let mut want: Vec<(u64, String)> = chunks
+            .iter()
+            .enumerate()
+            .flat_map(|(c, times)| {
+                times
+                    .iter()
+                    .enumerate()
+                    .map(move |(i, &t)| (t, format!("{c}.{i}")))
+            })
+            .collect();
+        want.sort_by_key(|m| m.0);
+        let (got, warnings) = read_in_log_order(&path);
+        assert_eq!(got, want, "case {k}");
+        assert!(warnings.is_empty(), "case {k}: {warnings:?}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A chunk header whose log times do not cover its messages (damage the chunk's CRC
+/// does not see) is said in the read's warnings.
+#[test]
+fn a_chunk_header_that_misstates_its_log_times_is_warned() {
+    let dir = temp("chunk-lies");
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("lies.mcap");
+    chunked_mcap(&path, &[&[10, 11], &[20, 21]]);
+    let mut bytes = std::fs::read(&path).unwrap();
+    // The first chunk record follows the magic (8 bytes), the header record and the
+    // schema and channel records: find it by its opcode and start time.
+    let at = (8..bytes.len() - 17)
+        .find(|&p| bytes[p] == 0x06 && bytes[p + 9..p + 17] == 10u64.to_le_bytes())
+        .unwrap();
+    bytes[at + 9..at + 17].copy_from_slice(&11u64.to_le_bytes());
+    std::fs::write(&path, &bytes).unwrap();
+    let (got, warnings) = read_in_log_order(&path);
+    assert_eq!(got.len(), 4);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].contains("outside those its header states"),
+        "{}",
+        warnings[0]
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// MCAP files as other writers make them: lz4 chunks, no chunks at all, no summary or
 /// index, no message indexes.
 #[test]
