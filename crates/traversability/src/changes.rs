@@ -11,7 +11,7 @@ use trav_encoder::PATCH_CHANNELS;
 use trav_gridmap::{GridMap, GridMapError};
 
 use crate::counts::CellCounts;
-use crate::fill::fill_gaps;
+use crate::fill::fill_layers;
 use crate::patches::{quantise, InputLayers, INPUTS};
 
 /// The quantised inputs as they were at an update, to find changed cells at the next.
@@ -82,8 +82,8 @@ pub fn read_changes(
                     *d = quantise(c, v);
                 }
             });
-        fill_gaps(dst, nx, fill_reach);
     });
+    fill_layers(&mut out.each_mut().map(|l| &mut l[..]), nx, fill_reach);
     let mut changed = vec![0u8; nx * ny];
     let mut unknown = vec![0u8; nx * ny];
     (changed.par_chunks_mut(chunk), unknown.par_chunks_mut(chunk))
