@@ -25,16 +25,16 @@ pub fn fill_gaps(layer: &mut [f32], nx: usize, reach: usize) {
 /// work. Each layer gets the bits `fill_gaps` alone would give it.
 pub fn fill_layers(layers: &mut [&mut [f32]], nx: usize, reach: usize) {
     use rayon::prelude::*;
+    // Layers holding an infinity fill alone: a mean over ±∞ can be NaN, which leaves
+    // that cell unknown in that layer only.
+    let infinite: Vec<bool> = layers
+        .par_iter()
+        .map(|l| l.iter().any(|v| v.is_infinite()))
+        .collect();
     // Each layer's group: the first earlier layer it shares its unknown cells with.
     let mut group_of: Vec<usize> = Vec::with_capacity(layers.len());
     for k in 0..layers.len() {
-        // Layers holding an infinity fill alone: a mean over ±∞ can be NaN, which
-        // leaves that cell unknown in that layer only.
-        let shares = |g: usize| {
-            !has_infinity(layers[g])
-                && !has_infinity(layers[k])
-                && same_unknown(layers[g], layers[k])
-        };
+        let shares = |g: usize| !infinite[g] && !infinite[k] && same_unknown(layers[g], layers[k]);
         let leader = (0..k).find(|&g| group_of[g] == g && shares(g)).unwrap_or(k);
         group_of.push(leader);
     }
@@ -48,12 +48,16 @@ pub fn fill_layers(layers: &mut [&mut [f32]], nx: usize, reach: usize) {
         .for_each(|mut g| fill_alike(&mut g, nx, reach));
 }
 
-fn has_infinity(layer: &[f32]) -> bool {
-    layer.iter().any(|v| v.is_infinite())
-}
-
+/// Whether `a` and `b` are unknown (NaN) at the same cells.
 fn same_unknown(a: &[f32], b: &[f32]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.is_nan() == y.is_nan())
+    use rayon::prelude::*;
+    const CELLS: usize = 1 << 14;
+    a.len() == b.len()
+        && a.par_chunks(CELLS).zip(b.par_chunks(CELLS)).all(|(a, b)| {
+            a.iter()
+                .zip(b)
+                .fold(true, |same, (x, y)| same & (x.is_nan() == y.is_nan()))
+        })
 }
 
 /// The onion peeling of layers whose unknown cells are the same and stay the same as
