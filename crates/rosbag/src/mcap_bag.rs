@@ -475,18 +475,7 @@ impl BagReader {
     fn spans_in_file_order(&self) -> Option<Vec<(u64, u64)>> {
         let mut spans = Vec::new();
         for path in &self.files {
-            if path.extension().is_some_and(|x| x == "db3") {
-                return None;
-            }
-            let file = File::open(path).ok()?;
-            // SAFETY: as in `mcap_for_each`: only read, alive until the end of the loop
-            // body.
-            let map = unsafe { memmap2::Mmap::map(&file) }.ok()?;
-            let bytes: &[u8] = &map;
-            if !bytes.starts_with(mcap::MAGIC) {
-                return None;
-            }
-            spans.extend(crate::mcap_read::time_spans(bytes)?);
+            spans.extend(crate::mcap_read::time_spans(&map_mcap(path)?)?);
         }
         Some(spans)
     }
@@ -580,17 +569,9 @@ impl BagReader {
         let mut topics: Vec<TopicInfo> = Vec::new();
         let mut report = self.new_report().ok()?;
         for path in &self.files {
-            if path.extension().is_some_and(|x| x == "db3") {
-                return None;
-            }
-            let file = File::open(path).ok()?;
-            // SAFETY: as in `mcap_for_each`: only read, alive until the end of the loop
-            // body.
-            let map = unsafe { memmap2::Mmap::map(&file) }.ok()?;
+            let map = map_mcap(path)?;
             let bytes: &[u8] = &map;
-            if !bytes.starts_with(mcap::MAGIC)
-                || crate::mcap_read::whole_records(bytes) + mcap::MAGIC.len() < bytes.len()
-            {
+            if crate::mcap_read::whole_records(bytes) + mcap::MAGIC.len() < bytes.len() {
                 return None;
             }
             let summary = std::panic::catch_unwind(|| mcap::Summary::read(bytes))
@@ -609,6 +590,20 @@ impl BagReader {
         topics.sort_by(|a, b| a.name.cmp(&b.name));
         Some((topics, report))
     }
+}
+
+/// `path` mapped for a pass that reads only the MCAP file's framing (its summary, its
+/// chunk headers), or `None` where such a pass cannot tell: a `.db3` file, a file that
+/// cannot be opened or mapped (the full read then says why), or no MCAP magic.
+fn map_mcap(path: &Path) -> Option<memmap2::Mmap> {
+    if path.extension().is_some_and(|x| x == "db3") {
+        return None;
+    }
+    let file = File::open(path).ok()?;
+    // SAFETY: as in `mcap_for_each`: the mapping is only read, by the caller, while
+    // it holds it.
+    let map = unsafe { memmap2::Mmap::map(&file) }.ok()?;
+    map.starts_with(mcap::MAGIC).then_some(map)
 }
 
 /// Adds `count` messages of `topic` to `topics` (its type, from `type_name`, when the

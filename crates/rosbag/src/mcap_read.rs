@@ -333,13 +333,8 @@ fn records(bytes: &[u8]) -> impl Iterator<Item = (u8, &[u8])> {
 
 /// " (log times a–b s)" of a chunk whose header is readable, else "".
 fn chunk_times(body: &[u8]) -> String {
-    let time = |at: usize| {
-        body.get(at..at + 8)
-            .and_then(|b| b.try_into().ok())
-            .map(u64::from_le_bytes)
-    };
-    match (time(0), time(8)) {
-        (Some(a), Some(b)) if a <= b => {
+    match span(body) {
+        Some((a, b)) if a <= b => {
             format!(
                 " (log times {:.3}–{:.3} s)",
                 a as f64 * 1e-9,
